@@ -1,0 +1,1 @@
+"""Head Take's maths and file formats. Nothing in this package imports bpy."""

@@ -1,0 +1,1 @@
+"""The bundled sample take: a procedural head (head.py) and its performance (sample_take.py)."""
