@@ -1,0 +1,28 @@
+"""The one registry: every class Head Take registers, in order, and the menus and properties."""
+from __future__ import annotations
+
+import bpy
+
+from ..operators import import_take
+from ..panels import sidebar
+from . import properties
+
+classes = (
+    *properties.classes,
+    *import_take.classes,
+    *sidebar.classes,
+)
+
+
+def register():
+    for cls in classes:
+        bpy.utils.register_class(cls)
+    properties.register_properties()
+    bpy.types.TOPBAR_MT_file_import.append(import_take.menu_import)
+
+
+def unregister():
+    bpy.types.TOPBAR_MT_file_import.remove(import_take.menu_import)
+    properties.unregister_properties()
+    for cls in reversed(classes):
+        bpy.utils.unregister_class(cls)

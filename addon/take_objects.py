@@ -1,0 +1,222 @@
+"""The Blender objects a take becomes, built from a loaded core.take.Take.
+
+One collection per take holds:
+- the head mesh, whose frames stream from a Point Cache 2 file through a Mesh Cache modifier
+  (nothing per-frame is stored in the .blend);
+- a "control tracks" mesh with one vertex per control point, streamed the same way, and one empty
+  per control point, vertex-parented to it, so each rides on its vertex at every frame;
+- a head-pose empty keyed on every frame with the rigid fit of the take's stable vertices.
+Take frame t is scene frame first_frame + t.
+"""
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import bpy
+import numpy as np
+
+from ..core import pc2, pose
+from ..core.take import Take
+from . import animation
+
+FRAMES_MODIFIER = "Head Take Frames"
+GROUP_COLOURS = {
+    "left_eye": (0.2, 0.6, 1.0), "right_eye": (0.2, 0.6, 1.0), "nose": (1.0, 0.6, 0.1),
+    "mouth": (1.0, 0.2, 0.3), "left_brow": (0.6, 0.4, 0.2), "right_brow": (0.6, 0.4, 0.2),
+    "outer_face": (0.3, 0.9, 0.3), "inner_face": (0.9, 0.9, 0.2), "other": (0.8, 0.8, 0.8),
+}
+
+
+def head_poses(take: Take, rest_frame: int = 0):
+    """Rotations (T, 3, 3) and translations (T, 3) of the head relative to `rest_frame`."""
+    idx = take.stable_vertices if take.stable_vertices is not None else slice(None)
+    frames = np.asarray(take.vertices[:, idx], dtype=np.float64)
+    return pose.rigid_fit(frames[rest_frame], frames)
+
+
+def default_cache_folder(take: Take) -> Path:
+    """`cache/` in the take folder when it is writable, else the extension's own user folder."""
+    folder = take.folder / "cache"
+    if os.access(take.folder, os.W_OK) and (not folder.exists() or os.access(folder, os.W_OK)):
+        return folder
+    user = bpy.utils.extension_path_user(__package__.rpartition(".")[0], path="cache", create=True)
+    return Path(user) / take.name
+
+
+class _Created:
+    """Everything an import made, so a failure part-way removes it all."""
+
+    def __init__(self):
+        self.ids: list[bpy.types.ID] = []
+        self.files: list[Path] = []
+
+    def add(self, datablock):
+        self.ids.append(datablock)
+        return datablock
+
+    def undo(self):
+        for datablock in reversed(self.ids):
+            collection = getattr(bpy.data, _DATA_COLLECTIONS[type(datablock).__name__])
+            try:
+                collection.remove(datablock)
+            except ReferenceError:
+                pass
+        for path in self.files:
+            path.unlink(missing_ok=True)
+
+
+_DATA_COLLECTIONS = {"Object": "objects", "Mesh": "meshes", "Collection": "collections",
+                     "Material": "materials", "Image": "images", "Action": "actions"}
+
+
+def import_take(context, take: Take, cache_folder: Path | None = None, first_frame: int = 1,
+                progress=None) -> bpy.types.Collection:
+    """Build the take's collection in `context.scene`. On any failure nothing is left behind."""
+    created = _Created()
+    step = progress or (lambda _fraction: None)
+    try:
+        cache_folder = Path(cache_folder) if cache_folder else default_cache_folder(take)
+        cache_folder.mkdir(parents=True, exist_ok=True)
+        rotations, translations = head_poses(take)
+        step(0.1)
+        vertex_cache = cache_folder / "vertices.pc2"
+        control_cache = cache_folder / "control_points.pc2"
+        created.files += [vertex_cache, control_cache]
+        pc2.write_pc2(vertex_cache, take.vertices)
+        step(0.6)
+        controls = take.control_point_positions()
+        pc2.write_pc2(control_cache, controls)
+        step(0.7)
+
+        collection = created.add(bpy.data.collections.new(take.name))
+        head = _head_object(take, vertex_cache, first_frame, created)
+        collection.objects.link(head)
+        step(0.8)
+        tracks = _tracks_object(take, controls[0], control_cache, first_frame, created)
+        collection.objects.link(tracks)
+        points = created.add(bpy.data.collections.new(f"{take.name} Control Points"))
+        collection.children.link(points)
+        for k, cp in enumerate(take.control_points):
+            points.objects.link(_control_point_object(take, k, tracks, created))
+        pose_obj = _head_pose_object(take, rotations, translations, first_frame, created)
+        collection.objects.link(pose_obj)
+        step(0.95)
+
+        settings = collection.headtake
+        settings.is_take = True
+        settings.take_name = take.name
+        settings.source = str(take.folder) if take.folder else ""
+        settings.frame_count = take.frame_count
+        settings.vertex_count = take.vertex_count
+        settings.control_count = len(take.control_points)
+        settings.fps = take.fps
+        settings.first_frame = first_frame
+        settings.vertex_cache = str(vertex_cache)
+        settings.control_cache = str(control_cache)
+        settings.head, settings.head_pose, settings.control_tracks = head, pose_obj, tracks
+
+        scene = context.scene
+        scene.collection.children.link(collection)
+        fps_int = max(1, round(take.fps))
+        scene.render.fps, scene.render.fps_base = fps_int, fps_int / take.fps
+        scene.frame_start, scene.frame_end = first_frame, first_frame + take.frame_count - 1
+        scene.frame_set(first_frame)
+        step(1.0)
+        return collection
+    except BaseException:
+        created.undo()
+        raise
+
+
+def _head_object(take: Take, cache: Path, first_frame: int, created: _Created) -> bpy.types.Object:
+    mesh = created.add(bpy.data.meshes.new(take.name))
+    rest = np.ascontiguousarray(take.vertices[0], dtype=np.float32)
+    faces = take.faces
+    mesh.vertices.add(len(rest))
+    mesh.vertices.foreach_set("co", rest.ravel())
+    mesh.loops.add(faces.size)
+    mesh.loops.foreach_set("vertex_index", faces.ravel())
+    mesh.polygons.add(len(faces))
+    mesh.polygons.foreach_set("loop_start", np.arange(0, faces.size, 3, dtype=np.int32))
+    if take.uvs is not None:
+        mesh.uv_layers.new(name="UVMap").data.foreach_set("uv", take.uvs.ravel())
+    mesh.update()
+    mesh.shade_smooth()
+    obj = created.add(bpy.data.objects.new(take.name, mesh))
+    obj.headtake.role = "HEAD"
+    if take.texture is not None:
+        mesh.materials.append(_albedo_material(take, created))
+    mod = obj.modifiers.new(FRAMES_MODIFIER, "MESH_CACHE")
+    _stream_from(mod, cache, first_frame)
+    return obj
+
+
+def _stream_from(mod, cache: Path, first_frame: int) -> None:
+    mod.cache_format = "PC2"
+    mod.filepath = str(cache)
+    mod.frame_start = first_frame
+    mod.interpolation = "NONE"  # frames are exact samples; no blending between them
+
+
+def _albedo_material(take: Take, created: _Created) -> bpy.types.Material:
+    image = created.add(bpy.data.images.load(str(take.texture), check_existing=False))
+    image.name = f"{take.name} albedo"
+    mat = created.add(bpy.data.materials.new(f"{take.name} skin"))
+    tree = mat.node_tree
+    bsdf = tree.nodes.get("Principled BSDF")
+    tex = tree.nodes.new("ShaderNodeTexImage")
+    tex.image = image
+    tex.location = (-400, 300)
+    tree.links.new(tex.outputs["Color"], bsdf.inputs["Base Color"])
+    bsdf.inputs["Roughness"].default_value = 0.55
+    return mat
+
+
+def _tracks_object(take: Take, first: np.ndarray, cache: Path, first_frame: int,
+                   created: _Created) -> bpy.types.Object:
+    mesh = created.add(bpy.data.meshes.new(f"{take.name} control tracks"))
+    mesh.vertices.add(len(first))
+    mesh.vertices.foreach_set("co", np.ascontiguousarray(first, np.float32).ravel())
+    mesh.update()
+    obj = created.add(bpy.data.objects.new(f"{take.name} control tracks", mesh))
+    obj.headtake.role = "CONTROL_TRACKS"
+    obj.hide_render = True
+    obj.hide_select = True  # loose vertices draw nothing in object mode; the empties are the handles
+    _stream_from(obj.modifiers.new(FRAMES_MODIFIER, "MESH_CACHE"), cache, first_frame)
+    return obj
+
+
+def _control_point_object(take: Take, k: int, tracks, created: _Created) -> bpy.types.Object:
+    cp = take.control_points[k]
+    obj = created.add(bpy.data.objects.new(f"CP {cp.name}", None))
+    obj.empty_display_type = "SPHERE"
+    obj.empty_display_size = cp.radius * 0.25
+    obj.parent = tracks
+    obj.parent_type = "VERTEX"
+    obj.parent_vertices = (k, 0, 0)
+    obj.color = (*GROUP_COLOURS.get(cp.group, (0.8, 0.8, 0.8)), 1.0)
+    settings = obj.headtake
+    settings.role = "CONTROL_POINT"
+    settings.control_index = k
+    settings.control_group = cp.group
+    settings.radius = cp.radius
+    return obj
+
+
+def _head_pose_object(take: Take, rotations, translations, first_frame: int,
+                      created: _Created) -> bpy.types.Object:
+    obj = created.add(bpy.data.objects.new(f"{take.name} head pose", None))
+    obj.empty_display_type = "ARROWS"
+    obj.empty_display_size = 0.05
+    obj.rotation_mode = "QUATERNION"
+    obj.headtake.role = "HEAD_POSE"
+    frames = first_frame + np.arange(take.frame_count, dtype=np.float64)
+    quats = pose.matrix_to_quaternion(rotations)
+    bag = animation.channelbag_for(obj, f"{take.name} head pose")
+    created.add(obj.animation_data.action)
+    for i in range(3):
+        animation.set_keyframes(bag, "location", i, frames, translations[:, i], group="Head Pose")
+    for i in range(4):
+        animation.set_keyframes(bag, "rotation_quaternion", i, frames, quats[:, i], group="Head Pose")
+    return obj

@@ -1,0 +1,68 @@
+"""File > Import > Head Take, and the sidebar's Import button."""
+from __future__ import annotations
+
+import time
+from pathlib import Path
+
+import bpy
+from bpy.props import IntProperty, StringProperty
+from bpy_extras.io_utils import ImportHelper
+
+
+class HEADTAKE_OT_import_take(bpy.types.Operator, ImportHelper):
+    """Import a Head Take folder (its take.json) as an animated head with control points"""
+    bl_idname = "headtake.import_take"
+    bl_label = "Import Head Take"
+    bl_options = {"REGISTER", "UNDO", "PRESET"}
+
+    filename_ext = ".json"
+    filter_glob: StringProperty(default="take.json", options={"HIDDEN"})
+    cache_folder: StringProperty(
+        name="Cache Folder", subtype="DIR_PATH",
+        description="Where the per-frame vertex stream is written. Empty: the take's own cache/ "
+                    "folder, or the extension's user folder when the take is read-only")
+    first_frame: IntProperty(name="First Frame", default=1, min=0,
+                             description="Scene frame that shows the take's frame 0")
+
+    @classmethod
+    def poll(cls, context):
+        return context.scene is not None
+
+    def execute(self, context):
+        from ..addon import take_objects
+        from ..core.errors import TakeError
+        from ..core.take import load_take
+
+        path = Path(bpy.path.abspath(self.filepath))
+        started = time.perf_counter()
+        wm = context.window_manager
+        wm.progress_begin(0.0, 1.0)
+        try:
+            take = load_take(path if path.name else path.parent)
+            collection = take_objects.import_take(
+                context, take, cache_folder=Path(bpy.path.abspath(self.cache_folder)) if self.cache_folder else None,
+                first_frame=self.first_frame, progress=wm.progress_update)
+        except TakeError as exc:
+            self.report({"ERROR"}, f"Head Take: {exc}")
+            return {"CANCELLED"}
+        except OSError as exc:
+            self.report({"ERROR"}, f"Head Take: cannot write the frame cache: {exc}")
+            return {"CANCELLED"}
+        finally:
+            wm.progress_end()
+        for obj in context.view_layer.objects.selected:
+            obj.select_set(False)
+        head = collection.headtake.head
+        head.select_set(True)
+        context.view_layer.objects.active = head
+        self.report({"INFO"}, f"Imported take '{take.name}': {take.frame_count} frames, "
+                              f"{take.vertex_count} vertices, {len(take.control_points)} control points "
+                              f"in {time.perf_counter() - started:.2f} s")
+        return {"FINISHED"}
+
+
+def menu_import(self, context):
+    self.layout.operator(HEADTAKE_OT_import_take.bl_idname, text="Head Take (take.json)")
+
+
+classes = (HEADTAKE_OT_import_take,)
