@@ -73,7 +73,14 @@ def matrix_to_quaternion(rotations: np.ndarray) -> np.ndarray:
 
 
 def rotation_angle_deg(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Angle in degrees of the rotation between matrices a and b, both (..., 3, 3)."""
-    rel = np.einsum("...ji,...jk->...ik", a, b)
+    """Angle in degrees of the rotation between matrices a and b, both (..., 3, 3).
+
+    atan2 of the relative rotation's sine and cosine parts: arccos alone loses small angles
+    (a float32 matrix would read as 0.01 degrees off).
+    """
+    rel = np.einsum("...ji,...jk->...ik", np.asarray(a, np.float64), np.asarray(b, np.float64))
     cos = (np.trace(rel, axis1=-2, axis2=-1) - 1.0) / 2.0
-    return np.degrees(np.arccos(np.clip(cos, -1.0, 1.0)))
+    axis = np.stack([rel[..., 2, 1] - rel[..., 1, 2], rel[..., 0, 2] - rel[..., 2, 0],
+                     rel[..., 1, 0] - rel[..., 0, 1]], -1)
+    sin = 0.5 * np.linalg.norm(axis, axis=-1)
+    return np.degrees(np.arctan2(sin, cos))

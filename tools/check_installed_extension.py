@@ -43,7 +43,8 @@ check(hasattr(bpy.types, "HEADTAKE_PT_take"), "panel registered")
 check(hasattr(bpy.types, "HEADTAKE_OT_import_take"), "import operator registered")
 check(len(bpy.types.TOPBAR_MT_file_import._dyn_ui_initialize()) == import_menu_before + 1, "import menu entry")
 
-ext = __import__(MODULE, fromlist=["addon"])
+heavy = [m for m in ("cv2", "trimesh", "xatlas", "OpenImageIO") if m in sys.modules]
+check(not heavy, f"enabling imports nothing heavy (imported: {heavy})")
 from bl_ext.user_default.headtake.addon import deps  # noqa: E402
 findings["versions"] = deps.check_dependencies()
 import cv2, trimesh, xatlas  # noqa: E402,E401
