@@ -40,14 +40,14 @@ def head_sdf(p: np.ndarray) -> np.ndarray:
     """Signed distance (approximate, metres) of points (..., 3) to the head; negative inside."""
     d = _ellipsoid(p, np.array([0.0, 0.012, 0.028]), np.array([0.076, 0.097, 0.100]))        # cranium
     d = _smin(d, _ellipsoid(p, np.array([0.0, -0.022, -0.045]), np.array([0.062, 0.074, 0.078])), 0.02)
-    neck_r = np.hypot(p[..., 0] / 0.054, (p[..., 1] - 0.018) / 0.058)
-    neck = (neck_r - 1.0) * 0.055
+    neck_r = np.hypot(p[..., 0] / 0.047, (p[..., 1] - 0.022) / 0.052)
+    neck = (neck_r - 1.0) * 0.05
     neck = np.maximum(neck, p[..., 2] - (-0.07))
-    d = _smin(d, neck, 0.03)
-    d = _smin(d, _ellipsoid(p, np.array([0.0, -0.079, 0.034]), np.array([0.058, 0.016, 0.012])), 0.012)
+    d = _smin(d, neck, 0.022)
+    d = _smin(d, _ellipsoid(p, np.array([0.0, -0.076, 0.034]), np.array([0.05, 0.015, 0.011])), 0.014)
     for sx in (-1.0, 1.0):
-        d = _smin(d, _ellipsoid(p, np.array([sx * 0.040, -0.066, -0.025]),
-                                np.array([0.026, 0.020, 0.024])), 0.012)                  # cheeks
+        d = _smin(d, _ellipsoid(p, np.array([sx * 0.038, -0.062, -0.022]),
+                                np.array([0.022, 0.018, 0.020])), 0.012)                  # cheeks
         d = _smin(d, _ellipsoid(p, np.array([sx * EYE_X, EYE_CENTRE_Y, Z_EYE]),
                                 np.full(3, EYE_RADIUS + 0.0016)), 0.004)                  # lids over eyes
         ear = _ellipsoid(p, np.array([sx * 0.079, 0.014, -0.004]), np.array([0.016, 0.016, 0.030]))

@@ -1,7 +1,7 @@
 """The bundled sample take: the procedural head performing a short, deterministic take.
 
-Motion: the head turns 30 degrees each way (60 in all), nods twice and sways, with the base of the
-neck held; the jaw opens and closes, the eyes blink twice, and the mouth smiles. The skull moves
+Motion: the head turns from 30 degrees right to 30 degrees left, nods and sways, with the base of the
+neck held; the jaw opens and closes, the eyes blink twice, and the take ends on a smile. The skull moves
 rigidly, so the true head pose of every frame is known (returned with the take, for tests).
 """
 from __future__ import annotations
@@ -129,8 +129,8 @@ class Performance:
 def head_motion(frame_count: int, fps: float):
     """Per-frame yaw, pitch, roll (radians) and translation (metres) of the skull."""
     t = np.arange(frame_count) / max(frame_count - 1, 1)
-    yaw = np.radians(30.0) * np.sin(2 * np.pi * t)
-    pitch = np.radians(10.0) * np.sin(4 * np.pi * t)
+    yaw = -np.radians(30.0) * np.cos(np.pi * t)          # a 60-degree turn, left to right
+    pitch = np.radians(8.0) * np.sin(3 * np.pi * t)       # nod down, up, down
     roll = np.radians(3.0) * np.sin(2 * np.pi * t + 0.7) - np.radians(3.0) * np.sin(0.7)
     trans = np.stack([0.010 * np.sin(2 * np.pi * t), 0.005 * np.sin(4 * np.pi * t), 0.004 * np.sin(2 * np.pi * t)], 1)
     return yaw, pitch, roll, trans
@@ -141,7 +141,7 @@ def expressions(frame_count: int):
     t = np.arange(frame_count) / max(frame_count - 1, 1)
     blink = np.maximum(_bump(t, 0.12, 0.20), _bump(t, 0.70, 0.78))
     jaw = np.radians(14.0) * _bump(t, 0.28, 0.58)
-    smile = _bump(t, 0.55, 0.95)
+    smile = _smoothstep((t - 0.62) / 0.3)                # ends on a held smile
     return 1.0 - blink, jaw, smile
 
 

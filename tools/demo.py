@@ -1,0 +1,126 @@
+"""The demo: build the sample take, install the extension from its zip, import the take headless,
+save out/demo/take.blend and render out/demo/contact_sheet.png (first, middle and last frames).
+
+    .venv/bin/python tools/demo.py [--vertices 10000] [--frames 90] [--out out/demo]
+"""
+from __future__ import annotations
+
+import argparse
+import math
+import os
+import shutil
+import sys
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT / "tools"))
+
+
+def log(message: str) -> None:
+    print(f"demo: {message}", flush=True)
+
+
+def add_stage(bpy, name: str = "Demo Stage"):
+    """A portrait camera, three lights and a dark world, in their own collection."""
+    stage = bpy.data.collections.new(name)
+    bpy.context.scene.collection.children.link(stage)
+    cam = bpy.data.objects.new("Demo Camera", bpy.data.cameras.new("Demo Camera"))
+    cam.data.lens = 85
+    cam.location = (0.0, -0.78, -0.01)
+    cam.rotation_euler = (math.radians(90), 0.0, 0.0)
+    stage.objects.link(cam)
+    bpy.context.scene.camera = cam
+    for label, loc, energy, size in (("Key", (0.5, -0.9, 0.5), 60.0, 0.4), ("Fill", (-0.9, -0.6, 0.1), 20.0, 0.6),
+                                     ("Rim", (0.0, 0.9, 0.7), 40.0, 0.3)):
+        light = bpy.data.lights.new(label, "AREA")
+        light.energy, light.size = energy, size
+        obj = bpy.data.objects.new(label, light)
+        obj.location = loc
+        direction = -__import__("mathutils").Vector(loc)
+        obj.rotation_euler = direction.to_track_quat("-Z", "Y").to_euler()
+        stage.objects.link(obj)
+    world = bpy.data.worlds.new("Demo World")
+    world.color = (0.03, 0.03, 0.035)
+    bpy.context.scene.world = world
+    return stage
+
+
+def render_contact_sheet(bpy, frames, labels, path: Path, size=(320, 400), samples=16):
+    import cv2
+    import numpy as np
+    scene = bpy.context.scene
+    scene.render.engine = "CYCLES"
+    scene.cycles.samples = samples
+    scene.cycles.use_denoising = False
+    scene.render.resolution_x, scene.render.resolution_y = size
+    scene.render.resolution_percentage = 100
+    scene.render.image_settings.file_format = "PNG"
+    tiles = []
+    tmp = path.parent / ".contact_frames"
+    tmp.mkdir(exist_ok=True)
+    for frame, label in zip(frames, labels):
+        scene.frame_set(frame)
+        scene.render.filepath = str(tmp / f"{frame:04d}.png")
+        bpy.ops.render.render(write_still=True)
+        tile = cv2.imread(scene.render.filepath)
+        cv2.putText(tile, label, (10, 24), cv2.FONT_HERSHEY_SIMPLEX, 0.6, (235, 235, 235), 1, cv2.LINE_AA)
+        tiles.append(tile)
+    cv2.imwrite(str(path), np.hstack(tiles))
+    shutil.rmtree(tmp)
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--vertices", type=int, default=10000)
+    parser.add_argument("--frames", type=int, default=90)
+    parser.add_argument("--out", type=Path, default=ROOT / "out" / "demo")
+    args = parser.parse_args()
+    out = args.out.resolve()
+    out.mkdir(parents=True, exist_ok=True)
+    os.environ["BLENDER_USER_RESOURCES"] = str(out / ".blender_user")  # a private Blender user folder
+
+    import cv2
+    import package
+    package.load()
+    from headtake.core.take import write_take
+    from headtake.sample_scenes.sample_take import build_sample_take
+
+    started = time.perf_counter()
+    take, texture, _truth = build_sample_take(vertex_count=args.vertices, frame_count=args.frames)
+    take_dir = out / "sample_take"
+    if take_dir.exists():
+        shutil.rmtree(take_dir)
+    write_take(take, take_dir, texture_bytes=cv2.imencode(".png", texture[..., ::-1])[1].tobytes())
+    log(f"sample take: {take.frame_count} frames x {take.vertex_count} vertices -> {take_dir} "
+        f"({time.perf_counter() - started:.1f} s)")
+
+    import build_extension
+    zip_path = build_extension.build(ROOT / "dist")
+    log(f"extension: {zip_path.name}")
+    import bpy
+    bpy.ops.wm.read_factory_settings(use_empty=True)
+    assert bpy.ops.extensions.package_install_files(filepath=str(zip_path), repo="user_default",
+                                                    enable_on_install=True) == {"FINISHED"}
+    bpy.ops.headtake.import_take(filepath=str(take_dir / "take.json"))
+    add_stage(bpy)
+
+    blend = out / "take.blend"
+    bpy.ops.wm.save_as_mainfile(filepath=str(blend))
+    bpy.ops.file.make_paths_relative()
+    bpy.ops.wm.save_as_mainfile(filepath=str(blend))
+    log(f"saved {blend}")
+
+    scene = bpy.context.scene
+    first, last = scene.frame_start, scene.frame_end
+    middle = (first + last) // 2
+    sheet = out / "contact_sheet.png"
+    t0 = time.perf_counter()
+    render_contact_sheet(bpy, [first, middle, last],
+                         [f"frame {f - first}" for f in (first, middle, last)], sheet)
+    log(f"contact sheet: {sheet} ({time.perf_counter() - t0:.1f} s)")
+    log(f"done in {time.perf_counter() - started:.1f} s")
+
+
+if __name__ == "__main__":
+    main()
