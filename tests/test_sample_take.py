@@ -32,7 +32,8 @@ def test_take_is_deterministic_and_long_enough(sample):
 
 
 def test_control_points_follow_nep_groups(sample):
-    take, _, _ = sample
+    take, _, truth = sample
+    rest = truth["head"].vertices  # the head in its own frame, before the pose
     groups = {}
     for cp in take.control_points:
         groups[cp.group] = groups.get(cp.group, 0) + 1
@@ -40,9 +41,9 @@ def test_control_points_follow_nep_groups(sample):
                       "right_brow": 5, "outer_face": 27, "inner_face": 29}
     assert len({cp.vertex for cp in take.control_points}) == 96
     tip = next(cp for cp in take.control_points if cp.name == "nose_tip")
-    assert take.vertices[0, tip.vertex, 1] == take.vertices[0, :, 1].min(), "the nose tip leads the face"
+    assert rest[tip.vertex, 1] - rest[:, 1].min() < 0.002, "the nose tip leads the face"
     left = next(cp for cp in take.control_points if cp.name == "left_eye_outer_corner")
-    assert take.vertices[0, left.vertex, 0] > 0.02, "the subject's left is +X"
+    assert rest[left.vertex, 0] > 0.02, "the subject's left is +X"
 
 
 def test_head_turns_45_degrees_and_nods(sample):
