@@ -105,6 +105,7 @@ def main() -> None:
     bpy.ops.headtake.import_take(filepath=str(take_dir / "take.json"))
     add_stage(bpy)
 
+    bpy.context.preferences.filepaths.save_version = 0  # no take.blend1 backups
     blend = out / "take.blend"
     bpy.ops.wm.save_as_mainfile(filepath=str(blend))
     bpy.ops.file.make_paths_relative()
