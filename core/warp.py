@@ -1,0 +1,160 @@
+"""The control-point warp (NeP eqs. 3-4) and its local, interpolating variant.
+
+Given control points s_k (K, 3), their displacements D_k = z_k - s_k (K, 3) and radii r_k, a point x
+moves by
+
+    NEP    d(x) = sum_k psi_k D_k / sum_k psi_k,           psi_k = exp(-|x - s_k|^2 / r_k^2)
+    LOCAL  d(x) = sum_k phi_k D_k / (b + sum_k phi_k),     phi_k = psi_k * r_k^2 / |x - s_k|^2
+
+NEP is the paper's normalized Gaussian blend: smooth, but an edited control point moves only part of
+its displacement (its neighbours pull it back), and a point far from every control point takes the
+displacement of the nearest one. LOCAL is the default for artists: the r^2/d^2 factor makes each
+control point land exactly where it was put (the weight of a point on s_k dominates), and the
+background weight b pins everything beyond a few radii (at 3 r from every edited point, d < 2e-4 |D|
+for b = 0.1). The exact-interpolating Gaussian RBF (a K x K solve) is here too, as `rbf_*`.
+
+All distances are Euclidean and rigid-motion invariant, so evaluating in world space with world-space
+displacements equals evaluating in NeP's stable head space and rotating back. Radii may be (K,) or
+per axis (K, 3), as in the public NeP code. Every function is vectorized over points, chunked so
+memory stays bounded, and returns finite values for any finite input.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+MODES = ("NEP", "LOCAL")
+DEFAULT_MODE = "LOCAL"
+DEFAULT_BACKGROUND = 0.1
+_Q_FLOOR = 1e-12   # |x - s|^2 / r^2 below this counts as "on the control point"
+
+
+def check_radii(radii: np.ndarray, count: int) -> np.ndarray:
+    """Radii as (K, A) float64 with A = 1 or 3; raises ValueError unless finite and > 0."""
+    r = np.asarray(radii, dtype=np.float64)
+    if r.ndim == 1:
+        r = r[:, None]
+    if r.shape[0] != count or r.shape[1] not in (1, 3):
+        raise ValueError(f"radii have shape {np.shape(radii)}, expected ({count},) or ({count}, 3)")
+    if not np.isfinite(r).all() or (r <= 0).any():
+        k = int(np.argwhere(~(np.isfinite(r) & (r > 0)))[0, 0])
+        raise ValueError(f"control point {k}: radius must be finite and > 0, got {r[k].tolist()}")
+    return r
+
+
+def _log_weights(points, controls, r, mode):
+    """log psi (NEP) or log phi (LOCAL), shape (n, K, A)."""
+    d2 = np.sum((points[:, None, :] - controls[None, :, :]) ** 2, axis=-1)   # (n, K)
+    q = d2[:, :, None] / (r[None] ** 2)                                       # (n, K, A)
+    if mode == "NEP":
+        return -q
+    return -q - np.log(np.maximum(q, _Q_FLOOR))
+
+
+def warp_displacement(points: np.ndarray, controls: np.ndarray, displacements: np.ndarray,
+                      radii: np.ndarray, mode: str = DEFAULT_MODE, background: float = DEFAULT_BACKGROUND,
+                      chunk: int = 4096) -> np.ndarray:
+    """Displacement (N, 3) float64 of `points` (N, 3) under the warp (see the module docstring).
+
+    controls (K, 3) and displacements (K, 3) in the same space as points; radii (K,) or (K, 3).
+    """
+    if mode not in MODES:
+        raise ValueError(f"mode {mode!r} is not one of {MODES}")
+    if mode == "LOCAL" and not background > 0:
+        raise ValueError(f"background weight must be > 0, got {background}")
+    points = np.asarray(points, dtype=np.float64)
+    controls = np.asarray(controls, dtype=np.float64)
+    disp = np.asarray(displacements, dtype=np.float64)
+    r = check_radii(radii, len(controls))
+    out = np.zeros((len(points), 3))
+    if len(controls) == 0:
+        return out
+    log_b = np.log(background) if mode == "LOCAL" else None
+    for start in range(0, len(points), chunk):
+        lw = _log_weights(points[start:start + chunk], controls, r, mode)       # (n, K, A)
+        top = lw.max(axis=1, keepdims=True)                                      # stability: no 0/0
+        w = np.exp(lw - top)                                                     # (n, K, A), max 1
+        total = w.sum(axis=1)                                                    # (n, A) >= 1
+        blend = np.einsum("nka,ka->na", w, disp) if r.shape[1] == 3 else \
+            np.einsum("nk,kc->nc", w[:, :, 0], disp)
+        blend /= total
+        if mode == "LOCAL":
+            # share of the control points against the background: sigmoid(log S - log b), stable
+            t = np.clip(log_b - top[:, 0, :] - np.log(total), -700.0, 700.0)
+            blend *= 1.0 / (1.0 + np.exp(t))
+        out[start:start + chunk] = blend
+    return out
+
+
+def warp(points, controls, displacements, radii, mode=DEFAULT_MODE, background=DEFAULT_BACKGROUND):
+    """Warped points (N, 3) float64: points + warp_displacement(...)."""
+    return np.asarray(points, np.float64) + warp_displacement(points, controls, displacements, radii,
+                                                              mode, background)
+
+
+# ----------------------------------------------------------------------------- bound weights
+
+def bind_weights(points: np.ndarray, controls: np.ndarray, radii: np.ndarray, mode: str = DEFAULT_MODE,
+                 background: float = DEFAULT_BACKGROUND, keep: int = 8, chunk: int = 4096):
+    """Each point's `keep` strongest control points and their weights, fixed at this pose.
+
+    Returns indices (N, keep) int32 and weights (N, keep) float32 such that
+    displacement ~= sum_j weights[:, j] * D[indices[:, j]] (exact as keep -> K). Scalar radii only.
+    """
+    points = np.asarray(points, np.float64)
+    controls = np.asarray(controls, np.float64)
+    r = check_radii(radii, len(controls))
+    if r.shape[1] != 1:
+        raise ValueError("bound weights need one radius per control point")
+    keep = min(keep, len(controls))
+    idx = np.empty((len(points), keep), np.int32)
+    wts = np.empty((len(points), keep), np.float32)
+    for start in range(0, len(points), chunk):
+        lw = _log_weights(points[start:start + chunk], controls, r, mode)[:, :, 0]
+        top = lw.max(axis=1, keepdims=True)
+        w = np.exp(lw - top)
+        total = w.sum(axis=1, keepdims=True)
+        w /= total
+        if mode == "LOCAL":
+            t = np.clip(np.log(background) - top - np.log(total), -700.0, 700.0)
+            w *= 1.0 / (1.0 + np.exp(t))
+        best = np.argpartition(-w, keep - 1, axis=1)[:, :keep]
+        bw = np.take_along_axis(w, best, axis=1)
+        if mode == "NEP":
+            bw /= bw.sum(axis=1, keepdims=True)  # the blend stays a partition of unity
+        idx[start:start + chunk] = best
+        wts[start:start + chunk] = bw
+    return idx, wts
+
+
+def bound_displacement(indices: np.ndarray, weights: np.ndarray, displacements: np.ndarray) -> np.ndarray:
+    """Displacement (N, 3) from bound weights: a handful of multiply-adds per point."""
+    d = np.asarray(displacements, np.float64)
+    return np.einsum("nj,njc->nc", weights.astype(np.float64), d[indices])
+
+
+# ----------------------------------------------------------------------------- exact RBF
+
+def rbf_coefficients(controls: np.ndarray, radii: np.ndarray, displacements: np.ndarray,
+                     regularization: float = 1e-10) -> np.ndarray:
+    """Coefficients c (K, 3) of the Gaussian RBF that moves every control point exactly by D.
+
+    Solves Psi c = D with Psi_jk = psi_k(s_j); a tiny ridge keeps near-duplicate points solvable.
+    """
+    controls = np.asarray(controls, np.float64)
+    r = check_radii(radii, len(controls))[:, 0]
+    d2 = np.sum((controls[:, None] - controls[None]) ** 2, axis=-1)
+    psi = np.exp(-d2 / r[None] ** 2)
+    psi[np.diag_indices_from(psi)] += regularization
+    return np.linalg.solve(psi, np.asarray(displacements, np.float64))
+
+
+def rbf_displacement(points, controls, radii, coefficients, chunk: int = 4096) -> np.ndarray:
+    """Displacement (N, 3) of the exact Gaussian RBF with `coefficients` from rbf_coefficients."""
+    points = np.asarray(points, np.float64)
+    controls = np.asarray(controls, np.float64)
+    r = check_radii(radii, len(controls))[:, 0]
+    out = np.empty((len(points), 3))
+    for start in range(0, len(points), chunk):
+        d2 = np.sum((points[start:start + chunk, None] - controls[None]) ** 2, axis=-1)
+        out[start:start + chunk] = np.exp(-d2 / r[None] ** 2) @ coefficients
+    return out
