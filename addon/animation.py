@@ -35,3 +35,18 @@ def set_keyframes(channelbag, data_path: str, index: int, frames: np.ndarray, va
     points.foreach_set("interpolation", np.full(len(frames), mode, np.int32))
     fcurve.update()
     return fcurve
+
+
+def set_keys(channelbag, data_path: str, keys, index: int = 0, group: str = ""):
+    """Replace the F-curve (data_path, index) with `keys`: (frame, value, interpolation, easing) each."""
+    old = channelbag.fcurves.find(data_path, index=index)
+    if old is not None:
+        channelbag.fcurves.remove(old)
+    fcurve = channelbag.fcurves.new(data_path, index=index, group_name=group)
+    fcurve.keyframe_points.add(len(keys))
+    for point, (frame, value, interpolation, easing) in zip(fcurve.keyframe_points, keys):
+        point.co = (frame, value)
+        point.interpolation = interpolation
+        point.easing = easing
+    fcurve.update()
+    return fcurve

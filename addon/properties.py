@@ -2,7 +2,7 @@
 from __future__ import annotations
 
 import bpy
-from bpy.props import BoolProperty, EnumProperty, FloatProperty, IntProperty, PointerProperty, StringProperty
+from bpy.props import BoolProperty, CollectionProperty, EnumProperty, FloatProperty, IntProperty, PointerProperty, StringProperty
 
 ROLES = (
     ("NONE", "None", "Not part of a take"),
@@ -13,12 +13,63 @@ ROLES = (
 )
 
 
+def _radius_changed(self, context):
+    obj = self.id_data
+    coll = take_collection_of(obj)
+    if coll is None or self.role != "CONTROL_POINT":
+        return
+    from . import take_edits
+    obj.empty_display_size = self.radius
+    take_edits.set_radius(coll.headtake, self.control_index, self.radius)
+
+
+def _warp_changed(self, context):
+    from . import take_edits
+    if self.head is not None:
+        take_edits.sync_modifier_inputs(self)
+
+
 class HeadTakeObjectSettings(bpy.types.PropertyGroup):
     role: EnumProperty(name="Role", items=ROLES, default="NONE")
     control_index: IntProperty(name="Control Point Index", min=0)
     control_group: StringProperty(name="Group")
-    radius: FloatProperty(name="Radius", description="Width of this control point's influence",
-                          min=1e-5, default=0.02, subtype="DISTANCE", unit="LENGTH")
+    radius: FloatProperty(name="Radius", description="Width r of this control point's influence (NeP eq. 4)",
+                          min=1e-4, soft_max=0.1, default=0.02, subtype="DISTANCE", unit="LENGTH",
+                          update=_radius_changed)
+
+
+def _edit_muted(self, context):
+    _edits_changed(self)
+
+
+class HeadTakeEdit(bpy.types.PropertyGroup):
+    """One propagated edit: its head-space deltas live on `object`, its weight is keyed on the modifier."""
+    object: PointerProperty(name="Deltas", type=bpy.types.Object)
+    socket: StringProperty(name="Weight Socket")
+    start: FloatProperty(name="Start", default=-1.0)
+    end: FloatProperty(name="End", default=-1.0)
+    ease_in: FloatProperty(name="Ease In", min=0.0)
+    ease_out: FloatProperty(name="Ease Out", min=0.0)
+    muted: BoolProperty(name="Muted", default=False, update=_edit_muted)
+
+
+def _edits_changed(edit):
+    coll = next((c for c in bpy.data.collections if c.headtake.is_take
+                 and any(e == edit for e in c.headtake.edits)), None)
+    if coll is not None:
+        from . import take_edits
+        take_edits.ensure_warp(coll.headtake)
+
+
+WARP_MODES = (
+    ("LOCAL", "Local", "Each control point lands where it is put; far from edited points nothing moves "
+                       "(Gaussian weights times r^2/d^2, with a background weight)"),
+    ("NEP", "NeP", "NeP's normalized Gaussian blend (eqs. 3-4), as published"),
+)
+EVALUATIONS = (
+    ("SPATIAL", "Spatial", "Weights from each frame's positions (NeP eq. 3): exact, costlier"),
+    ("BOUND", "Bound", "Weights bound to the vertices on one frame: a few multiply-adds per vertex"),
+)
 
 
 class HeadTakeCollectionSettings(bpy.types.PropertyGroup):
@@ -35,9 +86,18 @@ class HeadTakeCollectionSettings(bpy.types.PropertyGroup):
     head: PointerProperty(name="Head", type=bpy.types.Object)
     head_pose: PointerProperty(name="Head Pose", type=bpy.types.Object)
     control_tracks: PointerProperty(name="Control Tracks", type=bpy.types.Object)
+    warp_group: PointerProperty(name="Warp Node Group", type=bpy.types.NodeTree)
+    edits: CollectionProperty(name="Edits", type=HeadTakeEdit)
+    active_edit: IntProperty(name="Active Edit", default=0)
+    warp_mode: EnumProperty(name="Warp", items=WARP_MODES, default="LOCAL", update=_warp_changed)
+    background_weight: FloatProperty(name="Background Weight", min=1e-4, soft_max=1.0, default=0.1,
+                                     description="How firmly points far from every edited control "
+                                                 "point stay put (Local warp)", update=_warp_changed)
+    evaluation: EnumProperty(name="Evaluation", items=EVALUATIONS, default="SPATIAL", update=_warp_changed)
+    bound_frame: IntProperty(name="Bound Frame", default=-1)
 
 
-classes = (HeadTakeObjectSettings, HeadTakeCollectionSettings)
+classes = (HeadTakeObjectSettings, HeadTakeEdit, HeadTakeCollectionSettings)
 
 
 def register_properties():

@@ -3,13 +3,14 @@ from __future__ import annotations
 
 import bpy
 
-from ..operators import import_take
+from ..operators import edit_ops, import_take
 from ..panels import sidebar
 from . import properties
 
 classes = (
     *properties.classes,
     *import_take.classes,
+    *edit_ops.classes,
     *sidebar.classes,
 )
 

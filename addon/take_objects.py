@@ -67,7 +67,8 @@ class _Created:
 
 
 _DATA_COLLECTIONS = {"Object": "objects", "Mesh": "meshes", "Collection": "collections",
-                     "Material": "materials", "Image": "images", "Action": "actions"}
+                     "Material": "materials", "Image": "images", "Action": "actions",
+                     "GeometryNodeTree": "node_groups"}
 
 
 def import_take(context, take: Take, cache_folder: Path | None = None, first_frame: int = 1,
@@ -115,6 +116,9 @@ def import_take(context, take: Take, cache_folder: Path | None = None, first_fra
         settings.vertex_cache = str(vertex_cache)
         settings.control_cache = str(control_cache)
         settings.head, settings.head_pose, settings.control_tracks = head, pose_obj, tracks
+        from . import take_edits
+        take_edits.ensure_warp(settings)
+        created.add(settings.warp_group)
 
         scene = context.scene
         scene.collection.children.link(collection)
@@ -178,6 +182,8 @@ def _tracks_object(take: Take, first: np.ndarray, cache: Path, first_frame: int,
     mesh = created.add(bpy.data.meshes.new(f"{take.name} control tracks"))
     mesh.vertices.add(len(first))
     mesh.vertices.foreach_set("co", np.ascontiguousarray(first, np.float32).ravel())
+    radii = np.array([cp.radius for cp in take.control_points], np.float32)
+    mesh.attributes.new("ht_radius", "FLOAT", "POINT").data.foreach_set("value", radii)
     mesh.update()
     obj = created.add(bpy.data.objects.new(f"{take.name} control tracks", mesh))
     obj.headtake.role = "CONTROL_TRACKS"
@@ -191,7 +197,7 @@ def _control_point_object(take: Take, k: int, tracks, created: _Created) -> bpy.
     cp = take.control_points[k]
     obj = created.add(bpy.data.objects.new(f"CP {cp.name}", None))
     obj.empty_display_type = "SPHERE"
-    obj.empty_display_size = cp.radius * 0.25
+    obj.empty_display_size = cp.radius  # the sphere shows the influence radius
     obj.parent = tracks
     obj.parent_type = "VERTEX"
     obj.parent_vertices = (k, 0, 0)

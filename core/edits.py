@@ -27,6 +27,7 @@ class Edit:
     ease_in: float = 0.0                    # frames
     ease_out: float = 0.0
     muted: bool = False
+    weights: np.ndarray | None = None       # (T,) per-frame weights, overriding range and easing
     extra: dict = field(default_factory=dict)
 
 
@@ -48,8 +49,12 @@ def validate_edit(edit: Edit, control_count: int) -> None:
                              f"{s[bad[0]]}; it must be > 0")
     if edit.ease_in < 0 or edit.ease_out < 0:
         raise ValueError(f"edit {edit.name!r}: ease in and ease out must be >= 0 frames")
-    if edit.start is not None and edit.end is not None and edit.end < edit.start:
-        raise ValueError(f"edit {edit.name!r}: frame range ends ({edit.end}) before it starts ({edit.start})")
+    if edit.start is not None and edit.end is not None:
+        if edit.end < edit.start:
+            raise ValueError(f"edit {edit.name!r}: frame range ends ({edit.end}) before it starts ({edit.start})")
+        if edit.ease_in + edit.ease_out > edit.end - edit.start:
+            raise ValueError(f"edit {edit.name!r}: ease in + ease out ({edit.ease_in + edit.ease_out:g} frames) "
+                             f"is longer than the range ({edit.end - edit.start:g} frames)")
 
 
 def edit_weight(edit: Edit, frames: np.ndarray, frame_count: int) -> np.ndarray:
@@ -57,6 +62,8 @@ def edit_weight(edit: Edit, frames: np.ndarray, frame_count: int) -> np.ndarray:
     t = np.asarray(frames, dtype=np.float64)
     if edit.muted:
         return np.zeros_like(t)
+    if edit.weights is not None:
+        return np.interp(t, np.arange(len(edit.weights)), np.asarray(edit.weights, np.float64))
     start = 0.0 if edit.start is None else float(edit.start)
     end = frame_count - 1.0 if edit.end is None else float(edit.end)
     w = ((t >= start) & (t <= end)).astype(np.float64)
@@ -98,10 +105,11 @@ def delta_from_world(offsets: np.ndarray, rotation: np.ndarray) -> np.ndarray:
 
 def apply_edits(vertices: np.ndarray, controls: np.ndarray, radii: np.ndarray, rotations: np.ndarray,
                 edits: list[Edit], mode: str = warp_math.DEFAULT_MODE,
-                background: float = warp_math.DEFAULT_BACKGROUND, frames=None) -> np.ndarray:
+                background: float = warp_math.DEFAULT_BACKGROUND, frames=None, bound=None) -> np.ndarray:
     """Edited vertices (len(frames), N, 3) float32 of a take.
 
     vertices (T, N, 3), controls (T, K, 3) tracked control points, radii (K,), rotations (T, 3, 3).
+    bound: optional (indices, weights) from warp.bind_weights, for the bound evaluation.
     """
     frame_count = len(vertices)
     for e in edits:
@@ -116,5 +124,28 @@ def apply_edits(vertices: np.ndarray, controls: np.ndarray, radii: np.ndarray, r
         if not live or not disp[t].any():
             out[i] = v
             continue
-        out[i] = v + warp_math.warp_displacement(v, controls[t], disp[t], rad[t], mode, background)
+        if bound is not None:
+            out[i] = v + warp_math.bound_displacement(bound[0], bound[1], disp[t])
+        else:
+            out[i] = v + warp_math.warp_displacement(v, controls[t], disp[t], rad[t], mode, background)
     return out
+
+
+def weight_keys(edit: Edit, frame_count: int):
+    """Keyframes (take frame, value, interpolation, easing) whose curve equals edit_weight exactly."""
+    start = 0.0 if edit.start is None else float(edit.start)
+    end = frame_count - 1.0 if edit.end is None else float(edit.end)
+    keys = []
+    if edit.ease_in > 0:
+        keys += [(start, 0.0, "SINE", "EASE_IN_OUT"), (start + edit.ease_in, 1.0, "LINEAR", "AUTO")]
+    else:
+        if start > 0:
+            keys.append((start - 1.0, 0.0, "CONSTANT", "AUTO"))
+        keys.append((start, 1.0, "LINEAR", "AUTO"))
+    if edit.ease_out > 0:
+        keys += [(end - edit.ease_out, 1.0, "SINE", "EASE_IN_OUT"), (end, 0.0, "CONSTANT", "AUTO")]
+    else:
+        keys.append((end, 1.0, "CONSTANT", "AUTO"))
+        if end < frame_count - 1:
+            keys.append((end + 1e-3, 0.0, "CONSTANT", "AUTO"))
+    return keys

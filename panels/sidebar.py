@@ -36,4 +36,53 @@ class HEADTAKE_PT_take(bpy.types.Panel):
             cp.prop(obj.headtake, "radius")
 
 
-classes = (HEADTAKE_PT_take,)
+
+
+class HEADTAKE_UL_edits(bpy.types.UIList):
+    def draw_item(self, context, layout, data, item, icon, active_data, active_prop, index=0):
+        row = layout.row(align=True)
+        row.prop(item, "name", text="", emboss=False, icon="SHAPEKEY_DATA")
+        if item.start >= 0:
+            row.label(text=f"{int(item.start)}-{int(item.end)}")
+        row.prop(item, "muted", text="", icon="HIDE_ON" if item.muted else "HIDE_OFF", emboss=False)
+
+
+class HEADTAKE_PT_edit(bpy.types.Panel):
+    bl_idname = "HEADTAKE_PT_edit"
+    bl_label = "Edit"
+    bl_space_type = "VIEW_3D"
+    bl_region_type = "UI"
+    bl_category = "Head Take"
+
+    @classmethod
+    def poll(cls, context):
+        from ..addon.properties import take_collection_of
+        return take_collection_of(context.active_object) is not None
+
+    def draw(self, context):
+        from ..addon.properties import take_collection_of
+        s = take_collection_of(context.active_object).headtake
+        layout = self.layout
+        col = layout.column(align=True)
+        col.prop(s, "warp_mode", expand=True)
+        if s.warp_mode == "LOCAL":
+            col.prop(s, "background_weight")
+        row = layout.row(align=True)
+        row.prop(s, "evaluation", expand=True)
+        if s.evaluation == "BOUND":
+            row = layout.row()
+            row.label(text=f"Bound on frame {s.bound_frame}" if s.bound_frame >= 0 else "Not bound yet",
+                      icon="LINKED" if s.bound_frame >= 0 else "ERROR")
+            row.operator("headtake.bind_weights", text="Rebind")
+        layout.label(text="Move control points, then:")
+        row = layout.row(align=True)
+        row.operator("headtake.propagate_edit", icon="ANIM")
+        row.operator("headtake.mirror_edit", text="", icon="MOD_MIRROR")
+        row.operator("headtake.reset_edit", text="", icon="LOOP_BACK")
+        layout.template_list("HEADTAKE_UL_edits", "", s, "edits", s, "active_edit", rows=3)
+        row = layout.row(align=True)
+        row.operator("headtake.remove_edit", icon="REMOVE")
+        row.operator("headtake.bake_edit", icon="EXPORT")
+
+
+classes = (HEADTAKE_PT_take, HEADTAKE_UL_edits, HEADTAKE_PT_edit)

@@ -1,0 +1,313 @@
+"""The warp as geometry nodes, built by code: the same formulas as core/warp.py, evaluated live.
+
+Two node groups:
+- "Head Take Warp Core" (versioned, shared): warps a mesh by a cloud of control points carrying
+  `ht_delta` (world displacement) and `ht_radius`, in NEP or LOCAL mode, spatially (weights from
+  this frame's positions, a repeat zone over the points) or with weights bound to the vertices
+  (attributes ht_bi0.. / ht_bw0.., a handful of gathers per vertex).
+- "Head Take Warp · <take>" (one per take, the modifier's group): builds that cloud on every frame
+  from the control tracks (s_t), the head pose (R_t), each edit's head-space deltas times its
+  keyed weight, and the live offsets of the control-point empties the artist is dragging.
+"""
+from __future__ import annotations
+
+import bpy
+
+CORE_NAME = "Head Take Warp Core"
+CORE_VERSION = 1
+BOUND_KEEP = 8
+MODIFIER = "Head Take Warp"
+EPSILON_Q = 1e-12  # as core.warp._Q_FLOOR
+
+
+class Builder:
+    """Terse node building: constants or sockets wherever a node input goes."""
+
+    def __init__(self, tree):
+        self.tree = tree
+        self.x = 0
+
+    def node(self, kind, inputs=(), **props):
+        n = self.tree.nodes.new(kind)
+        for key, value in props.items():
+            setattr(n, key, value)
+        for i, value in enumerate(inputs):
+            if value is not None:
+                self.set(n.inputs[i], value)
+        self.x += 180
+        n.location = (self.x, 0)
+        return n
+
+    def set(self, socket, value):
+        if isinstance(value, bpy.types.NodeSocket):
+            self.tree.links.new(value, socket)
+        else:
+            socket.default_value = value
+
+    def math(self, op, a, b=None):
+        return self.node("ShaderNodeMath", (a, b), operation=op).outputs[0]
+
+    def vmath(self, op, a, b=None, scale=None):
+        n = self.node("ShaderNodeVectorMath", operation=op)
+        self.set(n.inputs[0], a)
+        if b is not None:
+            self.set(n.inputs[1], b)
+        if scale is not None:
+            self.set(n.inputs[3], scale)
+        return n.outputs[1] if op in ("DOT_PRODUCT", "LENGTH", "DISTANCE") else n.outputs[0]
+
+    def named(self, name, data_type):
+        return self.node("GeometryNodeInputNamedAttribute", (name,), data_type=data_type).outputs["Attribute"]
+
+    def store(self, geometry, name, value, data_type, selection=None):
+        n = self.node("GeometryNodeStoreNamedAttribute", data_type=data_type, domain="POINT")
+        self.set(n.inputs["Geometry"], geometry)
+        if selection is not None:
+            self.set(n.inputs["Selection"], selection)
+        self.set(n.inputs["Name"], name)
+        self.set(n.inputs["Value"], value)
+        return n.outputs["Geometry"]
+
+    def sample(self, geometry, value, index, data_type):
+        n = self.node("GeometryNodeSampleIndex", data_type=data_type, domain="POINT")
+        self.set(n.inputs["Geometry"], geometry)
+        self.set(n.inputs["Value"], value)
+        self.set(n.inputs["Index"], index)
+        return n.outputs[0]
+
+    def remove(self, geometry, *names):
+        for name in names:
+            n = self.node("GeometryNodeRemoveAttribute")
+            self.set(n.inputs["Geometry"], geometry)
+            self.set(n.inputs["Name"], name)
+            geometry = n.outputs["Geometry"]
+        return geometry
+
+    def switch(self, kind, condition, false, true):
+        n = self.node("GeometryNodeSwitch", input_type=kind)
+        self.set(n.inputs[0], condition)
+        self.set(n.inputs[1], false)
+        self.set(n.inputs[2], true)
+        return n.outputs[0]
+
+    def position(self):
+        return self.node("GeometryNodeInputPosition").outputs[0]
+
+    def index(self):
+        return self.node("GeometryNodeInputIndex").outputs[0]
+
+
+def _socket(tree, name, kind, in_out="INPUT", default=None, minimum=None):
+    s = tree.interface.new_socket(name, in_out=in_out, socket_type=kind)
+    if default is not None:
+        s.default_value = default
+    if minimum is not None:
+        s.min_value = minimum
+    return s
+
+
+# ----------------------------------------------------------------------------- the shared core
+
+def core_group() -> bpy.types.GeometryNodeTree:
+    """The shared warp group, rebuilt when missing or of an older version."""
+    tree = bpy.data.node_groups.get(CORE_NAME)
+    if tree is not None and tree.get("headtake_version") == CORE_VERSION:
+        return tree
+    if tree is None:
+        tree = bpy.data.node_groups.new(CORE_NAME, "GeometryNodeTree")
+    tree.nodes.clear()
+    tree.interface.clear()
+    _socket(tree, "Geometry", "NodeSocketGeometry")
+    _socket(tree, "Controls", "NodeSocketGeometry")
+    _socket(tree, "Control Count", "NodeSocketInt", default=0, minimum=0)
+    _socket(tree, "Local", "NodeSocketBool", default=True)
+    _socket(tree, "Background", "NodeSocketFloat", default=0.1, minimum=1e-6)
+    _socket(tree, "Bound", "NodeSocketBool", default=False)
+    _socket(tree, "Geometry", "NodeSocketGeometry", in_out="OUTPUT")
+    b = Builder(tree)
+    gin = b.node("NodeGroupInput")
+    gout = b.node("NodeGroupOutput")
+    geo, controls = gin.outputs["Geometry"], gin.outputs["Controls"]
+    local = gin.outputs["Local"]
+
+    # Spatial: one repeat-zone pass over the control points.
+    start = b.store(geo, "ht_sum_w", 0.0, "FLOAT")
+    start = b.store(start, "ht_sum_wd", (0.0, 0.0, 0.0), "FLOAT_VECTOR")
+    start = b.store(start, "ht_max", -1.0e30, "FLOAT")
+    rin = b.node("GeometryNodeRepeatInput")
+    rout = b.node("GeometryNodeRepeatOutput")
+    rin.pair_with_output(rout)
+    b.set(rin.inputs["Iterations"], gin.outputs["Control Count"])
+    b.set(rin.inputs["Geometry"], start)
+    k = rin.outputs["Iteration"]
+    s_k = b.sample(controls, b.position(), k, "FLOAT_VECTOR")
+    d_k = b.sample(controls, b.named("ht_delta", "FLOAT_VECTOR"), k, "FLOAT_VECTOR")
+    r_k = b.sample(controls, b.named("ht_radius", "FLOAT"), k, "FLOAT")
+    diff = b.vmath("SUBTRACT", b.position(), s_k)
+    q = b.math("DIVIDE", b.vmath("DOT_PRODUCT", diff, diff), b.math("MULTIPLY", r_k, r_k))
+    # log weight: NEP -q; LOCAL -q - log(max(q, eps)) (the r^2 / d^2 factor)
+    log_local = b.math("SUBTRACT", b.math("MULTIPLY", q, -1.0),
+                       b.math("LOGARITHM", b.math("MAXIMUM", q, EPSILON_Q), 2.718281828459045))
+    log_w = b.switch("FLOAT", local, b.math("MULTIPLY", q, -1.0), log_local)
+    # online normalisation (as a streaming softmax): keep sums relative to the running maximum
+    old_max = b.named("ht_max", "FLOAT")
+    new_max = b.math("MAXIMUM", old_max, log_w)
+    rescale = b.math("EXPONENT", b.math("SUBTRACT", old_max, new_max))
+    w = b.math("EXPONENT", b.math("SUBTRACT", log_w, new_max))
+    sum_w = b.math("ADD", b.math("MULTIPLY", b.named("ht_sum_w", "FLOAT"), rescale), w)
+    sum_wd = b.vmath("ADD", b.vmath("SCALE", b.named("ht_sum_wd", "FLOAT_VECTOR"), scale=rescale),
+                     b.vmath("SCALE", d_k, scale=w))
+    loop = b.store(rin.outputs["Geometry"], "ht_sum_w", sum_w, "FLOAT")
+    loop = b.store(loop, "ht_sum_wd", sum_wd, "FLOAT_VECTOR")
+    loop = b.store(loop, "ht_max", new_max, "FLOAT")
+    b.set(rout.inputs["Geometry"], loop)
+    blend = b.vmath("DIVIDE", b.named("ht_sum_wd", "FLOAT_VECTOR"), b.named("ht_sum_w", "FLOAT"))
+    # LOCAL: share against the background, 1 / (1 + b / S) with S = sum_w * exp(max)
+    t = b.math("SUBTRACT", b.math("SUBTRACT", b.math("LOGARITHM", gin.outputs["Background"], 2.718281828459045),
+                                  b.named("ht_max", "FLOAT")),
+               b.math("LOGARITHM", b.named("ht_sum_w", "FLOAT"), 2.718281828459045))
+    share = b.math("DIVIDE", 1.0, b.math("ADD", 1.0, b.math("EXPONENT", b.math("MINIMUM", t, 80.0))))
+    spatial_disp = b.switch("VECTOR", local, blend, b.vmath("SCALE", blend, scale=share))
+    moved = b.node("GeometryNodeSetPosition")
+    b.set(moved.inputs["Geometry"], rout.outputs["Geometry"])
+    b.set(moved.inputs["Offset"], spatial_disp)
+    spatial = b.remove(moved.outputs["Geometry"], "ht_sum_w", "ht_sum_wd", "ht_max")
+
+    # Bound: weights stored on the mesh when the edit was bound.
+    total = None
+    for j in range(BOUND_KEEP):
+        d = b.sample(controls, b.named("ht_delta", "FLOAT_VECTOR"), b.named(f"ht_bi{j}", "INT"), "FLOAT_VECTOR")
+        term = b.vmath("SCALE", d, scale=b.named(f"ht_bw{j}", "FLOAT"))
+        total = term if total is None else b.vmath("ADD", total, term)
+    bound_moved = b.node("GeometryNodeSetPosition")
+    b.set(bound_moved.inputs["Geometry"], geo)
+    b.set(bound_moved.inputs["Offset"], total)
+
+    result = b.switch("GEOMETRY", gin.outputs["Bound"], spatial, bound_moved.outputs["Geometry"])
+    b.set(gout.inputs["Geometry"], result)
+    tree["headtake_version"] = CORE_VERSION
+    return tree
+
+
+# ----------------------------------------------------------------------------- live targets
+
+LIVE_VERSION = 1
+
+
+def live_targets_group(count: int) -> bpy.types.GeometryNodeTree:
+    """Points at the `count` objects given as inputs, in input order (shared by takes of that size).
+
+    Built once per count: a take's group then only sets its object inputs, which is instant.
+    """
+    name = f"Head Take Live Targets · {count}"
+    tree = bpy.data.node_groups.get(name)
+    if tree is not None and tree.get("headtake_version") == LIVE_VERSION:
+        return tree
+    if tree is None:
+        tree = bpy.data.node_groups.new(name, "GeometryNodeTree")
+    tree.nodes.clear()
+    tree.interface.clear()
+    for k in range(count):
+        _socket(tree, f"Control Point {k}", "NodeSocketObject")
+    _socket(tree, "Targets", "NodeSocketGeometry", in_out="OUTPUT")
+    gin = tree.nodes.new("NodeGroupInput")
+    join = tree.nodes.new("GeometryNodeJoinGeometry")
+    out = tree.nodes.new("NodeGroupOutput")
+    links = tree.links
+    for k in reversed(range(count)):  # Join Geometry puts the latest link first
+        info = tree.nodes.new("GeometryNodeObjectInfo")
+        info.transform_space = "RELATIVE"
+        links.new(gin.outputs[k], info.inputs["Object"])
+        point = tree.nodes.new("GeometryNodePoints")
+        links.new(info.outputs["Location"], point.inputs["Position"])
+        links.new(point.outputs["Points"], join.inputs["Geometry"])
+    links.new(join.outputs["Geometry"], out.inputs["Targets"])
+    tree["headtake_version"] = LIVE_VERSION
+    return tree
+
+
+# ----------------------------------------------------------------------------- one take's group
+
+def take_group(settings, edits) -> bpy.types.GeometryNodeTree:
+    """(Re)build the per-take group for a take collection's settings and its edit list.
+
+    Interface sockets of edits are kept across rebuilds (their fcurves name them); nodes are redone.
+    """
+    name = f"{MODIFIER} · {settings.take_name}"
+    tree = settings.warp_group or bpy.data.node_groups.new(name, "GeometryNodeTree")
+    settings.warp_group = tree
+    existing = {item.name: item for item in tree.interface.items_tree if item.item_type == "SOCKET"}
+    if "Geometry" not in existing:
+        _socket(tree, "Geometry", "NodeSocketGeometry")
+        _socket(tree, "Geometry", "NodeSocketGeometry", in_out="OUTPUT")
+        _socket(tree, "Local", "NodeSocketBool", default=True)
+        _socket(tree, "Background", "NodeSocketFloat", default=0.1, minimum=1e-6)
+        _socket(tree, "Bound", "NodeSocketBool", default=False)
+        existing = {item.name: item for item in tree.interface.items_tree if item.item_type == "SOCKET"}
+    for edit in edits:
+        sock_name = f"Edit: {edit.name}"
+        if sock_name not in existing:
+            s = _socket(tree, sock_name, "NodeSocketFloat", default=1.0)
+            s.min_value, s.max_value = 0.0, 1.0
+            existing[sock_name] = s
+        edit.socket = existing[sock_name].identifier
+    keep = {f"Edit: {e.name}" for e in edits} | {"Geometry", "Local", "Background", "Bound"}
+    for item_name, item in list(existing.items()):
+        if item_name not in keep:
+            tree.interface.remove(item)
+
+    tree.nodes.clear()
+    b = Builder(tree)
+    gin = b.node("NodeGroupInput")
+    gout = b.node("NodeGroupOutput")
+    tracks = b.node("GeometryNodeObjectInfo", transform_space="RELATIVE")
+    tracks.inputs["Object"].default_value = settings.control_tracks
+    cloud = b.node("GeometryNodeMeshToPoints")
+    b.set(cloud.inputs["Mesh"], tracks.outputs["Geometry"])
+    controls = cloud.outputs["Points"]
+    pose = b.node("GeometryNodeObjectInfo", transform_space="RELATIVE")
+    pose.inputs["Object"].default_value = settings.head_pose
+
+    # Live offsets: where each control-point empty is now, minus where its track is.
+    points = sorted((o for o in settings.control_tracks.children if o.headtake.role == "CONTROL_POINT"),
+                    key=lambda o: o.headtake.control_index)
+    live = b.node("GeometryNodeGroup")
+    live.node_tree = live_targets_group(len(points))
+    for obj in points:
+        live.inputs[obj.headtake.control_index].default_value = obj
+    target = b.sample(live.outputs["Targets"], b.position(), b.index(), "FLOAT_VECTOR")
+    targets = controls
+    delta = b.vmath("SUBTRACT", target, b.position())
+    radius = b.named("ht_radius", "FLOAT")
+
+    for edit in edits:
+        if edit.muted or edit.object is None:
+            continue
+        info = b.node("GeometryNodeObjectInfo", transform_space="ORIGINAL")
+        info.inputs["Object"].default_value = edit.object
+        weight = gin.outputs[f"Edit: {edit.name}"]
+        head_delta = b.sample(info.outputs["Geometry"], b.position(), b.index(), "FLOAT_VECTOR")
+        world = b.node("FunctionNodeRotateVector")
+        b.set(world.inputs["Vector"], b.vmath("SCALE", head_delta, scale=weight))
+        b.set(world.inputs["Rotation"], pose.outputs["Rotation"])
+        delta = b.vmath("ADD", delta, world.outputs[0])
+        scale = b.sample(info.outputs["Geometry"], b.named("ht_radius_scale", "FLOAT"), b.index(), "FLOAT")
+        radius = b.math("MULTIPLY", radius,
+                        b.math("ADD", 1.0, b.math("MULTIPLY", weight, b.math("SUBTRACT", scale, 1.0))))
+
+    controls = b.store(targets, "ht_delta", delta, "FLOAT_VECTOR")
+    controls = b.store(controls, "ht_radius", radius, "FLOAT")
+    core = b.node("GeometryNodeGroup")
+    core.node_tree = core_group()
+    b.set(core.inputs["Geometry"], gin.outputs["Geometry"])
+    b.set(core.inputs["Controls"], controls)
+    b.set(core.inputs["Control Count"], len(points))
+    for key in ("Local", "Background", "Bound"):
+        b.set(core.inputs[key], gin.outputs[key])
+    # Nothing moved on this frame: pass the mesh through untouched (playback stays at full speed).
+    stat = b.node("GeometryNodeAttributeStatistic", data_type="FLOAT", domain="POINT")
+    b.set(stat.inputs["Geometry"], controls)
+    b.set(stat.inputs["Attribute"], b.vmath("LENGTH", b.named("ht_delta", "FLOAT_VECTOR")))
+    moved = b.math("GREATER_THAN", stat.outputs["Max"], 0.0)
+    b.set(gout.inputs["Geometry"], b.switch("GEOMETRY", moved, gin.outputs["Geometry"], core.outputs["Geometry"]))
+    return tree
