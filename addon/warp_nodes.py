@@ -14,7 +14,8 @@ from __future__ import annotations
 import bpy
 
 CORE_NAME = "Head Take Warp Core"
-CORE_VERSION = 1
+CORE_VERSION = 5
+LOCAL_REACH = 4.5  # radii: beyond, a LOCAL edit moves a vertex by < 1e-9 of its size
 BOUND_KEEP = 8
 MODIFIER = "Head Take Warp"
 EPSILON_Q = 1e-12  # as core.warp._Q_FLOOR
@@ -59,7 +60,7 @@ class Builder:
     def named(self, name, data_type):
         return self.node("GeometryNodeInputNamedAttribute", (name,), data_type=data_type).outputs["Attribute"]
 
-    def store(self, geometry, name, value, data_type, selection=None):
+    def store(self, geometry, name, value, data_type, selection=None):  # noqa: PLR0913
         n = self.node("GeometryNodeStoreNamedAttribute", data_type=data_type, domain="POINT")
         self.set(n.inputs["Geometry"], geometry)
         if selection is not None:
@@ -108,6 +109,81 @@ def _socket(tree, name, kind, in_out="INPUT", default=None, minimum=None):
 
 # ----------------------------------------------------------------------------- the shared core
 
+UNROLL = 8  # control points per repeat-zone iteration: fewer attribute writes per point
+
+
+def _accumulate(b, geometry, controls, count, weight_of, selection=None, online_max=False):
+    """Repeat zone over the control points: acc = (sum w D, sum w) in one colour attribute.
+
+    `count` must be a multiple of UNROLL (the take group pads the cloud with inert points).
+    weight_of(q) gives the weight field from q = |x - s_k|^2 / r_k^2. With online_max the weight
+    is exp(-q) taken relative to a running maximum kept in `ht_max` (the sums are rescaled as it
+    grows), which keeps NEP's normalized blend finite everywhere.
+    """
+    start = b.store(geometry, "ht_acc", (0.0, 0.0, 0.0, 0.0), "FLOAT_COLOR", selection)
+    if online_max:
+        start = b.store(start, "ht_max", -1.0e30, "FLOAT")
+    rin = b.node("GeometryNodeRepeatInput")
+    rout = b.node("GeometryNodeRepeatOutput")
+    rin.pair_with_output(rout)
+    b.set(rin.inputs["Iterations"], b.math("DIVIDE", count, float(UNROLL)))
+    b.set(rin.inputs["Geometry"], start)
+    first = b.math("MULTIPLY", rin.outputs["Iteration"], float(UNROLL))
+    acc = b.node("FunctionNodeSeparateColor")
+    b.set(acc.inputs[0], b.named("ht_acc", "FLOAT_COLOR"))
+    old = b.node("ShaderNodeCombineXYZ")
+    for i in range(3):
+        b.set(old.inputs[i], acc.outputs[i])
+    vec, total = old.outputs[0], acc.outputs[3]
+    qs, ds = [], []
+    for j in range(UNROLL):
+        k = b.math("ADD", first, float(j))
+        s_k = b.sample(controls, b.position(), k, "FLOAT_VECTOR")
+        ds.append(b.sample(controls, b.named("ht_delta", "FLOAT_VECTOR"), k, "FLOAT_VECTOR"))
+        inv_r2 = b.sample(controls, b.named("ht_inv_r2", "FLOAT"), k, "FLOAT")
+        diff = b.vmath("SUBTRACT", b.position(), s_k)
+        qs.append(b.math("MULTIPLY", b.vmath("DOT_PRODUCT", diff, diff), inv_r2))
+    if online_max:
+        old_max = b.named("ht_max", "FLOAT")
+        new_max = old_max
+        for q in qs:
+            new_max = b.math("MAXIMUM", new_max, b.math("MULTIPLY", q, -1.0))
+        rescale = b.math("EXPONENT", b.math("SUBTRACT", old_max, new_max))
+        vec = b.vmath("SCALE", vec, scale=rescale)
+        total = b.math("MULTIPLY", total, rescale)
+        weights = [b.math("EXPONENT", b.math("SUBTRACT", b.math("MULTIPLY", q, -1.0), new_max)) for q in qs]
+    else:
+        weights = [weight_of(q) for q in qs]
+    for w, d in zip(weights, ds):
+        vec = b.vmath("ADD", vec, b.vmath("SCALE", d, scale=w))
+        total = b.math("ADD", total, w)
+    new = b.node("ShaderNodeSeparateXYZ")
+    b.set(new.inputs[0], vec)
+    col = b.node("FunctionNodeCombineColor")
+    for i in range(3):
+        b.set(col.inputs[i], new.outputs[i])
+    b.set(col.inputs[3], total)
+    loop = b.store(rin.outputs["Geometry"], "ht_acc", col.outputs[0], "FLOAT_COLOR", selection)
+    if online_max:  # stored after the sums, which read the old maximum
+        loop = b.store(loop, "ht_max", new_max, "FLOAT")
+    b.set(rout.inputs["Geometry"], loop)
+    done = b.node("FunctionNodeSeparateColor")
+    b.set(done.inputs[0], b.named("ht_acc", "FLOAT_COLOR"))
+    sums = b.node("ShaderNodeCombineXYZ")
+    for i in range(3):
+        b.set(sums.inputs[i], done.outputs[i])
+    return rout.outputs["Geometry"], sums.outputs[0], done.outputs[3]
+
+
+def _offset(b, geometry, offset, selection=None):
+    n = b.node("GeometryNodeSetPosition")
+    b.set(n.inputs["Geometry"], geometry)
+    if selection is not None:
+        b.set(n.inputs["Selection"], selection)
+    b.set(n.inputs["Offset"], offset)
+    return b.remove(n.outputs["Geometry"], "ht_acc")
+
+
 def core_group() -> bpy.types.GeometryNodeTree:
     """The shared warp group, rebuilt when missing or of an older version."""
     tree = bpy.data.node_groups.get(CORE_NAME)
@@ -127,51 +203,35 @@ def core_group() -> bpy.types.GeometryNodeTree:
     b = Builder(tree)
     gin = b.node("NodeGroupInput")
     gout = b.node("NodeGroupOutput")
-    geo, controls = gin.outputs["Geometry"], gin.outputs["Controls"]
-    local = gin.outputs["Local"]
+    geo, controls, count = gin.outputs["Geometry"], gin.outputs["Controls"], gin.outputs["Control Count"]
 
-    # Spatial: one repeat-zone pass over the control points.
-    start = b.store(geo, "ht_sum_w", 0.0, "FLOAT")
-    start = b.store(start, "ht_sum_wd", (0.0, 0.0, 0.0), "FLOAT_VECTOR")
-    start = b.store(start, "ht_max", -1.0e30, "FLOAT")
-    rin = b.node("GeometryNodeRepeatInput")
-    rout = b.node("GeometryNodeRepeatOutput")
-    rin.pair_with_output(rout)
-    b.set(rin.inputs["Iterations"], gin.outputs["Control Count"])
-    b.set(rin.inputs["Geometry"], start)
-    k = rin.outputs["Iteration"]
-    s_k = b.sample(controls, b.position(), k, "FLOAT_VECTOR")
-    d_k = b.sample(controls, b.named("ht_delta", "FLOAT_VECTOR"), k, "FLOAT_VECTOR")
-    r_k = b.sample(controls, b.named("ht_radius", "FLOAT"), k, "FLOAT")
-    diff = b.vmath("SUBTRACT", b.position(), s_k)
-    q = b.math("DIVIDE", b.vmath("DOT_PRODUCT", diff, diff), b.math("MULTIPLY", r_k, r_k))
-    # log weight: NEP -q; LOCAL -q - log(max(q, eps)) (the r^2 / d^2 factor)
-    log_local = b.math("SUBTRACT", b.math("MULTIPLY", q, -1.0),
-                       b.math("LOGARITHM", b.math("MAXIMUM", q, EPSILON_Q), 2.718281828459045))
-    log_w = b.switch("FLOAT", local, b.math("MULTIPLY", q, -1.0), log_local)
-    # online normalisation (as a streaming softmax): keep sums relative to the running maximum
-    old_max = b.named("ht_max", "FLOAT")
-    new_max = b.math("MAXIMUM", old_max, log_w)
-    rescale = b.math("EXPONENT", b.math("SUBTRACT", old_max, new_max))
-    w = b.math("EXPONENT", b.math("SUBTRACT", log_w, new_max))
-    sum_w = b.math("ADD", b.math("MULTIPLY", b.named("ht_sum_w", "FLOAT"), rescale), w)
-    sum_wd = b.vmath("ADD", b.vmath("SCALE", b.named("ht_sum_wd", "FLOAT_VECTOR"), scale=rescale),
-                     b.vmath("SCALE", d_k, scale=w))
-    loop = b.store(rin.outputs["Geometry"], "ht_sum_w", sum_w, "FLOAT")
-    loop = b.store(loop, "ht_sum_wd", sum_wd, "FLOAT_VECTOR")
-    loop = b.store(loop, "ht_max", new_max, "FLOAT")
-    b.set(rout.inputs["Geometry"], loop)
-    blend = b.vmath("DIVIDE", b.named("ht_sum_wd", "FLOAT_VECTOR"), b.named("ht_sum_w", "FLOAT"))
-    # LOCAL: share against the background, 1 / (1 + b / S) with S = sum_w * exp(max)
-    t = b.math("SUBTRACT", b.math("SUBTRACT", b.math("LOGARITHM", gin.outputs["Background"], 2.718281828459045),
-                                  b.named("ht_max", "FLOAT")),
-               b.math("LOGARITHM", b.named("ht_sum_w", "FLOAT"), 2.718281828459045))
-    share = b.math("DIVIDE", 1.0, b.math("ADD", 1.0, b.math("EXPONENT", b.math("MINIMUM", t, 80.0))))
-    spatial_disp = b.switch("VECTOR", local, blend, b.vmath("SCALE", blend, scale=share))
-    moved = b.node("GeometryNodeSetPosition")
-    b.set(moved.inputs["Geometry"], rout.outputs["Geometry"])
-    b.set(moved.inputs["Offset"], spatial_disp)
-    spatial = b.remove(moved.outputs["Geometry"], "ht_sum_w", "ht_sum_wd", "ht_max")
+    # LOCAL, spatial: d = sum phi D / (b + sum phi), phi = exp(-q) / max(q, eps). Vertices beyond
+    # LOCAL_REACH radii of every edited point would move < 1e-9 of the edit: skip them.
+    moved = b.math("GREATER_THAN", b.vmath("LENGTH", b.named("ht_delta", "FLOAT_VECTOR")), 0.0)
+    edited = b.node("GeometryNodeSeparateGeometry", domain="POINT")
+    b.set(edited.inputs["Geometry"], controls)
+    b.set(edited.inputs["Selection"], moved)
+    reach = b.node("GeometryNodeAttributeStatistic", data_type="FLOAT", domain="POINT")
+    b.set(reach.inputs["Geometry"], edited.outputs["Selection"])
+    b.set(reach.inputs["Attribute"], b.named("ht_radius", "FLOAT"))
+    prox = b.node("GeometryNodeProximity", target_element="POINTS")
+    b.set(prox.inputs[0], edited.outputs["Selection"])
+    near = b.math("LESS_THAN", prox.outputs["Distance"], b.math("MULTIPLY", reach.outputs["Max"], LOCAL_REACH))
+    marked = b.store(geo, "ht_near", near, "BOOLEAN")  # once, not per iteration
+    in_reach = b.named("ht_near", "BOOLEAN")
+    local_geo, sum_wd, sum_w = _accumulate(
+        b, marked, controls, count,
+        lambda q: b.math("DIVIDE", b.math("EXPONENT", b.math("MULTIPLY", q, -1.0)), b.math("MAXIMUM", q, EPSILON_Q)),
+        selection=in_reach)
+    local = b.remove(_offset(b, local_geo, b.vmath("DIVIDE", sum_wd, b.math("ADD", gin.outputs["Background"], sum_w)),
+                             in_reach), "ht_near")
+
+    # NEP, spatial: d = sum psi D / sum psi, psi = exp(-q), kept relative to the running maximum
+    # of -q (a streaming softmax), so no vertex underflows to 0 / 0 however far it is.
+    nep_geo, nep_wd, nep_w = _accumulate(b, geo, controls, count, None, online_max=True)
+    nep = b.remove(_offset(b, nep_geo, b.vmath("DIVIDE", nep_wd, nep_w)), "ht_max")
+
+    spatial = b.switch("GEOMETRY", gin.outputs["Local"], nep, local)
 
     # Bound: weights stored on the mesh when the edit was bound.
     total = None
@@ -297,11 +357,20 @@ def take_group(settings, edits) -> bpy.types.GeometryNodeTree:
 
     controls = b.store(targets, "ht_delta", delta, "FLOAT_VECTOR")
     controls = b.store(controls, "ht_radius", radius, "FLOAT")
+    controls = b.store(controls, "ht_inv_r2", b.math("DIVIDE", 1.0, b.math("MULTIPLY", radius, radius)), "FLOAT")
+    padded = -(-len(points) // UNROLL) * UNROLL
+    if padded > len(points):  # inert points far away: zero weight, zero displacement
+        pad = b.node("GeometryNodePoints", (padded - len(points), (1.0e4, 1.0e4, 1.0e4)))
+        inert = b.store(pad.outputs["Points"], "ht_inv_r2", 1.0, "FLOAT")
+        join = b.node("GeometryNodeJoinGeometry")
+        b.set(join.inputs[0], inert)
+        b.set(join.inputs[0], controls)  # latest link first: the real points keep indices 0..K-1
+        controls = join.outputs[0]
     core = b.node("GeometryNodeGroup")
     core.node_tree = core_group()
     b.set(core.inputs["Geometry"], gin.outputs["Geometry"])
     b.set(core.inputs["Controls"], controls)
-    b.set(core.inputs["Control Count"], len(points))
+    b.set(core.inputs["Control Count"], padded)
     for key in ("Local", "Background", "Bound"):
         b.set(core.inputs[key], gin.outputs[key])
     # Nothing moved on this frame: pass the mesh through untouched (playback stays at full speed).

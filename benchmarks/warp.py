@@ -1,0 +1,207 @@
+"""Benchmark: the control-point warp, per frame, in Blender and in NumPy.
+
+    .venv/bin/python benchmarks/warp.py [--runs 25]
+
+For the sample head at 10,000 and 36,942 vertices with 96 control points and an edit moving 12 of
+them, measured in the same run:
+- gn_spatial: the geometry-nodes warp with weights from each frame's positions (NeP eq. 3);
+- gn_bound: the same modifier with weights bound to the vertices (8 per vertex);
+- numpy: core/warp.py on the same frame;
+- hooks: a stack of 96 Hook modifiers on the same mesh, one per control point (a hand-built rig).
+Each Blender figure is the median over `--runs` re-evaluations of the head after a change, minus
+the same object evaluated without the warp (the frame cache alone). Also: the largest difference
+between bound and spatial over the take (mm), and the Propagate Edit operator on a 1,000-frame take.
+Prints a table, then one JSON line.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import statistics
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT / "tools"))
+sys.path.insert(0, str(ROOT / "benchmarks"))
+os.environ.setdefault("BLENDER_USER_RESOURCES", tempfile.mkdtemp(prefix="headtake-bench-"))
+MODULE = "bl_ext.user_default.headtake"
+
+
+def median_ms(fn, runs):
+    fn()  # warm up
+    times = []
+    for _ in range(runs):
+        t = time.perf_counter()
+        fn()
+        times.append(time.perf_counter() - t)
+    return statistics.median(times) * 1000.0
+
+
+def fresh(bpy):
+    bpy.ops.wm.read_factory_settings(use_empty=True)
+    bpy.ops.preferences.addon_enable(module=MODULE)
+
+
+def reevaluate(bpy, obj):
+    def run():
+        obj.update_tag()
+        bpy.context.evaluated_depsgraph_get().update()
+    return run
+
+
+def make_edit(bpy, s):
+    """Move 12 control points on the current frame and propagate them."""
+    names = ["nose_tip", "nose_left_ala", "nose_right_ala", "left_upper_lid_inner", "left_upper_lid_outer",
+             "right_upper_lid_inner", "right_upper_lid_outer", "mouth_left_corner", "mouth_right_corner",
+             "left_brow_2", "right_brow_2", "upper_lip_center"]
+    rng = np.random.default_rng(0)
+    for n in names:
+        obj = next(o for o in s.control_tracks.children if o.name == f"CP {n}")
+        obj.location = tuple(rng.normal(scale=0.002, size=3))
+    assert bpy.ops.headtake.propagate_edit(name="bench") == {"FINISHED"}
+
+
+def add_hooks(bpy, s, radii):
+    head = s.head
+    for k, obj in enumerate(sorted((o for o in s.control_tracks.children if o.headtake.role == "CONTROL_POINT"),
+                                   key=lambda o: o.headtake.control_index)):
+        hook = head.modifiers.new(f"Hook {k}", "HOOK")
+        hook.object = obj
+        hook.falloff_type = "SMOOTH"
+        hook.falloff_radius = 3 * radii[k]
+        hook.center = obj.matrix_world.translation
+        hook.vertex_indices_set(range(len(head.data.vertices)))  # falloff decides the reach
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--runs", type=int, default=25)
+    parser.add_argument("--frames", type=int, default=30)
+    args = parser.parse_args()
+
+    import package
+    package.load()
+    import build_extension
+    from headtake.core import warp as W
+    from headtake.core import edits as E
+    from headtake.core.pose import rigid_fit
+    from headtake.core.take import write_take
+    from headtake.sample_scenes.sample_take import build_sample_take
+    from import_take import machine
+    import bpy
+
+    work = Path(tempfile.mkdtemp(prefix="headtake-warp-"))
+    zip_path = build_extension.build(work / "dist")
+    bpy.ops.wm.read_factory_settings(use_empty=True)
+    assert bpy.ops.extensions.package_install_files(filepath=str(zip_path), repo="user_default",
+                                                    enable_on_install=True) == {"FINISHED"}
+    ext = __import__(MODULE, fromlist=["addon"])
+
+    figures, rows = {}, []
+    for n in (10000, 36942):
+        take, _tex, _ = build_sample_take(vertex_count=n, frame_count=args.frames, texture_size=16)
+        folder = work / f"take_{n}"
+        write_take(take, folder)
+        fresh(bpy)
+        bpy.ops.headtake.import_take(filepath=str(folder / "take.json"))
+        s = next(c for c in bpy.data.collections if c.headtake.is_take).headtake
+        scene = bpy.context.scene
+        frame = args.frames // 2
+        scene.frame_set(s.first_frame + frame)
+        make_edit(bpy, s)
+        warp_mod = s.head.modifiers["Head Take Warp"]
+
+        warp_mod.show_viewport = False
+        base = median_ms(reevaluate(bpy, s.head), args.runs)
+        warp_mod.show_viewport = True
+        spatial = median_ms(reevaluate(bpy, s.head), args.runs) - base
+        tag = "10k" if n == 10000 else str(n)
+        figures[f"gn_spatial_ms_{tag}"] = round(spatial, 2)
+        rows.append((n, "geometry nodes, spatial (Local)", spatial))
+        s.warp_mode = "NEP"
+        nep = median_ms(reevaluate(bpy, s.head), args.runs) - base
+        figures[f"gn_spatial_nep_ms_{tag}"] = round(nep, 2)
+        rows.append((n, "geometry nodes, spatial (NeP)", nep))
+        s.warp_mode = "LOCAL"
+
+        # NumPy on the same frame.
+        controls = take.control_point_positions()
+        radii = np.array([cp.radius for cp in take.control_points])
+        edits = ext.addon.take_edits.core_edit_list(s)
+        rot, _ = rigid_fit(take.vertices[0, take.stable_vertices], take.vertices[:, take.stable_vertices])
+        disp = E.propagated_displacements(rot, [E.Edit(e.name, e.deltas, weights=e.weights) for e in edits],
+                                          take.frame_count)
+        v = take.vertices[frame].astype(np.float64)
+        numpy_ms = median_ms(lambda: W.warp_displacement(v, controls[frame], disp[frame], radii), max(5, args.runs // 3))
+        rows.append((n, "NumPy core/warp.py", numpy_ms))
+
+        if n == 36942:
+            figures["numpy_ms_36942"] = round(numpy_ms, 2)
+            assert bpy.ops.headtake.bind_weights() == {"FINISHED"}
+            bound = median_ms(reevaluate(bpy, s.head), args.runs) - base
+            figures["gn_bound_ms_36942"] = round(bound, 2)
+            rows.append((n, "geometry nodes, bound", bound))
+            # bound against spatial over the take, in mm (core equals the modifier within 1e-5 m)
+            idx, w = W.bind_weights(take.vertices[frame], controls[frame], radii, "LOCAL", 0.1)
+            worst = 0.0
+            for t in range(take.frame_count):
+                vt = take.vertices[t].astype(np.float64)
+                a = W.warp_displacement(vt, controls[t], disp[t], radii)
+                b = W.bound_displacement(idx, w, disp[t])
+                worst = max(worst, float(np.abs(a - b).max()))
+            figures["bound_vs_spatial_max_mm"] = round(worst * 1000.0, 3)
+            s.evaluation = "SPATIAL"
+            warp_mod.show_viewport = False
+            add_hooks(bpy, s, radii)
+            before = np.empty(n * 3, np.float32)
+            bpy.context.evaluated_depsgraph_get().update()
+            s.head.evaluated_get(bpy.context.evaluated_depsgraph_get()).data.vertices.foreach_get("co", before)
+            for obj in s.control_tracks.children:  # the hand-built rig, dragged the same way
+                obj.location = (obj.location[0] + 0.001, obj.location[1], obj.location[2])
+            hooks = median_ms(reevaluate(bpy, s.head), args.runs) - base
+            after = np.empty(n * 3, np.float32)
+            s.head.evaluated_get(bpy.context.evaluated_depsgraph_get()).data.vertices.foreach_get("co", after)
+            assert np.abs(after - before).max() > 1e-4, "the hooks deform the mesh"
+            figures["hooks_ms_36942"] = round(hooks, 2)
+            rows.append((n, "96 Hook modifiers", hooks))
+        else:
+            figures["numpy_ms_10k"] = round(numpy_ms, 2)
+        rows.append((n, "frame cache alone (subtracted)", base))
+
+    # Propagate a 96-point edit over a 1,000-frame take.
+    take, _tex, _ = build_sample_take(vertex_count=10000, frame_count=1000, texture_size=16)
+    folder = work / "take_1000"
+    write_take(take, folder)
+    fresh(bpy)
+    bpy.ops.headtake.import_take(filepath=str(folder / "take.json"))
+    s = next(c for c in bpy.data.collections if c.headtake.is_take).headtake
+    bpy.context.scene.frame_set(s.first_frame + 500)
+    rng = np.random.default_rng(1)
+    for o in s.control_tracks.children:
+        o.location = tuple(rng.normal(scale=0.001, size=3))
+    t0 = time.perf_counter()
+    assert bpy.ops.headtake.propagate_edit(name="all") == {"FINISHED"}
+    figures["propagate_1000_frames_s"] = round(time.perf_counter() - t0, 3)
+
+    print(f"\nmachine: {machine()}")
+    print(f"{'vertices':>8}  {'what':<32} {'ms per frame':>12}")
+    for n, what, ms in rows:
+        print(f"{n:>8}  {what:<32} {ms:>12.2f}")
+    spatial_big = figures["gn_spatial_ms_36942"]
+    print(f"ratios at 36,942: hooks / spatial {figures['hooks_ms_36942'] / spatial_big:.2f}, "
+          f"numpy / spatial {figures['numpy_ms_36942'] / spatial_big:.2f}, "
+          f"spatial / bound {spatial_big / max(figures['gn_bound_ms_36942'], 1e-6):.1f}")
+    print(f"bound vs spatial over the take: {figures['bound_vs_spatial_max_mm']} mm; "
+          f"Propagate Edit, 96 points, 1,000 frames: {figures['propagate_1000_frames_s']} s")
+    figures["machine"] = machine()
+    print(json.dumps(figures))
+
+
+if __name__ == "__main__":
+    main()
