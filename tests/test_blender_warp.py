@@ -139,6 +139,10 @@ def test_mute_and_remove(edited):
     assert bpy.ops.headtake.remove_edit() == {"FINISHED"}
     assert [e.name for e in s.edits] == ["eyes"]
     assert not any(o.name.endswith("edit nose") for o in bpy.data.objects)
+    assert bpy.ops.headtake.remove_edit() == {"FINISHED"}
+    for t in (0, 40, 89):  # with every edit removed, the take is as imported
+        bpy.context.scene.frame_set(s.first_frame + t)
+        assert np.abs(evaluated_vertices(bpy, s.head) - take.vertices[t]).max() == 0.0
 
 
 def test_mirror_copies_a_move_to_the_partner(blender, sample_take_dir):

@@ -1,5 +1,6 @@
 """The demo: build the sample take, install the extension from its zip, import the take headless,
-save out/demo/take.blend and render out/demo/contact_sheet.png (first, middle and last frames).
+edit it on one frame (larger eyes, a narrower nose) and propagate the edit, save out/demo/take.blend
+and render out/demo/contact_sheet.png (first, middle and last frames; original above, edited below).
 
     .venv/bin/python tools/demo.py [--vertices 10000] [--frames 90] [--out out/demo]
 """
@@ -46,7 +47,30 @@ def add_stage(bpy, name: str = "Demo Stage"):
     return stage
 
 
-def render_contact_sheet(bpy, frames, labels, path: Path, size=(320, 400), samples=16):
+def sample_edit(bpy, settings):
+    """Larger eyes and a narrower nose on the take's first frame, mirrored left to right, propagated."""
+    import numpy as np
+    scene = bpy.context.scene
+    scene.frame_set(settings.first_frame)
+    rotation = np.array(settings.head_pose.matrix_world)[:3, :3]  # head space -> this frame
+    points = {o.name.removeprefix("CP "): o for o in settings.control_tracks.children}
+    moves = {  # head space, metres: +X the subject's left, +Z up
+        "left_upper_lid_inner": (0.0, -0.0005, 0.0022), "left_upper_lid_outer": (0.0005, -0.0005, 0.0022),
+        "left_lower_lid_inner": (0.0, 0.0, -0.0014), "left_lower_lid_outer": (0.0005, 0.0, -0.0014),
+        "left_eye_outer_corner": (0.0018, 0.0, 0.0003), "left_eye_inner_corner": (-0.0006, 0.0, 0.0),
+        "nose_left_ala": (-0.0035, 0.0, 0.0), "nose_left_nostril": (-0.002, 0.0, 0.0),
+    }
+    for obj in bpy.context.view_layer.objects.selected:
+        obj.select_set(False)
+    for name, move in moves.items():
+        points[name].location = tuple(rotation @ np.array(move))
+        points[name].select_set(True)
+    bpy.context.view_layer.objects.active = points["nose_left_ala"]
+    bpy.ops.headtake.mirror_edit()
+    bpy.ops.headtake.propagate_edit(name="bigger eyes, narrower nose")
+
+
+def render_contact_sheet(bpy, frames, labels, path: Path, size=(320, 400), samples=16, rows=None):
     import cv2
     import numpy as np
     scene = bpy.context.scene
@@ -56,17 +80,23 @@ def render_contact_sheet(bpy, frames, labels, path: Path, size=(320, 400), sampl
     scene.render.resolution_x, scene.render.resolution_y = size
     scene.render.resolution_percentage = 100
     scene.render.image_settings.file_format = "PNG"
-    tiles = []
     tmp = path.parent / ".contact_frames"
     tmp.mkdir(exist_ok=True)
-    for frame, label in zip(frames, labels):
-        scene.frame_set(frame)
-        scene.render.filepath = str(tmp / f"{frame:04d}.png")
-        bpy.ops.render.render(write_still=True)
-        tile = cv2.imread(scene.render.filepath)
-        cv2.putText(tile, label, (10, 24), cv2.FONT_HERSHEY_SIMPLEX, 0.6, (235, 235, 235), 1, cv2.LINE_AA)
-        tiles.append(tile)
-    cv2.imwrite(str(path), np.hstack(tiles))
+    sheet = []
+    for row_label, before_row in rows or [("", None)]:
+        if before_row is not None:
+            before_row()
+        tiles = []
+        for frame, label in zip(frames, labels):
+            scene.frame_set(frame)
+            scene.render.filepath = str(tmp / f"{frame:04d}.png")
+            bpy.ops.render.render(write_still=True)
+            tile = cv2.imread(scene.render.filepath)
+            text = f"{label} {row_label}".strip()
+            cv2.putText(tile, text, (10, 24), cv2.FONT_HERSHEY_SIMPLEX, 0.55, (235, 235, 235), 1, cv2.LINE_AA)
+            tiles.append(tile)
+        sheet.append(np.hstack(tiles))
+    cv2.imwrite(str(path), np.vstack(sheet))
     shutil.rmtree(tmp)
 
 
@@ -104,6 +134,10 @@ def main() -> None:
                                                     enable_on_install=True) == {"FINISHED"}
     bpy.ops.headtake.import_take(filepath=str(take_dir / "take.json"))
     add_stage(bpy)
+    settings = next(c for c in bpy.data.collections if c.headtake.is_take).headtake
+    sample_edit(bpy, settings)
+    edit = settings.edits[-1]
+    log(f"edit: '{edit.name}' on frame 0, propagated to all {settings.frame_count} frames")
 
     bpy.context.preferences.filepaths.save_version = 0  # no take.blend1 backups
     blend = out / "take.blend"
@@ -117,8 +151,13 @@ def main() -> None:
     middle = (first + last) // 2
     sheet = out / "contact_sheet.png"
     t0 = time.perf_counter()
-    render_contact_sheet(bpy, [first, middle, last],
-                         [f"frame {f - first}" for f in (first, middle, last)], sheet)
+    def original():
+        edit.muted = True
+
+    def edited():
+        edit.muted = False
+    render_contact_sheet(bpy, [first, middle, last], [f"frame {f - first}" for f in (first, middle, last)],
+                         sheet, rows=[("original", original), ("edited", edited)])
     log(f"contact sheet: {sheet} ({time.perf_counter() - t0:.1f} s)")
     log(f"done in {time.perf_counter() - started:.1f} s")
 
