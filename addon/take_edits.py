@@ -13,6 +13,7 @@ import bpy
 import numpy as np
 
 from ..core import edits as core_edits
+from ..core import symmetry
 from ..core import warp as core_warp
 from . import animation, warp_nodes
 
@@ -210,43 +211,11 @@ def bake(settings, take, folder: Path, progress=None) -> Path:
     return core_take.write_take(out, folder)
 
 
-MIRROR_TOKENS = (("left", "right"),)
-
-
-def mirror_partners(names: list[str], rest: np.ndarray):
-    """Each control point's left/right partner (K,) int (itself on the midline), and the unit
-    normal (3,) of the mirror plane.
-
-    By name first (left_* <-> right_*); the rest by position, reflected through the plane that
-    best separates the named pairs.
-    """
-    index = {n: i for i, n in enumerate(names)}
-    partner = np.full(len(names), -1)
-    for i, n in enumerate(names):
-        for a, b in MIRROR_TOKENS:
-            for x, y in ((a, b), (b, a)):
-                if x in n:
-                    j = index.get(n.replace(x, y))
-                    if j is not None:
-                        partner[i] = j
-    pairs = [(i, j) for i, j in enumerate(partner) if j > i]
-    if not pairs:
-        return np.where(partner < 0, np.arange(len(names)), partner), np.array([1.0, 0.0, 0.0])
-    normal = np.mean([rest[i] - rest[j] for i, j in pairs], axis=0)
-    normal /= np.linalg.norm(normal)
-    offset = np.mean([(rest[i] + rest[j]) / 2 @ normal for i, j in pairs])
-    mirrored = rest - 2 * ((rest @ normal) - offset)[:, None] * normal
-    for i in np.flatnonzero(partner < 0):
-        j = int(np.argmin(np.linalg.norm(rest - mirrored[i], axis=1)))
-        partner[i] = j if partner[j] in (-1, i) else i
-    return partner, normal
-
-
 def mirror_offsets(settings, selected: set[int]) -> int:
     """Copy the live offsets of the selected control points onto their partners, reflected."""
     names = [o.name.removeprefix("CP ") for o in control_points(settings)]
     rest = np.array([o.matrix_world.translation - o.location for o in control_points(settings)])
-    partner, normal = mirror_partners(names, rest)
+    partner, normal = symmetry.mirror_partners(names, rest)
     objs = control_points(settings)
     count = 0
     for i in selected:

@@ -1,0 +1,85 @@
+"""Cameras: OpenCV pinhole conventions, Blender's camera settings, projection, simple rigs.
+
+OpenCV (our files): camera axes +X right, +Y down, +Z forward; K = [[fx, 0, cx], [0, fy, cy], [0, 0, 1]]
+in pixels, pixel centres at integer coordinates (a centred camera has cx = W / 2 - 0.5).
+Blender: the camera looks down -Z with +Y up, so its axes are OpenCV's times diag(1, -1, -1); its
+image window is continuous, pixel i spanning [i, i + 1), so OpenCV's x equals Blender's x - 0.5.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+FLIP = np.diag([1.0, -1.0, -1.0, 1.0])  # OpenCV camera axes <-> Blender camera axes
+SENSOR_WIDTH = 36.0                     # mm; any value works with sensor fit HORIZONTAL
+
+
+def project(points: np.ndarray, K: np.ndarray, camera_to_world: np.ndarray):
+    """Pixels (N, 2) (OpenCV: x right, y down, centres at integers) and depths (N,) along +Z."""
+    c2w = np.asarray(camera_to_world, np.float64)
+    rel = (np.asarray(points, np.float64) - c2w[:3, 3]) @ c2w[:3, :3]   # world -> camera: R^T (X - C)
+    z = rel[:, 2]
+    safe = np.where(np.abs(z) > 1e-12, z, 1e-12)
+    px = K[0, 0] * rel[:, 0] / safe + K[0, 2]
+    py = K[1, 1] * rel[:, 1] / safe + K[1, 2]
+    return np.stack([px, py], 1), z
+
+
+def to_blender(K: np.ndarray, camera_to_world: np.ndarray, width: int, height: int) -> dict:
+    """Blender camera settings for an OpenCV camera: lens (mm), sensor width, shifts, world matrix
+    (4, 4) of the Blender camera object, and the pixel aspect (fy / fx) for the render settings."""
+    fx, fy, cx, cy = K[0, 0], K[1, 1], K[0, 2], K[1, 2]
+    return {
+        "lens": fx * SENSOR_WIDTH / width,
+        "sensor_width": SENSOR_WIDTH,
+        "sensor_fit": "HORIZONTAL",
+        "shift_x": (width / 2.0 - 0.5 - cx) / width,
+        "shift_y": (cy - (height / 2.0 - 0.5)) / width,
+        "matrix_world": np.asarray(camera_to_world, np.float64) @ FLIP,
+        "pixel_aspect": fy / fx,
+    }
+
+
+def from_blender(lens: float, sensor_width: float, shift_x: float, shift_y: float, matrix_world: np.ndarray,
+                 width: int, height: int, pixel_aspect: float = 1.0):
+    """K (3, 3) and camera_to_world (4, 4) in OpenCV conventions of a Blender camera (fit HORIZONTAL)."""
+    fx = lens * width / sensor_width
+    K = np.array([[fx, 0.0, width / 2.0 - 0.5 - shift_x * width],
+                  [0.0, fx * pixel_aspect, height / 2.0 - 0.5 + shift_y * width],
+                  [0.0, 0.0, 1.0]])
+    return K, np.asarray(matrix_world, np.float64) @ FLIP
+
+
+def look_at(eye, target, up=(0.0, 0.0, 1.0)) -> np.ndarray:
+    """camera_to_world (4, 4), OpenCV axes, of a camera at `eye` looking at `target`."""
+    eye, target, up = (np.asarray(a, np.float64) for a in (eye, target, up))
+    z = target - eye
+    z /= np.linalg.norm(z)
+    x = np.cross(z, up)
+    if np.linalg.norm(x) < 1e-9:
+        x = np.cross(z, [0.0, 1.0, 0.0])
+    x /= np.linalg.norm(x)
+    y = np.cross(z, x)
+    m = np.eye(4)
+    m[:3, 0], m[:3, 1], m[:3, 2], m[:3, 3] = x, y, z, eye
+    return m
+
+
+def arc_rig(count: int = 12, arc_degrees: float = 120.0, distance: float = 0.9, width: int = 512,
+            height: int = 374, fov_degrees: float = 24.0, target=(0.0, 0.0, -0.02), elevation_degrees=0.0,
+            facing=(0.0, -1.0, 0.0), prefix: str = "cam") -> dict:
+    """Cameras on a horizontal arc around `target`, centred on the `facing` direction (default -Y,
+    the front of a take). NeP's rig: 12 cameras over about 120 degrees at 512 x 374."""
+    fx = width / 2.0 / math.tan(math.radians(fov_degrees) / 2.0)
+    K = np.array([[fx, 0.0, width / 2.0 - 0.5], [0.0, fx, height / 2.0 - 0.5], [0.0, 0.0, 1.0]])
+    base = math.atan2(facing[1], facing[0])
+    el = math.radians(elevation_degrees)
+    cams = []
+    for i in range(count):
+        a = base + math.radians(arc_degrees) * ((i / (count - 1) - 0.5) if count > 1 else 0.0)
+        eye = np.asarray(target) + distance * np.array([math.cos(a) * math.cos(el), math.sin(a) * math.cos(el),
+                                                         math.sin(el)])
+        cams.append({"name": f"{prefix}{i:02d}", "width": width, "height": height, "K": K.copy(),
+                     "camera_to_world": look_at(eye, target), "distortion": []})
+    return {"cameras": cams}

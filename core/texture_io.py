@@ -1,0 +1,67 @@
+"""Texture files through OpenImageIO: PNG (8 or 16 bit) and OpenEXR (16-bit half or 32-bit float).
+
+Arrays are (H, W, C) with row 0 at the top. Float arrays are linear-light or display values as
+the caller means them; integer files are written from [0, 1] floats or uint8 / uint16 as given.
+Writes go to a temporary file first, then replace the target.
+"""
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import numpy as np
+
+FORMATS = {(".png", 8): "uint8", (".png", 16): "uint16", (".exr", 16): "half", (".exr", 32): "float"}
+
+
+def write_texture(path: str | Path, pixels: np.ndarray, bits: int | None = None) -> Path:
+    """Write `pixels` (H, W, C) to `path` (.png or .exr) at `bits` (8/16 for PNG, 16/32 for EXR)."""
+    import OpenImageIO as oiio
+    path = Path(path)
+    suffix = path.suffix.lower()
+    bits = bits or (8 if suffix == ".png" else 32)
+    kind = FORMATS.get((suffix, bits))
+    if kind is None:
+        raise ValueError(f"{path}: cannot write {bits}-bit {suffix or 'files without an extension'}; "
+                         f"choose PNG 8 or 16 bit, or EXR 16 or 32 bit")
+    data = np.asarray(pixels)
+    if data.ndim == 2:
+        data = data[..., None]
+    if data.dtype == np.uint8:
+        data = data.astype(np.float32) / 255.0
+    elif data.dtype == np.uint16:
+        data = data.astype(np.float32) / 65535.0
+    data = np.ascontiguousarray(data, dtype=np.float32)
+    if not np.isfinite(data).all():
+        raise ValueError(f"{path}: pixels hold NaN or Inf")
+    h, w, c = data.shape
+    spec = oiio.ImageSpec(w, h, c, kind)
+    if suffix == ".exr":
+        spec.attribute("compression", "zip")
+    tmp = path.with_name(path.name + ".partial" + suffix)
+    out = oiio.ImageOutput.create(str(tmp))
+    if out is None or not out.open(str(tmp), spec):
+        raise OSError(f"{path}: cannot open for writing: {oiio.geterror()}")
+    try:
+        if not out.write_image(data):
+            raise OSError(f"{path}: write failed: {out.geterror()}")
+    finally:
+        out.close()
+    os.replace(tmp, path)
+    return path
+
+
+def read_texture(path: str | Path) -> np.ndarray:
+    """Read an image as (H, W, C) float32 (integer formats scaled to [0, 1])."""
+    import OpenImageIO as oiio
+    path = Path(path)
+    inp = oiio.ImageInput.open(str(path))
+    if inp is None:
+        raise OSError(f"{path}: cannot read: {oiio.geterror()}")
+    try:
+        pixels = inp.read_image("float")
+    finally:
+        inp.close()
+    if pixels is None:
+        raise OSError(f"{path}: cannot decode the image")
+    return np.asarray(pixels, np.float32)

@@ -1,0 +1,105 @@
+"""UV layout, its quality, the rasterizer, texture filling, ASTD and texture files (no bpy)."""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from headtake.core import project as P
+from headtake.core import raster, texture_io, uv
+from headtake.core.cameras import arc_rig, from_blender, project, to_blender
+
+
+def test_rasterizer_covers_a_triangle_and_keeps_the_nearest():
+    pts = np.array([[0.0, 0.0], [9.0, 0.0], [0.0, 9.0], [0.0, 0.0], [9.0, 0.0], [0.0, 9.0]])
+    faces = np.array([[0, 1, 2], [3, 4, 5]])
+    face, bary, z = raster.rasterize(pts, faces, 10, 10, depth=np.array([2.0, 2, 2, 1, 1, 1]))
+    covered = face >= 0
+    assert covered.sum() == 55  # x + y <= 9 on a 10 x 10 grid of pixel centres
+    assert (face[covered] == 1).all() and np.allclose(z[covered], 1.0)
+    assert np.allclose(bary[3, 2], [1 - 5 / 9, 2 / 9, 3 / 9])
+
+
+def test_quality_of_a_perfect_layout_is_perfect():
+    v = np.array([[0, 0, 0], [1, 0, 0], [1, 1, 0], [0, 1, 0.0]])
+    f = np.array([[0, 1, 2], [0, 2, 3]])
+    uvs = (v[f][:, :, :2] * 0.5 + 0.25).astype(np.float32)
+    q = uv.uv_quality(v, f, uvs, resolution=64)
+    assert q["angle_mean"] < 1e-9 and q["area_distortion_mean"] < 1e-9
+    assert q["overlap_texels"] == 0 and q["texel_use"] == pytest.approx(0.25, abs=0.03)
+    sheared = uvs.copy()
+    sheared[:, :, 0] += 0.3 * (sheared[:, :, 1] - 0.25)
+    assert uv.uv_quality(v, f, sheared, resolution=64)["angle_mean"] > 0.1
+    overlapping = np.stack([uvs[0], uvs[0]])
+    assert uv.uv_quality(v, f, overlapping, resolution=64)["overlap_texels"] > 100
+
+
+@pytest.fixture(scope="module")
+def head():
+    from headtake.sample_scenes.head import build_head
+    return build_head(4000)
+
+
+def test_unwrap_of_the_sample_head(head):
+    uvs, info = uv.unwrap(head.vertices, head.faces, uv.UnwrapOptions(resolution=512))
+    assert uvs.shape == (len(head.faces), 3, 2) and (uvs >= 0).all() and (uvs <= 1).all()
+    q = uv.uv_quality(head.vertices, head.faces, uvs)
+    assert q["overlap_texels"] == 0
+    assert q["angle_mean"] < 0.05 and q["texel_use"] > 0.4 and info["charts"] > 1
+
+
+def test_camera_conversion_round_trips_and_projects():
+    rig = arc_rig(count=3, width=64, height=48)
+    for cam in rig["cameras"]:
+        b = to_blender(cam["K"], cam["camera_to_world"], 64, 48)
+        K, c2w = from_blender(b["lens"], b["sensor_width"], b["shift_x"], b["shift_y"], b["matrix_world"], 64, 48)
+        assert np.allclose(K, cam["K"]) and np.allclose(c2w, cam["camera_to_world"])
+        px, z = project(np.array([[0.0, 0.0, -0.02]]), cam["K"], cam["camera_to_world"])
+        assert np.allclose(px, [[31.5, 23.5]]) and z[0] > 0  # the target sits on the centre
+
+
+def test_fills_keep_seen_texels_and_symmetry_beats_inpainting(head):
+    from headtake.sample_scenes.sample_take import paint_albedo
+    from headtake.core.symmetry import symmetry_plane
+    from headtake.sample_scenes.sample_take import control_points
+    size = 256
+    albedo = paint_albedo(head, size).astype(np.float32) / 255
+    surface = P.surface_map(head.vertices, head.faces, head.uvs, size)
+    cps = control_points(head)
+    names = [c.name for c in cps]
+    normal, offset = symmetry_plane(names, head.vertices[[c.vertex for c in cps]])
+    side = surface.position.astype(np.float64) @ normal - offset
+    hidden = surface.inside & (side > 0.004)
+    known = surface.inside & ~hidden
+    texture = np.where(known[..., None], albedo, 0.0)
+    sym, filled = P.symmetric_fill(texture, known, surface, normal, offset)
+    assert np.array_equal(sym[known], texture[known])
+    both = P.inpaint_fill(sym, known | filled)
+    alone = P.inpaint_fill(texture, known)
+    assert np.array_equal(both[known], texture[known]) and np.array_equal(alone[known], texture[known])
+    assert filled[hidden].mean() > 0.8
+    assert P.psnr(both, albedo, hidden) > P.psnr(alone, albedo, hidden) + 3.0
+
+
+def test_astd():
+    a = np.zeros((2, 4, 4, 3), np.uint8)
+    a[1] = 10
+    assert P.astd(a) == pytest.approx(5.0)
+    assert P.astd(np.repeat(a[:1], 3, 0)) == 0.0
+
+
+@pytest.mark.parametrize("name,bits", [("t.png", 8), ("t.png", 16), ("t.exr", 16), ("t.exr", 32)])
+def test_texture_files_round_trip(tmp_path, name, bits):
+    rng = np.random.default_rng(0)
+    img = rng.random((16, 24, 3)).astype(np.float32)
+    texture_io.write_texture(tmp_path / name, img, bits)
+    back = texture_io.read_texture(tmp_path / name)
+    tol = {8: 1 / 255, 16: 1 / 65535 if name.endswith("png") else 1e-3, 32: 0}[bits]
+    assert back.shape == img.shape and np.abs(back - img).max() <= tol + 1e-7
+
+
+def test_texture_file_errors_name_the_file(tmp_path):
+    with pytest.raises(ValueError, match="t.jpg"):
+        texture_io.write_texture(tmp_path / "t.jpg", np.zeros((2, 2, 3)), 8)
+    with pytest.raises(ValueError, match="NaN"):
+        texture_io.write_texture(tmp_path / "t.png", np.full((2, 2, 3), np.nan))
+    assert not any(tmp_path.iterdir())
