@@ -95,6 +95,13 @@ class HeadTakeCollectionSettings(bpy.types.PropertyGroup):
                                                  "point stay put (Local warp)", update=_warp_changed)
     evaluation: EnumProperty(name="Evaluation", items=EVALUATIONS, default="SPATIAL", update=_warp_changed)
     bound_frame: IntProperty(name="Bound Frame", default=-1)
+    surface_material: PointerProperty(name="Surface Material", type=bpy.types.Material)
+    checker: BoolProperty(name="UV Checker", default=False)
+    uv_charts: IntProperty(name="Charts", default=0)
+    uv_angle: FloatProperty(name="Angle Distortion", default=-1.0)
+    uv_area: FloatProperty(name="Area Distortion", default=-1.0)
+    uv_texel_use: FloatProperty(name="Texel Use", default=-1.0)
+    uv_overlaps: IntProperty(name="Overlapping Texels", default=-1)
 
 
 classes = (HeadTakeObjectSettings, HeadTakeEdit, HeadTakeCollectionSettings)

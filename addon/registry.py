@@ -3,7 +3,7 @@ from __future__ import annotations
 
 import bpy
 
-from ..operators import edit_ops, import_take
+from ..operators import edit_ops, import_take, texture_ops
 from ..panels import sidebar
 from . import properties
 
@@ -11,6 +11,7 @@ classes = (
     *properties.classes,
     *import_take.classes,
     *edit_ops.classes,
+    *texture_ops.classes,
     *sidebar.classes,
 )
 

@@ -66,7 +66,7 @@ class _Created:
             path.unlink(missing_ok=True)
 
 
-_DATA_COLLECTIONS = {"Object": "objects", "Mesh": "meshes", "Collection": "collections",
+_DATA_COLLECTIONS = {"Object": "objects", "Mesh": "meshes", "Collection": "collections", "Camera": "cameras",
                      "Material": "materials", "Image": "images", "Action": "actions",
                      "GeometryNodeTree": "node_groups"}
 
@@ -102,6 +102,13 @@ def import_take(context, take: Take, cache_folder: Path | None = None, first_fra
             points.objects.link(_control_point_object(take, k, tracks, created))
         pose_obj = _head_pose_object(take, rotations, translations, first_frame, created)
         collection.objects.link(pose_obj)
+        if take.rig is not None:
+            from . import rig_objects
+            rig_coll = created.add(bpy.data.collections.new(f"{take.name} Rig"))
+            collection.children.link(rig_coll)
+            for cam in rig_objects.create_rig(take.rig, rig_coll, context.scene):
+                created.add(cam)
+                created.add(cam.data)
         step(0.95)
 
         settings = collection.headtake

@@ -68,7 +68,6 @@ def project_views(vertices: np.ndarray, faces: np.ndarray, uvs: np.ndarray, view
     float arrays, one per view. Returns texture (S, S, 3) float32, weight (S, S) float32 (the sum of
     view weights; 0 where no view saw the texel) and the surface map used.
     """
-    import cv2
     surface = surface or surface_map(vertices, faces, uvs, size)
     inside = surface.inside
     pts = surface.position[inside].astype(np.float64)
@@ -91,11 +90,8 @@ def project_views(vertices: np.ndarray, faces: np.ndarray, uvs: np.ndarray, view
         weight = np.where(seen & (cos > 0.1), cos, 0.0) ** power
         if not weight.any():
             continue
-        img = np.asarray(image, np.float32)
-        mx = tp[:, 0].astype(np.float32).reshape(-1, 1)
-        my = tp[:, 1].astype(np.float32).reshape(-1, 1)
-        colour = cv2.remap(img, mx, my, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE).reshape(-1, img.shape[2])
-        acc += weight[:, None] * colour[:, :3]
+        colour = bilinear(np.asarray(image, np.float32)[..., :3], tp[:, 0], tp[:, 1])
+        acc += weight[:, None] * colour
         wsum += weight
     texture = np.zeros((size, size, 3), np.float32)
     weights = np.zeros((size, size), np.float32)
@@ -105,6 +101,20 @@ def project_views(vertices: np.ndarray, faces: np.ndarray, uvs: np.ndarray, view
     texture[inside] = blended
     weights[inside] = wsum
     return texture, weights, surface
+
+
+def bilinear(image: np.ndarray, x: np.ndarray, y: np.ndarray) -> np.ndarray:
+    """Sample image (H, W, C) at pixel coordinates x, y (n,) (centres at integers), edges clamped."""
+    h, w = image.shape[:2]
+    x = np.clip(x, 0, w - 1)
+    y = np.clip(y, 0, h - 1)
+    x0 = np.minimum(np.floor(x).astype(np.int64), w - 2 if w > 1 else 0)
+    y0 = np.minimum(np.floor(y).astype(np.int64), h - 2 if h > 1 else 0)
+    fx, fy = (x - x0)[:, None], (y - y0)[:, None]
+    x1, y1 = np.minimum(x0 + 1, w - 1), np.minimum(y0 + 1, h - 1)
+    top = image[y0, x0] * (1 - fx) + image[y0, x1] * fx
+    bottom = image[y1, x0] * (1 - fx) + image[y1, x1] * fx
+    return top * (1 - fy) + bottom * fy
 
 
 def symmetric_fill(texture: np.ndarray, known: np.ndarray, surface: SurfaceMap, plane_normal: np.ndarray,
@@ -135,16 +145,25 @@ def symmetric_fill(texture: np.ndarray, known: np.ndarray, surface: SurfaceMap, 
     return out, fill
 
 
-def inpaint_fill(texture: np.ndarray, known: np.ndarray, radius: int = 4):
-    """Fill every unknown texel (charts and gutters) by OpenCV's Telea inpainting, per channel in
-    float; known texels are kept exactly."""
+def inpaint_fill(texture: np.ndarray, known: np.ndarray, region: np.ndarray | None = None, radius: int = 4,
+                 gutter: int = 4):
+    """Fill unknown texels inside `region` (the charts; everything if None) and a `gutter` of texels
+    around it by OpenCV's Telea inpainting, per channel in float. Known texels are kept exactly;
+    texels beyond the gutter take the mean known colour, so no black bleeds into the charts."""
     import cv2
-    mask = (~known).astype(np.uint8)
     out = np.array(texture, np.float32, copy=True)
-    if not mask.any() or not known.any():
+    if not known.any():
         return out
-    for c in range(out.shape[2]):
-        out[..., c] = cv2.inpaint(np.ascontiguousarray(out[..., c]), mask, radius, cv2.INPAINT_TELEA)
+    if region is None:
+        zone = np.ones(known.shape, bool)
+    else:
+        kernel = np.ones((2 * gutter + 1, 2 * gutter + 1), np.uint8)
+        zone = cv2.dilate(region.astype(np.uint8), kernel).astype(bool)
+    out[~zone & ~known] = out[known].mean(axis=0)
+    mask = (zone & ~known).astype(np.uint8)
+    if mask.any():
+        for c in range(out.shape[2]):
+            out[..., c] = cv2.inpaint(np.ascontiguousarray(out[..., c]), mask, radius, cv2.INPAINT_TELEA)
     out[known] = texture[known]
     return out
 

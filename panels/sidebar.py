@@ -85,4 +85,42 @@ class HEADTAKE_PT_edit(bpy.types.Panel):
         row.operator("headtake.bake_edit", icon="EXPORT")
 
 
-classes = (HEADTAKE_PT_take, HEADTAKE_UL_edits, HEADTAKE_PT_edit)
+class HEADTAKE_PT_texture(bpy.types.Panel):
+    bl_idname = "HEADTAKE_PT_texture"
+    bl_label = "UV and Texture"
+    bl_space_type = "VIEW_3D"
+    bl_region_type = "UI"
+    bl_category = "Head Take"
+    bl_options = {"DEFAULT_CLOSED"}
+
+    @classmethod
+    def poll(cls, context):
+        from ..addon.properties import take_collection_of
+        return take_collection_of(context.active_object) is not None
+
+    def draw(self, context):
+        from ..addon.properties import take_collection_of
+        s = take_collection_of(context.active_object).headtake
+        mesh = s.head.data
+        layout = self.layout
+        row = layout.row(align=True)
+        row.operator("headtake.unwrap", icon="UV")
+        row.operator("headtake.uv_quality", text="", icon="INFO")
+        if mesh.uv_layers.active:
+            layout.label(text=f"Layout: {mesh.uv_layers.active.name}", icon="GROUP_UVS")
+        if s.uv_angle >= 0:
+            grid = layout.grid_flow(columns=2, even_columns=True)
+            grid.label(text="Angle"); grid.label(text=f"{s.uv_angle:.4f}")
+            grid.label(text="Area (log2)"); grid.label(text=f"{s.uv_area:.3f}")
+            grid.label(text="Texel use"); grid.label(text=f"{s.uv_texel_use:.1%}")
+            grid.label(text="Overlaps"); grid.label(text=f"{s.uv_overlaps}")
+        op = layout.operator("headtake.uv_checker", text="Hide Checker" if s.checker else "Show Checker",
+                             icon="TEXTURE", depress=s.checker)
+        op.show = not s.checker
+        row = layout.row(align=True)
+        row.operator("headtake.new_texture", icon="IMAGE_DATA")
+        row.operator("headtake.save_texture", text="", icon="FILE_TICK")
+        layout.operator("headtake.texture_from_images", icon="CAMERA_DATA")
+
+
+classes = (HEADTAKE_PT_take, HEADTAKE_UL_edits, HEADTAKE_PT_edit, HEADTAKE_PT_texture)

@@ -73,8 +73,8 @@ def test_fills_keep_seen_texels_and_symmetry_beats_inpainting(head):
     texture = np.where(known[..., None], albedo, 0.0)
     sym, filled = P.symmetric_fill(texture, known, surface, normal, offset)
     assert np.array_equal(sym[known], texture[known])
-    both = P.inpaint_fill(sym, known | filled)
-    alone = P.inpaint_fill(texture, known)
+    both = P.inpaint_fill(sym, known | filled, region=surface.inside)
+    alone = P.inpaint_fill(texture, known, region=surface.inside)
     assert np.array_equal(both[known], texture[known]) and np.array_equal(alone[known], texture[known])
     assert filled[hidden].mean() > 0.8
     assert P.psnr(both, albedo, hidden) > P.psnr(alone, albedo, hidden) + 3.0

@@ -1,0 +1,75 @@
+"""Texture from calibrated images for an imported take: read a capture folder, project, fill."""
+from __future__ import annotations
+
+from pathlib import Path
+
+import bpy
+import numpy as np
+
+from ..core import pc2
+from ..core import project as proj
+from ..core import texture_io
+from ..core.errors import TakeError
+from ..core.rig import load_rig
+from ..core.symmetry import symmetry_plane
+from ..core.take import resolve_member
+from . import texture_objects as tex
+from .take_edits import control_points
+
+TEXTURE_FILE = "texture_projected.png"
+CONFIDENCE_FILE = "texture_confidence.png"
+
+
+def project_and_fill(settings, views, images, frame: int, size: int):
+    """Texture (S, S, 3), confidence (S, S) and fill shares for the head on take `frame`."""
+    mesh = settings.head.data
+    faces = np.empty(len(mesh.polygons) * 3, np.int32)
+    mesh.polygons.foreach_get("vertices", faces)
+    faces = faces.reshape(-1, 3)
+    verts = tex.take_vertices(settings, frame)
+    uvs = tex.get_uvs(mesh)
+    texture, weight, surface = proj.project_views(verts, faces, uvs, views, images, size)
+    seen = weight > 0
+    names = [o.name.removeprefix("CP ") for o in control_points(settings)]
+    cps = np.array(pc2.read_pc2(bpy.path.abspath(settings.control_cache))[frame], np.float64)
+    try:
+        normal, offset = symmetry_plane(names, cps)
+        filled_texture, mirrored = proj.symmetric_fill(texture, seen, surface, normal, offset)
+    except ValueError:
+        filled_texture, mirrored = texture, np.zeros_like(seen)
+    final = proj.inpaint_fill(filled_texture, seen | mirrored, region=surface.inside)
+    inside = surface.inside
+    return final, np.clip(weight, 0.0, 1.0), {
+        "seen": float(seen[inside].mean()), "mirrored": float(mirrored[inside].mean()), "surface": surface}
+
+
+def texture_from_folder(settings, folder: Path, frame: int, size: int) -> dict:
+    """Project `folder`'s rig.json cameras and their <camera>.png images; write the texture and its
+    confidence next to them and show the texture on the head."""
+    if not 0 <= frame < settings.frame_count:
+        raise ValueError(f"take frame {frame} is outside the take (0-{settings.frame_count - 1})")
+    rig = load_rig(folder / "rig.json")
+    images = []
+    for cam in rig["cameras"]:
+        path = resolve_member(folder, f"{cam['name']}.png", folder / "rig.json", "camera image")
+        if not path.is_file():
+            raise TakeError(f"no image for camera '{cam['name']}'", path)
+        img = texture_io.read_texture(path)
+        if img.shape[:2] != (cam["height"], cam["width"]):
+            raise TakeError(f"image is {img.shape[1]} x {img.shape[0]}, camera '{cam['name']}' is "
+                            f"{cam['width']} x {cam['height']}", path)
+        images.append(img[..., :3])
+    texture, confidence, info = project_and_fill(settings, rig["cameras"], images, frame, size)
+    out = texture_io.write_texture(folder / TEXTURE_FILE, texture, 8)
+    texture_io.write_texture(folder / CONFIDENCE_FILE, confidence, 8)
+    image = tex.image_from_pixels(f"{settings.take_name} projected", texture)
+    mat = tex.textured_material(f"{settings.take_name} projected", image, settings.head.data.uv_layers.active.name)
+    mesh = settings.head.data
+    if settings.checker:
+        tex.show_checker(settings, False)
+    if len(mesh.materials):
+        mesh.materials[0] = mat
+    else:
+        mesh.materials.append(mat)
+    settings.surface_material = mat
+    return {"views": len(images), "seen": info["seen"], "mirrored": info["mirrored"], "texture": out}

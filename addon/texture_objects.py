@@ -1,0 +1,118 @@
+"""The shared UV layout and textures of a take in Blender: UV layers, checker, paintable texture,
+distortion colours, and camera rigs for projecting images.
+
+UVs live on the head mesh's corners. The frame cache and the warp move vertices only, so the same
+UVs serve every frame, before and after edits.
+"""
+from __future__ import annotations
+
+from pathlib import Path
+
+import bpy
+import numpy as np
+
+
+ATLAS_LAYER = "Head Take Atlas"
+TAKE_LAYER = "UVMap"
+CHECKER_IMAGE = "Head Take UV Checker"
+DISTORTION_ATTRIBUTE = "ht_uv_distortion"
+
+
+def set_uvs(mesh: bpy.types.Mesh, uvs: np.ndarray, name: str = ATLAS_LAYER) -> None:
+    """Write per-corner UVs (F, 3, 2) to the UV layer `name` (made if missing) and make it active."""
+    layer = mesh.uv_layers.get(name) or mesh.uv_layers.new(name=name)
+    layer.data.foreach_set("uv", np.ascontiguousarray(uvs, np.float32).ravel())
+    mesh.uv_layers.active = layer
+    layer.active_render = True
+    mesh.update()
+
+
+def get_uvs(mesh, name: str | None = None) -> np.ndarray:
+    layer = mesh.uv_layers[name] if name else mesh.uv_layers.active
+    uv = np.empty(len(mesh.loops) * 2, np.float32)
+    layer.data.foreach_get("uv", uv)
+    return uv.reshape(-1, 3, 2)
+
+
+def image_from_pixels(name: str, pixels: np.ndarray, colorspace: str = "sRGB") -> bpy.types.Image:
+    """A packed Blender image from (H, W, 3 or 4) uint8 or [0, 1] float pixels, row 0 at the top."""
+    p = np.asarray(pixels)
+    p = p.astype(np.float32) / 255.0 if p.dtype == np.uint8 else p.astype(np.float32)
+    h, w = p.shape[:2]
+    if p.shape[2] == 3:
+        p = np.concatenate([p, np.ones((h, w, 1), np.float32)], 2)
+    image = bpy.data.images.get(name)
+    if image is None or tuple(image.size) != (w, h):
+        if image is not None:
+            bpy.data.images.remove(image)
+        image = bpy.data.images.new(name, w, h, alpha=True, float_buffer=False)
+    image.colorspace_settings.name = colorspace
+    image.pixels.foreach_set(np.ascontiguousarray(p[::-1]).ravel())  # Blender stores rows bottom-up
+    image.update()
+    image.pack()
+    return image
+
+
+def image_pixels(image: bpy.types.Image) -> np.ndarray:
+    """(H, W, 4) float32 pixels of a Blender image, row 0 at the top."""
+    w, h = image.size
+    p = np.empty(w * h * 4, np.float32)
+    image.pixels.foreach_get(p)
+    return p.reshape(h, w, 4)[::-1]
+
+
+def textured_material(name: str, image: bpy.types.Image, uv_layer: str) -> bpy.types.Material:
+    """A Principled material whose base colour is `image` through UV layer `uv_layer`."""
+    mat = bpy.data.materials.get(name) or bpy.data.materials.new(name)
+    tree = mat.node_tree
+    bsdf = tree.nodes.get("Principled BSDF") or tree.nodes.new("ShaderNodeBsdfPrincipled")
+    tex = next((n for n in tree.nodes if n.bl_idname == "ShaderNodeTexImage"), None) or tree.nodes.new("ShaderNodeTexImage")
+    uvn = next((n for n in tree.nodes if n.bl_idname == "ShaderNodeUVMap"), None) or tree.nodes.new("ShaderNodeUVMap")
+    tex.image = image
+    uvn.uv_map = uv_layer
+    tex.location, uvn.location = (-400, 300), (-650, 300)
+    tree.links.new(uvn.outputs["UV"], tex.inputs["Vector"])
+    tree.links.new(tex.outputs["Color"], bsdf.inputs["Base Color"])
+    return mat
+
+
+def show_checker(settings, on: bool, squares: int = 16, size: int = 1024) -> None:
+    """Swap the head's material for a UV checker on its active layout, or back."""
+    from ..core.uv import checker_texture
+    mesh = settings.head.data
+    if on:
+        image = bpy.data.images.get(CHECKER_IMAGE) or image_from_pixels(CHECKER_IMAGE, checker_texture(size, squares))
+        checker = textured_material("Head Take Checker", image, mesh.uv_layers.active.name)
+        current = mesh.materials[0] if len(mesh.materials) else None
+        if current is not checker:
+            settings.surface_material = current
+        if len(mesh.materials):
+            mesh.materials[0] = checker
+        else:
+            mesh.materials.append(checker)
+    elif len(mesh.materials) and settings.surface_material is not None:
+        mesh.materials[0] = settings.surface_material
+    settings.checker = on
+
+
+def store_distortion(mesh, colours: np.ndarray) -> None:
+    """Per-face colours (F, 4) as a corner colour attribute (each face's corners share its colour),
+    made active so Attribute viewport shading shows it."""
+    attr = mesh.color_attributes.get(DISTORTION_ATTRIBUTE)
+    if attr is None:
+        attr = mesh.color_attributes.new(DISTORTION_ATTRIBUTE, "FLOAT_COLOR", "CORNER")
+    corners = np.repeat(np.ascontiguousarray(colours, np.float32), 3, axis=0)  # triangles: 3 corners each
+    attr.data.foreach_set("color", corners.ravel())
+    mesh.color_attributes.active_color = attr
+
+
+def take_vertices(settings, frame: int) -> np.ndarray:
+    """The tracked (unedited) vertices (N, 3) of take frame `frame`, read from the frame stream."""
+    from ..core import pc2
+    return np.array(pc2.read_pc2(bpy.path.abspath(settings.vertex_cache))[frame])
+
+
+def save_image(image: bpy.types.Image, path: Path, bits: int) -> Path:
+    from ..core import texture_io
+    pixels = image_pixels(image)[..., :3]
+    return texture_io.write_texture(path, pixels, bits)

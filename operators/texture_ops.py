@@ -1,0 +1,217 @@
+"""Operators for the take's shared UV layout and texture: unwrap, quality, checker, texture
+creation and saving, and texture from calibrated images."""
+from __future__ import annotations
+
+import time
+from pathlib import Path
+
+import bpy
+from bpy.props import BoolProperty, EnumProperty, FloatProperty, IntProperty, StringProperty
+
+from .edit_ops import _take, _TakeOperator
+
+
+class HEADTAKE_OT_unwrap(_TakeOperator, bpy.types.Operator):
+    """Unwrap the head with xatlas on one frame into one UV layout shared by every frame"""
+    bl_idname = "headtake.unwrap"
+    bl_label = "Unwrap Take"
+    bl_options = {"REGISTER", "UNDO"}
+
+    resolution: IntProperty(name="Resolution", default=1024, min=64, max=16384,
+                            description="Texture size the charts are packed for")
+    padding: IntProperty(name="Padding", default=4, min=0, max=64, description="Texels between charts")
+    max_cost: FloatProperty(name="Chart Cost", default=2.0, min=0.1, max=20.0,
+                            description="Higher: fewer, larger charts with more distortion")
+    rest_frame: IntProperty(name="Rest Frame", default=0, min=0, description="Take frame to unwrap")
+    use_take_uvs: BoolProperty(name="Keep the Take's UVs", default=False,
+                               description="Use the UVs the take came with instead of unwrapping")
+
+    def execute(self, context):
+        from ..addon import texture_objects as tex
+        from ..core import uv
+        s = _take(context).headtake
+        mesh = s.head.data
+        if self.use_take_uvs:
+            if tex.TAKE_LAYER not in mesh.uv_layers:
+                self.report({"ERROR"}, "Head Take: this take came without UVs; unwrap it instead")
+                return {"CANCELLED"}
+            mesh.uv_layers.active = mesh.uv_layers[tex.TAKE_LAYER]
+            mesh.uv_layers[tex.TAKE_LAYER].active_render = True
+            self.report({"INFO"}, "Using the take's own UVs")
+            return {"FINISHED"}
+        if not 0 <= self.rest_frame < s.frame_count:
+            self.report({"ERROR"}, f"Head Take: rest frame {self.rest_frame} is outside the take (0-{s.frame_count - 1})")
+            return {"CANCELLED"}
+        import numpy as np
+        faces = np.empty(len(mesh.polygons) * 3, np.int32)
+        mesh.polygons.foreach_get("vertices", faces)
+        started = time.perf_counter()
+        wm = context.window_manager
+        wm.progress_begin(0, 1)
+        try:
+            verts = tex.take_vertices(s, self.rest_frame)
+            uvs, info = uv.unwrap(verts, faces.reshape(-1, 3),
+                                  uv.UnwrapOptions(resolution=self.resolution, padding=self.padding,
+                                                   max_cost=self.max_cost))
+        except (OSError, ValueError, RuntimeError) as exc:
+            self.report({"ERROR"}, f"Head Take: unwrap failed: {exc}")
+            return {"CANCELLED"}
+        finally:
+            wm.progress_end()
+        tex.set_uvs(mesh, uvs)
+        s.uv_charts = info["charts"]
+        if s.checker:
+            tex.show_checker(s, True)
+        self.report({"INFO"}, f"Unwrapped take frame {self.rest_frame}: {info['charts']} charts, "
+                              f"{info['utilization']:.0%} used, in {time.perf_counter() - started:.1f} s")
+        return {"FINISHED"}
+
+
+class HEADTAKE_OT_uv_quality(_TakeOperator, bpy.types.Operator):
+    """Measure the active UV layout: angle and area distortion, texel use, overlaps; colour the faces"""
+    bl_idname = "headtake.uv_quality"
+    bl_label = "UV Quality"
+    bl_options = {"REGISTER", "UNDO"}
+
+    resolution: IntProperty(name="Resolution", default=1024, min=64, max=8192)
+
+    def execute(self, context):
+        import numpy as np
+        from ..addon import texture_objects as tex
+        from ..core import uv
+        s = _take(context).headtake
+        mesh = s.head.data
+        if not mesh.uv_layers:
+            self.report({"ERROR"}, "Head Take: the head has no UVs; unwrap it first")
+            return {"CANCELLED"}
+        faces = np.empty(len(mesh.polygons) * 3, np.int32)
+        mesh.polygons.foreach_get("vertices", faces)
+        verts = tex.take_vertices(s, 0)
+        q = uv.uv_quality(verts, faces.reshape(-1, 3), tex.get_uvs(mesh), self.resolution)
+        tex.store_distortion(mesh, uv.distortion_colours(q["angle"], q["area"]))
+        s.uv_angle, s.uv_area = q["angle_mean"], q["area_distortion_mean"]
+        s.uv_texel_use, s.uv_overlaps = q["texel_use"], q["overlap_texels"]
+        summary = (f"UV '{mesh.uv_layers.active.name}': angle {q['angle_mean']:.4f} (95% {q['angle_p95']:.4f}), "
+                   f"area {q['area_distortion_mean']:.3f} log2, texel use {q['texel_use']:.1%}, "
+                   f"{q['overlap_texels']} overlapping texels")
+        print(f"Head Take: {summary}")
+        self.report({"INFO"}, summary)
+        return {"FINISHED"}
+
+
+class HEADTAKE_OT_uv_checker(_TakeOperator, bpy.types.Operator):
+    """Show a UV checker on the head, to see that a point of the texture stays put over the frames"""
+    bl_idname = "headtake.uv_checker"
+    bl_label = "UV Checker"
+    bl_options = {"REGISTER", "UNDO"}
+
+    show: BoolProperty(name="Show", default=True)
+
+    def execute(self, context):
+        from ..addon import texture_objects as tex
+        s = _take(context).headtake
+        tex.show_checker(s, self.show)
+        return {"FINISHED"}
+
+
+class HEADTAKE_OT_new_texture(_TakeOperator, bpy.types.Operator):
+    """Create the take's shared texture on the active UV layout and a material to paint it with"""
+    bl_idname = "headtake.new_texture"
+    bl_label = "New Texture"
+    bl_options = {"REGISTER", "UNDO"}
+
+    size: IntProperty(name="Size", default=1024, min=16, max=16384)
+    name: StringProperty(name="Name", default="")
+
+    def execute(self, context):
+        import numpy as np
+        from ..addon import texture_objects as tex
+        s = _take(context).headtake
+        mesh = s.head.data
+        if not mesh.uv_layers:
+            self.report({"ERROR"}, "Head Take: unwrap the head before making its texture")
+            return {"CANCELLED"}
+        name = self.name or f"{s.take_name} texture"
+        image = tex.image_from_pixels(name, np.full((self.size, self.size, 3), 0.8, np.float32))
+        mat = tex.textured_material(f"{s.take_name} painted", image, mesh.uv_layers.active.name)
+        if s.checker:
+            tex.show_checker(s, False)
+        if len(mesh.materials):
+            mesh.materials[0] = mat
+        else:
+            mesh.materials.append(mat)
+        s.surface_material = mat
+        self.report({"INFO"}, f"Texture '{image.name}' ({self.size} x {self.size}) ready to paint")
+        return {"FINISHED"}
+
+
+class HEADTAKE_OT_save_texture(_TakeOperator, bpy.types.Operator):
+    """Save the head's texture through OpenImageIO (PNG 8/16-bit, OpenEXR 16/32-bit)"""
+    bl_idname = "headtake.save_texture"
+    bl_label = "Save Texture"
+    bl_options = {"REGISTER"}
+
+    filepath: StringProperty(name="File", subtype="FILE_PATH")
+    bits: EnumProperty(name="Bits", items=(("8", "8", ""), ("16", "16", ""), ("32", "32", "")), default="8")
+
+    def invoke(self, context, event):
+        context.window_manager.fileselect_add(self)
+        return {"RUNNING_MODAL"}
+
+    def execute(self, context):
+        from ..addon import texture_objects as tex
+        s = _take(context).headtake
+        mat = s.surface_material or (s.head.data.materials[0] if len(s.head.data.materials) else None)
+        node = next((n for n in mat.node_tree.nodes if n.bl_idname == "ShaderNodeTexImage" and n.image), None) \
+            if mat else None
+        if node is None:
+            self.report({"ERROR"}, "Head Take: the head's material has no texture to save")
+            return {"CANCELLED"}
+        try:
+            path = tex.save_image(node.image, Path(bpy.path.abspath(self.filepath)), int(self.bits))
+        except (ValueError, OSError) as exc:
+            self.report({"ERROR"}, f"Head Take: {exc}")
+            return {"CANCELLED"}
+        self.report({"INFO"}, f"Saved {path}")
+        return {"FINISHED"}
+
+
+class HEADTAKE_OT_texture_from_images(_TakeOperator, bpy.types.Operator):
+    """Project calibrated photos of one frame into the take's texture, filling unseen texels by symmetry and inpainting"""
+    bl_idname = "headtake.texture_from_images"
+    bl_label = "Texture from Images"
+    bl_options = {"REGISTER", "UNDO"}
+
+    directory: StringProperty(name="Folder", subtype="DIR_PATH",
+                              description="Folder holding rig.json and one image per camera, <camera>.png")
+    size: IntProperty(name="Size", default=1024, min=16, max=8192)
+    frame: IntProperty(name="Take Frame", default=-1, description="Frame the images show (-1: the current one)")
+
+    def invoke(self, context, event):
+        context.window_manager.fileselect_add(self)
+        return {"RUNNING_MODAL"}
+
+    def execute(self, context):
+        from ..addon import take_texture
+        from ..core.errors import TakeError
+        s = _take(context).headtake
+        from ..addon.take_edits import take_frame
+        frame = take_frame(s, context.scene) if self.frame < 0 else self.frame
+        started = time.perf_counter()
+        wm = context.window_manager
+        wm.progress_begin(0, 1)
+        try:
+            result = take_texture.texture_from_folder(s, Path(bpy.path.abspath(self.directory)), frame, self.size)
+        except (TakeError, ValueError, OSError) as exc:
+            self.report({"ERROR"}, f"Head Take: {exc}")
+            return {"CANCELLED"}
+        finally:
+            wm.progress_end()
+        self.report({"INFO"}, f"Texture from {result['views']} views: {result['seen']:.0%} of texels seen, "
+                              f"{result['mirrored']:.0%} filled by symmetry, the rest inpainted; wrote "
+                              f"{result['texture']} ({time.perf_counter() - started:.1f} s)")
+        return {"FINISHED"}
+
+
+classes = (HEADTAKE_OT_unwrap, HEADTAKE_OT_uv_quality, HEADTAKE_OT_uv_checker, HEADTAKE_OT_new_texture,
+           HEADTAKE_OT_save_texture, HEADTAKE_OT_texture_from_images)

@@ -1,0 +1,101 @@
+"""The shared UV layout and texture in Blender: unwrap, identical UVs on every frame, quality,
+checker, texture files, and a texture projected back from 12 Cycles views of the known albedo."""
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from test_blender_import import import_take
+from test_blender_warp import cp_object, take_settings
+
+
+def evaluated_uvs(bpy, obj):
+    mesh = obj.evaluated_get(bpy.context.evaluated_depsgraph_get()).data
+    uv = np.empty(len(mesh.loops) * 2, np.float32)
+    mesh.uv_layers.active.data.foreach_get("uv", uv)
+    return uv
+
+
+def test_unwrapped_uvs_are_identical_on_every_frame_and_through_edits(blender, sample_take_dir):
+    bpy = blender
+    folder, take, _ = sample_take_dir
+    import_take(bpy, folder)
+    s = take_settings(bpy)
+    assert bpy.ops.headtake.unwrap(resolution=512) == {"FINISHED"}
+    assert s.head.data.uv_layers.active.name == "Head Take Atlas" and s.uv_charts > 1
+    stored = np.empty(len(s.head.data.loops) * 2, np.float32)
+    s.head.data.uv_layers.active.data.foreach_get("uv", stored)
+    bpy.context.scene.frame_set(s.first_frame + 10)
+    cp_object(s, "nose_tip").location = (0.0, -0.006, 0.0)
+    assert bpy.ops.headtake.propagate_edit(name="nose") == {"FINISHED"}
+    moved = False
+    for t in (0, 30, 45, 89):
+        bpy.context.scene.frame_set(s.first_frame + t)
+        assert np.array_equal(evaluated_uvs(bpy, s.head), stored)
+        mesh = s.head.evaluated_get(bpy.context.evaluated_depsgraph_get()).data
+        co = np.empty(len(mesh.vertices) * 3, np.float32)
+        mesh.vertices.foreach_get("co", co)
+        moved |= bool(np.abs(co.reshape(-1, 3) - take.vertices[t]).max() > 1e-3)
+    assert moved, "the edit is live while the UVs stay put"
+
+
+def test_quality_checker_and_texture_files(blender, sample_take_dir, tmp_path):
+    bpy = blender
+    from headtake.core.texture_io import read_texture
+    folder, take, _ = sample_take_dir
+    import_take(bpy, folder)
+    s = take_settings(bpy)
+    bpy.ops.headtake.unwrap(resolution=512)
+    assert bpy.ops.headtake.uv_quality() == {"FINISHED"}
+    assert s.uv_overlaps == 0 and 0 <= s.uv_angle < 0.05 and s.uv_texel_use > 0.4
+    assert "ht_uv_distortion" in s.head.data.color_attributes
+    albedo = s.head.data.materials[0]
+    bpy.ops.headtake.uv_checker(show=True)
+    assert s.head.data.materials[0].name == "Head Take Checker" and s.checker
+    bpy.ops.headtake.uv_checker(show=False)
+    assert s.head.data.materials[0] == albedo and not s.checker
+    assert bpy.ops.headtake.new_texture(size=64) == {"FINISHED"}
+    for name, bits in (("paint.png", "16"), ("paint.exr", "32")):
+        assert bpy.ops.headtake.save_texture(filepath=str(tmp_path / name), bits=bits) == {"FINISHED"}
+        img = read_texture(tmp_path / name)
+        assert img.shape == (64, 64, 3) and np.allclose(img, 0.8, atol=2e-3)
+    with pytest.raises(RuntimeError, match="cannot write 32-bit .png"):
+        bpy.ops.headtake.save_texture(filepath=str(tmp_path / "bad.png"), bits="32")
+
+
+def test_texture_projected_from_twelve_cycles_views(blender, ext, sample_take_dir, tmp_path):
+    """Render the known albedo (emission) from NeP's 12-camera rig, project back: >= 30 dB."""
+    bpy = blender
+    from headtake.core.cameras import arc_rig
+    from headtake.core.project import psnr
+    from headtake.core.rig import write_rig
+    from headtake.core.texture_io import read_texture
+    folder, take, _ = sample_take_dir
+    import_take(bpy, folder)
+    s = take_settings(bpy)
+    scene = bpy.context.scene
+    frame = 0
+    scene.frame_set(s.first_frame + frame)
+    rig = arc_rig(count=12, arc_degrees=120, distance=0.75, width=512, height=374, fov_degrees=26,
+                  facing=tuple(take.vertices[0][[cp.vertex for cp in take.control_points if cp.name == "nose_tip"]][0]
+                               - take.vertices[0].mean(0)))
+    rig_coll = bpy.data.collections.new("rig")
+    scene.collection.children.link(rig_coll)
+    import importlib
+    rig_objects = importlib.import_module(f"{ext.__name__}.addon.rig_objects")
+    cams = rig_objects.create_rig(rig, rig_coll, scene)
+    capture = tmp_path / "capture"
+    rig_objects.render_flat_views(scene, s.head, cams, capture, samples=1)
+    write_rig(rig, capture / "rig.json")
+    s.head.data.uv_layers.active = s.head.data.uv_layers["UVMap"]
+    assert bpy.ops.headtake.texture_from_images(directory=str(capture), size=256, frame=frame) == {"FINISHED"}
+    got = read_texture(capture / "texture_projected.png")
+    seen = read_texture(capture / "texture_confidence.png")[..., 0] > 0
+    truth = read_texture(folder / "texture.png")[..., :3]
+    assert seen.mean() > 0.25
+    value = psnr(got, truth, seen)
+    print(f"projection PSNR on seen texels: {value:.2f} dB")
+    assert value >= 30.0, value
+    assert s.head.data.materials[0].name.endswith("projected")
