@@ -1,6 +1,8 @@
 """The demo: build the sample take, install the extension from its zip, import the take headless,
-edit it on one frame (larger eyes, a narrower nose) and propagate the edit, save out/demo/take.blend
-and render out/demo/contact_sheet.png (first, middle and last frames; original above, edited below).
+edit it on one frame (larger eyes, a narrower nose) and propagate the edit, save out/demo/take.blend,
+render out/demo/contact_sheet.png (first, middle and last frames; original above, edited below),
+then unwrap the take into one shared UV layout and render out/demo/uv_checker.png (the checker on the
+same three frames).
 
     .venv/bin/python tools/demo.py [--vertices 10000] [--frames 90] [--out out/demo]
 """
@@ -159,6 +161,20 @@ def main() -> None:
     render_contact_sheet(bpy, [first, middle, last], [f"frame {f - first}" for f in (first, middle, last)],
                          sheet, rows=[("original", original), ("edited", edited)])
     log(f"contact sheet: {sheet} ({time.perf_counter() - t0:.1f} s)")
+
+    # One UV layout for the whole take: unwrap frame 0 with xatlas, show the checker on three frames.
+    t0 = time.perf_counter()
+    bpy.context.view_layer.objects.active = settings.head
+    bpy.ops.headtake.unwrap(resolution=1024)
+    bpy.ops.headtake.uv_quality()
+    bpy.ops.headtake.uv_checker(show=True)
+    checker = out / "uv_checker.png"
+    render_contact_sheet(bpy, [first, middle, last], [f"frame {f - first}" for f in (first, middle, last)],
+                         checker, rows=[("UV checker", None)])
+    bpy.ops.headtake.uv_checker(show=False)
+    bpy.ops.wm.save_as_mainfile(filepath=str(blend))
+    log(f"uv checker: {checker} ({settings.uv_charts} charts, angle {settings.uv_angle:.4f}, "
+        f"texel use {settings.uv_texel_use:.0%}; {time.perf_counter() - t0:.1f} s)")
     log(f"done in {time.perf_counter() - started:.1f} s")
 
 
