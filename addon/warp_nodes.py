@@ -13,8 +13,12 @@ from __future__ import annotations
 
 import bpy
 
+import os
+
 CORE_NAME = "Head Take Warp Core"
-CORE_VERSION = 5
+ASSET_FILE = "assets/warp_nodes.blend"   # built by tools/build_node_assets.py, shipped in the zip
+PREBUILT_LIVE_COUNTS = (96,)
+CORE_VERSION = 6
 LOCAL_REACH = 4.5  # radii: beyond, a LOCAL edit moves a vertex by < 1e-9 of its size
 BOUND_KEEP = 8
 MODIFIER = "Head Take Warp"
@@ -27,6 +31,7 @@ class Builder:
     def __init__(self, tree):
         self.tree = tree
         self.x = 0
+        self._inputs = {}  # one input node (position, index, named attribute) serves every use
 
     def node(self, kind, inputs=(), **props):
         n = self.tree.nodes.new(kind)
@@ -35,8 +40,6 @@ class Builder:
         for i, value in enumerate(inputs):
             if value is not None:
                 self.set(n.inputs[i], value)
-        self.x += 180
-        n.location = (self.x, 0)
         return n
 
     def set(self, socket, value):
@@ -57,8 +60,14 @@ class Builder:
             self.set(n.inputs[3], scale)
         return n.outputs[1] if op in ("DOT_PRODUCT", "LENGTH", "DISTANCE") else n.outputs[0]
 
+    def _shared(self, key, make):
+        if key not in self._inputs:
+            self._inputs[key] = make()
+        return self._inputs[key]
+
     def named(self, name, data_type):
-        return self.node("GeometryNodeInputNamedAttribute", (name,), data_type=data_type).outputs["Attribute"]
+        return self._shared(("named", name, data_type), lambda: self.node(
+            "GeometryNodeInputNamedAttribute", (name,), data_type=data_type).outputs["Attribute"])
 
     def store(self, geometry, name, value, data_type, selection=None):  # noqa: PLR0913
         n = self.node("GeometryNodeStoreNamedAttribute", data_type=data_type, domain="POINT")
@@ -92,10 +101,10 @@ class Builder:
         return n.outputs[0]
 
     def position(self):
-        return self.node("GeometryNodeInputPosition").outputs[0]
+        return self._shared("position", lambda: self.node("GeometryNodeInputPosition").outputs[0])
 
     def index(self):
-        return self.node("GeometryNodeInputIndex").outputs[0]
+        return self._shared("index", lambda: self.node("GeometryNodeInputIndex").outputs[0])
 
 
 def _socket(tree, name, kind, in_out="INPUT", default=None, minimum=None):
@@ -184,11 +193,32 @@ def _offset(b, geometry, offset, selection=None):
     return b.remove(n.outputs["Geometry"], "ht_acc")
 
 
-def core_group() -> bpy.types.GeometryNodeTree:
-    """The shared warp group, rebuilt when missing or of an older version."""
+def _append_asset(name: str, version: int):
+    """The node group `name` appended from the shipped asset file, if it holds that version."""
+    path = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))), ASSET_FILE)
+    if not os.path.isfile(path):
+        return None
+    with bpy.data.libraries.load(path, link=False) as (src, dst):
+        dst.node_groups = [name] if name in src.node_groups else []
+    tree = dst.node_groups[0] if dst.node_groups else None
+    if tree is not None and tree.get("headtake_version") != version:
+        bpy.data.node_groups.remove(tree)
+        return None
+    if tree is not None:
+        tree.use_fake_user = False
+        tree.name = name
+    return tree
+
+
+def core_group(fresh: bool = False) -> bpy.types.GeometryNodeTree:
+    """The shared warp group: the file's own if current, else the shipped asset, else built here."""
     tree = bpy.data.node_groups.get(CORE_NAME)
     if tree is not None and tree.get("headtake_version") == CORE_VERSION:
         return tree
+    if tree is None and not fresh:
+        tree = _append_asset(CORE_NAME, CORE_VERSION)
+        if tree is not None:
+            return tree
     if tree is None:
         tree = bpy.data.node_groups.new(CORE_NAME, "GeometryNodeTree")
     tree.nodes.clear()
@@ -254,7 +284,7 @@ def core_group() -> bpy.types.GeometryNodeTree:
 LIVE_VERSION = 1
 
 
-def live_targets_group(count: int) -> bpy.types.GeometryNodeTree:
+def live_targets_group(count: int, fresh: bool = False) -> bpy.types.GeometryNodeTree:
     """Points at the `count` objects given as inputs, in input order (shared by takes of that size).
 
     Built once per count: a take's group then only sets its object inputs, which is instant.
@@ -263,6 +293,10 @@ def live_targets_group(count: int) -> bpy.types.GeometryNodeTree:
     tree = bpy.data.node_groups.get(name)
     if tree is not None and tree.get("headtake_version") == LIVE_VERSION:
         return tree
+    if tree is None and not fresh:
+        tree = _append_asset(name, LIVE_VERSION)
+        if tree is not None:
+            return tree
     if tree is None:
         tree = bpy.data.node_groups.new(name, "GeometryNodeTree")
     tree.nodes.clear()

@@ -44,6 +44,7 @@ def test_zip_holds_the_code_and_wheels_and_nothing_else(extension_zip):
     for wheel in manifest()["wheels"]:
         assert wheel.removeprefix("./") in names
     assert "__init__.py" in names and "core/take.py" in names and "addon/registry.py" in names
+    assert "assets/warp_nodes.blend" in names  # the prebuilt node groups
     for unwanted in ("tests/", "benchmarks/", "tools/", ".venv", ".git/", "out/", "__pycache__"):
         assert not any(n.startswith(unwanted) or f"/{unwanted}" in n for n in names), unwanted
 
@@ -67,3 +68,14 @@ def test_install_enable_use_disable_uninstall_in_an_artists_blender(extension_zi
     findings = json.loads(last)
     assert result.returncode == 0 and findings.get("ok"), result.stdout[-3000:] + result.stderr[-3000:]
     assert findings["versions"]["OpenImageIO"]  # Blender's own copy
+
+
+def test_import_uses_the_prebuilt_current_node_groups(blender, ext, small_take):
+    import importlib
+    bpy = blender
+    warp_nodes = importlib.import_module(f"{ext.__name__}.addon.warp_nodes")
+    folder, _take = small_take
+    assert bpy.ops.headtake.import_take(filepath=str(folder / "take.json")) == {"FINISHED"}
+    core = bpy.data.node_groups[warp_nodes.CORE_NAME]
+    assert core["headtake_version"] == warp_nodes.CORE_VERSION and not core.use_fake_user
+    assert core.library is None  # appended, not linked: the .blend stands alone

@@ -3,7 +3,8 @@
     .venv/bin/python tools/build_extension.py [--output-dir dist]
 
 Fetches the wheels the manifest lists into ./wheels (pip download, exact versions, linux-x64),
-validates the source tree, builds dist/headtake-<version>.zip and prints its path.
+builds the warp's node groups into assets/warp_nodes.blend, validates the source tree, builds
+dist/headtake-<version>.zip and prints its path.
 """
 from __future__ import annotations
 
@@ -46,6 +47,8 @@ def fetch_wheels(manifest: dict) -> None:
 def build(output_dir: Path) -> Path:
     manifest = tomllib.loads((ROOT / "blender_manifest.toml").read_text())
     fetch_wheels(manifest)
+    subprocess.run([sys.executable, str(ROOT / "tools" / "build_node_assets.py")], check=True,
+                   stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     tool = blender_ext_tool()
     subprocess.run([sys.executable, str(tool), "validate", str(ROOT)], check=True)
     output_dir.mkdir(parents=True, exist_ok=True)
