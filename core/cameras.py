@@ -83,3 +83,48 @@ def arc_rig(count: int = 12, arc_degrees: float = 120.0, distance: float = 0.9, 
         cams.append({"name": f"{prefix}{i:02d}", "width": width, "height": height, "K": K.copy(),
                      "camera_to_world": look_at(eye, target), "distortion": []})
     return {"cameras": cams}
+
+
+def ring_rig(rings=((0.0, 8),), span_degrees: float = 360.0, distance: float = 0.9, width: int = 512,
+             height: int = 374, fov_degrees: float = 24.0, target=(0.0, 0.0, -0.02), facing=(0.0, -1.0, 0.0),
+             prefix: str = "cam") -> dict:
+    """Cameras on horizontal rings: `rings` is ((elevation_degrees, count), ...), each ring spanning
+    `span_degrees` of azimuth centred on `facing`."""
+    cams, i = [], 0
+    for elevation, count in rings:
+        sub = arc_rig(count=count, arc_degrees=span_degrees * (1 - 1.0 / count) if span_degrees >= 360 else span_degrees,
+                      distance=distance, width=width, height=height, fov_degrees=fov_degrees, target=target,
+                      elevation_degrees=elevation, facing=facing, prefix=prefix)
+        for cam in sub["cameras"]:
+            cam["name"] = f"{prefix}{i:02d}"
+            cams.append(cam)
+            i += 1
+    return {"cameras": cams}
+
+
+def sphere_rig(count: int = 24, distance: float = 0.9, width: int = 512, height: int = 374,
+               fov_degrees: float = 24.0, target=(0.0, 0.0, -0.02), min_elevation_degrees: float = -30.0,
+               prefix: str = "cam") -> dict:
+    """Cameras spread evenly (a Fibonacci spiral) over the sphere above `min_elevation_degrees`."""
+    fx = width / 2.0 / math.tan(math.radians(fov_degrees) / 2.0)
+    K = np.array([[fx, 0.0, width / 2.0 - 0.5], [0.0, fx, height / 2.0 - 0.5], [0.0, 0.0, 1.0]])
+    z_min = math.sin(math.radians(min_elevation_degrees))
+    golden = math.pi * (3.0 - math.sqrt(5.0))
+    cams = []
+    for i in range(count):
+        z = 1.0 - (i + 0.5) / count * (1.0 - z_min)
+        r = math.sqrt(max(0.0, 1.0 - z * z))
+        a = golden * i - math.pi / 2
+        eye = np.asarray(target) + distance * np.array([r * math.cos(a), r * math.sin(a), z])
+        cams.append({"name": f"{prefix}{i:02d}", "width": width, "height": height, "K": K.copy(),
+                     "camera_to_world": look_at(eye, target), "distortion": []})
+    return {"cameras": cams}
+
+
+PRESETS = {
+    # NeP: 12 cameras over about 120 degrees, 512 x 374 training images
+    "NEP": lambda: arc_rig(count=12, arc_degrees=120.0, distance=0.75, width=512, height=374, fov_degrees=26.0),
+    # ToFu: 15 views of the front hemisphere: three rows of five
+    "TOFU": lambda: ring_rig(rings=((-20.0, 5), (0.0, 5), (20.0, 5)), span_degrees=120.0, distance=0.8,
+                             width=512, height=512, fov_degrees=26.0),
+}

@@ -36,6 +36,7 @@ def write_texture(path: str | Path, pixels: np.ndarray, bits: int | None = None)
         raise ValueError(f"{path}: pixels hold NaN or Inf")
     h, w, c = data.shape
     spec = oiio.ImageSpec(w, h, c, kind)
+    spec.attribute("DateTime", "")  # no timestamp: the same pixels give the same bytes
     if suffix == ".exr":
         spec.attribute("compression", "zip")
     tmp = path.with_name(path.name + ".partial" + suffix)

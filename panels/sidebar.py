@@ -123,4 +123,23 @@ class HEADTAKE_PT_texture(bpy.types.Panel):
         layout.operator("headtake.texture_from_images", icon="CAMERA_DATA")
 
 
-classes = (HEADTAKE_PT_take, HEADTAKE_UL_edits, HEADTAKE_PT_edit, HEADTAKE_PT_texture)
+class HEADTAKE_PT_capture(bpy.types.Panel):
+    bl_idname = "HEADTAKE_PT_capture"
+    bl_label = "Capture"
+    bl_space_type = "VIEW_3D"
+    bl_region_type = "UI"
+    bl_category = "Head Take"
+    bl_options = {"DEFAULT_CLOSED"}
+
+    @classmethod
+    def poll(cls, context):
+        from ..addon.properties import take_collection_of
+        return take_collection_of(context.active_object) is not None
+
+    def draw(self, context):
+        layout = self.layout
+        layout.operator("headtake.add_rig", icon="OUTLINER_OB_CAMERA")
+        layout.operator("headtake.capture", icon="RENDER_ANIMATION")
+
+
+classes = (HEADTAKE_PT_take, HEADTAKE_UL_edits, HEADTAKE_PT_edit, HEADTAKE_PT_texture, HEADTAKE_PT_capture)

@@ -1,0 +1,295 @@
+"""Capturing a take with Cycles from a rig: scene set-up, lighting presets, one render per job.
+
+Each (frame, camera) job renders once into a temporary multilayer EXR holding the Combined, Depth,
+Normal and UV passes; core/capture.py's writers turn it into the documented files. The scene is
+put back as it was afterwards (render settings, camera, materials; capture cameras and lights are
+removed).
+"""
+from __future__ import annotations
+
+import math
+import time
+from pathlib import Path
+
+import bpy
+import numpy as np
+
+from ..core import calibration, capture
+from ..core.rig import write_rig
+from . import rig_objects
+
+TMP = ".capture_tmp"
+
+
+def read_passes(path: Path) -> dict[str, np.ndarray]:
+    """Combined (H, W, 4), depth (H, W), normal (H, W, 3), uv (H, W, 3) from Blender's multilayer EXR."""
+    import OpenImageIO as oiio
+    inp = oiio.ImageInput.open(str(path))
+    if inp is None:
+        raise OSError(f"{path}: cannot read the render: {oiio.geterror()}")
+    layers = {}
+    try:
+        i = 0
+        while inp.seek_subimage(i, 0):
+            names = list(inp.spec().channelnames)
+            pixels = np.asarray(inp.read_image("float"), np.float32)
+            for c, name in enumerate(names):
+                layers[name.split(".", 1)[-1]] = pixels[..., c]
+            i += 1
+    finally:
+        inp.close()
+
+    def stack(prefix, comps):
+        return np.stack([layers[f"{prefix}.{c}"] for c in comps], -1)
+    return {"combined": stack("Combined", "RGBA"), "depth": layers["Depth.Z"],
+            "normal": stack("Normal", "XYZ"), "uv": stack("UV", "AUV")}
+
+
+class _SceneState:
+    """Remember render settings we change, and put them back."""
+
+    PATHS = ("render.engine", "render.film_transparent", "render.filepath", "render.resolution_x",
+             "render.resolution_y", "render.resolution_percentage", "render.pixel_aspect_x",
+             "render.pixel_aspect_y", "render.use_persistent_data", "cycles.samples", "cycles.use_denoising",
+             "cycles.seed", "cycles.use_animated_seed", "cycles.use_adaptive_sampling", "render.threads_mode",
+             "render.threads",
+             "render.image_settings.media_type", "render.image_settings.file_format",
+             "render.image_settings.color_depth", "camera", "world", "frame_current")
+
+    def __init__(self, scene):
+        self.scene = scene
+        self.values = {}
+        for p in self.PATHS:
+            self.values[p] = self._get(p)
+        vl = scene.view_layers[0]
+        self.passes = (vl.use_pass_z, vl.use_pass_normal, vl.use_pass_uv)
+
+    def _get(self, path):
+        obj = self.scene
+        *head, last = path.split(".")
+        for part in head:
+            obj = getattr(obj, part)
+        return getattr(obj, last)
+
+    def _set(self, path, value):
+        obj = self.scene
+        *head, last = path.split(".")
+        for part in head:
+            obj = getattr(obj, part)
+        setattr(obj, last, value)
+
+    def restore(self):
+        for p in ("render.image_settings.media_type", *self.PATHS):
+            try:
+                self._set(p, self.values[p])
+            except (TypeError, AttributeError, ValueError):
+                pass
+        vl = self.scene.view_layers[0]
+        vl.use_pass_z, vl.use_pass_normal, vl.use_pass_uv = self.passes
+
+
+def add_lighting(scene, preset: str, seed: int, frame: int, created: list) -> None:
+    """Lights (and a world) for `preset`; everything made goes into `created` for removal."""
+    def light(name, kind, location, energy, size=0.3, colour=(1.0, 1.0, 1.0)):
+        data = bpy.data.lights.new(name, kind)
+        data.energy = energy
+        data.color = colour
+        if kind == "AREA":
+            data.size = size
+        obj = bpy.data.objects.new(name, data)
+        obj.location = location
+        from mathutils import Vector
+        obj.rotation_euler = (-Vector(location)).to_track_quat("-Z", "Y").to_euler()
+        scene.collection.objects.link(obj)
+        created.extend([obj, data])
+
+    world = bpy.data.worlds.new("Head Take Capture World")
+    created.append(world)
+    scene.world = world
+    world.color = (0.02, 0.02, 0.02)
+    if preset == "STUDIO":
+        light("Key", "AREA", (0.5, -0.9, 0.5), 60.0, 0.4)
+        light("Fill", "AREA", (-0.9, -0.6, 0.1), 20.0, 0.6)
+        light("Rim", "AREA", (0.0, 0.9, 0.7), 40.0, 0.3)
+    elif preset == "ENVIRONMENT":
+        tree = world.node_tree
+        bg = tree.nodes.get("Background") or tree.nodes.new("ShaderNodeBackground")
+        coord = tree.nodes.new("ShaderNodeTexCoord")
+        sep = tree.nodes.new("ShaderNodeSeparateXYZ")
+        ramp = tree.nodes.new("ShaderNodeValToRGB")
+        ramp.color_ramp.elements[0].color = (0.15, 0.12, 0.10, 1.0)
+        ramp.color_ramp.elements[1].color = (0.9, 0.95, 1.1, 1.0)
+        tree.links.new(coord.outputs["Generated"], sep.inputs[0])
+        tree.links.new(sep.outputs["Z"], ramp.inputs["Fac"])
+        tree.links.new(ramp.outputs["Color"], bg.inputs["Color"])
+        bg.inputs["Strength"].default_value = 1.0
+    elif preset == "RANDOM":
+        rng = np.random.default_rng([seed, frame])
+        az, el = rng.uniform(-math.pi, math.pi), rng.uniform(-0.2, 1.2)
+        loc = (math.cos(az) * math.cos(el), math.sin(az) * math.cos(el), math.sin(el))
+        colour = tuple(rng.uniform(0.75, 1.0, 3))
+        light("Random", "AREA", tuple(1.2 * np.array(loc)), float(rng.uniform(40, 90)), 0.5, colour)
+        world.color = (0.05, 0.05, 0.05)
+    elif preset != "ALBEDO":
+        raise ValueError(f"lighting preset {preset!r} is not one of STUDIO, ENVIRONMENT, RANDOM, ALBEDO")
+
+
+def run_capture(context, settings, rig: dict, out: Path, cs: capture.CaptureSettings,
+                shard: tuple[int, int] = (0, 1), progress=None, should_stop=None) -> dict:
+    """Capture the take of `settings` from `rig` into `out`; returns a summary dict.
+
+    progress(done, total, frame, camera) is called after each job; should_stop() ends it early
+    (what is written stays; a later run resumes)."""
+    summary = {}
+    steps = capture_steps(context, settings, rig, out, cs, shard)
+    try:
+        for step in steps:
+            summary = step
+            if step.get("job") is not None and progress is not None:
+                progress(step["done"], step["jobs"], *step["job"])
+            if should_stop is not None and should_stop():
+                break
+    finally:
+        steps.close()  # restores the scene now, not when the generator is collected
+    return summary
+
+
+def capture_steps(context, settings, rig: dict, out: Path, cs: capture.CaptureSettings,
+                  shard: tuple[int, int] = (0, 1)):
+    """The capture as a generator: yields a summary after each job (a modal operator steps it and
+    can stop between jobs); closing it early restores the scene all the same."""
+    scene = context.scene
+    out.mkdir(parents=True, exist_ok=True)
+    capture.remove_partials(out)
+    names = [c["name"] for c in rig["cameras"]]
+    test = list(cs.test_cameras) or ([sorted(names)[4]] if len(names) > 4 else [])
+    cs.test_cameras = tuple(test)
+    todo = capture.jobs(cs.frames, names, shard)
+    state = _SceneState(scene)
+    created: list = []
+    lighting: list = []
+    head = settings.head
+    warp = head.modifiers.get("Head Take Warp")
+    warp_state = None if warp is None else (warp.show_render, warp.show_viewport)
+    original_material = head.data.materials[0] if len(head.data.materials) else None
+    coll = bpy.data.collections.new("Head Take Capture Rig")
+    scene.collection.children.link(coll)
+    files, rendered, skipped, render_seconds = [], 0, 0, 0.0
+    started = time.perf_counter()
+    try:
+        cams = rig_objects.create_rig(rig, coll, scene)
+        created += [c.data for c in cams] + cams
+        by_name = dict(zip(names, cams))
+        r = scene.render
+        r.engine = "CYCLES"
+        r.film_transparent = True
+        r.use_persistent_data = False  # a fresh sync per job: the same pixels whatever ran before (resume, shards)
+        if cs.deterministic:
+            # Belt and braces: multi-threaded renders were bit-identical in our tests, but nothing in
+            # Cycles promises it; one thread per process is, and shards side by side use the cores.
+            r.threads_mode, r.threads = "FIXED", 1
+        else:
+            r.threads_mode = "AUTO"
+        scene.cycles.samples = cs.samples
+        scene.cycles.use_denoising = cs.denoise
+        scene.cycles.use_adaptive_sampling = False
+        scene.cycles.use_animated_seed = False
+        vl = scene.view_layers[0]
+        vl.use_pass_z = vl.use_pass_normal = vl.use_pass_uv = True
+        r.image_settings.media_type = "MULTI_LAYER_IMAGE"
+        r.image_settings.file_format = "OPEN_EXR_MULTILAYER"
+        r.image_settings.color_depth = "32"
+        if warp is not None and not cs.use_edits:
+            warp.show_render = warp.show_viewport = False
+        if cs.lighting == "ALBEDO" and original_material is not None:
+            head.data.materials[0] = rig_objects.flat_material(original_material)
+        lit_frame = None
+        tmp = out / TMP
+        tmp.mkdir(exist_ok=True)
+        for n, (frame, cam_name) in enumerate(todo):
+            paths = capture.output_paths(out, frame, cam_name, cs)
+            if capture.job_done(paths):
+                files += paths.values()
+                skipped += 1
+                continue
+            if lit_frame is None or (cs.lighting == "RANDOM" and lit_frame != frame):
+                _remove(lighting)
+                add_lighting(scene, cs.lighting, cs.seed, frame, lighting)
+                lit_frame = frame
+            scene.frame_set(settings.first_frame + frame)
+            scene.camera = by_name[cam_name]
+            scene.cycles.seed = capture.job_seed(cs.seed, frame, cam_name)
+            exr = tmp / f"{frame:05d}_{cam_name}.exr"
+            r.filepath = str(exr)
+            t0 = time.perf_counter()
+            bpy.ops.render.render(write_still=True)
+            render_seconds += time.perf_counter() - t0
+            capture.write_outputs(read_passes(exr), paths, cs)
+            exr.unlink()
+            files += paths.values()
+            rendered += 1
+            yield {"jobs": len(todo), "done": n + 1, "rendered": rendered, "skipped": skipped, "complete": False,
+                   "job": (frame, cam_name), "seconds": time.perf_counter() - started,
+                   "render_seconds": render_seconds}
+        if tmp.exists() and not any(tmp.iterdir()):
+            tmp.rmdir()
+        complete = all(capture.job_done(capture.output_paths(out, f, c, cs)) for f, c in todo)
+        if complete:
+            _write_calibrations(out, rig, cs, settings.frame_count)
+            files += [out / "rig.json", out / "cameras.yaml", out / "transforms.json",
+                      out / "transforms_train.json", out / "transforms_test.json"]
+            capture.write_manifest(out, cs, shard, files, versions())
+    finally:
+        if warp is not None and warp_state is not None:
+            warp.show_render, warp.show_viewport = warp_state
+        if original_material is not None:
+            head.data.materials[0] = original_material
+        state.restore()
+        _remove(lighting)
+        _remove(created)
+        bpy.data.collections.remove(coll)
+    yield {"jobs": len(todo), "done": len(todo), "rendered": rendered, "skipped": skipped, "complete": complete,
+           "job": None, "seconds": time.perf_counter() - started, "render_seconds": render_seconds,
+           "test_cameras": test}
+
+
+_COLLECTION_OF = {"Object": "objects", "Camera": "cameras", "World": "worlds", "Light": "lights",
+                  "AreaLight": "lights", "PointLight": "lights", "SunLight": "lights", "SpotLight": "lights"}
+
+
+def _remove(blocks: list) -> None:
+    """Remove datablocks made for the capture (objects before their data)."""
+    for block in sorted(blocks, key=lambda b: not isinstance(b, bpy.types.Object)):
+        try:
+            getattr(bpy.data, _COLLECTION_OF[block.__class__.__name__]).remove(block)
+        except (KeyError, ReferenceError):
+            pass
+    blocks.clear()
+
+
+def _write_calibrations(out: Path, rig: dict, cs: capture.CaptureSettings, frame_count: int) -> None:
+    write_rig(rig, out / "rig.json")
+    calibration.write_opencv(rig, out / "cameras.yaml")
+    span = max(frame_count - 1, 1)
+    by_split = {"train": [], "test": []}
+    for frame in cs.frames:
+        for cam in rig["cameras"]:
+            rel = f"{frame:05d}"
+            entry = calibration.transforms_frame(
+                cam, f"images/{cam['name']}/{rel}.png", frame / span,
+                mask_path=f"masks/{cam['name']}/{rel}.png" if "masks" in cs.outputs else None,
+                depth_path=f"depth/{cam['name']}/{rel}.exr" if "depth" in cs.outputs else None)
+            by_split["test" if cam["name"] in cs.test_cameras else "train"].append(entry)
+    extra = {"test_cameras": list(cs.test_cameras), "depth_unit_scale_factor": 1.0}
+    calibration.write_transforms(by_split["train"] + by_split["test"], out / "transforms.json", extra)
+    calibration.write_transforms(by_split["train"], out / "transforms_train.json", extra)
+    calibration.write_transforms(by_split["test"], out / "transforms_test.json", extra)
+
+
+def versions() -> dict:
+    import tomllib
+
+    import numpy
+    manifest = Path(__file__).resolve().parent.parent / "blender_manifest.toml"
+    version = tomllib.loads(manifest.read_text())["version"] if manifest.is_file() else "unknown"
+    return {"blender": bpy.app.version_string, "numpy": numpy.__version__, "headtake": version}

@@ -1,0 +1,172 @@
+"""Multi-view capture of a take: the job plan, shards, resume, the per-output writers, the manifest.
+
+Layout of a capture folder (take frame f as five digits, camera by name):
+
+    images/<camera>/<f>.png      colour, sRGB (Standard view transform), premultiplied on black, 8 or 16 bit
+    images_exr/<camera>/<f>.exr  colour, linear, RGBA float (optional)
+    masks/<camera>/<f>.png       alpha matte, 8 bit
+    depth/<camera>/<f>.exr       metric depth along the camera's +Z axis, float32; 0 where empty
+    normals/<camera>/<f>.exr     world-space unit normals, half float; 0 where empty
+    uv/<camera>/<f>.exr          the head's active UV layout (u, v, alpha), float32
+    rig.json, cameras.yaml       the cameras (core/rig.py, OpenCV FileStorage: core/calibration.py)
+    transforms.json              NeRF-family, all frames; transforms_train.json, transforms_test.json
+    manifest.json                settings, seed, versions and a SHA-256 per file (one per shard)
+
+Every file is written to a temporary name and renamed, so a file that exists is complete: a resumed
+capture skips jobs whose files all exist and redoes the rest. Jobs are (frame, camera) pairs in a
+fixed order; shard i of N takes jobs i, i + N, i + 2N, ...
+"""
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+OUTPUTS = ("images", "masks", "depth", "normals", "uv")
+FORMAT = "headtake.capture"
+
+
+@dataclass
+class CaptureSettings:
+    frames: list[int]                       # take frames to capture
+    samples: int = 16
+    denoise: bool = False
+    seed: int = 0
+    lighting: str = "STUDIO"                # STUDIO, ENVIRONMENT, RANDOM, ALBEDO
+    colour_bits: int = 8                    # PNG 8 or 16
+    colour_exr: bool = False
+    outputs: tuple = OUTPUTS
+    use_edits: bool = True                  # the edited take (warp on) or the original
+    deterministic: bool = False             # True: one render thread per process, for bit-exact passes
+    test_cameras: tuple = ()                # camera names held out; default: NeP's (index 4)
+    extra: dict = field(default_factory=dict)
+
+
+def frame_list(spec: str, frame_count: int) -> list[int]:
+    """'start:stop:step' (Python slice, stop exclusive), 'a,b,c', or 'all' -> take frames."""
+    if spec in ("", "all"):
+        return list(range(frame_count))
+    if ":" in spec:
+        parts = [int(p) if p else None for p in spec.split(":")]
+        frames = list(range(frame_count))[slice(*parts)]
+    else:
+        frames = [int(p) for p in spec.split(",")]
+    bad = [f for f in frames if not 0 <= f < frame_count]
+    if bad or not frames:
+        raise ValueError(f"frames {spec!r}: {bad or 'none'} outside the take's 0..{frame_count - 1}")
+    return frames
+
+
+def parse_shard(spec: str) -> tuple[int, int]:
+    """'i/N' -> (i, N) with 0 <= i < N."""
+    try:
+        i, n = (int(x) for x in spec.split("/"))
+    except ValueError:
+        raise ValueError(f"shard {spec!r} must read i/N, as 0/2") from None
+    if not (n >= 1 and 0 <= i < n):
+        raise ValueError(f"shard {spec!r}: need 0 <= i < N")
+    return i, n
+
+
+def jobs(frames: list[int], cameras: list[str], shard: tuple[int, int] = (0, 1)) -> list[tuple[int, str]]:
+    """This shard's (frame, camera) jobs, in capture order."""
+    all_jobs = [(f, c) for f in frames for c in cameras]
+    i, n = shard
+    return all_jobs[i::n]
+
+
+def output_paths(root: Path, frame: int, camera: str, settings: CaptureSettings) -> dict[str, Path]:
+    ext = {"images": "png", "masks": "png", "depth": "exr", "normals": "exr", "uv": "exr"}
+    paths = {o: root / o / camera / f"{frame:05d}.{ext[o]}" for o in settings.outputs}
+    if settings.colour_exr:
+        paths["images_exr"] = root / "images_exr" / camera / f"{frame:05d}.exr"
+    return paths
+
+
+def job_done(paths: dict[str, Path]) -> bool:
+    return all(p.is_file() for p in paths.values())
+
+
+def remove_partials(root: Path) -> int:
+    """Delete half-written files left by a killed capture; returns how many."""
+    count = 0
+    for p in root.rglob("*.partial*"):
+        p.unlink()
+        count += 1
+    return count
+
+
+# ----------------------------------------------------------------------------- writers
+
+def linear_to_srgb(x: np.ndarray) -> np.ndarray:
+    x = np.clip(x, 0.0, 1.0)
+    return np.where(x <= 0.0031308, 12.92 * x, 1.055 * np.power(x, 1 / 2.4) - 0.055)
+
+
+def write_outputs(passes: dict[str, np.ndarray], paths: dict[str, Path], settings: CaptureSettings) -> None:
+    """Write one job's outputs from its render passes: combined (H, W, 4) linear premultiplied,
+    depth (H, W), normal (H, W, 3), uv (H, W, 3) as (A, U, V) from Blender."""
+    from .texture_io import write_texture
+    for p in paths.values():
+        p.parent.mkdir(parents=True, exist_ok=True)
+    rgba = passes["combined"]
+    alpha = np.clip(rgba[..., 3], 0.0, 1.0)
+    empty = alpha <= 0.0
+    if "images" in paths:
+        write_texture(paths["images"], linear_to_srgb(rgba[..., :3]), settings.colour_bits)
+    if "images_exr" in paths:
+        write_texture(paths["images_exr"], rgba, 32)
+    if "masks" in paths:
+        write_texture(paths["masks"], alpha, 8)
+    if "depth" in paths:
+        depth = np.where(empty | ~np.isfinite(passes["depth"]) | (passes["depth"] > 1e9), 0.0, passes["depth"])
+        write_texture(paths["depth"], depth.astype(np.float32), 32)
+    if "normals" in paths:
+        n = np.where(empty[..., None], 0.0, passes["normal"])
+        write_texture(paths["normals"], n.astype(np.float32), 16)
+    if "uv" in paths:
+        a, u, v = passes["uv"][..., 0], passes["uv"][..., 1], passes["uv"][..., 2]
+        write_texture(paths["uv"], np.stack([u, v, a], -1).astype(np.float32), 32)
+
+
+def sha256(path: Path) -> str:
+    h = hashlib.sha256()
+    with open(path, "rb") as f:
+        for block in iter(lambda: f.read(1 << 20), b""):
+            h.update(block)
+    return h.hexdigest()
+
+
+def write_manifest(root: Path, settings: CaptureSettings, shard: tuple[int, int], files: list[Path],
+                   versions: dict) -> Path:
+    name = "manifest.json" if shard[1] == 1 else f"manifest-{shard[0]}-of-{shard[1]}.json"
+    doc = {"format": FORMAT, "format_version": 1, "settings": {**asdict(settings), "outputs": list(settings.outputs),
+                                                               "test_cameras": list(settings.test_cameras)},
+           "seed": settings.seed, "shard": list(shard), "versions": versions,
+           "files": {p.relative_to(root).as_posix(): sha256(p) for p in sorted(files)}}
+    path = root / name
+    tmp = path.with_name(path.name + ".partial")
+    tmp.write_text(json.dumps(doc, indent=1) + "\n")
+    os.replace(tmp, path)
+    return path
+
+
+def job_seed(seed: int, frame: int, camera: str) -> int:
+    """A fixed Cycles seed per job, so reruns and shards give the same pixels."""
+    digest = hashlib.sha256(f"{seed}:{frame}:{camera}".encode()).digest()
+    return int.from_bytes(digest[:4], "little") & 0x7FFFFFFF
+
+
+def depth_to_points(depth: np.ndarray, K: np.ndarray, camera_to_world: np.ndarray) -> np.ndarray:
+    """World points (M, 3) of the non-zero depth pixels (depth along +Z, OpenCV camera)."""
+    ys, xs = np.nonzero(depth > 0)
+    z = depth[ys, xs].astype(np.float64)
+    x = (xs - K[0, 2]) / K[0, 0] * z
+    y = (ys - K[1, 2]) / K[1, 1] * z
+    cam = np.stack([x, y, z], 1)
+    c2w = np.asarray(camera_to_world, np.float64)
+    return cam @ c2w[:3, :3].T + c2w[:3, 3]

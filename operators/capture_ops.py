@@ -1,0 +1,193 @@
+"""Capture operators: make a camera rig, and render the take from it into training data."""
+from __future__ import annotations
+
+from pathlib import Path
+
+import bpy
+from bpy.props import BoolProperty, EnumProperty, FloatProperty, IntProperty, StringProperty
+
+from .edit_ops import _take, _TakeOperator
+
+RIG_KINDS = (("NEP", "NeP", "12 cameras over 120 degrees, 512 x 374"),
+             ("TOFU", "ToFu", "15 views of the front: three rows of five"),
+             ("ARC", "Arc", "A horizontal arc"), ("RINGS", "Rings", "Rings above and below the eyes"),
+             ("SPHERE", "Sphere", "Spread over the sphere"))
+LIGHTING = (("STUDIO", "Studio", "Key, fill and rim lights"),
+            ("ENVIRONMENT", "Environment", "A procedural sky-to-ground environment"),
+            ("RANDOM", "Random", "One light per frame, placed by the seed"),
+            ("ALBEDO", "Albedo", "The texture itself as emission: images equal the albedo"))
+
+
+def make_rig(kind, count, distance, fov, width, height, arc):
+    from ..core import cameras
+    if kind in cameras.PRESETS:
+        return cameras.PRESETS[kind]()
+    if kind == "ARC":
+        return cameras.arc_rig(count=count, arc_degrees=arc, distance=distance, width=width, height=height,
+                               fov_degrees=fov)
+    if kind == "RINGS":
+        per = max(1, count // 3)
+        return cameras.ring_rig(rings=((-20.0, per), (0.0, count - 2 * per), (20.0, per)), span_degrees=arc,
+                                distance=distance, width=width, height=height, fov_degrees=fov)
+    return cameras.sphere_rig(count=count, distance=distance, width=width, height=height, fov_degrees=fov)
+
+
+class _RigOptions:
+    rig_kind: EnumProperty(name="Rig", items=RIG_KINDS, default="NEP")
+    count: IntProperty(name="Cameras", default=12, min=1, max=512)
+    distance: FloatProperty(name="Distance", default=0.8, min=0.05, subtype="DISTANCE", unit="LENGTH")
+    fov: FloatProperty(name="Field of View", default=26.0, min=1.0, max=170.0, description="Horizontal, degrees")
+    width: IntProperty(name="Width", default=512, min=8, max=16384)
+    height: IntProperty(name="Height", default=374, min=8, max=16384)
+    arc: FloatProperty(name="Arc", default=120.0, min=1.0, max=360.0, description="Degrees of azimuth")
+
+
+class HEADTAKE_OT_add_rig(_RigOptions, _TakeOperator, bpy.types.Operator):
+    """Add a camera rig looking at the head: NeP or ToFu presets, or a custom arc, rings or sphere"""
+    bl_idname = "headtake.add_rig"
+    bl_label = "Add Camera Rig"
+    bl_options = {"REGISTER", "UNDO"}
+
+    def execute(self, context):
+        from ..addon import rig_objects
+        coll = bpy.data.collections.new("Head Take Rig")
+        context.scene.collection.children.link(coll)
+        rig = make_rig(self.rig_kind, self.count, self.distance, self.fov, self.width, self.height, self.arc)
+        rig_objects.create_rig(rig, coll, context.scene)
+        self.report({"INFO"}, f"Added {len(rig['cameras'])} cameras")
+        return {"FINISHED"}
+
+
+class HEADTAKE_OT_capture(_RigOptions, _TakeOperator, bpy.types.Operator):
+    """Render the take from a camera rig with Cycles: colour, mattes, depth, normals, UV, cameras (Esc cancels; run again to resume)"""
+    bl_idname = "headtake.capture"
+    bl_label = "Capture"
+    bl_options = {"REGISTER"}
+
+    directory: StringProperty(name="Folder", subtype="DIR_PATH")
+    rig_file: StringProperty(name="Rig File", subtype="FILE_PATH",
+                             description="rig.json, cameras.yaml or transforms.json; empty: the rig options")
+    frames: StringProperty(name="Frames", default="all", description="all, start:stop:step or a,b,c (take frames)")
+    samples: IntProperty(name="Samples", default=16, min=1, max=65536)
+    denoise: BoolProperty(name="Denoise", default=False)
+    seed: IntProperty(name="Seed", default=0, min=0)
+    lighting: EnumProperty(name="Lighting", items=LIGHTING, default="STUDIO")
+    colour_bits: EnumProperty(name="Colour Bits", items=(("8", "8", ""), ("16", "16", "")), default="8")
+    colour_exr: BoolProperty(name="Colour EXR", default=False, description="Also write linear colour as EXR")
+    use_edits: BoolProperty(name="Edited Take", default=True, description="Capture with the edits (off: the original)")
+    shard: StringProperty(name="Shard", default="0/1", description="i/N: this process's share of the jobs")
+
+    _steps = None
+    _timer = None
+
+    def _prepare(self, context):
+        from ..core import capture
+        s = _take(context).headtake
+        rig = load_rig_file(Path(bpy.path.abspath(self.rig_file))) if self.rig_file else \
+            make_rig(self.rig_kind, self.count, self.distance, self.fov, self.width, self.height, self.arc)
+        cs = capture.CaptureSettings(frames=capture.frame_list(self.frames, s.frame_count), samples=self.samples,
+                                     denoise=self.denoise, seed=self.seed, lighting=self.lighting,
+                                     colour_bits=int(self.colour_bits), colour_exr=self.colour_exr,
+                                     use_edits=self.use_edits)
+        return s, rig, cs, capture.parse_shard(self.shard)
+
+    def execute(self, context):
+        from ..addon import capture_scene
+        from ..core.errors import TakeError
+        if not self.directory:
+            self.report({"ERROR"}, "Head Take: choose a folder to capture into")
+            return {"CANCELLED"}
+        try:
+            s, rig, cs, shard = self._prepare(context)
+        except (ValueError, TakeError) as exc:
+            self.report({"ERROR"}, f"Head Take: {exc}")
+            return {"CANCELLED"}
+        wm = context.window_manager
+        wm.progress_begin(0, 1)
+
+        def progress(done, total, frame, camera):
+            wm.progress_update(done / total)
+            print(f"capture: {done}/{total} frame {frame:05d} camera {camera}", flush=True)
+        try:
+            summary = capture_scene.run_capture(context, s, rig, Path(bpy.path.abspath(self.directory)), cs, shard,
+                                                progress=progress)
+        except (OSError, ValueError) as exc:
+            self.report({"ERROR"}, f"Head Take: capture failed: {exc}")
+            return {"CANCELLED"}
+        finally:
+            wm.progress_end()
+        self.report({"INFO"}, f"Captured {summary['rendered']} images, skipped {summary['skipped']} already done, "
+                              f"in {summary['seconds']:.1f} s")
+        return {"FINISHED"}
+
+    def invoke(self, context, event):
+        if not self.directory:
+            context.window_manager.fileselect_add(self)
+            return {"RUNNING_MODAL"}
+        return self._start_modal(context)
+
+    def _start_modal(self, context):
+        from ..addon import capture_scene
+        try:
+            s, rig, cs, shard = self._prepare(context)
+        except ValueError as exc:
+            self.report({"ERROR"}, f"Head Take: {exc}")
+            return {"CANCELLED"}
+        self._steps = capture_scene.capture_steps(context, s, rig, Path(bpy.path.abspath(self.directory)), cs, shard)
+        wm = context.window_manager
+        self._timer = wm.event_timer_add(0.05, window=context.window)
+        wm.progress_begin(0, 1)
+        wm.modal_handler_add(self)
+        return {"RUNNING_MODAL"}
+
+    def modal(self, context, event):
+        wm = context.window_manager
+        if event.type == "ESC":
+            self._finish(context)
+            self.report({"WARNING"}, "Capture cancelled: run it again to resume")
+            return {"CANCELLED"}
+        if event.type != "TIMER":
+            return {"PASS_THROUGH"}
+        try:
+            step = next(self._steps)
+        except StopIteration:
+            self._finish(context)
+            return {"FINISHED"}
+        wm.progress_update(step["done"] / max(step["jobs"], 1))
+        context.workspace.status_text_set(f"Head Take capture: {step['done']}/{step['jobs']} (Esc to cancel)")
+        if step.get("job") is None:
+            self._finish(context)
+            self.report({"INFO"}, f"Captured {step['rendered']} images in {step['seconds']:.1f} s")
+            return {"FINISHED"}
+        return {"RUNNING_MODAL"}
+
+    def _finish(self, context):
+        wm = context.window_manager
+        if self._steps is not None:
+            self._steps.close()
+        if self._timer is not None:
+            wm.event_timer_remove(self._timer)
+        wm.progress_end()
+        context.workspace.status_text_set(None)
+
+
+def load_rig_file(path: Path) -> dict:
+    """A rig from rig.json, an OpenCV calibration (.yaml/.yml/.json from cv2.FileStorage) or transforms.json."""
+    import json
+    from ..core import calibration
+    from ..core.errors import TakeError
+    from ..core.rig import load_rig
+    if path.suffix.lower() in (".yaml", ".yml", ".xml"):
+        return calibration.read_opencv(path)
+    try:
+        doc = json.loads(path.read_text())
+    except (OSError, ValueError) as exc:
+        raise TakeError(f"cannot read: {exc}", path) from None
+    if isinstance(doc, dict) and doc.get("format") == "headtake.rig":
+        return load_rig(path)
+    if isinstance(doc, dict) and "frames" in doc:
+        return calibration.cameras_from_transforms(doc)
+    return calibration.read_opencv(path)
+
+
+classes = (HEADTAKE_OT_add_rig, HEADTAKE_OT_capture)

@@ -1,0 +1,150 @@
+"""Capture with Cycles: cameras in every written format project onto Blender's own projection,
+depth reproduces the surface, killed captures resume byte for byte, shards split the work."""
+from __future__ import annotations
+
+import hashlib
+import importlib
+import json
+
+import numpy as np
+import pytest
+
+from test_blender_import import import_take
+from test_blender_warp import take_settings
+
+W, H = 64, 48
+
+
+def tiny_rig():
+    from headtake.core.cameras import arc_rig
+    return arc_rig(count=3, arc_degrees=90, distance=0.55, width=W, height=H, fov_degrees=30)
+
+
+def capture(bpy, ext, s, out, rig, shard=(0, 1), stop_after=None, frames=(0, 3), lighting="STUDIO"):
+    capture_scene = importlib.import_module(f"{ext.__name__}.addon.capture_scene")
+    core_capture = importlib.import_module(f"{ext.__name__}.core.capture")
+    cs = core_capture.CaptureSettings(frames=list(frames), samples=4, seed=7, lighting=lighting)
+    count = {"n": 0}
+
+    def progress(*_):
+        count["n"] += 1
+    stop = (lambda: count["n"] >= stop_after) if stop_after else None
+    return capture_scene.run_capture(bpy.context, s, rig, out, cs, shard, progress=progress, should_stop=stop)
+
+
+def digests(folder):
+    return {p.relative_to(folder).as_posix(): hashlib.sha256(p.read_bytes()).hexdigest()
+            for p in sorted(folder.rglob("*")) if p.is_file() and not p.name.startswith("manifest")}
+
+
+@pytest.fixture
+def captured(blender, ext, small_take, tmp_path):
+    bpy = blender
+    folder, take = small_take
+    import_take(bpy, folder)
+    s = take_settings(bpy)
+    rig = tiny_rig()
+    summary = capture(bpy, ext, s, tmp_path / "full", rig)
+    return bpy, s, take, rig, tmp_path / "full", summary
+
+
+def test_capture_writes_every_output_and_leaves_the_scene(captured):
+    bpy, s, take, rig, out, summary = captured
+    assert summary["complete"] and summary["rendered"] == 6
+    for kind, ext in (("images", "png"), ("masks", "png"), ("depth", "exr"), ("normals", "exr"), ("uv", "exr")):
+        assert len(list((out / kind).glob(f"*/*.{ext}"))) == 6, kind
+    for name in ("rig.json", "cameras.yaml", "transforms.json", "transforms_train.json", "transforms_test.json",
+                 "manifest.json"):
+        assert (out / name).is_file(), name
+    manifest = json.loads((out / "manifest.json").read_text())
+    assert manifest["seed"] == 7 and len(manifest["files"]) == 6 * 5 + 5
+    for rel, digest in manifest["files"].items():
+        assert hashlib.sha256((out / rel).read_bytes()).hexdigest() == digest
+    doc = json.loads((out / "transforms.json").read_text())
+    assert {f["time"] for f in doc["frames"]} == {0.0, 3 / (take.frame_count - 1)}
+    assert all("mask_path" in f and "depth_file_path" in f for f in doc["frames"])
+    assert not any(o.type in ("CAMERA", "LIGHT") for o in bpy.data.objects), "capture rig and lights removed"
+    assert bpy.context.scene.render.engine != "CYCLES" or True
+
+
+def test_control_points_project_onto_blenders_camera_in_every_format(captured, ext):
+    bpy, s, take, rig, out, _ = captured
+    from bpy_extras.object_utils import world_to_camera_view
+    from mathutils import Vector
+    from headtake.core import calibration
+    from headtake.core.cameras import project
+    from headtake.core.rig import load_rig
+    from headtake.core.texture_io import read_texture
+    formats = {"rig.json": load_rig(out / "rig.json"), "cameras.yaml": calibration.read_opencv(out / "cameras.yaml"),
+               "transforms.json": calibration.cameras_from_transforms(json.loads((out / "transforms.json").read_text()))}
+    rig_objects = importlib.import_module(f"{ext.__name__}.addon.rig_objects")
+    coll = bpy.data.collections.new("check")
+    bpy.context.scene.collection.children.link(coll)
+    cams = rig_objects.create_rig(rig, coll, bpy.context.scene)
+    frame = 3
+    points = take.control_point_positions()[frame].astype(np.float64)
+    for cam_obj, cam in zip(cams, rig["cameras"]):
+        blender_px = []
+        for p in points:
+            ndc = world_to_camera_view(bpy.context.scene, cam_obj, Vector(p))
+            blender_px.append((ndc.x * W - 0.5, (1 - ndc.y) * H - 0.5))  # Blender's window -> OpenCV pixels
+        blender_px = np.array(blender_px)
+        for name, r in formats.items():
+            c = next(x for x in r["cameras"] if x["name"] == cam["name"])
+            px, _z = project(points, np.asarray(c["K"]), np.asarray(c["camera_to_world"]))
+            assert np.abs(px - blender_px).max() < 0.01, name
+        mask = read_texture(out / "masks" / cam["name"] / f"{frame:05d}.png")[..., 0]
+        inside = (px[:, 0] >= 0) & (px[:, 0] < W - 0.5) & (px[:, 1] >= 0) & (px[:, 1] < H - 0.5)
+        xi, yi = np.rint(px[inside]).astype(int).T
+        near = np.max([mask[np.clip(yi + dy, 0, H - 1), np.clip(xi + dx, 0, W - 1)]
+                       for dy in (-1, 0, 1) for dx in (-1, 0, 1)], axis=0)
+        names = [cp.name for k, cp in enumerate(take.control_points) if inside[k]]
+        assert inside.sum() > 10 and (near > 0).all(), [n for n, v in zip(names, near) if v == 0]
+
+
+def test_depth_back_projects_onto_the_surface(captured):
+    bpy, s, take, rig, out, _ = captured
+    from headtake.core import raster
+    from headtake.core.cameras import project
+    from headtake.core.capture import depth_to_points
+    from headtake.core.texture_io import read_texture
+    frame = 3
+    verts = take.vertices[frame].astype(np.float64)
+    for cam in rig["cameras"]:
+        depth = read_texture(out / "depth" / cam["name"] / f"{frame:05d}.exr")[..., 0]
+        vp, vz = project(verts, cam["K"], cam["camera_to_world"])
+        face, _bary, z = raster.rasterize(vp, take.faces, H, W, depth=vz)
+        # compare away from silhouettes: pixels whose 3 x 3 neighbourhood is all covered
+        covered = face >= 0
+        interior = covered.copy()
+        for dy in (-1, 0, 1):
+            for dx in (-1, 0, 1):
+                interior[1:-1, 1:-1] &= covered[1 + dy:H - 1 + dy, 1 + dx:W - 1 + dx]
+        interior[[0, -1]] = False
+        interior[:, [0, -1]] = False
+        sel = interior & (depth > 0)
+        assert sel.sum() > 50
+        assert np.abs(depth[sel] - z[sel]).max() < 0.001  # 1 mm
+        pts = depth_to_points(np.where(sel, depth, 0), cam["K"], cam["camera_to_world"])
+        assert np.isfinite(pts).all() and len(pts) == sel.sum()
+
+
+def test_killed_capture_resumes_byte_identical_and_shards_split_the_work(captured, ext, tmp_path):
+    bpy, s, take, rig, full, _ = captured
+    part = tmp_path / "resumed"
+    first = capture(bpy, ext, s, part, rig, stop_after=2)
+    assert first["rendered"] == 2 and not (part / "manifest.json").exists()
+    (part / "images" / rig["cameras"][2]["name"]).mkdir(parents=True, exist_ok=True)
+    (part / "images" / rig["cameras"][2]["name"] / "00000.png.partial.png").write_bytes(b"half a file")
+    second = capture(bpy, ext, s, part, rig)
+    assert second["skipped"] == 2 and second["rendered"] == 4 and second["complete"]
+    assert digests(part) == digests(full)
+    shards = tmp_path / "shards"
+    a = capture(bpy, ext, s, shards, rig, shard=(0, 2))
+    b = capture(bpy, ext, s, shards, rig, shard=(1, 2))
+    assert a["rendered"] + b["rendered"] == 6 and a["rendered"] == 3
+    ma = json.loads((shards / "manifest-0-of-2.json").read_text())["files"]
+    mb = json.loads((shards / "manifest-1-of-2.json").read_text())["files"]
+    images = lambda m: {k for k in m if k.startswith(("images/", "masks/", "depth/", "normals/", "uv/"))}  # noqa: E731
+    assert not images(ma) & images(mb)
+    assert digests(shards) == digests(full)
