@@ -54,7 +54,8 @@ class _SceneState:
              "cycles.seed", "cycles.use_animated_seed", "cycles.use_adaptive_sampling", "render.threads_mode",
              "render.threads",
              "render.image_settings.media_type", "render.image_settings.file_format",
-             "render.image_settings.color_depth", "camera", "world", "frame_current")
+             "render.image_settings.color_depth", "render.image_settings.exr_codec", "camera", "world",
+             "frame_current")
 
     def __init__(self, scene):
         self.scene = scene
@@ -108,9 +109,9 @@ def add_lighting(scene, preset: str, seed: int, frame: int, created: list) -> No
     scene.world = world
     world.color = (0.02, 0.02, 0.02)
     if preset == "STUDIO":
-        light("Key", "AREA", (0.5, -0.9, 0.5), 60.0, 0.4)
-        light("Fill", "AREA", (-0.9, -0.6, 0.1), 20.0, 0.6)
-        light("Rim", "AREA", (0.0, 0.9, 0.7), 40.0, 0.3)
+        light("Key", "AREA", (0.5, -0.9, 0.5), 9.0, 0.5)
+        light("Fill", "AREA", (-0.9, -0.6, 0.1), 3.5, 0.8)
+        light("Rim", "AREA", (0.0, 0.9, 0.7), 6.0, 0.4)
     elif preset == "ENVIRONMENT":
         tree = world.node_tree
         bg = tree.nodes.get("Background") or tree.nodes.new("ShaderNodeBackground")
@@ -128,7 +129,7 @@ def add_lighting(scene, preset: str, seed: int, frame: int, created: list) -> No
         az, el = rng.uniform(-math.pi, math.pi), rng.uniform(-0.2, 1.2)
         loc = (math.cos(az) * math.cos(el), math.sin(az) * math.cos(el), math.sin(el))
         colour = tuple(rng.uniform(0.75, 1.0, 3))
-        light("Random", "AREA", tuple(1.2 * np.array(loc)), float(rng.uniform(40, 90)), 0.5, colour)
+        light("Random", "AREA", tuple(1.2 * np.array(loc)), float(rng.uniform(6, 14)), 0.5, colour)
         world.color = (0.05, 0.05, 0.05)
     elif preset != "ALBEDO":
         raise ValueError(f"lighting preset {preset!r} is not one of STUDIO, ENVIRONMENT, RANDOM, ALBEDO")
@@ -183,7 +184,7 @@ def capture_steps(context, settings, rig: dict, out: Path, cs: capture.CaptureSe
         r = scene.render
         r.engine = "CYCLES"
         r.film_transparent = True
-        r.use_persistent_data = False  # a fresh sync per job: the same pixels whatever ran before (resume, shards)
+        r.use_persistent_data = True  # keep the synced scene between jobs (resumes still match: tested)
         if cs.deterministic:
             # Belt and braces: multi-threaded renders were bit-identical in our tests, but nothing in
             # Cycles promises it; one thread per process is, and shards side by side use the cores.
@@ -199,6 +200,7 @@ def capture_steps(context, settings, rig: dict, out: Path, cs: capture.CaptureSe
         r.image_settings.media_type = "MULTI_LAYER_IMAGE"
         r.image_settings.file_format = "OPEN_EXR_MULTILAYER"
         r.image_settings.color_depth = "32"
+        r.image_settings.exr_codec = "NONE"  # a temporary file: compressing it costs more than writing it
         if warp is not None and not cs.use_edits:
             warp.show_render = warp.show_viewport = False
         if cs.lighting == "ALBEDO" and original_material is not None:

@@ -179,6 +179,10 @@ def _albedo_material(take: Take, created: _Created) -> bpy.types.Material:
     tex = tree.nodes.new("ShaderNodeTexImage")
     tex.image = image
     tex.location = (-400, 300)
+    uv = tree.nodes.new("ShaderNodeUVMap")
+    uv.uv_map = "UVMap"  # the take's own layout, whatever layer is active later
+    uv.location = (-650, 300)
+    tree.links.new(uv.outputs["UV"], tex.inputs["Vector"])
     tree.links.new(tex.outputs["Color"], bsdf.inputs["Base Color"])
     bsdf.inputs["Roughness"].default_value = 0.55
     return mat

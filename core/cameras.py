@@ -123,8 +123,8 @@ def sphere_rig(count: int = 24, distance: float = 0.9, width: int = 512, height:
 
 PRESETS = {
     # NeP: 12 cameras over about 120 degrees, 512 x 374 training images
-    "NEP": lambda: arc_rig(count=12, arc_degrees=120.0, distance=0.75, width=512, height=374, fov_degrees=26.0),
+    "NEP": lambda: arc_rig(count=12, arc_degrees=120.0, distance=1.0, width=512, height=374, fov_degrees=26.0),
     # ToFu: 15 views of the front hemisphere: three rows of five
-    "TOFU": lambda: ring_rig(rings=((-20.0, 5), (0.0, 5), (20.0, 5)), span_degrees=120.0, distance=0.8,
+    "TOFU": lambda: ring_rig(rings=((-20.0, 5), (0.0, 5), (20.0, 5)), span_degrees=120.0, distance=1.0,
                              width=512, height=512, fov_degrees=26.0),
 }

@@ -2,7 +2,9 @@
 edit it on one frame (larger eyes, a narrower nose) and propagate the edit, save out/demo/take.blend,
 render out/demo/contact_sheet.png (first, middle and last frames; original above, edited below),
 then unwrap the take into one shared UV layout and render out/demo/uv_checker.png (the checker on the
-same three frames).
+same three frames), and capture the edited take from NeP's 12-camera rig on those frames into
+out/demo/capture/ (colour, mattes, depth, normals, UV, calibrations), with an overview picture
+out/demo/capture_preview.png.
 
     .venv/bin/python tools/demo.py [--vertices 10000] [--frames 90] [--out out/demo]
 """
@@ -102,6 +104,29 @@ def render_contact_sheet(bpy, frames, labels, path: Path, size=(320, 400), sampl
     shutil.rmtree(tmp)
 
 
+def capture_preview(folder: Path, frame: int, path: Path, cameras=("cam00", "cam04", "cam08", "cam11")) -> None:
+    """One row per camera: colour, matte, depth (near bright) and normals of one captured frame."""
+    import cv2
+    import numpy as np
+    sys.path.insert(0, str(ROOT / "tools"))
+    from headtake.core.texture_io import read_texture
+    rows = []
+    for cam in cameras:
+        rgb = read_texture(folder / "images" / cam / f"{frame:05d}.png")[..., :3]
+        matte = read_texture(folder / "masks" / cam / f"{frame:05d}.png")[..., :1].repeat(3, 2)
+        depth = read_texture(folder / "depth" / cam / f"{frame:05d}.exr")[..., 0]
+        on = depth > 0
+        d = np.zeros_like(depth)
+        if on.any():
+            lo, hi = depth[on].min(), depth[on].max()
+            d[on] = 1.0 - 0.8 * (depth[on] - lo) / max(hi - lo, 1e-9)
+        normals = read_texture(folder / "normals" / cam / f"{frame:05d}.exr")[..., :3]
+        n = np.where(on[..., None], normals * 0.5 + 0.5, 0.0)
+        rows.append(np.hstack([rgb, matte, d[..., None].repeat(3, 2), n]))
+    sheet = (np.clip(np.vstack(rows), 0, 1) * 255 + 0.5).astype(np.uint8)
+    cv2.imwrite(str(path), sheet[..., ::-1])
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--vertices", type=int, default=10000)
@@ -175,6 +200,23 @@ def main() -> None:
     bpy.ops.wm.save_as_mainfile(filepath=str(blend))
     log(f"uv checker: {checker} ({settings.uv_charts} charts, angle {settings.uv_angle:.4f}, "
         f"texel use {settings.uv_texel_use:.0%}; {time.perf_counter() - t0:.1f} s)")
+
+    # Multi-view capture of the edited take: NeP's 12-camera rig, first, middle and last frames.
+    t0 = time.perf_counter()
+    import importlib
+    capture_scene = importlib.import_module("bl_ext.user_default.headtake.addon.capture_scene")
+    from headtake.core import cameras as rigs
+    cap_dir = out / "capture"
+    if cap_dir.exists():  # the demo starts over; a real capture would resume instead
+        shutil.rmtree(cap_dir)
+    frames = [0, (settings.frame_count - 1) // 2, settings.frame_count - 1]
+    core_capture = importlib.import_module("bl_ext.user_default.headtake.core.capture")
+    cs = core_capture.CaptureSettings(frames=frames, samples=8, seed=0, lighting="STUDIO")
+    summary = capture_scene.run_capture(bpy.context, settings, rigs.PRESETS["NEP"](), cap_dir, cs)
+    preview = out / "capture_preview.png"
+    capture_preview(cap_dir, frames[1], preview)
+    log(f"capture: {summary['rendered']} views x outputs -> {cap_dir} ({time.perf_counter() - t0:.1f} s; "
+        f"overview {preview.name})")
     log(f"done in {time.perf_counter() - started:.1f} s")
 
 
