@@ -171,6 +171,72 @@ class HEADTAKE_OT_capture(_RigOptions, _TakeOperator, bpy.types.Operator):
         context.workspace.status_text_set(None)
 
 
+class HEADTAKE_OT_import_rig(bpy.types.Operator):
+    """Create cameras from a calibration: rig.json, an OpenCV FileStorage file (cameras.yaml) or transforms.json"""
+    bl_idname = "headtake.import_rig"
+    bl_label = "Import Camera Rig"
+    bl_options = {"REGISTER", "UNDO"}
+
+    filepath: StringProperty(name="File", subtype="FILE_PATH")
+
+    @classmethod
+    def poll(cls, context):
+        return context.scene is not None
+
+    def invoke(self, context, event):
+        context.window_manager.fileselect_add(self)
+        return {"RUNNING_MODAL"}
+
+    def execute(self, context):
+        from ..addon import rig_objects
+        from ..core.errors import TakeError
+        path = Path(bpy.path.abspath(self.filepath))
+        try:
+            rig = load_rig_file(path)
+        except (TakeError, ValueError, OSError) as exc:
+            self.report({"ERROR"}, f"Head Take: {exc}")
+            return {"CANCELLED"}
+        coll = bpy.data.collections.new(path.stem)
+        context.scene.collection.children.link(coll)
+        rig_objects.create_rig(rig, coll, context.scene)
+        self.report({"INFO"}, f"Imported {len(rig['cameras'])} cameras from {path.name}")
+        return {"FINISHED"}
+
+
+class HEADTAKE_OT_export_rig(bpy.types.Operator):
+    """Write the selected cameras (or all) as rig.json, cameras.yaml (OpenCV) and transforms.json"""
+    bl_idname = "headtake.export_rig"
+    bl_label = "Export Camera Rig"
+    bl_options = {"REGISTER"}
+
+    directory: StringProperty(name="Folder", subtype="DIR_PATH")
+
+    @classmethod
+    def poll(cls, context):
+        return any(o.type == "CAMERA" for o in context.scene.objects)
+
+    def invoke(self, context, event):
+        context.window_manager.fileselect_add(self)
+        return {"RUNNING_MODAL"}
+
+    def execute(self, context):
+        from ..addon import rig_objects
+        from ..core import calibration
+        from ..core.rig import write_rig
+        cams = [o for o in context.selected_objects if o.type == "CAMERA"] or \
+            [o for o in context.scene.objects if o.type == "CAMERA"]
+        cams.sort(key=lambda o: o.name)
+        rig = rig_objects.rig_from_cameras(cams, context.scene)
+        folder = Path(bpy.path.abspath(self.directory))
+        folder.mkdir(parents=True, exist_ok=True)
+        write_rig(rig, folder / "rig.json")
+        calibration.write_opencv(rig, folder / "cameras.yaml")
+        frames = [calibration.transforms_frame(c, f"images/{c['name']}/00000.png", 0.0) for c in rig["cameras"]]
+        calibration.write_transforms(frames, folder / "transforms.json")
+        self.report({"INFO"}, f"Wrote {len(cams)} cameras to {folder}")
+        return {"FINISHED"}
+
+
 def load_rig_file(path: Path) -> dict:
     """A rig from rig.json, an OpenCV calibration (.yaml/.yml/.json from cv2.FileStorage) or transforms.json."""
     import json
@@ -190,4 +256,4 @@ def load_rig_file(path: Path) -> dict:
     return calibration.read_opencv(path)
 
 
-classes = (HEADTAKE_OT_add_rig, HEADTAKE_OT_capture)
+classes = (HEADTAKE_OT_add_rig, HEADTAKE_OT_import_rig, HEADTAKE_OT_export_rig, HEADTAKE_OT_capture)

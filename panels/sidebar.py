@@ -139,6 +139,9 @@ class HEADTAKE_PT_capture(bpy.types.Panel):
     def draw(self, context):
         layout = self.layout
         layout.operator("headtake.add_rig", icon="OUTLINER_OB_CAMERA")
+        row = layout.row(align=True)
+        row.operator("headtake.import_rig", icon="IMPORT")
+        row.operator("headtake.export_rig", icon="EXPORT")
         layout.operator("headtake.capture", icon="RENDER_ANIMATION")
 
 

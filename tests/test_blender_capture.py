@@ -148,3 +148,25 @@ def test_killed_capture_resumes_byte_identical_and_shards_split_the_work(capture
     images = lambda m: {k for k in m if k.startswith(("images/", "masks/", "depth/", "normals/", "uv/"))}  # noqa: E731
     assert not images(ma) & images(mb)
     assert digests(shards) == digests(full)
+
+
+def test_rig_export_and_import_round_trip(blender, ext, tmp_path):
+    bpy = blender
+    from headtake.core.rig import load_rig
+    assert bpy.ops.headtake.add_rig.poll() is False  # needs a take selected
+    rig_objects = importlib.import_module(f"{ext.__name__}.addon.rig_objects")
+    coll = bpy.data.collections.new("r")
+    bpy.context.scene.collection.children.link(coll)
+    rig = tiny_rig()
+    rig_objects.create_rig(rig, coll, bpy.context.scene)
+    assert bpy.ops.headtake.export_rig(directory=str(tmp_path)) == {"FINISHED"}
+    back = load_rig(tmp_path / "rig.json")
+    for a, b in zip(rig["cameras"], back["cameras"]):
+        assert np.allclose(a["K"], b["K"], atol=1e-6) and np.allclose(a["camera_to_world"], b["camera_to_world"], atol=1e-6)
+    for name in ("rig.json", "cameras.yaml", "transforms.json"):
+        before = len(bpy.data.cameras)
+        assert bpy.ops.headtake.import_rig(filepath=str(tmp_path / name)) == {"FINISHED"}
+        assert len(bpy.data.cameras) == before + 3
+    (tmp_path / "broken.json").write_text("{")
+    with pytest.raises(RuntimeError, match="broken.json"):
+        bpy.ops.headtake.import_rig(filepath=str(tmp_path / "broken.json"))
