@@ -17,6 +17,7 @@ import numpy as np
 from ..core import calibration, capture
 from ..core.rig import write_rig
 from . import rig_objects
+from .take_objects import PART_ATTRIBUTE
 
 TMP = ".capture_tmp"
 
@@ -41,8 +42,50 @@ def read_passes(path: Path) -> dict[str, np.ndarray]:
 
     def stack(prefix, comps):
         return np.stack([layers[f"{prefix}.{c}"] for c in comps], -1)
-    return {"combined": stack("Combined", "RGBA"), "depth": layers["Depth.Z"],
-            "normal": stack("Normal", "XYZ"), "uv": stack("UV", "AUV")}
+    out = {"combined": stack("Combined", "RGBA"), "depth": layers["Depth.Z"],
+           "normal": stack("Normal", "XYZ"), "uv": stack("UV", "AUV")}
+    part = next((k for k in layers if k.startswith(PART_AOV + ".")), None)
+    if part is not None:
+        out["parts"] = layers[part]
+    return out
+
+
+PART_AOV = "ht_part"
+
+
+def add_part_output(scene, head) -> list:
+    """An AOV carrying each face's part index, fed from every material of the head. Returns what
+    to undo: [(material, nodes added)], and the AOV."""
+    vl = scene.view_layers[0]
+    aov = vl.aovs.add()
+    aov.name, aov.type = PART_AOV, "VALUE"
+    added = []
+    if not any(head.data.materials):  # a plain grey surface, so there is a shader to carry the AOV
+        plain = bpy.data.materials.new("Head Take Capture Surface")
+        head.data.materials.append(plain)
+        added.append((plain, "temporary"))
+    for mat in {m for m in head.data.materials if m is not None}:
+        tree = mat.node_tree
+        attr = tree.nodes.new("ShaderNodeAttribute")
+        attr.attribute_type, attr.attribute_name = "GEOMETRY", PART_AOV
+        out = tree.nodes.new("ShaderNodeOutputAOV")
+        out.aov_name = PART_AOV
+        tree.links.new(attr.outputs["Fac"], out.inputs["Value"])
+        added.append((mat, [attr, out]))
+    return [added, aov]
+
+
+def remove_part_output(scene, undo, head) -> None:
+    added, aov = undo
+    for mat, nodes in sorted(added, key=lambda entry: entry[1] == "temporary"):
+        if nodes == "temporary":
+            head.data.materials.pop(index=list(head.data.materials).index(mat))
+            bpy.data.materials.remove(mat)
+            continue
+        for n in nodes:
+            mat.node_tree.nodes.remove(n)
+    vl = scene.view_layers[0]
+    vl.aovs.remove(aov)
 
 
 class _SceneState:
@@ -169,6 +212,7 @@ def capture_steps(context, settings, rig: dict, out: Path, cs: capture.CaptureSe
     state = _SceneState(scene)
     created: list = []
     lighting: list = []
+    part_undo = None
     head = settings.head
     warp = head.modifiers.get("Head Take Warp")
     warp_state = None if warp is None else (warp.show_render, warp.show_viewport)
@@ -205,6 +249,11 @@ def capture_steps(context, settings, rig: dict, out: Path, cs: capture.CaptureSe
             warp.show_render = warp.show_viewport = False
         if cs.lighting == "ALBEDO" and original_material is not None:
             head.data.materials[0] = rig_objects.flat_material(original_material)
+        part_names = head.data.get("headtake_parts")
+        if part_names and PART_ATTRIBUTE in head.data.attributes and "parts" not in cs.outputs:
+            cs.outputs = tuple(cs.outputs) + ("parts",)
+        if "parts" in cs.outputs:
+            part_undo = add_part_output(scene, head)
         lit_frame = None
         tmp = out / TMP
         tmp.mkdir(exist_ok=True)
@@ -237,11 +286,15 @@ def capture_steps(context, settings, rig: dict, out: Path, cs: capture.CaptureSe
             tmp.rmdir()
         complete = all(capture.job_done(capture.output_paths(out, f, c, cs)) for f, c in todo)
         if complete:
-            _write_calibrations(out, rig, cs, settings.frame_count)
+            _write_calibrations(out, rig, cs, settings.frame_count, head.data.get("headtake_parts"))
             files += [out / "rig.json", out / "cameras.yaml", out / "transforms.json",
                       out / "transforms_train.json", out / "transforms_test.json"]
+            if (out / "parts.json").is_file():
+                files.append(out / "parts.json")
             capture.write_manifest(out, cs, shard, files, versions())
     finally:
+        if part_undo is not None:
+            remove_part_output(scene, part_undo, head)
         if warp is not None and warp_state is not None:
             warp.show_render, warp.show_viewport = warp_state
         if original_material is not None:
@@ -269,8 +322,13 @@ def _remove(blocks: list) -> None:
     blocks.clear()
 
 
-def _write_calibrations(out: Path, rig: dict, cs: capture.CaptureSettings, frame_count: int) -> None:
+def _write_calibrations(out: Path, rig: dict, cs: capture.CaptureSettings, frame_count: int,
+                        part_names: str | None = None) -> None:
     write_rig(rig, out / "rig.json")
+    if part_names and "parts" in cs.outputs:
+        import json
+        names = {"0": "background", **{str(i + 1): n for i, n in enumerate(part_names.split(","))}}
+        (out / "parts.json").write_text(json.dumps(names, indent=1) + "\n")
     calibration.write_opencv(rig, out / "cameras.yaml")
     span = max(frame_count - 1, 1)
     by_split = {"train": [], "test": []}

@@ -21,6 +21,7 @@ from ..core.take import Take
 from . import animation
 
 FRAMES_MODIFIER = "Head Take Frames"
+PART_ATTRIBUTE = "ht_part"
 GROUP_COLOURS = {
     "left_eye": (0.2, 0.6, 1.0), "right_eye": (0.2, 0.6, 1.0), "nose": (1.0, 0.6, 0.1),
     "mouth": (1.0, 0.2, 0.3), "left_brow": (0.6, 0.4, 0.2), "right_brow": (0.6, 0.4, 0.2),
@@ -152,6 +153,11 @@ def _head_object(take: Take, cache: Path, first_frame: int, created: _Created) -
     mesh.polygons.foreach_set("loop_start", np.arange(0, faces.size, 3, dtype=np.int32))
     if take.uvs is not None:
         mesh.uv_layers.new(name="UVMap").data.foreach_set("uv", take.uvs.ravel())
+    if take.parts is not None:  # one part per face (the most common among its corners): a clean mask
+        lab = take.parts["labels"][faces]
+        face_part = np.where(lab[:, 1] == lab[:, 2], lab[:, 1], lab[:, 0]).astype(np.float32)
+        mesh.attributes.new(PART_ATTRIBUTE, "FLOAT", "FACE").data.foreach_set("value", face_part)
+        mesh["headtake_parts"] = ",".join(take.parts["names"])
     mesh.update()
     mesh.shade_smooth()
     obj = created.add(bpy.data.objects.new(take.name, mesh))

@@ -8,6 +8,7 @@ Layout of a capture folder (take frame f as five digits, camera by name):
     depth/<camera>/<f>.exr       metric depth along the camera's +Z axis, float32; 0 where empty
     normals/<camera>/<f>.exr     world-space unit normals, half float; 0 where empty
     uv/<camera>/<f>.exr          the head's active UV layout (u, v, alpha), float32
+    parts/<camera>/<f>.png       when the take has parts: 0 background, 1 + part index (parts.json)
     rig.json, cameras.yaml       the cameras (core/rig.py, OpenCV FileStorage: core/calibration.py)
     transforms.json              NeRF-family, all frames; transforms_train.json, transforms_test.json
     manifest.json                settings, seed, versions and a SHA-256 per file (one per shard)
@@ -80,7 +81,7 @@ def jobs(frames: list[int], cameras: list[str], shard: tuple[int, int] = (0, 1))
 
 
 def output_paths(root: Path, frame: int, camera: str, settings: CaptureSettings) -> dict[str, Path]:
-    ext = {"images": "png", "masks": "png", "depth": "exr", "normals": "exr", "uv": "exr"}
+    ext = {"images": "png", "masks": "png", "depth": "exr", "normals": "exr", "uv": "exr", "parts": "png"}
     paths = {o: root / o / camera / f"{frame:05d}.{ext[o]}" for o in settings.outputs}
     if settings.colour_exr:
         paths["images_exr"] = root / "images_exr" / camera / f"{frame:05d}.exr"
@@ -131,6 +132,9 @@ def write_outputs(passes: dict[str, np.ndarray], paths: dict[str, Path], setting
     if "uv" in paths:
         a, u, v = passes["uv"][..., 0], passes["uv"][..., 1], passes["uv"][..., 2]
         write_texture(paths["uv"], np.stack([u, v, a], -1).astype(np.float32), 32)
+    if "parts" in paths:  # 0 background, 1 + the part index elsewhere
+        index = np.where(alpha > 0.5, np.rint(passes["parts"]) + 1, 0).clip(0, 255).astype(np.uint8)
+        write_texture(paths["parts"], index[..., None], 8)
 
 
 def sha256(path: Path) -> str:

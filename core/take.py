@@ -11,6 +11,7 @@ A take folder holds `take.json` and the files it names (all paths relative, insi
     stable_vertices.npy  optional (S,) int32: vertices that move rigidly with the skull (head pose fit)
     free_control_points.npy  optional (T, P, 3) float32: positions of control points on no vertex
     rig.json             optional camera rig (see core/rig.py)
+    parts.npy            optional (N,) uint8 part label per vertex, names in take.json "parts"
 
 Control points are listed in take.json: name, group, vertex index (or null for a free point,
 whose positions come from free_control_points.npy in list order) and radius in metres.
@@ -60,6 +61,7 @@ class Take:
     stable_vertices: np.ndarray | None = None  # (S,) int32
     texture: Path | None = None               # absolute path of the albedo image
     rig: dict | None = None                   # parsed rig.json, see core/rig.py
+    parts: dict | None = None                 # {"names": [str], "labels": (N,) int} facial parts per vertex
     folder: Path | None = None                # where it was loaded from
     extra: dict = field(default_factory=dict)  # unknown take.json keys, kept for round trips
 
@@ -176,6 +178,24 @@ def load_take(folder: str | Path, check_finite: bool = True) -> Take:
     if meta.get("texture") is not None:
         texture = _member(folder, meta, "texture", meta_path)
 
+    parts = None
+    if meta.get("parts") is not None:
+        spec = meta["parts"]
+        names = spec.get("names") if isinstance(spec, dict) else None
+        if not isinstance(names, list) or not names or len(set(names)) != len(names) \
+                or not all(isinstance(n, str) and n for n in names) or len(names) > 255:
+            raise TakeError("'parts.names' must be a list of up to 255 unique names", meta_path)
+        lp = resolve_member(folder, spec.get("labels"), meta_path, "parts.labels")
+        if not lp.is_file():
+            raise TakeError("file named by 'parts.labels' is missing", lp)
+        labels = _load_array(lp, kind="i", ndim=1, what="part labels")
+        if labels.shape != (vertex_count,):
+            raise TakeError(f"shape {labels.shape}, expected ({vertex_count},): one part per vertex", lp)
+        bad = labels[(labels < 0) | (labels >= len(names))]
+        if len(bad):
+            raise TakeError(f"part label {int(bad[0])} is not an index into parts.names (0..{len(names) - 1})", lp)
+        parts = {"names": list(names), "labels": labels.astype(np.int32)}
+
     rig = None
     if meta.get("rig") is not None:
         from .rig import load_rig
@@ -183,11 +203,11 @@ def load_take(folder: str | Path, check_finite: bool = True) -> Take:
 
     known = {"format", "format_version", "name", "fps", "frame_count", "vertex_count", "units",
              "vertices", "faces", "uvs", "texture", "stable_vertices", "control_points",
-             "free_control_points", "rig"}
+             "free_control_points", "rig", "parts"}
     extra = {k: v for k, v in meta.items() if k not in known}
     return Take(name=name, fps=fps, vertices=vertices, faces=faces, control_points=control_points,
                 uvs=uvs, free_control_points=free, stable_vertices=stable, texture=texture, rig=rig,
-                folder=folder, extra=extra)
+                parts=parts, folder=folder, extra=extra)
 
 
 def _read_json(path: Path):
@@ -406,6 +426,9 @@ def write_take(take: Take, folder: str | Path, texture_bytes: bytes | None = Non
         data = texture_bytes if texture_bytes is not None else Path(take.texture).read_bytes()
         _atomic_write(target, data)
         meta["texture"] = target.name
+    if take.parts is not None:
+        _save_npy(folder / "parts.npy", np.asarray(take.parts["labels"], np.uint8))
+        meta["parts"] = {"names": list(take.parts["names"]), "labels": "parts.npy"}
     if take.rig is not None:
         from .rig import write_rig
         write_rig(take.rig, folder / "rig.json")

@@ -181,10 +181,30 @@ def build_sample_take(vertex_count: int = 10000, frame_count: int = 90, fps: flo
         verts[f] = posed
         rotations[f] = r
         translations[f] = PIVOT + trans[f] - r @ PIVOT
+    cps = control_points(head)
     take = Take(name=name, fps=fps, vertices=verts, faces=head.faces, uvs=head.uvs,
-                control_points=control_points(head), stable_vertices=stable_vertices(head))
+                control_points=cps, stable_vertices=stable_vertices(head), parts=facial_parts(head, cps))
     texture = paint_albedo(head, texture_size)
     return take, texture, {"rotations": rotations, "translations": translations, "head": head}
+
+
+PART_NAMES = ["rest", "nose", "eyes", "mouth"]  # the parts of Gu & Pears (VISAPP 2024)
+
+
+def facial_parts(head: H.Head, cps) -> dict:
+    """Per-vertex parts: the vertices near each group's control points, eyeballs with the eyes and
+    the mouth cavity with the mouth; everything else is "rest"."""
+    v = head.vertices
+    labels = np.zeros(len(v), np.int32)
+    reach = {"nose": 0.016, "eyes": 0.011, "mouth": 0.012}
+    groups = {"nose": ("nose",), "eyes": ("left_eye", "right_eye"), "mouth": ("mouth",)}
+    for part, names in groups.items():
+        pts = v[[c.vertex for c in cps if c.group in names]]
+        d = np.min(np.linalg.norm(v[:, None] - pts[None], axis=2), axis=1)
+        labels[d < reach[part]] = PART_NAMES.index(part)
+    labels[head.parts["left_eyeball"]] = labels[head.parts["right_eyeball"]] = PART_NAMES.index("eyes")
+    labels[head.parts["mouth_cavity"]] = PART_NAMES.index("mouth")
+    return {"names": list(PART_NAMES), "labels": labels}
 
 
 def stable_vertices(head: H.Head) -> np.ndarray:

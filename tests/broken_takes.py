@@ -97,6 +97,8 @@ CASES = {
     "symlink_escapes": (_escape_symlink, ["take.json", "leaves the take folder"]),
     "hostile_pattern": (lambda d: _set_meta(d, vertices={"frames": "{frame.__class__}.obj"}),
                         ["take.json", "{frame} field"]),
+    "part_label_out_of_range": (lambda d: np.save(d / "parts.npy", np.full(len(np.load(d / "vertices.npy")[0]), 9,
+                                                                              np.uint8)), ["parts.npy", "part label 9"]),
     "frame_file_missing": (lambda d: _per_frame_objs(d, 3, "missing"), ["0003.obj", "frame 3", "missing"]),
     "frame_topology_differs": (lambda d: _per_frame_objs(d, 2, "fewer"), ["0002.obj", "frame 2", "same topology"]),
 }

@@ -51,13 +51,23 @@ def captured(blender, ext, small_take, tmp_path):
 def test_capture_writes_every_output_and_leaves_the_scene(captured):
     bpy, s, take, rig, out, summary = captured
     assert summary["complete"] and summary["rendered"] == 6
-    for kind, ext in (("images", "png"), ("masks", "png"), ("depth", "exr"), ("normals", "exr"), ("uv", "exr")):
+    for kind, ext in (("images", "png"), ("masks", "png"), ("depth", "exr"), ("normals", "exr"), ("uv", "exr"),
+                      ("parts", "png")):
         assert len(list((out / kind).glob(f"*/*.{ext}"))) == 6, kind
     for name in ("rig.json", "cameras.yaml", "transforms.json", "transforms_train.json", "transforms_test.json",
                  "manifest.json"):
         assert (out / name).is_file(), name
     manifest = json.loads((out / "manifest.json").read_text())
-    assert manifest["seed"] == 7 and len(manifest["files"]) == 6 * 5 + 5
+    assert manifest["seed"] == 7 and len(manifest["files"]) == 6 * 6 + 6  # 6 outputs per view, parts.json
+    from headtake.core.texture_io import read_texture
+    names = json.loads((out / "parts.json").read_text())
+    assert names == {"0": "background", "1": "rest", "2": "nose", "3": "eyes", "4": "mouth"}
+    front = rig["cameras"][1]["name"]
+    parts = np.rint(read_texture(out / "parts" / front / "00000.png")[..., 0] * 255).astype(int)
+    mask = read_texture(out / "masks" / front / "00000.png")[..., 0]
+    assert set(np.unique(parts)) <= {0, 1, 2, 3, 4} and {1, 2} <= set(np.unique(parts))
+    clear = np.abs(mask - 0.5) > 2 / 255  # away from the 8-bit rounding of the threshold
+    assert ((parts > 0) == (mask > 0.5))[clear].all()
     for rel, digest in manifest["files"].items():
         assert hashlib.sha256((out / rel).read_bytes()).hexdigest() == digest
     doc = json.loads((out / "transforms.json").read_text())
@@ -145,7 +155,7 @@ def test_killed_capture_resumes_byte_identical_and_shards_split_the_work(capture
     assert a["rendered"] + b["rendered"] == 6 and a["rendered"] == 3
     ma = json.loads((shards / "manifest-0-of-2.json").read_text())["files"]
     mb = json.loads((shards / "manifest-1-of-2.json").read_text())["files"]
-    images = lambda m: {k for k in m if k.startswith(("images/", "masks/", "depth/", "normals/", "uv/"))}  # noqa: E731
+    images = lambda m: {k for k in m if k.startswith(("images/", "masks/", "depth/", "normals/", "uv/", "parts/"))}  # noqa: E731
     assert not images(ma) & images(mb)
     assert digests(shards) == digests(full)
 
