@@ -213,6 +213,9 @@ def capture_steps(context, settings, rig: dict, out: Path, cs: capture.CaptureSe
     created: list = []
     lighting: list = []
     part_undo = None
+    from concurrent.futures import ThreadPoolExecutor
+    writer = ThreadPoolExecutor(max_workers=1, thread_name_prefix="headtake-capture-writer")
+    writing: list = []
     head = settings.head
     warp = head.modifiers.get("Head Take Warp")
     warp_state = None if warp is None else (warp.show_render, warp.show_viewport)
@@ -275,13 +278,21 @@ def capture_steps(context, settings, rig: dict, out: Path, cs: capture.CaptureSe
             t0 = time.perf_counter()
             bpy.ops.render.render(write_still=True)
             render_seconds += time.perf_counter() - t0
-            capture.write_outputs(read_passes(exr), paths, cs)
+            passes = read_passes(exr)
             exr.unlink()
+            for done in [f for f in writing if f.done()]:
+                done.result()  # raise a writer's error here, not later
+                writing.remove(done)
+            # The files are written while Cycles renders the next view.
+            writing.append(writer.submit(capture.write_outputs, passes, paths, cs))
             files += paths.values()
             rendered += 1
             yield {"jobs": len(todo), "done": n + 1, "rendered": rendered, "skipped": skipped, "complete": False,
                    "job": (frame, cam_name), "seconds": time.perf_counter() - started,
                    "render_seconds": render_seconds}
+        for f in writing:
+            f.result()
+        writing.clear()
         if tmp.exists() and not any(tmp.iterdir()):
             tmp.rmdir()
         complete = all(capture.job_done(capture.output_paths(out, f, c, cs)) for f, c in todo)
@@ -293,6 +304,7 @@ def capture_steps(context, settings, rig: dict, out: Path, cs: capture.CaptureSe
                 files.append(out / "parts.json")
             capture.write_manifest(out, cs, shard, files, versions())
     finally:
+        writer.shutdown(wait=True)  # a stopped capture still finishes the files it started
         if part_undo is not None:
             remove_part_output(scene, part_undo, head)
         if warp is not None and warp_state is not None:

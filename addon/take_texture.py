@@ -63,13 +63,6 @@ def texture_from_folder(settings, folder: Path, frame: int, size: int) -> dict:
     out = texture_io.write_texture(folder / TEXTURE_FILE, texture, 8)
     texture_io.write_texture(folder / CONFIDENCE_FILE, confidence, 8)
     image = tex.image_from_pixels(f"{settings.take_name} projected", texture)
-    mat = tex.textured_material(f"{settings.take_name} projected", image, settings.head.data.uv_layers.active.name)
-    mesh = settings.head.data
-    if settings.checker:
-        tex.show_checker(settings, False)
-    if len(mesh.materials):
-        mesh.materials[0] = mat
-    else:
-        mesh.materials.append(mat)
-    settings.surface_material = mat
+    tex.use_material(settings, tex.textured_material(f"{settings.take_name} projected", image,
+                                                     settings.head.data.uv_layers.active.name))
     return {"views": len(images), "seen": info["seen"], "mirrored": info["mirrored"], "texture": out}

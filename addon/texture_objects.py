@@ -76,6 +76,18 @@ def textured_material(name: str, image: bpy.types.Image, uv_layer: str) -> bpy.t
     return mat
 
 
+def use_material(settings, mat: bpy.types.Material) -> None:
+    """Make `mat` the head's surface (the checker, if shown, is put away first)."""
+    if settings.checker:
+        show_checker(settings, False)
+    mesh = settings.head.data
+    if len(mesh.materials):
+        mesh.materials[0] = mat
+    else:
+        mesh.materials.append(mat)
+    settings.surface_material = mat
+
+
 def show_checker(settings, on: bool, squares: int = 16, size: int = 1024) -> None:
     """Swap the head's material for a UV checker on its active layout, or back."""
     from ..core.uv import checker_texture

@@ -133,14 +133,7 @@ class HEADTAKE_OT_new_texture(_TakeOperator, bpy.types.Operator):
             return {"CANCELLED"}
         name = self.name or f"{s.take_name} texture"
         image = tex.image_from_pixels(name, np.full((self.size, self.size, 3), 0.8, np.float32))
-        mat = tex.textured_material(f"{s.take_name} painted", image, mesh.uv_layers.active.name)
-        if s.checker:
-            tex.show_checker(s, False)
-        if len(mesh.materials):
-            mesh.materials[0] = mat
-        else:
-            mesh.materials.append(mat)
-        s.surface_material = mat
+        tex.use_material(s, tex.textured_material(f"{s.take_name} painted", image, mesh.uv_layers.active.name))
         self.report({"INFO"}, f"Texture '{image.name}' ({self.size} x {self.size}) ready to paint")
         return {"FINISHED"}
 

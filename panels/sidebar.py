@@ -38,6 +38,18 @@ class HEADTAKE_PT_take(bpy.types.Panel):
 
 
 
+class _TakePanel:
+    """A sidebar panel shown when the active object belongs to a take."""
+    bl_space_type = "VIEW_3D"
+    bl_region_type = "UI"
+    bl_category = "Head Take"
+
+    @classmethod
+    def poll(cls, context):
+        from ..addon.properties import take_collection_of
+        return take_collection_of(context.active_object) is not None
+
+
 class HEADTAKE_UL_edits(bpy.types.UIList):
     def draw_item(self, context, layout, data, item, icon, active_data, active_prop, index=0):
         row = layout.row(align=True)
@@ -47,17 +59,9 @@ class HEADTAKE_UL_edits(bpy.types.UIList):
         row.prop(item, "muted", text="", icon="HIDE_ON" if item.muted else "HIDE_OFF", emboss=False)
 
 
-class HEADTAKE_PT_edit(bpy.types.Panel):
+class HEADTAKE_PT_edit(_TakePanel, bpy.types.Panel):
     bl_idname = "HEADTAKE_PT_edit"
     bl_label = "Edit"
-    bl_space_type = "VIEW_3D"
-    bl_region_type = "UI"
-    bl_category = "Head Take"
-
-    @classmethod
-    def poll(cls, context):
-        from ..addon.properties import take_collection_of
-        return take_collection_of(context.active_object) is not None
 
     def draw(self, context):
         from ..addon.properties import take_collection_of
@@ -85,18 +89,10 @@ class HEADTAKE_PT_edit(bpy.types.Panel):
         row.operator("headtake.bake_edit", icon="EXPORT")
 
 
-class HEADTAKE_PT_texture(bpy.types.Panel):
+class HEADTAKE_PT_texture(_TakePanel, bpy.types.Panel):
     bl_idname = "HEADTAKE_PT_texture"
     bl_label = "UV and Texture"
-    bl_space_type = "VIEW_3D"
-    bl_region_type = "UI"
-    bl_category = "Head Take"
     bl_options = {"DEFAULT_CLOSED"}
-
-    @classmethod
-    def poll(cls, context):
-        from ..addon.properties import take_collection_of
-        return take_collection_of(context.active_object) is not None
 
     def draw(self, context):
         from ..addon.properties import take_collection_of
@@ -123,18 +119,10 @@ class HEADTAKE_PT_texture(bpy.types.Panel):
         layout.operator("headtake.texture_from_images", icon="CAMERA_DATA")
 
 
-class HEADTAKE_PT_capture(bpy.types.Panel):
+class HEADTAKE_PT_capture(_TakePanel, bpy.types.Panel):
     bl_idname = "HEADTAKE_PT_capture"
     bl_label = "Capture"
-    bl_space_type = "VIEW_3D"
-    bl_region_type = "UI"
-    bl_category = "Head Take"
     bl_options = {"DEFAULT_CLOSED"}
-
-    @classmethod
-    def poll(cls, context):
-        from ..addon.properties import take_collection_of
-        return take_collection_of(context.active_object) is not None
 
     def draw(self, context):
         layout = self.layout
