@@ -1,0 +1,69 @@
+"""The volume-rendering functions against cases worked out by hand (no bpy)."""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from headtake.core import radiance as R
+from headtake.core.cameras import arc_rig, project
+
+
+def test_camera_rays_go_through_their_pixels():
+    cam = arc_rig(count=1, width=32, height=24)["cameras"][0]
+    o, d = R.camera_rays(cam["K"], cam["camera_to_world"], 32, 24)
+    pts = o + 0.7 * d
+    px, z = project(pts, cam["K"], cam["camera_to_world"])
+    ys, xs = np.mgrid[0:24, 0:32]
+    assert np.allclose(px, np.stack([xs.ravel(), ys.ravel()], 1), atol=1e-9) and (z > 0).all()
+    assert np.allclose(np.linalg.norm(d, axis=1), 1.0)
+
+
+def test_ray_box_hits_misses_and_starts_inside():
+    o = np.array([[-2.0, 0, 0], [-2.0, 5, 0], [0.0, 0, 0], [-2.0, 0.5, 0.5]])
+    d = np.array([[1.0, 0, 0], [1.0, 0, 0], [0.0, 0, 1], [1.0, 0, 0]])
+    near, far, hit = R.ray_box(o, d, [-1, -1, -1], [1, 1, 1])
+    assert hit.tolist() == [True, False, True, True]
+    assert np.allclose([near[0], far[0]], [1, 3]) and np.allclose([near[2], far[2]], [0, 1])
+
+
+def test_constant_slab_gives_the_closed_form_transmittance():
+    sigma, length = 7.0, 0.3
+    o, d = np.array([[0.0, 0.0, -1.0]]), np.array([[0.0, 0.0, 1.0]])
+    near, far, _ = R.ray_box(o, d, [-1, -1, 0.0], [1, 1, length])
+    t = R.stratified(near, far, 64, np.random.default_rng(0))  # anywhere in their bins
+    w = R.weights(np.full_like(t, sigma), R.deltas(t, near, far))
+    assert w.sum() == pytest.approx(1 - np.exp(-sigma * length), rel=1e-12)
+    # transmittance up to any bin edge is exp(-sigma x)
+    edge = R.edges(t, near, far)[0, 32]
+    assert 1 - w[0, :32].sum() == pytest.approx(np.exp(-sigma * (edge - near[0])), rel=1e-12)
+
+
+def test_importance_samples_gather_at_a_surface():
+    near, far = np.array([0.0]), np.array([1.0])
+    t = R.stratified(near, far, 10)
+    w = np.zeros((1, 10)); w[0, 6] = 1.0                  # all weight in [0.6, 0.7)
+    fine = R.importance(R.edges(t, near, far), w, 32, np.random.default_rng(0))
+    assert ((fine >= 0.6) & (fine <= 0.7)).mean() > 0.99 and (np.diff(fine, axis=1) >= 0).all()
+
+
+def test_a_ray_that_misses_the_box_has_no_alpha_and_a_sphere_renders_its_disk():
+    def field(p):
+        d = np.linalg.norm(p, axis=1) - 0.5
+        return R.sdf_to_density(d, 0.001), np.ones((len(p), 3)) * 0.7
+    cam = arc_rig(count=1, width=40, height=30, distance=2.0, fov_degrees=40, target=(0, 0, 0))["cameras"][0]
+    o, d = R.camera_rays(cam["K"], cam["camera_to_world"], 40, 30)
+    colour, alpha, depth = R.render(field, o, d, [-0.6] * 3, [0.6] * 3, rng=np.random.default_rng(1))
+    # analytic silhouette: rays whose distance to the centre is under 0.5
+    closest = np.linalg.norm(np.cross(o, d), axis=1)
+    inside = closest < 0.5
+    got = alpha > 0.5
+    iou = (got & inside).sum() / (got | inside).sum()
+    assert iou > 0.97
+    miss_o, miss_d = np.array([[0.0, -2.0, 0.9], [2.0, 2.0, 0.0]]), np.array([[0.0, 1.0, 0.0], [1.0, 0.0, 0.0]])
+    _c, miss_alpha, _d = R.render(field, miss_o, miss_d, [-0.6] * 3, [0.6] * 3)
+    assert not R.ray_box(miss_o, miss_d, [-0.6] * 3, [0.6] * 3)[2].any() and (miss_alpha == 0).all()
+    front = inside & (closest < 0.3)
+    expected = np.einsum("rc,rc->r", -o[front], d[front]) - np.sqrt(0.25 - closest[front] ** 2)
+    assert np.median(np.abs(depth[front] - expected)) < 0.002
+    assert np.abs(depth[front] - expected).max() < 0.6 * 1.2 / 64  # within half a coarse bin
+    assert np.allclose(colour[front], 0.7 * alpha[front, None], atol=1e-6)
