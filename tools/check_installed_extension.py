@@ -63,6 +63,17 @@ check(bpy.ops.headtake.import_take(filepath=str(work / "tiny_take" / "take.json"
       "import a take")
 findings["imported_objects"] = len(bpy.data.objects)
 check(len(bpy.data.objects) == 3 + len(take.control_points), "head, tracks, pose and control points")
+# The bundled wheels and Blender's own OpenImageIO at work: unwrap (xatlas), quality (NumPy),
+# a texture saved as PNG and EXR (OpenImageIO), an edit propagated (geometry nodes).
+check(bpy.ops.headtake.unwrap(resolution=256) == {"FINISHED"}, "unwrap with the bundled xatlas")
+check(bpy.ops.headtake.uv_quality() == {"FINISHED"}, "UV quality")
+check(bpy.ops.headtake.new_texture(size=32) == {"FINISHED"}, "new texture")
+for name in ("t.png", "t.exr"):
+    check(bpy.ops.headtake.save_texture(filepath=str(work / name), bits="16") == {"FINISHED"}
+          and (work / name).is_file(), f"save {name} through Blender's OpenImageIO")
+tip = bpy.data.objects["CP nose_tip"]
+tip.location = (0.0, -0.004, 0.0)
+check(bpy.ops.headtake.propagate_edit(name="artist") == {"FINISHED"}, "propagate an edit")
 
 bpy.ops.preferences.addon_disable(module=MODULE)
 check(MODULE not in bpy.context.preferences.addons, "disabled")
