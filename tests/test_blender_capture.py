@@ -180,3 +180,16 @@ def test_rig_export_and_import_round_trip(blender, ext, tmp_path):
     (tmp_path / "broken.json").write_text("{")
     with pytest.raises(RuntimeError, match="broken.json"):
         bpy.ops.headtake.import_rig(filepath=str(tmp_path / "broken.json"))
+
+
+def test_capture_operator_with_a_custom_rig(blender, small_take, tmp_path):
+    bpy = blender
+    folder, _take = small_take
+    import_take(bpy, folder)
+    out = tmp_path / "op"
+    assert bpy.ops.headtake.capture(directory=str(out), rig_kind="SPHERE", count=2, width=32, height=24,
+                                    frames="0:6:5", samples=1, lighting="RANDOM", colour_bits="16",
+                                    colour_exr=True) == {"FINISHED"}
+    assert len(list((out / "images").glob("*/*.png"))) == 4 and len(list((out / "images_exr").glob("*/*.exr"))) == 4
+    with pytest.raises(RuntimeError, match="frames"):
+        bpy.ops.headtake.capture(directory=str(out), frames="2,7")
