@@ -67,3 +67,27 @@ def test_a_ray_that_misses_the_box_has_no_alpha_and_a_sphere_renders_its_disk():
     assert np.median(np.abs(depth[front] - expected)) < 0.002
     assert np.abs(depth[front] - expected).max() < 0.6 * 1.2 / 64  # within half a coarse bin
     assert np.allclose(colour[front], 0.7 * alpha[front, None], atol=1e-6)
+
+
+def test_a_take_field_renders_its_mesh():
+    """A closed box mesh as a head field: its silhouette matches the rasterized mesh, its colour
+    is the texture (premultiplied)."""
+    from headtake.core import head_field as HF
+    from headtake.core import raster
+    v = np.array([[x, y, z] for x in (-0.1, 0.1) for y in (-0.1, 0.1) for z in (-0.1, 0.1)])
+    f = np.array([[0, 1, 3], [0, 3, 2], [4, 6, 7], [4, 7, 5], [0, 4, 5], [0, 5, 1],
+                  [2, 3, 7], [2, 7, 6], [0, 2, 6], [0, 6, 4], [1, 5, 7], [1, 7, 3]])
+    # outward winding for every face
+    centre = v[f].mean(1)
+    n = np.cross(v[f[:, 1]] - v[f[:, 0]], v[f[:, 2]] - v[f[:, 0]])
+    f = np.where((np.einsum("fc,fc->f", n, centre) < 0)[:, None], f[:, ::-1], f)
+    uvs = np.full((len(f), 3, 2), 0.5, np.float32)
+    field = HF.from_take(v, f, uvs, np.full((8, 8, 3), 0.3, np.float32), density=2e5, width=0.0005)
+    cam = arc_rig(count=1, width=32, height=24, distance=1.0, fov_degrees=30, target=(0, 0, 0),
+                  elevation_degrees=25, facing=(0.6, -0.8, 0.0))["cameras"][0]
+    colour, alpha, _ = HF.render_view(field.frame(v), cam["K"], cam["camera_to_world"], 32, 24, [-0.2] * 3, [0.2] * 3)
+    px, z = project(v, cam["K"], cam["camera_to_world"])
+    covered = raster.rasterize(px, f, 24, 32, depth=z)[0] >= 0
+    got = alpha > 0.5
+    assert (got & covered).sum() / (got | covered).sum() > 0.9
+    assert np.allclose(colour[got], 0.3 * alpha[got, None], atol=1e-4)
