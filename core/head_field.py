@@ -27,7 +27,9 @@ class HeadField:
     sample_bary: np.ndarray  # (M, 3) float32
     sample_uv: np.ndarray    # (M, 2) float32
     texture: np.ndarray      # (S, S, 3) float32, row 0 = v 1
+    face_uvs: np.ndarray = None  # (F, 3, 2) float32 per-corner UVs
     width: float = 0.0015    # metres: the surface's soft thickness
+    edge_reach: float = 0.002  # metres: a nearest sample further sideways than this means "past an edge"
 
     def frame(self, vertices: np.ndarray) -> "FrameField":
         """The field on one frame: vertices (N, 3) of that frame (tracked or edited)."""
@@ -56,7 +58,8 @@ def from_take(vertices0: np.ndarray, faces: np.ndarray, uvs: np.ndarray, texture
     tex = np.asarray(texture, np.float32)
     if tex.max() > 1.5:
         tex = tex / 255.0
-    return HeadField(faces=f, sample_face=face, sample_bary=bary, sample_uv=uv, texture=tex[..., :3], width=width)
+    return HeadField(faces=f, sample_face=face, sample_bary=bary, sample_uv=uv, texture=tex[..., :3], width=width,
+                     face_uvs=np.asarray(uvs, np.float32))
 
 
 class FrameField:
@@ -73,7 +76,11 @@ class FrameField:
 
     def __call__(self, points: np.ndarray):
         k = self.nearest(points)
-        sd = np.einsum("mc,mc->m", points - self.positions[k], self.normals[k])
+        offset = points - self.positions[k]
+        along = np.einsum("mc,mc->m", offset, self.normals[k])
+        # Beyond an open edge (lips, lids, the neck) the nearest sample lies sideways: outside.
+        sideways = np.linalg.norm(offset - along[:, None] * self.normals[k], axis=1)
+        sd = np.where(sideways > self.head.edge_reach, np.linalg.norm(offset, axis=1), along)
         sigma = radiance.sdf_to_density(sd, self.head.width)
         size = self.head.texture.shape[0]
         uv = self.head.sample_uv[k].astype(np.float64)
@@ -87,3 +94,54 @@ def render_view(field: FrameField, K: np.ndarray, camera_to_world: np.ndarray, w
     o, d = radiance.camera_rays(K, camera_to_world, width, height)
     colour, alpha, depth = radiance.render(field, o, d, box_min, box_max, coarse, fine, rng)
     return colour.reshape(height, width, -1), alpha.reshape(height, width), depth.reshape(height, width)
+
+
+def render_view_fast(head: HeadField, vertices: np.ndarray, K: np.ndarray, camera_to_world: np.ndarray,
+                     width: int, height: int, coarse: int = 64, fine: int = 64):
+    """The same image as render_view, with empty space skipped: rasterizing the frame's mesh gives
+    each pixel's first surface, so the 64 + 64 samples go into a thin interval around it, and the
+    field there is the hit face's tangent plane (signed distance along the ray, that face's UV).
+    Pixels whose ray meets no triangle are empty. Returns colour (H, W, 3), alpha, depth."""
+    from . import cameras as cam_math
+    from . import raster
+    v = np.asarray(vertices, np.float64)
+    vp, vz = cam_math.project(v, K, camera_to_world)
+    face, bary, zbuf = raster.rasterize(vp, head.faces, height, width, depth=vz)
+    hit = face >= 0
+    colour = np.zeros((height, width, 3))
+    alpha = np.zeros((height, width))
+    depth = np.zeros((height, width))
+    if not hit.any():
+        return colour, alpha, depth
+    f = face[hit]
+    b = bary[hit].astype(np.float64)
+    o, d = radiance.camera_rays(K, camera_to_world, width, height)
+    d = d.reshape(height, width, 3)[hit]
+    n = vertex_normals(v, head.faces)[head.faces[f]]
+    n = np.einsum("rk,rkc->rc", b, n)
+    n /= np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-30)
+    t_hit = zbuf[hit] / np.maximum(d @ np.asarray(camera_to_world)[:3, 2], 1e-12)   # planar depth -> distance
+    cos = np.abs(np.einsum("rc,rc->r", d, n)).clip(0.05, 1.0)
+    half = 8.0 * head.width / cos                                                  # the shell along the ray
+    near, far = t_hit - half, t_hit + half
+    t = radiance.stratified(near, far, coarse)
+    sd = (t - t_hit[:, None]) * cos[:, None]
+    w = radiance.weights(radiance.sdf_to_density(sd, head.width), radiance.deltas(t, near, far))
+    if fine > 0:
+        t2 = radiance.importance(radiance.edges(t, near, far), w, fine)
+        t = np.sort(np.concatenate([t, t2], axis=1), axis=1)
+        sd = (t - t_hit[:, None]) * cos[:, None]
+        w = radiance.weights(radiance.sdf_to_density(sd, head.width), radiance.deltas(t, near, far))
+    uv = np.einsum("rk,rkc->rc", b, head_uvs(head)[f])
+    size = head.texture.shape[0]
+    tex = bilinear(head.texture, uv[:, 0] * size - 0.5, (1.0 - uv[:, 1]) * size - 0.5)
+    a = w.sum(axis=1)
+    colour[hit] = a[:, None] * tex
+    alpha[hit] = a
+    depth[hit] = (w * t).sum(axis=1) / np.maximum(a, 1e-30)
+    return colour, alpha, depth
+
+
+def head_uvs(head: HeadField) -> np.ndarray:
+    """Per-corner UVs (F, 3, 2) the field was built with."""
+    return head.face_uvs

@@ -1,0 +1,42 @@
+"""The radiance core's rasterization-guided path against flat Cycles renders of the sample take."""
+from __future__ import annotations
+
+import importlib
+
+import numpy as np
+
+from test_blender_import import import_take
+from test_blender_warp import take_settings
+
+
+def test_fast_path_matches_cycles_on_a_closed_and_an_open_mouth_frame(blender, ext, sample_take_dir, tmp_path):
+    bpy = blender
+    from headtake.core import head_field as HF
+    from headtake.core.cameras import arc_rig
+    from headtake.core.project import psnr
+    from headtake.core.texture_io import read_texture
+    folder, take, _ = sample_take_dir
+    import_take(bpy, folder)
+    s = take_settings(bpy)
+    rig_objects = importlib.import_module(f"{ext.__name__}.addon.rig_objects")
+    W, H = 128, 94
+    cam = arc_rig(count=12, arc_degrees=120, distance=1.0, width=W, height=H, fov_degrees=26)["cameras"][4]
+    coll = bpy.data.collections.new("rig")
+    bpy.context.scene.collection.children.link(coll)
+    cams = rig_objects.create_rig({"cameras": [cam]}, coll, bpy.context.scene)
+    field = HF.from_take(take.vertices[0], take.faces, take.uvs, read_texture(folder / "texture.png"),
+                         density=2e5, width=0.0002)
+    names = [cp.name for cp in take.control_points]
+    gap = np.linalg.norm(take.vertices[:, take.control_points[names.index("upper_lip_center")].vertex]
+                         - take.vertices[:, take.control_points[names.index("lower_lip_center")].vertex], axis=1)
+    open_mouth = int(np.argmax(gap))
+    for frame in (0, open_mouth):
+        bpy.context.scene.frame_set(s.first_frame + frame)
+        rig_objects.render_flat_views(bpy.context.scene, s.head, cams, tmp_path / str(frame))
+        ref = read_texture(tmp_path / str(frame) / f"{cams[0].name}.png")[..., :3]
+        colour, alpha, _ = HF.render_view_fast(field, take.vertices[frame], cam["K"], cam["camera_to_world"], W, H)
+        head = (alpha > 0.01) | (ref.sum(-1) > 0)
+        seen = ref.sum(-1) > 0
+        iou = ((alpha > 0.5) & seen).sum() / ((alpha > 0.5) | seen).sum()
+        assert psnr(colour, ref, head) >= 30.0, frame
+        assert iou >= 0.98, frame
