@@ -5,7 +5,7 @@ import bpy
 
 from ..operators import capture_ops, edit_ops, import_take, texture_ops
 from ..panels import sidebar
-from . import properties
+from . import properties, radiance_engine
 
 classes = (
     *properties.classes,
@@ -14,6 +14,7 @@ classes = (
     *texture_ops.classes,
     *capture_ops.classes,
     *sidebar.classes,
+    *radiance_engine.classes,
 )
 
 
@@ -21,11 +22,13 @@ def register():
     for cls in classes:
         bpy.utils.register_class(cls)
     properties.register_properties()
+    radiance_engine.register_engine()
     bpy.types.TOPBAR_MT_file_import.append(import_take.menu_import)
 
 
 def unregister():
     bpy.types.TOPBAR_MT_file_import.remove(import_take.menu_import)
+    radiance_engine.unregister_engine()
     properties.unregister_properties()
     for cls in reversed(classes):
         bpy.utils.unregister_class(cls)

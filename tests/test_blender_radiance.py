@@ -40,3 +40,34 @@ def test_fast_path_matches_cycles_on_a_closed_and_an_open_mouth_frame(blender, e
         iou = ((alpha > 0.5) & seen).sum() / ((alpha > 0.5) | seen).sum()
         assert psnr(colour, ref, head) >= 30.0, frame
         assert iou >= 0.98, frame
+
+
+def test_render_engine_and_preview(blender, ext, sample_take_dir, tmp_path):
+    """F12 with the "Head Take Radiance" engine renders the take as the flat Cycles render shows it."""
+    bpy = blender
+    from headtake.core.cameras import arc_rig
+    from headtake.core.project import psnr
+    from headtake.core.texture_io import read_texture
+    folder, take, _ = sample_take_dir
+    import_take(bpy, folder)
+    s = take_settings(bpy)
+    rig_objects = importlib.import_module(f"{ext.__name__}.addon.rig_objects")
+    cam = arc_rig(count=12, arc_degrees=120, distance=1.0, width=96, height=70, fov_degrees=26)["cameras"][6]
+    coll = bpy.data.collections.new("rig")
+    scene = bpy.context.scene
+    scene.collection.children.link(coll)
+    cams = rig_objects.create_rig({"cameras": [cam]}, coll, scene)
+    scene.frame_set(s.first_frame + 20)
+    rig_objects.render_flat_views(scene, s.head, cams, tmp_path / "cycles")
+    ref = read_texture(tmp_path / "cycles" / f"{cams[0].name}.png")[..., :3]
+    scene.camera = cams[0]
+    scene.render.engine = "HEADTAKE_RADIANCE"
+    scene.view_settings.view_transform = "Standard"
+    scene.render.image_settings.file_format = "PNG"
+    scene.render.filepath = str(tmp_path / "radiance.png")
+    bpy.ops.render.render(write_still=True)
+    got = read_texture(tmp_path / "radiance.png")[..., :3]
+    head = (got.sum(-1) > 0) | (ref.sum(-1) > 0)
+    assert psnr(got, ref, head) >= 30.0
+    assert bpy.ops.headtake.preview(scale=0.5) == {"FINISHED"}
+    assert tuple(bpy.data.images["Head Take Preview"].size) == (48, 35)

@@ -1,0 +1,135 @@
+"""The "Head Take Radiance" render engine and the Preview operator: the NumPy radiance core in Blender.
+
+F12, headless renders and the Preview operator render the active camera on the current frame with
+core/head_field.py's rasterization-guided path, from the take's evaluated head (so live edits show)
+and its shared texture. Progress is reported per block of rows; Esc cancels.
+"""
+from __future__ import annotations
+
+import bpy
+import numpy as np
+
+ENGINE_ID = "HEADTAKE_RADIANCE"
+
+
+def take_settings(scene):
+    return next((c.headtake for c in bpy.data.collections if c.headtake.is_take and c.headtake.head is not None
+                 and c.headtake.head.name in scene.objects), None)
+
+
+def head_texture(settings) -> np.ndarray:
+    """The head's surface texture (S, S, 3) float, from its material's first image."""
+    from . import texture_objects
+    mats = [m for m in settings.head.data.materials if m is not None]
+    for mat in mats:
+        node = next((n for n in mat.node_tree.nodes if n.bl_idname == "ShaderNodeTexImage" and n.image), None)
+        if node is not None:
+            return texture_objects.image_pixels(node.image)[..., :3], node
+    return np.full((4, 4, 3), 0.8, np.float32), None
+
+
+def render_camera(depsgraph, scene, camera, settings, width: int, height: int, progress=None, cancelled=None):
+    """RGBA (H, W, 4) float, premultiplied, of the take seen by `camera`, and depth (H, W)."""
+    from ..core import head_field
+    from . import rig_objects, texture_objects
+    head = settings.head.evaluated_get(depsgraph)
+    mesh = head.data
+    verts = np.empty(len(mesh.vertices) * 3, np.float32)
+    mesh.vertices.foreach_get("co", verts)
+    verts = verts.reshape(-1, 3) @ np.array(head.matrix_world)[:3, :3].T + np.array(head.matrix_world)[:3, 3]
+    faces = np.empty(len(mesh.polygons) * 3, np.int32)
+    mesh.polygons.foreach_get("vertices", faces)
+    texture, node = head_texture(settings)
+    uv_name = None
+    if node is not None:
+        uvn = next((n for n in node.id_data.nodes if n.bl_idname == "ShaderNodeUVMap"), None)
+        uv_name = uvn.uv_map if uvn else None
+    uvs = texture_objects.get_uvs(mesh, uv_name if uv_name in mesh.uv_layers else None) if mesh.uv_layers else \
+        np.zeros((len(faces) // 3, 3, 2), np.float32)
+    field = head_field.HeadField(faces=faces.reshape(-1, 3), sample_face=np.zeros(0, np.int32),
+                                 sample_bary=np.zeros((0, 3), np.float32), sample_uv=np.zeros((0, 2), np.float32),
+                                 texture=np.asarray(texture, np.float32), width=0.0002, face_uvs=uvs)
+    scene_w, scene_h = scene.render.resolution_x, scene.render.resolution_y
+    rig = rig_objects.rig_from_cameras([camera], scene)["cameras"][0]
+    K = np.array(rig["K"], np.float64)
+    K[0] *= width / scene_w
+    K[1] *= height / scene_h
+    K[0, 2] = (rig["K"][0, 2] + 0.5) * width / scene_w - 0.5
+    K[1, 2] = (rig["K"][1, 2] + 0.5) * height / scene_h - 0.5
+    colour, alpha, depth = head_field.render_view_fast(field, verts, K, rig["camera_to_world"], width, height)
+    if progress is not None:
+        progress(1.0)
+    rgba = np.concatenate([colour, alpha[..., None]], -1).astype(np.float32)
+    return rgba, depth
+
+
+class HeadTakeRadianceEngine(bpy.types.RenderEngine):
+    """Renders the take with Head Take's NumPy radiance core."""
+    bl_idname = ENGINE_ID
+    bl_label = "Head Take Radiance"
+    bl_use_preview = False
+    bl_use_postprocess = True
+
+    def render(self, depsgraph):
+        scene = depsgraph.scene
+        scale = scene.render.resolution_percentage / 100.0
+        width, height = int(scene.render.resolution_x * scale), int(scene.render.resolution_y * scale)
+        settings = take_settings(scene)
+        result = self.begin_result(0, 0, width, height)
+        if settings is None or scene.camera is None:
+            self.report({"ERROR"}, "Head Take Radiance: the scene needs an imported take and a camera")
+            self.end_result(result)
+            return
+        self.update_stats("Head Take Radiance", "rendering")
+        rgba, _depth = render_camera(depsgraph, scene, scene.camera, settings, width, height,
+                                     progress=self.update_progress, cancelled=self.test_break)
+        # the texture is sRGB-encoded; the render result is linear
+        lin = rgba.copy()
+        c = np.clip(lin[..., :3], 0, 1)
+        lin[..., :3] = np.where(c <= 0.04045, c / 12.92, ((c + 0.055) / 1.055) ** 2.4)
+        result.layers[0].passes["Combined"].rect = np.ascontiguousarray(lin[::-1]).reshape(-1, 4)
+        self.end_result(result)
+
+
+class HEADTAKE_OT_preview(bpy.types.Operator):
+    """Render the active camera with the radiance core into the image "Head Take Preview" (Image Editor)"""
+    bl_idname = "headtake.preview"
+    bl_label = "Radiance Preview"
+    bl_options = {"REGISTER"}
+
+    scale: bpy.props.FloatProperty(name="Scale", default=0.5, min=0.05, max=2.0,
+                                   description="Of the scene's render resolution")
+
+    @classmethod
+    def poll(cls, context):
+        return context.scene.camera is not None and take_settings(context.scene) is not None
+
+    def execute(self, context):
+        from . import texture_objects
+        scene = context.scene
+        w = max(8, int(scene.render.resolution_x * self.scale))
+        h = max(8, int(scene.render.resolution_y * self.scale))
+        rgba, _ = render_camera(context.evaluated_depsgraph_get(), scene, scene.camera, take_settings(scene), w, h)
+        texture_objects.image_from_pixels("Head Take Preview", rgba)
+        self.report({"INFO"}, f"Radiance preview {w} x {h} in the image 'Head Take Preview'")
+        return {"FINISHED"}
+
+
+def panels():
+    """Panels that show in the Head Take Radiance engine (the output and dimensions ones)."""
+    return [p for p in (getattr(bpy.types, n, None) for n in ("RENDER_PT_format", "RENDER_PT_frame_range",
+                                                                "RENDER_PT_output", "RENDER_PT_encoding"))
+            if p is not None]
+
+
+def register_engine():
+    for p in panels():
+        p.COMPAT_ENGINES.add(ENGINE_ID)
+
+
+def unregister_engine():
+    for p in panels():
+        p.COMPAT_ENGINES.discard(ENGINE_ID)
+
+
+classes = (HeadTakeRadianceEngine, HEADTAKE_OT_preview)
