@@ -78,9 +78,10 @@ def render_flat_views(scene, head: bpy.types.Object, cameras, folder: Path, samp
     saved = (scene.camera, scene.render.engine, scene.cycles.samples, scene.cycles.use_denoising,
              scene.view_settings.view_transform, scene.view_settings.look, scene.render.dither_intensity,
              scene.cycles.filter_width, scene.render.filepath, scene.render.film_transparent,
-             scene.cycles.use_adaptive_sampling)
+             scene.cycles.use_adaptive_sampling, scene.world)
     paths = []
     try:
+        scene.world = None  # a black background: flat renders are premultiplied albedo
         mesh.materials[0] = flat_material(original)
         scene.render.engine = "CYCLES"
         scene.cycles.samples = samples
@@ -104,5 +105,5 @@ def render_flat_views(scene, head: bpy.types.Object, cameras, folder: Path, samp
         (scene.camera, scene.render.engine, scene.cycles.samples, scene.cycles.use_denoising,
          scene.view_settings.view_transform, scene.view_settings.look, scene.render.dither_intensity,
          scene.cycles.filter_width, scene.render.filepath, scene.render.film_transparent,
-         scene.cycles.use_adaptive_sampling) = saved
+         scene.cycles.use_adaptive_sampling, scene.world) = saved
     return paths

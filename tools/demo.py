@@ -4,7 +4,8 @@ render out/demo/contact_sheet.png (first, middle and last frames; original above
 then unwrap the take into one shared UV layout and render out/demo/uv_checker.png (the checker on the
 same three frames), and capture the edited take from NeP's 12-camera rig on those frames into
 out/demo/capture/ (colour, mattes, depth, normals, UV, calibrations), with an overview picture
-out/demo/capture_preview.png.
+out/demo/capture_preview.png, and render the edited take with the radiance core from NeP's held-out
+camera beside Cycles into out/demo/radiance.png.
 
     .venv/bin/python tools/demo.py [--vertices 10000] [--frames 90] [--out out/demo]
 """
@@ -127,6 +128,37 @@ def capture_preview(folder: Path, frame: int, path: Path, cameras=("cam00", "cam
     cv2.imwrite(str(path), sheet[..., ::-1])
 
 
+def radiance_side_by_side(bpy, settings, frame: int, path: Path) -> None:
+    """Radiance core | flat Cycles | difference x 4, for NeP's held-out camera (index 4)."""
+    import importlib
+    import tempfile
+    import cv2
+    import numpy as np
+    from headtake.core import cameras as rigs
+    from headtake.core.texture_io import read_texture
+    rig_objects = importlib.import_module("bl_ext.user_default.headtake.addon.rig_objects")
+    engine = importlib.import_module("bl_ext.user_default.headtake.addon.radiance_engine")
+    scene = bpy.context.scene
+    cam = rigs.PRESETS["NEP"]()["cameras"][4]
+    coll = bpy.data.collections.new("Radiance Camera")
+    scene.collection.children.link(coll)
+    cams = rig_objects.create_rig({"cameras": [cam]}, coll, scene)
+    scene.frame_set(settings.first_frame + frame)
+    tmp = Path(tempfile.mkdtemp())
+    rig_objects.render_flat_views(scene, settings.head, cams, tmp)
+    ref = read_texture(tmp / f"{cams[0].name}.png")[..., :3]
+    rgba, _ = engine.render_camera(bpy.context.evaluated_depsgraph_get(), scene, cams[0], settings,
+                                   cam["width"], cam["height"])
+    core = rgba[..., :3]
+    sheet = np.hstack([core, ref, np.clip(np.abs(core - ref) * 4, 0, 1)])
+    cv2.imwrite(str(path), (sheet * 255 + 0.5).astype(np.uint8)[..., ::-1])
+    for obj in cams:
+        data = obj.data
+        bpy.data.objects.remove(obj)
+        bpy.data.cameras.remove(data)
+    bpy.data.collections.remove(coll)
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--vertices", type=int, default=10000)
@@ -217,6 +249,12 @@ def main() -> None:
     capture_preview(cap_dir, frames[1], preview)
     log(f"capture: {summary['rendered']} views x outputs -> {cap_dir} ({time.perf_counter() - t0:.1f} s; "
         f"overview {preview.name})")
+
+    # The radiance core on the edited take, from NeP's held-out camera, beside Cycles.
+    t0 = time.perf_counter()
+    radiance_png = out / "radiance.png"
+    radiance_side_by_side(bpy, settings, frames[1], radiance_png)
+    log(f"radiance: {radiance_png} ({time.perf_counter() - t0:.1f} s)")
     log(f"done in {time.perf_counter() - started:.1f} s")
 
 
