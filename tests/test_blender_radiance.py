@@ -71,3 +71,34 @@ def test_render_engine_and_preview(blender, ext, sample_take_dir, tmp_path):
     assert psnr(got, ref, head) >= 30.0
     assert bpy.ops.headtake.preview(scale=0.5) == {"FINISHED"}
     assert tuple(bpy.data.images["Head Take Preview"].size) == (48, 35)
+
+
+def test_after_an_edit_the_core_follows_the_modifier(blender, ext, sample_take_dir, tmp_path):
+    bpy = blender
+    from headtake.core.cameras import arc_rig
+    from headtake.core.texture_io import read_texture
+    from test_blender_warp import cp_object
+    folder, take, _ = sample_take_dir
+    import_take(bpy, folder)
+    s = take_settings(bpy)
+    scene = bpy.context.scene
+    scene.frame_set(s.first_frame)
+    for name, move in (("nose_tip", (0.0, -0.012, 0.0)), ("left_eye_outer_corner", (0.004, 0.0, 0.002))):
+        cp_object(s, name).location = move
+    assert bpy.ops.headtake.propagate_edit(name="big nose") == {"FINISHED"}
+    rig_objects = importlib.import_module(f"{ext.__name__}.addon.rig_objects")
+    engine = importlib.import_module(f"{ext.__name__}.addon.radiance_engine")
+    cam = arc_rig(count=12, arc_degrees=120, distance=1.0, width=96, height=70, fov_degrees=26)["cameras"][1]
+    coll = bpy.data.collections.new("rig")
+    scene.collection.children.link(coll)
+    cams = rig_objects.create_rig({"cameras": [cam]}, coll, scene)
+    scene.frame_set(s.first_frame + 30)
+    rig_objects.render_flat_views(scene, s.head, cams, tmp_path)
+    seen = read_texture(tmp_path / f"{cams[0].name}.png")[..., :3].sum(-1) > 0
+    rgba, _ = engine.render_camera(bpy.context.evaluated_depsgraph_get(), scene, cams[0], s, 96, 70)
+    got = rgba[..., 3] > 0.5
+    assert (got & seen).sum() / (got | seen).sum() >= 0.97
+    # and the edit is there: the unedited silhouette differs
+    s.edits[0].muted = True
+    unedited = engine.render_camera(bpy.context.evaluated_depsgraph_get(), scene, cams[0], s, 96, 70)[0][..., 3] > 0.5
+    assert (unedited != got).sum() > 0
