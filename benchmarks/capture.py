@@ -45,9 +45,7 @@ def main() -> None:
     take, _tex, _ = build_sample_take(vertex_count=10000, frame_count=max(2, args.frames), texture_size=256)
     import cv2
     write_take(take, work / "take", texture_bytes=cv2.imencode(".png", _tex[..., ::-1])[1].tobytes())
-    zip_path = build_extension.build(work / "dist")
-    bpy.ops.wm.read_factory_settings(use_empty=True)
-    bpy.ops.extensions.package_install_files(filepath=str(zip_path), repo="user_default", enable_on_install=True)
+    build_extension.build_and_install(work)
     capture_scene = importlib.import_module(f"{MODULE}.addon.capture_scene")
     core_capture = importlib.import_module(f"{MODULE}.core.capture")
     rig_objects = importlib.import_module(f"{MODULE}.addon.rig_objects")

@@ -56,9 +56,7 @@ def main() -> None:
     work = Path(tempfile.mkdtemp(prefix="headtake-radiance-"))
     take, texture, _ = build_sample_take(vertex_count=10000, frame_count=90, texture_size=1024)
     write_take(take, work / "take", texture_bytes=cv2.imencode(".png", texture[..., ::-1])[1].tobytes())
-    zip_path = build_extension.build(work / "dist")
-    bpy.ops.wm.read_factory_settings(use_empty=True)
-    bpy.ops.extensions.package_install_files(filepath=str(zip_path), repo="user_default", enable_on_install=True)
+    build_extension.build_and_install(work)
     rig_objects = importlib.import_module(f"{MODULE}.addon.rig_objects")
     bpy.ops.headtake.import_take(filepath=str(work / "take" / "take.json"))
     s = next(c for c in bpy.data.collections if c.headtake.is_take).headtake

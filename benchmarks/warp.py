@@ -97,11 +97,7 @@ def main() -> None:
     import bpy
 
     work = Path(tempfile.mkdtemp(prefix="headtake-warp-"))
-    zip_path = build_extension.build(work / "dist")
-    bpy.ops.wm.read_factory_settings(use_empty=True)
-    assert bpy.ops.extensions.package_install_files(filepath=str(zip_path), repo="user_default",
-                                                    enable_on_install=True) == {"FINISHED"}
-    ext = __import__(MODULE, fromlist=["addon"])
+    ext = build_extension.build_and_install(work)
 
     figures, rows = {}, []
     for n in (10000, 36942):

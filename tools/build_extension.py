@@ -60,6 +60,24 @@ def build(output_dir: Path) -> Path:
     return zips[-1]
 
 
+MODULE = "bl_ext.user_default.headtake"
+
+
+def build_and_install(work: Path):
+    """Build the zip into work/dist, install and enable it in this process's Blender (from factory
+    settings; BLENDER_USER_RESOURCES chooses the user folder), and return the extension's package."""
+    import importlib
+
+    import bpy
+    zip_path = build(work / "dist")
+    bpy.ops.wm.read_factory_settings(use_empty=True)
+    result = bpy.ops.extensions.package_install_files(filepath=str(zip_path), repo="user_default",
+                                                      enable_on_install=True)
+    if result != {"FINISHED"}:
+        sys.exit(f"build_extension: installing {zip_path} failed: {result}")
+    return importlib.import_module(MODULE)
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--output-dir", type=Path, default=ROOT / "dist")

@@ -185,12 +185,9 @@ def main() -> None:
         f"({time.perf_counter() - started:.1f} s)")
 
     import build_extension
-    zip_path = build_extension.build(ROOT / "dist")
-    log(f"extension: {zip_path.name}")
+    ext = build_extension.build_and_install(ROOT)
+    log(f"extension: installed {ext.__name__} from {ROOT / 'dist'}")
     import bpy
-    bpy.ops.wm.read_factory_settings(use_empty=True)
-    assert bpy.ops.extensions.package_install_files(filepath=str(zip_path), repo="user_default",
-                                                    enable_on_install=True) == {"FINISHED"}
     bpy.ops.headtake.import_take(filepath=str(take_dir / "take.json"))
     add_stage(bpy)
     settings = next(c for c in bpy.data.collections if c.headtake.is_take).headtake
