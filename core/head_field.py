@@ -42,6 +42,57 @@ class HeadField:
         return FrameField(self, pos.astype(np.float32), nor.astype(np.float32))
 
 
+FORMAT = "headtake.field"
+FORMAT_VERSION = 1
+_KEYS = ("faces", "sample_face", "sample_bary", "sample_uv", "face_uvs", "texture")
+
+
+def save(field: HeadField, path) -> None:
+    """Write a field as .npz: format, format_version, width and edge_reach (metres) and the arrays
+    faces (F, 3) int32, sample_face (M,) int32, sample_bary (M, 3) float32, sample_uv (M, 2)
+    float32, face_uvs (F, 3, 2) float32, texture (S, S, 3) float32. Written atomically."""
+    import os
+    from pathlib import Path
+    path = Path(path)
+    tmp = path.with_name(path.name + ".partial.npz")
+    np.savez_compressed(tmp, format=np.array(FORMAT), format_version=np.array(FORMAT_VERSION),
+                        width=np.array(field.width), edge_reach=np.array(field.edge_reach),
+                        **{k: np.asarray(getattr(field, k)) for k in _KEYS})
+    os.replace(tmp, path)
+
+
+def load(path) -> HeadField:
+    """Read a field written by save(); errors name the file."""
+    from pathlib import Path
+    from .errors import TakeError
+    path = Path(path)
+    try:
+        data = np.load(path, allow_pickle=False)
+    except (OSError, ValueError, EOFError) as exc:
+        raise TakeError(f"not a readable field file: {exc}", path) from None
+    with data:
+        missing = [k for k in ("format", "format_version", "width", "edge_reach", *_KEYS) if k not in data.files]
+        if missing:
+            raise TakeError(f"missing {', '.join(missing)}", path)
+        if str(data["format"]) != FORMAT or int(data["format_version"]) != FORMAT_VERSION:
+            raise TakeError(f"not a {FORMAT} version {FORMAT_VERSION} file", path)
+        try:
+            arrays = {k: data[k] for k in _KEYS}
+            width, edge = float(data["width"]), float(data["edge_reach"])
+        except (ValueError, TypeError) as exc:  # object arrays (pickles) and the like
+            raise TakeError(f"unreadable arrays: {exc}", path) from None
+    m, f = len(arrays["sample_face"]), len(arrays["faces"])
+    if arrays["sample_bary"].shape != (m, 3) or arrays["sample_uv"].shape != (m, 2) \
+            or arrays["face_uvs"].shape != (f, 3, 2) or (m and arrays["sample_face"].max() >= f):
+        raise TakeError("array shapes disagree", path)
+    if not (width > 0 and np.isfinite(width)):
+        raise TakeError(f"width {width} must be > 0", path)
+    return HeadField(faces=arrays["faces"].astype(np.int64), sample_face=arrays["sample_face"].astype(np.int32),
+                     sample_bary=arrays["sample_bary"].astype(np.float32), sample_uv=arrays["sample_uv"].astype(np.float32),
+                     texture=arrays["texture"].astype(np.float32), width=width, edge_reach=edge,
+                     face_uvs=arrays["face_uvs"].astype(np.float32))
+
+
 def from_take(vertices0: np.ndarray, faces: np.ndarray, uvs: np.ndarray, texture: np.ndarray,
               density: float = 4.0e6, seed: int = 0, width: float = 0.0015) -> HeadField:
     """Canonical samples spread by area over the rest frame (about `density` per square metre)."""

@@ -91,3 +91,28 @@ def test_a_take_field_renders_its_mesh():
     got = alpha > 0.5
     assert (got & covered).sum() / (got | covered).sum() > 0.9
     assert np.allclose(colour[got], 0.3 * alpha[got, None], atol=1e-4)
+
+
+def test_field_files_round_trip_and_refuse_bad_ones(tmp_path):
+    from headtake.core import head_field as HF
+    from headtake.core.errors import TakeError
+    v = np.array([[0.0, 0, 0], [1, 0, 0], [0, 1, 0]])
+    f = np.array([[0, 1, 2]])
+    field = HF.from_take(v, f, np.full((1, 3, 2), 0.5, np.float32), np.full((4, 4, 3), 0.2, np.float32),
+                         density=100, width=0.001)
+    HF.save(field, tmp_path / "f.npz")
+    back = HF.load(tmp_path / "f.npz")
+    for k in ("faces", "sample_face", "sample_bary", "sample_uv", "face_uvs", "texture"):
+        assert np.array_equal(getattr(back, k), getattr(field, k)), k
+    assert back.width == field.width
+    np.savez(tmp_path / "bad.npz", faces=np.array([{"x": 1}], dtype=object))
+    with pytest.raises(TakeError, match="bad.npz"):
+        HF.load(tmp_path / "bad.npz")
+    hostile = {k: np.asarray(getattr(field, k)) for k in ("faces", "sample_face", "sample_bary", "sample_uv", "face_uvs")}
+    np.savez(tmp_path / "hostile.npz", format=np.array(HF.FORMAT), format_version=np.array(1), width=np.array(0.001),
+             edge_reach=np.array(0.002), texture=np.array([{"x": 1}], dtype=object), **hostile)
+    with pytest.raises(TakeError, match="hostile.npz"):
+        HF.load(tmp_path / "hostile.npz")
+    (tmp_path / "junk.npz").write_bytes(b"junk")
+    with pytest.raises(TakeError, match="junk.npz"):
+        HF.load(tmp_path / "junk.npz")
