@@ -37,16 +37,15 @@ def render_camera(depsgraph, scene, camera, settings, width: int, height: int, p
     verts = np.empty(len(mesh.vertices) * 3, np.float32)
     mesh.vertices.foreach_get("co", verts)
     verts = verts.reshape(-1, 3) @ np.array(head.matrix_world)[:3, :3].T + np.array(head.matrix_world)[:3, 3]
-    faces = np.empty(len(mesh.polygons) * 3, np.int32)
-    mesh.polygons.foreach_get("vertices", faces)
+    faces = texture_objects.mesh_faces(mesh)
     texture, node = head_texture(settings)
     uv_name = None
     if node is not None:
         uvn = next((n for n in node.id_data.nodes if n.bl_idname == "ShaderNodeUVMap"), None)
         uv_name = uvn.uv_map if uvn else None
     uvs = texture_objects.get_uvs(mesh, uv_name if uv_name in mesh.uv_layers else None) if mesh.uv_layers else \
-        np.zeros((len(faces) // 3, 3, 2), np.float32)
-    field = head_field.HeadField(faces=faces.reshape(-1, 3), sample_face=np.zeros(0, np.int32),
+        np.zeros((len(faces), 3, 2), np.float32)
+    field = head_field.HeadField(faces=faces, sample_face=np.zeros(0, np.int32),
                                  sample_bary=np.zeros((0, 3), np.float32), sample_uv=np.zeros((0, 2), np.float32),
                                  texture=np.asarray(texture, np.float32), width=0.0002, face_uvs=uvs)
     scene_w, scene_h = scene.render.resolution_x, scene.render.resolution_y

@@ -23,9 +23,7 @@ CONFIDENCE_FILE = "texture_confidence.png"
 def project_and_fill(settings, views, images, frame: int, size: int):
     """Texture (S, S, 3), confidence (S, S) and fill shares for the head on take `frame`."""
     mesh = settings.head.data
-    faces = np.empty(len(mesh.polygons) * 3, np.int32)
-    mesh.polygons.foreach_get("vertices", faces)
-    faces = faces.reshape(-1, 3)
+    faces = tex.mesh_faces(mesh)
     verts = tex.take_vertices(settings, frame)
     uvs = tex.get_uvs(mesh)
     texture, weight, surface = proj.project_views(verts, faces, uvs, views, images, size)

@@ -27,6 +27,13 @@ def set_uvs(mesh: bpy.types.Mesh, uvs: np.ndarray, name: str = ATLAS_LAYER) -> N
     mesh.update()
 
 
+def mesh_faces(mesh) -> np.ndarray:
+    """Triangles (F, 3) int32 of a (triangle) mesh."""
+    faces = np.empty(len(mesh.polygons) * 3, np.int32)
+    mesh.polygons.foreach_get("vertices", faces)
+    return faces.reshape(-1, 3)
+
+
 def get_uvs(mesh, name: str | None = None) -> np.ndarray:
     layer = mesh.uv_layers[name] if name else mesh.uv_layers.active
     uv = np.empty(len(mesh.loops) * 2, np.float32)

@@ -210,19 +210,28 @@ def _append_asset(name: str, version: int):
     return tree
 
 
-def core_group(fresh: bool = False) -> bpy.types.GeometryNodeTree:
-    """The shared warp group: the file's own if current, else the shipped asset, else built here."""
-    tree = bpy.data.node_groups.get(CORE_NAME)
-    if tree is not None and tree.get("headtake_version") == CORE_VERSION:
-        return tree
+def _versioned_group(name: str, version: int, fresh: bool):
+    """(tree, ready): the file's group if it is this version, else the shipped asset's, else an
+    emptied group for the caller to build (ready False). `fresh` skips the asset."""
+    tree = bpy.data.node_groups.get(name)
+    if tree is not None and tree.get("headtake_version") == version:
+        return tree, True
     if tree is None and not fresh:
-        tree = _append_asset(CORE_NAME, CORE_VERSION)
+        tree = _append_asset(name, version)
         if tree is not None:
-            return tree
+            return tree, True
     if tree is None:
-        tree = bpy.data.node_groups.new(CORE_NAME, "GeometryNodeTree")
+        tree = bpy.data.node_groups.new(name, "GeometryNodeTree")
     tree.nodes.clear()
     tree.interface.clear()
+    return tree, False
+
+
+def core_group(fresh: bool = False) -> bpy.types.GeometryNodeTree:
+    """The shared warp group: the file's own if current, else the shipped asset, else built here."""
+    tree, ready = _versioned_group(CORE_NAME, CORE_VERSION, fresh)
+    if ready:
+        return tree
     _socket(tree, "Geometry", "NodeSocketGeometry")
     _socket(tree, "Controls", "NodeSocketGeometry")
     _socket(tree, "Control Count", "NodeSocketInt", default=0, minimum=0)
@@ -289,18 +298,9 @@ def live_targets_group(count: int, fresh: bool = False) -> bpy.types.GeometryNod
 
     Built once per count: a take's group then only sets its object inputs, which is instant.
     """
-    name = f"Head Take Live Targets · {count}"
-    tree = bpy.data.node_groups.get(name)
-    if tree is not None and tree.get("headtake_version") == LIVE_VERSION:
+    tree, ready = _versioned_group(f"Head Take Live Targets · {count}", LIVE_VERSION, fresh)
+    if ready:
         return tree
-    if tree is None and not fresh:
-        tree = _append_asset(name, LIVE_VERSION)
-        if tree is not None:
-            return tree
-    if tree is None:
-        tree = bpy.data.node_groups.new(name, "GeometryNodeTree")
-    tree.nodes.clear()
-    tree.interface.clear()
     for k in range(count):
         _socket(tree, f"Control Point {k}", "NodeSocketObject")
     _socket(tree, "Targets", "NodeSocketGeometry", in_out="OUTPUT")

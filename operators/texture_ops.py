@@ -42,15 +42,13 @@ class HEADTAKE_OT_unwrap(_TakeOperator, bpy.types.Operator):
         if not 0 <= self.rest_frame < s.frame_count:
             self.report({"ERROR"}, f"Head Take: rest frame {self.rest_frame} is outside the take (0-{s.frame_count - 1})")
             return {"CANCELLED"}
-        import numpy as np
-        faces = np.empty(len(mesh.polygons) * 3, np.int32)
-        mesh.polygons.foreach_get("vertices", faces)
+        faces = tex.mesh_faces(mesh)
         started = time.perf_counter()
         wm = context.window_manager
         wm.progress_begin(0, 1)
         try:
             verts = tex.take_vertices(s, self.rest_frame)
-            uvs, info = uv.unwrap(verts, faces.reshape(-1, 3),
+            uvs, info = uv.unwrap(verts, faces,
                                   uv.UnwrapOptions(resolution=self.resolution, padding=self.padding,
                                                    max_cost=self.max_cost))
         except (OSError, ValueError, RuntimeError) as exc:
@@ -76,7 +74,6 @@ class HEADTAKE_OT_uv_quality(_TakeOperator, bpy.types.Operator):
     resolution: IntProperty(name="Resolution", default=1024, min=64, max=8192)
 
     def execute(self, context):
-        import numpy as np
         from ..addon import texture_objects as tex
         from ..core import uv
         s = _take(context).headtake
@@ -84,10 +81,7 @@ class HEADTAKE_OT_uv_quality(_TakeOperator, bpy.types.Operator):
         if not mesh.uv_layers:
             self.report({"ERROR"}, "Head Take: the head has no UVs; unwrap it first")
             return {"CANCELLED"}
-        faces = np.empty(len(mesh.polygons) * 3, np.int32)
-        mesh.polygons.foreach_get("vertices", faces)
-        verts = tex.take_vertices(s, 0)
-        q = uv.uv_quality(verts, faces.reshape(-1, 3), tex.get_uvs(mesh), self.resolution)
+        q = uv.uv_quality(tex.take_vertices(s, 0), tex.mesh_faces(mesh), tex.get_uvs(mesh), self.resolution)
         tex.store_distortion(mesh, uv.distortion_colours(q["angle"], q["area"]))
         s.uv_angle, s.uv_area = q["angle_mean"], q["area_distortion_mean"]
         s.uv_texel_use, s.uv_overlaps = q["texel_use"], q["overlap_texels"]
