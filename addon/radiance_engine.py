@@ -45,9 +45,7 @@ def render_camera(depsgraph, scene, camera, settings, width: int, height: int, p
         uv_name = uvn.uv_map if uvn else None
     uvs = texture_objects.get_uvs(mesh, uv_name if uv_name in mesh.uv_layers else None) if mesh.uv_layers else \
         np.zeros((len(faces), 3, 2), np.float32)
-    field = head_field.HeadField(faces=faces, sample_face=np.zeros(0, np.int32),
-                                 sample_bary=np.zeros((0, 3), np.float32), sample_uv=np.zeros((0, 2), np.float32),
-                                 texture=np.asarray(texture, np.float32), width=0.0002, face_uvs=uvs)
+    field = head_field.from_take(None, faces, uvs, np.asarray(texture, np.float32))
     scene_w, scene_h = scene.render.resolution_x, scene.render.resolution_y
     rig = rig_objects.rig_from_cameras([camera], scene)["cameras"][0]
     K = np.array(rig["K"], np.float64)
@@ -55,7 +53,8 @@ def render_camera(depsgraph, scene, camera, settings, width: int, height: int, p
     K[1] *= height / scene_h
     K[0, 2] = (rig["K"][0, 2] + 0.5) * width / scene_w - 0.5
     K[1, 2] = (rig["K"][1, 2] + 0.5) * height / scene_h - 0.5
-    colour, alpha, depth = head_field.render_view_fast(field, verts, K, rig["camera_to_world"], width, height)
+    colour, alpha, depth = head_field.render_view_fast(field, verts, K, rig["camera_to_world"], width, height,
+                                                       progress=progress, cancelled=cancelled)
     if progress is not None:
         progress(1.0)
     rgba = np.concatenate([colour, alpha[..., None]], -1).astype(np.float32)

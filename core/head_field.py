@@ -1,63 +1,632 @@
-"""A take as a radiance field: canonical surface samples carried by every frame's mesh.
+"""A take as a radiance field: a thin density shell around each frame's mesh, coloured by the texture.
 
-The canonical part is fixed for the whole take: M surface samples, each a face and barycentric
-coordinates on the rest frame, with its UV in the shared layout, plus the explicit texture T_E.
-Each frame places the same samples with that frame's vertices (the tracked mesh, or the edited one
+The canonical part is fixed for the whole take: the topology, the shared UV layout and the explicit
+texture T_E. Each frame places it with that frame's vertices (the tracked mesh, or the edited one
 from core/edits.py), which carries every expression exactly: an open mouth or a closed lid is where
 the frame's mesh puts it. This is NeP's time-conditioned residual taken to its explicit limit.
 
-At a point x of frame t the field is: signed distance s = (x - p) . n to the nearest sample p (with
-normal n), density sigma = sigmoid(-s / width) / width, colour = T_E(uv of that sample) (eq. 7 with
-the residual T_I = 0).
+At a point x of a frame, with p the closest point of the frame's mesh and d = |x - p|:
+
+    sigma(x)  = (tau / w) * max(0, 1 - d / w)      a shell of half-thickness w, optical depth tau
+    colour(x) = T_E(uv(p))                          eq. 7 with the residual T_I = 0
+
+Unsigned distance, not signed: captured heads are open sheets (eye and mouth slits, the neck), where
+an inside is not defined; a shell renders both sides as Cycles does. The density is exactly zero
+beyond w, so empty space skipping changes nothing, and the silhouette grows by at most w. The
+closest point p is canonical space: its face and barycentric coordinates are the same on every frame.
+
+Two renderers of this one field:
+- render_view: the dense reference. 64 stratified samples over the whole box, then 64 importance
+  samples; the field is evaluated exactly at every sample (a uniform grid of triangles). A shell
+  thinner than a coarse bin falls between coarse samples, so the fine samples are drawn from a
+  conservative proposal (each bin that may reach an occupied grid cell), not from the coarse weights.
+- render_view_fast: the same field with empty space skipped. Rasterizing the frame's mesh gives each
+  pixel's first surface; there the shell is the hit face's own plane (exact while the closest point
+  stays on that face), sampled 64 + 64 across it. Pixels where that may not hold (silhouettes, depth
+  discontinuities, grazing rays) and the pixels around them take the dense path.
 """
 from __future__ import annotations
 
+import functools
+import os
+import threading
+from concurrent.futures import ThreadPoolExecutor, as_completed
 from dataclasses import dataclass
 
 import numpy as np
 
 from . import radiance
-from .project import bilinear, vertex_normals
+from .project import bilinear
 
 
 @dataclass
 class HeadField:
-    faces: np.ndarray        # (F, 3) int
-    sample_face: np.ndarray  # (M,) int32
-    sample_bary: np.ndarray  # (M, 3) float32
-    sample_uv: np.ndarray    # (M, 2) float32
-    texture: np.ndarray      # (S, S, 3) float32, row 0 = v 1
-    face_uvs: np.ndarray = None  # (F, 3, 2) float32 per-corner UVs
-    width: float = 0.0015    # metres: the surface's soft thickness
-    edge_reach: float = 0.002  # metres: a nearest sample further sideways than this means "past an edge"
+    faces: np.ndarray           # (F, 3) int
+    face_uvs: np.ndarray        # (F, 3, 2) float32 per-corner UVs
+    texture: np.ndarray         # (S, S, 3) float32 in [0, 1], row 0 = v 1
+    width: float = 0.00005      # metres: the shell's half-thickness w
+    optical_depth: float = 20.0  # tau through the shell at normal incidence: transmittance e^-tau
 
     def frame(self, vertices: np.ndarray) -> "FrameField":
         """The field on one frame: vertices (N, 3) of that frame (tracked or edited)."""
-        v = np.asarray(vertices, np.float64)
-        tri = v[self.faces[self.sample_face]]                                # (M, 3, 3)
-        pos = np.einsum("mk,mkc->mc", self.sample_bary, tri)
-        vn = vertex_normals(v, self.faces)[self.faces[self.sample_face]]
-        nor = np.einsum("mk,mkc->mc", self.sample_bary, vn)
-        nor /= np.maximum(np.linalg.norm(nor, axis=1, keepdims=True), 1e-30)
-        return FrameField(self, pos.astype(np.float32), nor.astype(np.float32))
+        return FrameField(self, vertices)
 
+    def colour_at(self, face: np.ndarray, bary: np.ndarray) -> np.ndarray:
+        """T_E at surface points given by face (n,) and barycentric coordinates (n, 3)."""
+        uv = np.einsum("nk,nkc->nc", bary, self.face_uvs[face].astype(np.float64))
+        h, w = self.texture.shape[:2]
+        return bilinear(self.texture, uv[:, 0] * w - 0.5, (1.0 - uv[:, 1]) * h - 0.5)
+
+
+def from_take(vertices0: np.ndarray, faces: np.ndarray, uvs: np.ndarray, texture: np.ndarray,
+              width: float = 0.00005, optical_depth: float = 20.0) -> HeadField:
+    """A field from a take's topology, per-corner UVs (F, 3, 2) and texture (8-bit or float)."""
+    del vertices0  # the canonical part is topology, UVs and texture; every frame brings its vertices
+    tex = np.asarray(texture, np.float32)
+    if tex.max() > 1.5:
+        tex = tex / 255.0
+    if not (width > 0 and np.isfinite(width)):
+        raise ValueError(f"shell width {width} must be a positive number of metres")
+    return HeadField(faces=np.asarray(faces, np.int64), face_uvs=np.asarray(uvs, np.float32),
+                     texture=tex[..., :3], width=float(width), optical_depth=float(optical_depth))
+
+
+# --- geometry ------------------------------------------------------------------------------------
+
+def _dot(a, b):
+    return np.einsum("nc,nc->n", a, b)
+
+
+def closest_on_triangles(p: np.ndarray, a: np.ndarray, b: np.ndarray, c: np.ndarray) -> np.ndarray:
+    """Barycentric coordinates (n, 3) of the point of triangle (a, b, c) closest to p, row by row
+    (all (n, 3)). Voronoi regions of the vertices, edges and face (Ericson, Real-Time Collision
+    Detection, 5.1.5); degenerate triangles fall back to a vertex or an edge."""
+    ab, ac = b - a, c - a
+    d1, d2 = _dot(ab, p - a), _dot(ac, p - a)
+    d3, d4 = _dot(ab, p - b), _dot(ac, p - b)
+    d5, d6 = _dot(ab, p - c), _dot(ac, p - c)
+    vc, vb, va = d1 * d4 - d3 * d2, d5 * d2 - d1 * d6, d3 * d6 - d5 * d4
+    with np.errstate(divide="ignore", invalid="ignore"):
+        s_ab = d1 / (d1 - d3)
+        s_ac = d2 / (d2 - d6)
+        s_bc = (d4 - d3) / ((d4 - d3) + (d5 - d6))
+        den = va + vb + vc
+        v_in, w_in = vb / den, vc / den
+    zero, one = np.zeros_like(d1), np.ones_like(d1)
+    conds = [(d1 <= 0) & (d2 <= 0), (d3 >= 0) & (d4 <= d3), (vc <= 0) & (d1 >= 0) & (d3 <= 0),
+             (d6 >= 0) & (d5 <= d6), (vb <= 0) & (d2 >= 0) & (d6 <= 0),
+             (va <= 0) & (d4 - d3 >= 0) & (d5 - d6 >= 0)]
+    v = np.select(conds, [zero, one, s_ab, zero, zero, 1 - s_bc], v_in)
+    w = np.select(conds, [zero, zero, zero, one, s_ac, s_bc], w_in)
+    bad = ~(np.isfinite(v) & np.isfinite(w))
+    v, w = np.where(bad, 0.0, v), np.where(bad, 0.0, w)
+    return np.stack([1.0 - v - w, v, w], 1)
+
+
+def barycentric(p: np.ndarray, a: np.ndarray, b: np.ndarray, c: np.ndarray) -> np.ndarray:
+    """Barycentric coordinates (n, 3) of p in the plane of (a, b, c) (outside the triangle too)."""
+    v0, v1, v2 = b - a, c - a, p - a
+    d00, d01, d11 = _dot(v0, v0), _dot(v0, v1), _dot(v1, v1)
+    d20, d21 = _dot(v2, v0), _dot(v2, v1)
+    den = np.where(np.abs(d00 * d11 - d01 * d01) > 1e-30, d00 * d11 - d01 * d01, 1e-30)
+    v = (d11 * d20 - d01 * d21) / den
+    w = (d00 * d21 - d01 * d20) / den
+    return np.stack([1.0 - v - w, v, w], 1)
+
+
+def face_normals(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
+    return face_normals_of(vertices[faces])
+
+
+# --- the field of one frame ----------------------------------------------------------------------
+
+class TriangleGrid:
+    """A uniform grid listing, for each cell, every triangle that may come within `radius` of a point
+    in it (the triangle's box and plane, both grown by radius + half the cell's diagonal, touch the
+    cell's centre). A point then finds, among its cell's triangles, its exact closest point whenever
+    that is within `radius`; a point whose cell lists nothing is farther than `radius` from the mesh."""
+
+    MAX_CELLS = 1 << 25
+    BLOCK = 4          # cells per block side for the Chebyshev distances of empty space
+
+    def __init__(self, tri: np.ndarray, box_min, box_max, cell: float, radius: float):
+        self.tri, self.radius = tri, float(radius)
+        self.box_min = np.asarray(box_min, np.float64)
+        extent = np.asarray(box_max, np.float64) - self.box_min
+        cell = max(float(cell), float(np.cbrt(np.prod(extent) / self.MAX_CELLS)))
+        self.cell = cell
+        self.dims = np.maximum(np.ceil(extent / cell).astype(np.int64), 1)
+        reach = radius + 0.5 * np.sqrt(3.0) * cell
+        lo = np.floor((tri.min(1) - reach - self.box_min) / cell).astype(np.int64).clip(0, self.dims - 1)
+        hi = np.floor((tri.max(1) + reach - self.box_min) / cell).astype(np.int64).clip(0, self.dims - 1)
+        normal = self.normal = face_normals_of(tri)
+        # Cells whose centre lies within `reach` of the triangle's plane, inside its grown box:
+        # enumerate the columns along the normal's largest axis k, then the run of k in each.
+        k = np.abs(normal).argmax(1)
+        i, j = (k + 1) % 3, (k + 2) % 3
+        rows = np.arange(len(tri))
+        n_i, n_j = hi[rows, i] - lo[rows, i] + 1, hi[rows, j] - lo[rows, j] + 1
+        owners, cells = [], []
+        for s in range(0, len(tri), 4096):           # bounded memory: a block of triangles at a time
+            f = rows[s:s + 4096]
+            c = n_i[f] * n_j[f]
+            col = np.repeat(f, c)
+            local = np.arange(c.sum()) - np.repeat(np.cumsum(c) - c, c)
+            ki, kj, kk = i[col], j[col], k[col]
+            ci = lo[col, ki] + local % n_i[col]
+            cj = lo[col, kj] + local // n_i[col]
+            a0, nrm = tri[col, 0], normal[col]
+            r0 = (nrm[np.arange(len(col)), ki] * (self.box_min[ki] + (ci + 0.5) * cell - a0[np.arange(len(col)), ki])
+                  + nrm[np.arange(len(col)), kj] * (self.box_min[kj] + (cj + 0.5) * cell - a0[np.arange(len(col)), kj]))
+            nk = nrm[np.arange(len(col)), kk]
+            x1 = a0[np.arange(len(col)), kk] + (-reach - r0) / nk
+            x2 = a0[np.arange(len(col)), kk] + (reach - r0) / nk
+            base = self.box_min[kk]
+            c_lo = np.maximum(np.ceil((np.minimum(x1, x2) - base) / cell - 0.5), lo[col, kk]).astype(np.int64)
+            c_hi = np.minimum(np.floor((np.maximum(x1, x2) - base) / cell - 0.5), hi[col, kk]).astype(np.int64)
+            run = np.maximum(c_hi - c_lo + 1, 0)
+            owner = np.repeat(col, run)
+            step = np.arange(run.sum()) - np.repeat(np.cumsum(run) - run, run)
+            ijk = np.empty((len(owner), 3), np.int64)
+            sel = np.repeat(np.arange(len(col)), run)
+            ijk[np.arange(len(owner)), i[owner]] = ci[sel]
+            ijk[np.arange(len(owner)), j[owner]] = cj[sel]
+            ijk[np.arange(len(owner)), k[owner]] = c_lo[sel] + step
+            owners.append(owner)
+            cells.append(self._cell_id(ijk))
+        owner, cid = np.concatenate(owners), np.concatenate(cells)
+        order = np.argsort(cid, kind="stable")
+        self.cell_tris = owner[order].astype(np.int32)
+        self.cell_start = np.zeros(self.dims.prod() + 1, np.int64)
+        np.cumsum(np.bincount(cid, minlength=self.dims.prod()), out=self.cell_start[1:])
+        self._chebyshev = None
+
+    def _cell_id(self, ijk):
+        return (ijk[:, 2] * self.dims[1] + ijk[:, 1]) * self.dims[0] + ijk[:, 0]
+
+    def cells(self, points):
+        """Cell id (n,) of each point, -1 outside the grid."""
+        ijk = np.floor((points - self.box_min) / self.cell).astype(np.int64)
+        inside = ((ijk >= 0) & (ijk < self.dims)).all(1)
+        return np.where(inside, self._cell_id(np.clip(ijk, 0, self.dims - 1)), -1)
+
+    def closest(self, points: np.ndarray, limit: float | None = None):
+        """Distance (n,) to the mesh where it is within `limit` (at most the radius, the default;
+        inf elsewhere), and there the closest point's face (n,) and barycentric coordinates (n, 3)."""
+        limit = self.radius if limit is None else min(float(limit), self.radius)
+        p = np.asarray(points, np.float64)
+        dist = np.full(len(p), np.inf)
+        face = np.zeros(len(p), np.int64)
+        bary = np.zeros((len(p), 3))
+        cid = self.cells(p)
+        idx = np.flatnonzero(cid >= 0)
+        start, stop = self.cell_start[cid[idx]], self.cell_start[cid[idx] + 1]
+        some = stop > start
+        idx, start, stop = idx[some], start[some], stop[some]
+        if not len(idx):
+            return dist, face, bary
+        count = stop - start
+        first = np.cumsum(count) - count
+        pair_point = np.repeat(np.arange(len(idx)), count)
+        pair_tri = self.cell_tris[np.repeat(start - first, count) + np.arange(count.sum())]
+        q = p[idx][pair_point]
+        # the plane's distance bounds the triangle's from below: most pairs end there
+        plane = np.abs(_dot(q - self.tri[pair_tri, 0], self.normal[pair_tri])) <= limit
+        d2 = np.full(len(q), np.inf)
+        t = self.tri[pair_tri[plane]]
+        bc = np.zeros((len(q), 3))
+        bc[plane] = closest_on_triangles(q[plane], t[:, 0], t[:, 1], t[:, 2])
+        d2[plane] = ((np.einsum("nk,nkc->nc", bc[plane], t) - q[plane]) ** 2).sum(1)
+        best = np.minimum.reduceat(d2, first)
+        at_min = np.flatnonzero(d2 == best[pair_point])        # the first pair of each point at its minimum
+        owner = pair_point[at_min]
+        chosen = at_min[np.concatenate([[True], owner[1:] != owner[:-1]])]
+        near = best <= limit ** 2
+        sel = idx[near]
+        dist[sel] = np.sqrt(best[near])
+        face[sel] = pair_tri[chosen[near]]
+        bary[sel] = bc[chosen[near]]
+        return dist, face, bary
+
+    def lower_bound(self, points: np.ndarray) -> np.ndarray:
+        """A lower bound (n,) on each point's distance to the mesh. Within the radius: the largest
+        of the distances to a triangle's plane and to its box, the least over the cell's triangles;
+        beyond: radius + (c - 1) cells for a cell c cells (Chebyshev) from the nearest listing one;
+        outside the grid, the distance to the grid's box."""
+        if self._chebyshev is None:
+            # on blocks of B^3 cells: a block c blocks from an occupied one is at least B (c - 1) + 1
+            # cells from it
+            occupied = (np.diff(self.cell_start) > 0).reshape(tuple(self.dims[::-1]))
+            o = np.pad(occupied, [(0, (-n) % self.BLOCK) for n in occupied.shape])
+            k, j, i = (n // self.BLOCK for n in o.shape)
+            blocks = o.reshape(k, self.BLOCK, j, self.BLOCK, i, self.BLOCK).any(axis=(1, 3, 5))
+            self._chebyshev = _chebyshev_distance(blocks)
+            self._tri_lo, self._tri_hi = self.tri.min(1), self.tri.max(1)
+        p = np.asarray(points, np.float64)
+        cid = self.cells(p)
+        ijk = np.floor((p - self.box_min) / (self.cell * self.BLOCK)).astype(np.int64)
+        ijk = np.clip(ijk, 0, np.array(self._chebyshev.shape[::-1]) - 1)
+        c = self._chebyshev[ijk[:, 2], ijk[:, 1], ijk[:, 0]].astype(np.float64)
+        cells_away = np.maximum(self.BLOCK * (c - 1.0) + 1.0, 0.0)
+        bound = self.radius + np.maximum(cells_away - 1.0, 0.0) * self.cell
+        outside = cid < 0
+        if outside.any():
+            box_max = self.box_min + self.dims * self.cell
+            bound[outside] = np.maximum(self.box_min - p[outside], p[outside] - box_max).max(1)
+        idx = np.flatnonzero(cid >= 0)
+        start, stop = self.cell_start[cid[idx]], self.cell_start[cid[idx] + 1]
+        some = stop > start
+        idx, start, stop = idx[some], start[some], stop[some]
+        if len(idx):
+            count = stop - start
+            first = np.cumsum(count) - count
+            pair_point = np.repeat(idx, count)
+            pair_tri = self.cell_tris[np.repeat(start - first, count) + np.arange(count.sum())]
+            q = p[pair_point]
+            plane = np.abs(_dot(q - self.tri[pair_tri, 0], self.normal[pair_tri]))
+            box = np.maximum(np.maximum(self._tri_lo[pair_tri] - q, q - self._tri_hi[pair_tri]), 0.0)
+            lb = np.maximum(plane, np.sqrt((box ** 2).sum(1)))
+            bound[idx] = np.minimum(np.minimum.reduceat(lb, first), self.radius)
+        return bound
+
+
+def face_normals_of(tri: np.ndarray) -> np.ndarray:
+    n = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
+    return n / np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-30)
+
+
+class FrameField:
+    """The shell field of one frame, evaluated exactly through a TriangleGrid (cells of max(5 w,
+    1 mm), radius 4 w): exact closest points within w give the field, exact distances within 4 w
+    the last steps of the dense path's sphere tracing. A second, coarser grid (cells of two, radius
+    2.5) bounds the distance for the steps before (built on first use)."""
+
+    def __init__(self, head: HeadField, vertices: np.ndarray, cell: float | None = None,
+                 faces: np.ndarray | None = None, executor=None):
+        """faces (K,) optional: only these faces (the rest never come within w of the rays asked).
+        executor optional: builds the bounding grid on it meanwhile."""
+        self.head = head
+        v = np.asarray(vertices, np.float64)
+        if v.ndim != 2 or v.shape[1] != 3 or not np.isfinite(v).all():
+            raise ValueError("frame vertices must be finite (N, 3)")
+        self.vertices = v
+        self.face_ids = np.arange(len(head.faces)) if faces is None else np.asarray(faces, np.int64)
+        self.tri = v[head.faces[self.face_ids]]                              # (F, 3, 3)
+        w = head.width
+        self.box_min = v.min(0) - 2.0 * w
+        self.box_max = v.max(0) + 2.0 * w
+        self.cell = float(cell or max(5.0 * w, 0.001))
+        self._bounds = None
+        self._lock = threading.Lock()
+        pending = executor.submit(self.bounds) if executor is not None else None
+        self.grid = TriangleGrid(self.tri, self.box_min, self.box_max, self.cell, 4.0 * w)
+        if pending is not None:
+            pending.result()
+
+    def bounds(self) -> TriangleGrid:
+        """The coarser grid that bounds distances far from the mesh."""
+        with self._lock:
+            if self._bounds is None:
+                cell = 2.0 * self.cell
+                self._bounds = TriangleGrid(self.tri, self.box_min, self.box_max, cell, 1.25 * cell)
+                self._bounds.lower_bound(self.box_min[None])        # its Chebyshev distances, once
+            return self._bounds
+
+    def closest(self, points: np.ndarray):
+        """Distance (n,) to the mesh where under w (inf elsewhere), closest face (n,), barycentrics."""
+        dist, face, bary = self.grid.closest(points, self.head.width)
+        return dist, self.face_ids[face], bary
+
+    def __call__(self, points: np.ndarray):
+        """(sigma (n,), colour (n, 3)) at points (n, 3)."""
+        dist, face, bary = self.grid.closest(points, self.head.width)
+        sigma = shell_density(dist, self.head.width, self.head.optical_depth)
+        colour = np.zeros((len(points), 3))
+        hit = np.isfinite(dist)
+        if hit.any():
+            colour[hit] = self.head.colour_at(self.face_ids[face[hit]], bary[hit])
+        return sigma, colour
+
+    def proposal(self, o, d, near, far, t, w, entry=None):
+        """Where the dense path draws its fine samples (radiance.render's proposal). Coarse samples
+        fall between the two faces of a shell thinner than a bin, so each ray is sphere-traced to the
+        shell's entry on a conservative distance bound (Hart 1996); the fine samples then span the
+        shell there, 2.2 w / cos long for a ray at cos to the face. Rays that meet no shell keep the
+        coarse bins and weights."""
+        bin_edges, pdf = radiance.edges(t, near, far), w.copy()
+        entry = self.trace(o, d, near, far) if entry is None else entry
+        found = np.flatnonzero(np.isfinite(entry))
+        if len(found):
+            p = o[found] + entry[found, None] * d[found]
+            _dist, face, _bary = self.closest(p)
+            n = face_normals_of(self.vertices[self.head.faces[face]])
+            cos = np.abs(_dot(d[found], n)).clip(0.05, 1.0)
+            lo = np.maximum(entry[found] - 2.0 * self.head.width, near[found])
+            hi = np.minimum(entry[found] + 2.2 * self.head.width / cos, far[found])
+            u = np.linspace(0.0, 1.0, t.shape[1] + 1)
+            bin_edges[found] = lo[:, None] + (hi - lo)[:, None] * u
+            pdf[found] = 1.0
+        return bin_edges, pdf
+
+    def skip_to_candidate(self, o, d, near, far, coarse: int) -> np.ndarray:
+        """Where to start tracing each ray (R,): the start of the first of its `coarse` equal bins
+        whose centre's distance bound is within the bin's half-length plus w (no shell lies before),
+        or far when none is."""
+        t = radiance.stratified(near, far, coarse)
+        half = ((far - near) / (2 * coarse))[:, None]
+        lb = self.bounds().lower_bound((o[:, None, :] + d[:, None, :] * t[..., None]).reshape(-1, 3)).reshape(t.shape)
+        maybe = lb <= half + self.head.width
+        first = maybe.argmax(1)
+        return np.where(maybe.any(1), t[np.arange(len(t)), first] - half[:, 0], far)
+
+    def trace(self, o, d, near, far, max_steps: int = 200) -> np.ndarray:
+        """Distance along each ray (R,) to its first point within w of the mesh, nan where none
+        in [near, far]. Steps by the distance to the mesh less w (so no shell is stepped into): the
+        cheap bound far from it, the exact distance within 4 w; at least 1.5 w, which cannot carry a
+        ray from outside a (locally flat) shell past its far side: the entry found is at most 1.5 w
+        past the true one."""
+        w = self.head.width
+        bounds = self.bounds()
+        t = np.asarray(near, np.float64).copy()
+        entry = np.full(len(t), np.nan)
+        active = np.flatnonzero(np.asarray(far) > t)
+        for _ in range(max_steps):
+            if not len(active):
+                break
+            p = o[active] + t[active, None] * d[active]
+            dist = bounds.lower_bound(p)
+            close = np.flatnonzero(dist <= 4.0 * w)
+            inside = np.zeros(len(active), bool)
+            if len(close):
+                exact = self.grid.closest(p[close])[0]     # inf: farther than 4 w
+                dist[close] = np.where(np.isfinite(exact), exact, np.maximum(dist[close], 4.0 * w))
+                inside[close] = exact <= w
+            entry[active[inside]] = t[active[inside]]
+            t[active] += np.maximum(dist - w, 1.5 * w)
+            active = active[~inside & (t[active] <= far[active])]
+        return entry
+
+
+def _chebyshev_distance(occupied: np.ndarray, cap: int = 16) -> np.ndarray:
+    """Chebyshev distance in cells (uint8, at most `cap`) from each cell to the nearest occupied
+    one: the number of 3 x 3 x 3 dilations that reach it (each one three 1-D dilations)."""
+    dist = np.full(occupied.shape, cap, np.uint8)
+    dist[occupied] = 0
+    reached = occupied.copy()
+    for k in range(1, cap):
+        grown = reached.copy()
+        for axis in range(3):
+            g = np.moveaxis(grown, axis, 0)
+            src = g.copy()
+            g[1:] |= src[:-1]
+            g[:-1] |= src[1:]
+        dist[grown & ~reached] = k
+        if grown.all():
+            break
+        reached = grown
+    return dist
+
+
+def shell_density(distance: np.ndarray, width: float, optical_depth: float) -> np.ndarray:
+    """(tau / w) max(0, 1 - d / w): a tent of half-width w whose integral across it is tau."""
+    d = np.asarray(distance, np.float64)
+    return (optical_depth / width) * np.clip(1.0 - d / width, 0.0, None)
+
+
+# --- rendering -----------------------------------------------------------------------------------
+
+def _workers(workers):
+    return max(1, min(workers or os.cpu_count() or 1, 8))
+
+
+def _dense_rays(field: FrameField, o, d, coarse, fine, workers, chunk=2048, progress=None, cancelled=None):
+    """The dense reference on rays (R, 3): colour (R, 3), alpha (R,), depth (R,). progress(f) is
+    called on the calling thread after each chunk; once cancelled() is true the remaining chunks
+    are skipped (left empty)."""
+    out = (np.zeros((len(o), 3)), np.zeros(len(o)), np.zeros(len(o)))
+    starts = list(range(0, len(o), chunk))
+    near, far, hit = radiance.ray_box(o, d, field.box_min, field.box_max)
+    far = np.where(hit, far, near)
+    n_workers = _workers(workers)
+    halves = np.array_split(np.arange(len(o)), n_workers)
+    # the sphere tracing first, over all rays at once (its cost is per step, not per ray)
+
+    def trace(i):
+        return field.trace(o[i], d[i], field.skip_to_candidate(o[i], d[i], near[i], far[i], coarse), far[i])
+    if n_workers == 1:
+        entry = trace(np.arange(len(o)))
+    else:
+        with ThreadPoolExecutor(n_workers) as pool:
+            entry = np.concatenate(list(pool.map(trace, halves)))
+
+    def run(s):
+        if cancelled is not None and cancelled():
+            return s, None
+        sl = slice(s, s + chunk)
+        return s, radiance.render(field, o[sl], d[sl], field.box_min, field.box_max, coarse, fine, chunk=chunk,
+                                  proposal=functools.partial(field.proposal, entry=entry[sl]))
+
+    def take(done, result):
+        s, part = result
+        if part is not None:
+            for arr, val in zip(out, part):
+                arr[s:s + chunk] = val
+        if progress is not None:
+            progress(done / len(starts))
+    if n_workers == 1 or len(starts) <= 1:
+        for n, s in enumerate(starts, 1):
+            take(n, run(s))
+    else:
+        with ThreadPoolExecutor(n_workers) as pool:
+            futures = [pool.submit(run, s) for s in starts]
+            for n, fut in enumerate(as_completed(futures), 1):
+                take(n, fut.result())
+    return out
+
+
+def render_view(field: FrameField, K: np.ndarray, camera_to_world: np.ndarray, width: int, height: int,
+                coarse: int = 64, fine: int = 64, workers: int | None = None, progress=None, cancelled=None):
+    """The dense reference: premultiplied colour (H, W, 3), alpha (H, W) and depth (H, W)."""
+    o, d = radiance.camera_rays(K, camera_to_world, width, height)
+    colour, alpha, depth = _dense_rays(field, o, d, coarse, fine, workers, progress=progress, cancelled=cancelled)
+    return colour.reshape(height, width, 3), alpha.reshape(height, width), depth.reshape(height, width)
+
+
+GRAZING_COS = 0.15        # rays this oblique to the hit face take the dense path
+STEP_TOLERANCE = 0.001    # metres: a neighbour further than this from the hit face's plane is a step
+
+
+def render_view_fast(head: HeadField, vertices: np.ndarray, K: np.ndarray, camera_to_world: np.ndarray,
+                     width: int, height: int, coarse: int = 64, fine: int = 64, workers: int | None = None,
+                     field: FrameField | None = None, progress=None, cancelled=None):
+    """The field of render_view with empty space skipped; returns colour (H, W, 3), alpha, depth and
+    agrees with render_view (see the module's docstring for how). progress(f in [0, 1]) is called on
+    the calling thread; when cancelled() turns true the doubtful pixels left are left empty."""
+    report = progress or (lambda f: None)
+    from . import cameras as cam_math
+    from . import raster
+    v = np.asarray(vertices, np.float64)
+    vp, vz = cam_math.project(v, K, camera_to_world)
+    face = raster.rasterize(vp, head.faces, height, width, depth=vz)[0]
+    o, d = radiance.camera_rays(K, camera_to_world, width, height)
+    hit = (face >= 0).ravel()
+    f = face.ravel()[hit]
+    n = face_normals(v, head.faces)[f]
+    a = v[head.faces[f, 0]]
+    dn = _dot(d[hit], n)
+    t_hit = np.full(height * width, np.inf)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        t_hit[hit] = _dot(a - o[hit], n) / dn                     # the exact ray-plane crossing
+    cos = np.zeros(height * width)
+    cos[hit] = np.abs(dn)
+
+    # pixels the plane model may get wrong: grazing, next to a miss, or next to a step in depth
+    doubt = (~hit) | (cos < GRAZING_COS) | ~np.isfinite(t_hit)
+    normal = np.zeros((height * width, 3))
+    normal[hit] = n
+    point = o + np.where(np.isfinite(t_hit), t_hit, 0.0)[:, None] * d
+    img = lambda x: x.reshape(height, width, *x.shape[1:])  # noqa: E731
+    H_, P_, N_, T_, D_, O_ = img(hit), img(point), img(normal), img(t_hit), img(d), img(o)
+    step = np.zeros((height, width), bool)
+    for dy in (-1, 0, 1):
+        for dx in (-1, 0, 1):
+            if dx == dy == 0:
+                continue
+            ys = slice(max(dy, 0), height + min(dy, 0))
+            yd = slice(max(-dy, 0), height + min(-dy, 0))
+            xs = slice(max(dx, 0), width + min(dx, 0))
+            xd = slice(max(-dx, 0), width + min(-dx, 0))
+            # neighbour (ys, xs) seen from pixel (yd, xd): where its ray meets this pixel's plane
+            nb_d, nb_o, nb_t, nb_h = D_[ys, xs], O_[ys, xs], T_[ys, xs], H_[ys, xs]
+            nrm, pt = N_[yd, xd], P_[yd, xd]
+            with np.errstate(divide="ignore", invalid="ignore"):
+                pred = np.einsum("hwc,hwc->hw", pt - nb_o, nrm) / np.einsum("hwc,hwc->hw", nb_d, nrm)
+            bad = ~nb_h | ~(np.abs(nb_t - pred) <= STEP_TOLERANCE / np.maximum(cos.reshape(height, width)[yd, xd], 1e-3))
+            step[yd, xd] |= bad & H_[yd, xd]
+    doubt_img = doubt.reshape(height, width) | step
+    import cv2
+    kernel = np.ones((3, 3), np.uint8)
+    near_hit = cv2.dilate(H_.astype(np.uint8), kernel) > 0
+    # a surface within w (under a pixel) of a ray shows in that pixel's or a neighbour's rasterization
+    dense = (doubt_img & H_) | (near_hit & ~H_)
+    plane = H_ & ~dense
+
+    colour = np.zeros((height * width, 3))
+    alpha = np.zeros(height * width)
+    depth = np.zeros(height * width)
+    band = np.flatnonzero(dense.ravel())
+    with ThreadPoolExecutor(2) as pool:
+        if len(band) and field is None:
+            # only faces that come near these pixels: a point within w of a ray projects within
+            # f w / z of its pixel; a pixel more is kept
+            margin = 1.0 + K[0, 0] * head.width / max(float(vz.min()), 1e-3)
+            near_faces = _faces_near(vp, head.faces, dense, margin)
+            building = pool.submit(FrameField, head, v, None, near_faces, pool)   # meanwhile, the planes
+        pick = np.flatnonzero(plane.ravel())
+        if len(pick):
+            c, al, de = _plane_shell(head, v, face.ravel()[pick], o[pick], d[pick], t_hit[pick], cos[pick],
+                                     normal[pick], coarse, fine)
+            colour[pick], alpha[pick], depth[pick] = c, al, de
+        if len(band) and field is None:
+            field = building.result()
+    if len(band):
+        report(0.3)
+        c, al, de = _dense_rays(field, o[band], d[band], coarse, fine, workers,
+                                progress=lambda f: report(0.3 + 0.7 * f), cancelled=cancelled)
+        colour[band], alpha[band], depth[band] = c, al, de
+    return colour.reshape(height, width, 3), alpha.reshape(height, width), depth.reshape(height, width)
+
+
+def _faces_near(points2d: np.ndarray, faces: np.ndarray, mask: np.ndarray, margin: float) -> np.ndarray:
+    """Faces whose projected box, grown by `margin` pixels, covers a pixel of mask (H, W)."""
+    h, w = mask.shape
+    tri = points2d[faces]
+    x0 = np.clip(np.floor(tri[..., 0].min(1) - margin), 0, w).astype(np.int64)
+    x1 = np.clip(np.ceil(tri[..., 0].max(1) + margin) + 1, 0, w).astype(np.int64)
+    y0 = np.clip(np.floor(tri[..., 1].min(1) - margin), 0, h).astype(np.int64)
+    y1 = np.clip(np.ceil(tri[..., 1].max(1) + margin) + 1, 0, h).astype(np.int64)
+    s = np.zeros((h + 1, w + 1), np.int64)
+    s[1:, 1:] = mask.astype(np.int64).cumsum(0).cumsum(1)
+    covered = s[y1, x1] - s[y0, x1] - s[y1, x0] + s[y0, x0]
+    return np.flatnonzero(covered > 0)
+
+
+def _plane_shell(head: HeadField, v, f, o, d, t_hit, cos, n, coarse, fine):
+    """Rays (R,) crossing face f (R,) of the frame at t_hit, at |cos| to its normal n: 64 + 64 samples
+    across the shell of that face's plane, where the distance to the mesh is |t - t_hit| cos.
+
+    In units of w / cos from the crossing, the samples, densities and weights depend on the ray only
+    through cos, so the 64 + 64-sample integral is computed once for a table of angles and each ray
+    reads its alpha and depth from the table."""
+    table_cos = np.linspace(GRAZING_COS * 0.9, 1.0, 256)
+    table_alpha, table_depth = _shell_table(head, table_cos, coarse, fine)
+    c = np.clip(cos, table_cos[0], 1.0)
+    alpha = np.interp(c, table_cos, table_alpha)
+    depth = t_hit + np.interp(c, table_cos, table_depth) * head.width / c
+    # the closest point of a sample is its projection on the face's plane: linear in t, so the
+    # colour of the weighted mean sample (texture locally linear at the shell's scale)
+    x = o + depth[:, None] * d
+    x -= _dot(x - v[head.faces[f, 0]], n)[:, None] * n
+    tri = v[head.faces[f]]
+    bary = barycentric(x, tri[:, 0], tri[:, 1], tri[:, 2])
+    return alpha[:, None] * head.colour_at(f, bary), alpha, depth
+
+
+def _shell_table(head: HeadField, cos: np.ndarray, coarse: int, fine: int):
+    """Alpha and mean depth (in units of w / cos past the crossing) of the 64 + 64-sample render of
+    the plane shell, for rays at each |cos| (K,) to the plane."""
+    half = 1.5 * head.width / cos
+    near, far = -half, half
+    t = radiance.stratified(near, far, coarse)
+    sigma = shell_density(np.abs(t) * cos[:, None], head.width, head.optical_depth)
+    w = radiance.weights(sigma, radiance.deltas(t, near, far))
+    if fine > 0:
+        t2 = radiance.importance(radiance.edges(t, near, far), w, fine)
+        t = np.sort(np.concatenate([t, t2], axis=1), axis=1)
+        sigma = shell_density(np.abs(t) * cos[:, None], head.width, head.optical_depth)
+        w = radiance.weights(sigma, radiance.deltas(t, near, far))
+    alpha = w.sum(1)
+    depth = (w * t).sum(1) / np.maximum(alpha, 1e-30)
+    return alpha, depth * cos / head.width
+
+
+# --- file format ---------------------------------------------------------------------------------
 
 FORMAT = "headtake.field"
-FORMAT_VERSION = 1
-_KEYS = ("faces", "sample_face", "sample_bary", "sample_uv", "face_uvs", "texture")
+FORMAT_VERSION = 2
+_KEYS = ("faces", "face_uvs", "texture")
 
 
 def save(field: HeadField, path) -> None:
-    """Write a field as .npz: format, format_version, width and edge_reach (metres) and the arrays
-    faces (F, 3) int32, sample_face (M,) int32, sample_bary (M, 3) float32, sample_uv (M, 2)
-    float32, face_uvs (F, 3, 2) float32, texture (S, S, 3) float32. Written atomically."""
-    import os
+    """Write a field as .npz: format, format_version, width (metres), optical_depth and the arrays
+    faces (F, 3) int32, face_uvs (F, 3, 2) float32, texture (S, S, 3) float32. Written atomically."""
     from pathlib import Path
     path = Path(path)
     tmp = path.with_name(path.name + ".partial.npz")
     np.savez_compressed(tmp, format=np.array(FORMAT), format_version=np.array(FORMAT_VERSION),
-                        width=np.array(field.width), edge_reach=np.array(field.edge_reach),
-                        **{k: np.asarray(getattr(field, k)) for k in _KEYS})
+                        width=np.array(field.width), optical_depth=np.array(field.optical_depth),
+                        faces=np.asarray(field.faces, np.int32), face_uvs=np.asarray(field.face_uvs, np.float32),
+                        texture=np.asarray(field.texture, np.float32))
     os.replace(tmp, path)
 
 
@@ -71,128 +640,23 @@ def load(path) -> HeadField:
     except (OSError, ValueError, EOFError) as exc:
         raise TakeError(f"not a readable field file: {exc}", path) from None
     with data:
-        missing = [k for k in ("format", "format_version", "width", "edge_reach", *_KEYS) if k not in data.files]
+        missing = [k for k in ("format", "format_version", "width", "optical_depth", *_KEYS) if k not in data.files]
         if missing:
             raise TakeError(f"missing {', '.join(missing)}", path)
-        if str(data["format"]) != FORMAT or int(data["format_version"]) != FORMAT_VERSION:
-            raise TakeError(f"not a {FORMAT} version {FORMAT_VERSION} file", path)
         try:
+            if str(data["format"]) != FORMAT or int(data["format_version"]) != FORMAT_VERSION:
+                raise TakeError(f"not a {FORMAT} version {FORMAT_VERSION} file", path)
             arrays = {k: data[k] for k in _KEYS}
-            width, edge = float(data["width"]), float(data["edge_reach"])
+            width, tau = float(data["width"]), float(data["optical_depth"])
         except (ValueError, TypeError) as exc:  # object arrays (pickles) and the like
             raise TakeError(f"unreadable arrays: {exc}", path) from None
-    m, f = len(arrays["sample_face"]), len(arrays["faces"])
-    if arrays["sample_bary"].shape != (m, 3) or arrays["sample_uv"].shape != (m, 2) \
-            or arrays["face_uvs"].shape != (f, 3, 2) or (m and arrays["sample_face"].max() >= f):
+    faces, uvs, tex = arrays["faces"], arrays["face_uvs"], arrays["texture"]
+    if faces.ndim != 2 or faces.shape[1] != 3 or uvs.shape != (len(faces), 3, 2) or tex.ndim != 3 \
+            or tex.shape[2] != 3 or faces.dtype.kind not in "iu" or (faces.size and faces.min() < 0):
         raise TakeError("array shapes disagree", path)
-    if not (width > 0 and np.isfinite(width)):
-        raise TakeError(f"width {width} must be > 0", path)
-    return HeadField(faces=arrays["faces"].astype(np.int64), sample_face=arrays["sample_face"].astype(np.int32),
-                     sample_bary=arrays["sample_bary"].astype(np.float32), sample_uv=arrays["sample_uv"].astype(np.float32),
-                     texture=arrays["texture"].astype(np.float32), width=width, edge_reach=edge,
-                     face_uvs=arrays["face_uvs"].astype(np.float32))
-
-
-def from_take(vertices0: np.ndarray, faces: np.ndarray, uvs: np.ndarray, texture: np.ndarray,
-              density: float = 4.0e6, seed: int = 0, width: float = 0.0015) -> HeadField:
-    """Canonical samples spread by area over the rest frame (about `density` per square metre)."""
-    v = np.asarray(vertices0, np.float64)
-    f = np.asarray(faces)
-    area = 0.5 * np.linalg.norm(np.cross(v[f[:, 1]] - v[f[:, 0]], v[f[:, 2]] - v[f[:, 0]]), axis=1)
-    count = int(max(area.sum() * density, len(f)))
-    rng = np.random.default_rng(seed)
-    face = rng.choice(len(f), size=count, p=area / area.sum()).astype(np.int32)
-    r1, r2 = rng.random(count), rng.random(count)
-    s = np.sqrt(r1)
-    bary = np.stack([1 - s, s * (1 - r2), s * r2], 1).astype(np.float32)
-    uv = np.einsum("mk,mkc->mc", bary, np.asarray(uvs, np.float64)[face]).astype(np.float32)
-    tex = np.asarray(texture, np.float32)
-    if tex.max() > 1.5:
-        tex = tex / 255.0
-    return HeadField(faces=f, sample_face=face, sample_bary=bary, sample_uv=uv, texture=tex[..., :3], width=width,
-                     face_uvs=np.asarray(uvs, np.float32))
-
-
-class FrameField:
-    """Query the field of one frame: (sigma, colour) at points, through a KD-tree of its samples."""
-
-    def __init__(self, head: HeadField, positions: np.ndarray, normals: np.ndarray):
-        import cv2
-        self.head, self.positions, self.normals = head, positions, normals
-        self.index = cv2.flann_Index(positions, dict(algorithm=1, trees=4))
-
-    def nearest(self, points: np.ndarray) -> np.ndarray:
-        idx, _ = self.index.knnSearch(np.ascontiguousarray(points, np.float32), 1, params=dict(checks=32))
-        return idx[:, 0]
-
-    def __call__(self, points: np.ndarray):
-        k = self.nearest(points)
-        offset = points - self.positions[k]
-        along = np.einsum("mc,mc->m", offset, self.normals[k])
-        # Beyond an open edge (lips, lids, the neck) the nearest sample lies sideways: outside.
-        sideways = np.linalg.norm(offset - along[:, None] * self.normals[k], axis=1)
-        sd = np.where(sideways > self.head.edge_reach, np.linalg.norm(offset, axis=1), along)
-        sigma = radiance.sdf_to_density(sd, self.head.width)
-        size = self.head.texture.shape[0]
-        uv = self.head.sample_uv[k].astype(np.float64)
-        colour = bilinear(self.head.texture, uv[:, 0] * size - 0.5, (1.0 - uv[:, 1]) * size - 0.5)
-        return sigma, colour
-
-
-def render_view(field: FrameField, K: np.ndarray, camera_to_world: np.ndarray, width: int, height: int,
-                box_min, box_max, coarse: int = 64, fine: int = 64, rng=None):
-    """Premultiplied colour (H, W, 3), alpha (H, W) and depth (H, W) of one camera."""
-    o, d = radiance.camera_rays(K, camera_to_world, width, height)
-    colour, alpha, depth = radiance.render(field, o, d, box_min, box_max, coarse, fine, rng)
-    return colour.reshape(height, width, -1), alpha.reshape(height, width), depth.reshape(height, width)
-
-
-def render_view_fast(head: HeadField, vertices: np.ndarray, K: np.ndarray, camera_to_world: np.ndarray,
-                     width: int, height: int, coarse: int = 64, fine: int = 64):
-    """The same image as render_view, with empty space skipped: rasterizing the frame's mesh gives
-    each pixel's first surface, so the 64 + 64 samples go into a thin interval around it, and the
-    field there is the hit face's tangent plane (signed distance along the ray, that face's UV).
-    Pixels whose ray meets no triangle are empty. Returns colour (H, W, 3), alpha, depth."""
-    from . import cameras as cam_math
-    from . import raster
-    v = np.asarray(vertices, np.float64)
-    vp, vz = cam_math.project(v, K, camera_to_world)
-    face, bary, zbuf = raster.rasterize(vp, head.faces, height, width, depth=vz)
-    hit = face >= 0
-    colour = np.zeros((height, width, 3))
-    alpha = np.zeros((height, width))
-    depth = np.zeros((height, width))
-    if not hit.any():
-        return colour, alpha, depth
-    f = face[hit]
-    b = bary[hit].astype(np.float64)
-    o, d = radiance.camera_rays(K, camera_to_world, width, height)
-    d = d.reshape(height, width, 3)[hit]
-    n = vertex_normals(v, head.faces)[head.faces[f]]
-    n = np.einsum("rk,rkc->rc", b, n)
-    n /= np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-30)
-    t_hit = zbuf[hit] / np.maximum(d @ np.asarray(camera_to_world)[:3, 2], 1e-12)   # planar depth -> distance
-    cos = np.abs(np.einsum("rc,rc->r", d, n)).clip(0.05, 1.0)
-    half = 8.0 * head.width / cos                                                  # the shell along the ray
-    near, far = t_hit - half, t_hit + half
-    t = radiance.stratified(near, far, coarse)
-    sd = (t - t_hit[:, None]) * cos[:, None]
-    w = radiance.weights(radiance.sdf_to_density(sd, head.width), radiance.deltas(t, near, far))
-    if fine > 0:
-        t2 = radiance.importance(radiance.edges(t, near, far), w, fine)
-        t = np.sort(np.concatenate([t, t2], axis=1), axis=1)
-        sd = (t - t_hit[:, None]) * cos[:, None]
-        w = radiance.weights(radiance.sdf_to_density(sd, head.width), radiance.deltas(t, near, far))
-    uv = np.einsum("rk,rkc->rc", b, head_uvs(head)[f])
-    size = head.texture.shape[0]
-    tex = bilinear(head.texture, uv[:, 0] * size - 0.5, (1.0 - uv[:, 1]) * size - 0.5)
-    a = w.sum(axis=1)
-    colour[hit] = a[:, None] * tex
-    alpha[hit] = a
-    depth[hit] = (w * t).sum(axis=1) / np.maximum(a, 1e-30)
-    return colour, alpha, depth
-
-
-def head_uvs(head: HeadField) -> np.ndarray:
-    """Per-corner UVs (F, 3, 2) the field was built with."""
-    return head.face_uvs
+    if not (width > 0 and np.isfinite(width)) or not (tau > 0 and np.isfinite(tau)):
+        raise TakeError(f"width {width} and optical depth {tau} must be > 0", path)
+    if not (np.isfinite(uvs).all() and np.isfinite(tex).all()):
+        raise TakeError("UVs and texture must be finite", path)
+    return HeadField(faces=faces.astype(np.int64), face_uvs=uvs.astype(np.float32),
+                     texture=tex.astype(np.float32), width=width, optical_depth=tau)

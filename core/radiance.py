@@ -116,11 +116,14 @@ def sdf_to_density(sdf: np.ndarray, width: float) -> np.ndarray:
 
 
 def render(field, origins: np.ndarray, dirs: np.ndarray, box_min, box_max, coarse: int = 64, fine: int = 64,
-           rng: np.random.Generator | None = None, chunk: int = 4096):
+           rng: np.random.Generator | None = None, chunk: int = 4096, proposal=None):
     """Colour (R, C), alpha (R,) and depth (R,) of `field` along the rays: `coarse` stratified samples,
     then `fine` importance samples from the coarse weights, composited over both sets.
 
     field(points (M, 3)) -> (sigma (M,), colour (M, C)).
+    proposal(o, d, near, far, t, w) -> (bin edges (R, S + 1), pdf (R, S)), optional: where to draw
+    the fine samples, given the rays, their coarse samples t (R, S) and weights w (R, S); by default
+    the coarse bins and weights (NeRF's hierarchical sampling).
     """
     near, far, hit = ray_box(origins, dirs, box_min, box_max)
     out_c = out_a = out_d = None
@@ -131,7 +134,8 @@ def render(field, origins: np.ndarray, dirs: np.ndarray, box_min, box_max, coars
         w = weights(sig, deltas(t, n, f))
         w[~h] = 0.0
         if fine > 0:
-            t2 = importance(edges(t, n, f), w, fine, rng)
+            e, pdf = (edges(t, n, f), w) if proposal is None else proposal(o, d, n, f, t, w)
+            t2 = importance(e, pdf, fine, rng)
             t = np.sort(np.concatenate([t, t2], axis=1), axis=1)
             sig, col = _query(field, o, d, t)
             w = weights(sig, deltas(t, n, f))

@@ -82,10 +82,10 @@ def test_a_take_field_renders_its_mesh():
     n = np.cross(v[f[:, 1]] - v[f[:, 0]], v[f[:, 2]] - v[f[:, 0]])
     f = np.where((np.einsum("fc,fc->f", n, centre) < 0)[:, None], f[:, ::-1], f)
     uvs = np.full((len(f), 3, 2), 0.5, np.float32)
-    field = HF.from_take(v, f, uvs, np.full((8, 8, 3), 0.3, np.float32), density=2e5, width=0.0005)
+    field = HF.from_take(v, f, uvs, np.full((8, 8, 3), 0.3, np.float32), width=0.0005)
     cam = arc_rig(count=1, width=32, height=24, distance=1.0, fov_degrees=30, target=(0, 0, 0),
                   elevation_degrees=25, facing=(0.6, -0.8, 0.0))["cameras"][0]
-    colour, alpha, _ = HF.render_view(field.frame(v), cam["K"], cam["camera_to_world"], 32, 24, [-0.2] * 3, [0.2] * 3)
+    colour, alpha, _ = HF.render_view(field.frame(v), cam["K"], cam["camera_to_world"], 32, 24)
     px, z = project(v, cam["K"], cam["camera_to_world"])
     covered = raster.rasterize(px, f, 24, 32, depth=z)[0] >= 0
     got = alpha > 0.5
@@ -99,20 +99,116 @@ def test_field_files_round_trip_and_refuse_bad_ones(tmp_path):
     v = np.array([[0.0, 0, 0], [1, 0, 0], [0, 1, 0]])
     f = np.array([[0, 1, 2]])
     field = HF.from_take(v, f, np.full((1, 3, 2), 0.5, np.float32), np.full((4, 4, 3), 0.2, np.float32),
-                         density=100, width=0.001)
+                         width=0.001, optical_depth=12.0)
     HF.save(field, tmp_path / "f.npz")
     back = HF.load(tmp_path / "f.npz")
-    for k in ("faces", "sample_face", "sample_bary", "sample_uv", "face_uvs", "texture"):
+    for k in ("faces", "face_uvs", "texture"):
         assert np.array_equal(getattr(back, k), getattr(field, k)), k
-    assert back.width == field.width
+    assert (back.width, back.optical_depth) == (field.width, field.optical_depth)
     np.savez(tmp_path / "bad.npz", faces=np.array([{"x": 1}], dtype=object))
     with pytest.raises(TakeError, match="bad.npz"):
         HF.load(tmp_path / "bad.npz")
-    hostile = {k: np.asarray(getattr(field, k)) for k in ("faces", "sample_face", "sample_bary", "sample_uv", "face_uvs")}
-    np.savez(tmp_path / "hostile.npz", format=np.array(HF.FORMAT), format_version=np.array(1), width=np.array(0.001),
-             edge_reach=np.array(0.002), texture=np.array([{"x": 1}], dtype=object), **hostile)
+    hostile = {k: np.asarray(getattr(field, k)) for k in ("faces", "face_uvs")}
+    np.savez(tmp_path / "hostile.npz", format=np.array(HF.FORMAT), format_version=np.array(HF.FORMAT_VERSION),
+             width=np.array(0.001), optical_depth=np.array(20.0), texture=np.array([{"x": 1}], dtype=object), **hostile)
     with pytest.raises(TakeError, match="hostile.npz"):
         HF.load(tmp_path / "hostile.npz")
     (tmp_path / "junk.npz").write_bytes(b"junk")
     with pytest.raises(TakeError, match="junk.npz"):
         HF.load(tmp_path / "junk.npz")
+
+
+def test_closest_points_on_triangles_match_a_brute_force_search():
+    from headtake.core import head_field as HF
+    rng = np.random.default_rng(3)
+    tri = rng.normal(size=(400, 3, 3))
+    tri[:20, 2] = tri[:20, 0] + 0.5 * (tri[:20, 1] - tri[:20, 0])          # degenerate: a segment
+    p = rng.normal(size=(400, 3)) * 1.5
+    bc = HF.closest_on_triangles(p, tri[:, 0], tri[:, 1], tri[:, 2])
+    assert (bc >= -1e-9).all() and np.allclose(bc.sum(1), 1.0)
+    got = np.linalg.norm(np.einsum("nk,nkc->nc", bc, tri) - p, axis=1)
+    # brute force over a fine barycentric lattice of each triangle
+    u, v = np.meshgrid(np.linspace(0, 1, 201), np.linspace(0, 1, 201))
+    keep = u + v <= 1
+    lattice = np.stack([1 - u[keep] - v[keep], u[keep], v[keep]], 1)                 # (L, 3)
+    pts = np.einsum("lk,nkc->nlc", lattice, tri)
+    brute = np.linalg.norm(pts - p[:, None], axis=2).min(1)
+    assert (got <= brute + 1e-12).all() and np.allclose(got, brute, atol=0.02 * np.linalg.norm(tri[:, 1] - tri[:, 0], axis=1).max())
+
+
+def _sample_frame(vertex_count=2500):
+    from headtake.core import head_field as HF
+    from headtake.sample_scenes.sample_take import build_sample_take
+    take, texture, _ = build_sample_take(vertex_count=vertex_count, frame_count=2, texture_size=256)
+    return take, HF.from_take(take.vertices[0], take.faces, take.uvs, texture)
+
+
+def test_the_triangle_grid_finds_the_exact_closest_point_and_its_proposal_is_conservative():
+    take, field = _sample_frame()
+    from headtake.core import head_field as HF
+    v = take.vertices[0].astype(np.float64)
+    frame = field.frame(v)
+    rng = np.random.default_rng(5)
+    # points near the surface: within a few widths of random surface points
+    f = rng.integers(0, len(take.faces), 3000)
+    b = rng.dirichlet(np.ones(3), 3000)
+    p = np.einsum("nk,nkc->nc", b, v[take.faces[f]]) + rng.normal(scale=field.width, size=(3000, 3))
+    dist, face, bary = frame.closest(p)
+    tri = v[take.faces]
+    exact = np.full(len(p), np.inf)
+    for s in range(0, len(tri), 500):            # brute force: every triangle
+        t = tri[s:s + 500]
+        bc = HF.closest_on_triangles(np.repeat(p, len(t), 0), np.tile(t[:, 0], (len(p), 1)),
+                                     np.tile(t[:, 1], (len(p), 1)), np.tile(t[:, 2], (len(p), 1)))
+        q = np.einsum("nk,nkc->nc", bc, np.tile(t, (len(p), 1, 1)))
+        exact = np.minimum(exact, np.linalg.norm(q - np.repeat(p, len(t), 0), axis=1).reshape(len(p), -1).min(1))
+    within = exact <= field.width
+    assert within.sum() > 1000 and (~within).sum() > 100
+    assert np.allclose(dist[within], exact[within], atol=1e-12) and np.isinf(dist[~within]).all()
+    assert np.allclose(np.linalg.norm(np.einsum("nk,nkc->nc", bary[within], tri[face[within]]) - p[within], axis=1),
+                       exact[within], atol=1e-12)
+    # the bound that the dense path's sphere tracing steps by is a true lower bound
+    q = p + rng.normal(size=p.shape) * 0.003
+    lb = frame.bounds().lower_bound(q)
+    assert (lb <= brute_distance(q, tri) + 1e-12).all() and (lb > 0.001).sum() > 100
+    # and tracing finds each ray's first point within w, overshooting by at most 1.5 w
+    o = q[:200] + rng.normal(size=(200, 3)) * 0.05
+    dirs = p[:200] - o
+    dirs /= np.linalg.norm(dirs, axis=1, keepdims=True)
+    near, far = np.zeros(200), np.full(200, 0.3)
+    entry = frame.trace(o, dirs, near, far)
+    march = np.linspace(0.0, 0.3, 30001)
+    first = np.full(200, np.nan)
+    for r in range(200):
+        inside = np.isfinite(frame.closest(o[r] + march[:, None] * dirs[r])[0])
+        if inside.any():
+            first[r] = march[inside.argmax()]
+    found = np.isfinite(first)
+    assert found.sum() > 150 and np.isfinite(entry[found]).mean() > 0.97
+    both = found & np.isfinite(entry)
+    assert (entry[both] >= first[both] - 1e-5).all() and (entry[both] <= first[both] + 1.5 * field.width + 1e-5).all()
+
+
+def brute_distance(points, tri):
+    from headtake.core import head_field as HF
+    best = np.full(len(points), np.inf)
+    for t in tri:
+        bc = HF.closest_on_triangles(points, *(np.broadcast_to(t[k], points.shape) for k in range(3)))
+        best = np.minimum(best, np.linalg.norm(bc @ t - points, axis=1))
+    return best
+
+
+def test_the_fast_path_matches_the_dense_reference():
+    """Empty-space skipping changes nothing: the rasterization-guided image agrees with the dense
+    one (64 + 64 samples over the whole box, the field evaluated at every sample) to >= 40 dB."""
+    from headtake.core import head_field as HF
+    from headtake.core.project import psnr
+    take, field = _sample_frame(10000)
+    cam = arc_rig(count=12, arc_degrees=120, distance=1.0, width=96, height=70, fov_degrees=26)["cameras"][4]
+    v = take.vertices[1].astype(np.float64)
+    fast, fast_alpha, fast_depth = HF.render_view_fast(field, v, cam["K"], cam["camera_to_world"], 96, 70)
+    dense, dense_alpha, dense_depth = HF.render_view(field.frame(v), cam["K"], cam["camera_to_world"], 96, 70)
+    assert (fast_alpha > 0.5).sum() > 1000
+    assert psnr(fast, dense) >= 40.0 and psnr(fast_alpha[..., None], dense_alpha[..., None]) >= 40.0
+    both = (fast_alpha > 0.99) & (dense_alpha > 0.99)
+    assert np.median(np.abs(fast_depth - dense_depth)[both]) < 2 * field.width
