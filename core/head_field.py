@@ -44,7 +44,7 @@ class HeadField:
     faces: np.ndarray           # (F, 3) int
     face_uvs: np.ndarray        # (F, 3, 2) float32 per-corner UVs
     texture: np.ndarray         # (S, S, 3) float32 in [0, 1], row 0 = v 1
-    width: float = 0.00005      # metres: the shell's half-thickness w
+    width: float = 0.000025     # metres: the shell's half-thickness w
     optical_depth: float = 20.0  # tau through the shell at normal incidence: transmittance e^-tau
 
     def frame(self, vertices: np.ndarray) -> "FrameField":
@@ -59,7 +59,7 @@ class HeadField:
 
 
 def from_take(vertices0: np.ndarray, faces: np.ndarray, uvs: np.ndarray, texture: np.ndarray,
-              width: float = 0.00005, optical_depth: float = 20.0) -> HeadField:
+              width: float = 0.000025, optical_depth: float = 20.0) -> HeadField:
     """A field from a take's topology, per-corner UVs (F, 3, 2) and texture (8-bit or float)."""
     del vertices0  # the canonical part is topology, UVs and texture; every frame brings its vertices
     tex = np.asarray(texture, np.float32)
@@ -341,7 +341,7 @@ class FrameField:
             _dist, face, _bary = self.closest(p)
             n = face_normals_of(self.vertices[self.head.faces[face]])
             cos = np.abs(_dot(d[found], n)).clip(0.05, 1.0)
-            lo = np.maximum(entry[found] - 2.0 * self.head.width, near[found])
+            lo = np.maximum(entry[found] - 2.5 * self.head.width, near[found])
             hi = np.minimum(entry[found] + 2.2 * self.head.width / cos, far[found])
             u = np.linspace(0.0, 1.0, t.shape[1] + 1)
             bin_edges[found] = lo[:, None] + (hi - lo)[:, None] * u
@@ -359,11 +359,11 @@ class FrameField:
         first = maybe.argmax(1)
         return np.where(maybe.any(1), t[np.arange(len(t)), first] - half[:, 0], far)
 
-    def trace(self, o, d, near, far, max_steps: int = 200) -> np.ndarray:
+    def trace(self, o, d, near, far, max_steps: int = 400) -> np.ndarray:
         """Distance along each ray (R,) to its first point within w of the mesh, nan where none
         in [near, far]. Steps by the distance to the mesh less w (so no shell is stepped into): the
-        cheap bound far from it, the exact distance within 4 w; at least 1.5 w, which cannot carry a
-        ray from outside a (locally flat) shell past its far side: the entry found is at most 1.5 w
+        cheap bound far from it, the exact distance within 4 w; at least 2 w, which cannot carry a
+        ray from outside a (locally flat) shell past its far side: the entry found is at most 2 w
         past the true one."""
         w = self.head.width
         bounds = self.bounds()
@@ -382,7 +382,7 @@ class FrameField:
                 dist[close] = np.where(np.isfinite(exact), exact, np.maximum(dist[close], 4.0 * w))
                 inside[close] = exact <= w
             entry[active[inside]] = t[active[inside]]
-            t[active] += np.maximum(dist - w, 1.5 * w)
+            t[active] += np.maximum(dist - w, 2.0 * w)
             active = active[~inside & (t[active] <= far[active])]
         return entry
 

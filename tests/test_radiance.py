@@ -171,7 +171,7 @@ def test_the_triangle_grid_finds_the_exact_closest_point_and_its_proposal_is_con
     q = p + rng.normal(size=p.shape) * 0.003
     lb = frame.bounds().lower_bound(q)
     assert (lb <= brute_distance(q, tri) + 1e-12).all() and (lb > 0.001).sum() > 100
-    # and tracing finds each ray's first point within w, overshooting by at most 1.5 w
+    # and tracing finds each ray's first point within w, overshooting by at most 2 w
     o = q[:200] + rng.normal(size=(200, 3)) * 0.05
     dirs = p[:200] - o
     dirs /= np.linalg.norm(dirs, axis=1, keepdims=True)
@@ -186,7 +186,7 @@ def test_the_triangle_grid_finds_the_exact_closest_point_and_its_proposal_is_con
     found = np.isfinite(first)
     assert found.sum() > 150 and np.isfinite(entry[found]).mean() > 0.97
     both = found & np.isfinite(entry)
-    assert (entry[both] >= first[both] - 1e-5).all() and (entry[both] <= first[both] + 1.5 * field.width + 1e-5).all()
+    assert (entry[both] >= first[both] - 1e-5).all() and (entry[both] <= first[both] + 2.0 * field.width + 1e-5).all()
 
 
 def brute_distance(points, tri):
