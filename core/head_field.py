@@ -476,16 +476,24 @@ GRAZING_COS = 0.15        # rays this oblique to the hit face take the dense pat
 STEP_TOLERANCE = 0.001    # metres: a neighbour further than this from the hit face's plane is a step
 
 
-def render_view_fast(head: HeadField, vertices: np.ndarray, K: np.ndarray, camera_to_world: np.ndarray,
-                     width: int, height: int, coarse: int = 64, fine: int = 64, workers: int | None = None,
-                     field: FrameField | None = None, progress=None, cancelled=None):
-    """The field of render_view with empty space skipped; returns colour (H, W, 3), alpha, depth and
-    agrees with render_view (see the module's docstring for how). progress(f in [0, 1]) is called on
-    the calling thread; when cancelled() turns true the doubtful pixels left are left empty."""
-    report = progress or (lambda f: None)
+@dataclass
+class _Pixels:
+    """What rasterizing a frame tells each pixel (flattened, row-major)."""
+    face: np.ndarray       # (P,) int, -1 where the ray meets no triangle
+    o: np.ndarray          # (P, 3) ray origins
+    d: np.ndarray          # (P, 3) unit ray directions
+    t_hit: np.ndarray      # (P,) distance to the hit face's plane (inf where none)
+    cos: np.ndarray        # (P,) |cos| between the ray and that face's normal
+    normal: np.ndarray     # (P, 3) the hit face's unit normal
+    plane: np.ndarray      # (H, W) bool: the plane model holds
+    dense: np.ndarray      # (H, W) bool: take the dense path
+    vp: np.ndarray         # (N, 2) projected vertices
+    vz: np.ndarray         # (N,) their depths
+
+
+def _classify(head: HeadField, v: np.ndarray, K, camera_to_world, width: int, height: int) -> _Pixels:
     from . import cameras as cam_math
     from . import raster
-    v = np.asarray(vertices, np.float64)
     vp, vz = cam_math.project(v, K, camera_to_world)
     face = raster.rasterize(vp, head.faces, height, width, depth=vz)[0]
     o, d = radiance.camera_rays(K, camera_to_world, width, height)
@@ -530,7 +538,21 @@ def render_view_fast(head: HeadField, vertices: np.ndarray, K: np.ndarray, camer
     # a surface within w (under a pixel) of a ray shows in that pixel's or a neighbour's rasterization
     dense = (doubt_img & H_) | (near_hit & ~H_)
     plane = H_ & ~dense
+    return _Pixels(face.ravel(), o, d, t_hit, cos, normal, plane, dense, vp, vz)
 
+
+
+def render_view_fast(head: HeadField, vertices: np.ndarray, K: np.ndarray, camera_to_world: np.ndarray,
+                     width: int, height: int, coarse: int = 64, fine: int = 64, workers: int | None = None,
+                     field: FrameField | None = None, progress=None, cancelled=None):
+    """The field of render_view with empty space skipped; returns colour (H, W, 3), alpha, depth and
+    agrees with render_view (see the module's docstring for how). progress(f in [0, 1]) is called on
+    the calling thread; when cancelled() turns true the doubtful pixels left are left empty."""
+    report = progress or (lambda f: None)
+    v = np.asarray(vertices, np.float64)
+    px = _classify(head, v, K, camera_to_world, width, height)
+    face, o, d, t_hit, cos, normal, plane, dense, vp, vz = (px.face, px.o, px.d, px.t_hit, px.cos, px.normal,
+                                                            px.plane, px.dense, px.vp, px.vz)
     colour = np.zeros((height * width, 3))
     alpha = np.zeros(height * width)
     depth = np.zeros(height * width)
@@ -544,9 +566,9 @@ def render_view_fast(head: HeadField, vertices: np.ndarray, K: np.ndarray, camer
             building = pool.submit(FrameField, head, v, None, near_faces, pool)   # meanwhile, the planes
         pick = np.flatnonzero(plane.ravel())
         if len(pick):
-            c, al, de = _plane_shell(head, v, face.ravel()[pick], o[pick], d[pick], t_hit[pick], cos[pick],
-                                     normal[pick], coarse, fine)
-            colour[pick], alpha[pick], depth[pick] = c, al, de
+            al, de, bary = _plane_shell(head, v, face[pick], o[pick], d[pick], t_hit[pick], cos[pick],
+                                        normal[pick], coarse, fine)
+            colour[pick], alpha[pick], depth[pick] = al[:, None] * head.colour_at(face[pick], bary), al, de
         if len(band) and field is None:
             field = building.result()
     if len(band):
@@ -555,6 +577,22 @@ def render_view_fast(head: HeadField, vertices: np.ndarray, K: np.ndarray, camer
                                 progress=lambda f: report(0.3 + 0.7 * f), cancelled=cancelled)
         colour[band], alpha[band], depth[band] = c, al, de
     return colour.reshape(height, width, 3), alpha.reshape(height, width), depth.reshape(height, width)
+
+
+def surface_pixels(head: HeadField, vertices: np.ndarray, K: np.ndarray, camera_to_world: np.ndarray,
+                   width: int, height: int, coarse: int = 64, fine: int = 64, doubtful: bool = False):
+    """The pixels the fast path renders on the plane model (away from silhouettes and steps), where
+    the core's colour is alpha * T_E at one surface point: pixel indices (n,) (row-major), face (n,),
+    barycentric coordinates (n, 3) and alpha (n,). Linear in T_E: what fitting it needs.
+    doubtful: also the pixels whose ray meets a face but take the dense path (grazing, steps), with
+    the plane model's approximation of their colour."""
+    v = np.asarray(vertices, np.float64)
+    px = _classify(head, v, K, camera_to_world, width, height)
+    usable = px.plane.ravel() | ((px.face >= 0) & np.isfinite(px.t_hit) & (px.cos > 0.02) if doubtful else False)
+    pick = np.flatnonzero(usable)
+    alpha, _depth, bary = _plane_shell(head, v, px.face[pick], px.o[pick], px.d[pick], px.t_hit[pick],
+                                       px.cos[pick], px.normal[pick], coarse, fine)
+    return pick, px.face[pick], bary, alpha
 
 
 def _faces_near(points2d: np.ndarray, faces: np.ndarray, mask: np.ndarray, margin: float) -> np.ndarray:
@@ -574,6 +612,7 @@ def _faces_near(points2d: np.ndarray, faces: np.ndarray, mask: np.ndarray, margi
 def _plane_shell(head: HeadField, v, f, o, d, t_hit, cos, n, coarse, fine):
     """Rays (R,) crossing face f (R,) of the frame at t_hit, at |cos| to its normal n: 64 + 64 samples
     across the shell of that face's plane, where the distance to the mesh is |t - t_hit| cos.
+    Returns alpha (R,), depth (R,) and the barycentric coordinates (R, 3) on f whose colour is theirs.
 
     In units of w / cos from the crossing, the samples, densities and weights depend on the ray only
     through cos, so the 64 + 64-sample integral is computed once for a table of angles and each ray
@@ -588,8 +627,7 @@ def _plane_shell(head: HeadField, v, f, o, d, t_hit, cos, n, coarse, fine):
     x = o + depth[:, None] * d
     x -= _dot(x - v[head.faces[f, 0]], n)[:, None] * n
     tri = v[head.faces[f]]
-    bary = barycentric(x, tri[:, 0], tri[:, 1], tri[:, 2])
-    return alpha[:, None] * head.colour_at(f, bary), alpha, depth
+    return alpha, depth, barycentric(x, tri[:, 0], tri[:, 1], tri[:, 2])
 
 
 def _shell_table(head: HeadField, cos: np.ndarray, coarse: int, fine: int):

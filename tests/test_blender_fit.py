@@ -1,0 +1,47 @@
+"""Fitting T_E from a real Cycles capture, scored on its held-out camera."""
+from __future__ import annotations
+
+import importlib
+import shutil
+
+import numpy as np
+import pytest
+
+from test_blender_import import import_take
+from test_blender_warp import take_settings
+
+
+def test_a_texture_fitted_from_a_capture_renders_the_held_out_camera(blender, ext, sample_take_dir, tmp_path):
+    bpy = blender
+    from headtake.core import fit
+    from headtake.core.cameras import arc_rig
+    from headtake.core.errors import TakeError
+    from headtake.core.take import load_take
+    from headtake.core.texture_io import read_texture
+    folder, _take, _ = sample_take_dir
+    import_take(bpy, folder)
+    s = take_settings(bpy)
+    capture_scene = importlib.import_module(f"{ext.__name__}.addon.capture_scene")
+    core_capture = importlib.import_module(f"{ext.__name__}.core.capture")
+    rig = arc_rig(count=8, arc_degrees=120, distance=1.0, width=96, height=70, fov_degrees=26)
+    cs = core_capture.CaptureSettings(frames=[0], samples=4, seed=3, lighting="ALBEDO", use_edits=False,
+                                      test_cameras=("cam03",))
+    capture_scene.run_capture(bpy.context, s, rig, tmp_path / "cap", cs, (0, 1))
+    take = load_take(folder)
+    reference = read_texture(take.texture)[..., :3]
+    result, report = fit.fit_from_capture(tmp_path / "cap", take, size=128, reference=reference)
+    assert report["training_views"] == 7 and report["held_out_cameras"] == ["cam03"]
+    assert np.isfinite(result.texture).all() and result.texture.shape == (128, 128, 3)
+    # as close to the capture as the take's own texture renders it, give or take a decibel (at
+    # 96 x 70 Cycles' anti-aliased silhouettes bound both near 22 dB; 512 x 374 in the README)
+    assert report["held_out_psnr_db"] >= 20.0 and report["held_out_ssim"] >= 0.88
+    assert report["held_out_psnr_db"] >= report["reference_psnr_db"] - 1.0
+    assert report["held_out_ssim"] >= report["reference_ssim"] - 0.02
+    # a capture with a view missing is refused, naming the file, frame and camera
+    broken = tmp_path / "broken"
+    shutil.copytree(tmp_path / "cap", broken)
+    (broken / "images" / "cam05" / "00000.png").unlink()
+    before = sorted(p.name for p in broken.rglob("*"))
+    with pytest.raises(TakeError, match=r"cam05.*00000\.png|00000\.png.*cam05"):
+        fit.fit_from_capture(broken, take, size=64)
+    assert sorted(p.name for p in broken.rglob("*")) == before
