@@ -3,12 +3,16 @@
     .venv/bin/python benchmarks/radiance.py [--runs 3]
 
 On the 10,000-vertex sample take, from NeP's held-out camera (index 4 of 12 over 120 degrees):
-- core: core/head_field.render_view_fast (empty space skipped by rasterizing the frame's mesh);
-- dense: the generic core/radiance.render over the 3D field (a KD-tree query per sample), once;
-- torch: the dense algorithm written with torch on the CPU, when torch is installed (it is not a
-  dependency; null otherwise);
+- core: core/head_field.render_view_fast (empty space skipped by rasterizing the frame's mesh),
+  median of --runs on each of two frames;
+- dense: core/head_field.render_view, the reference: 64 + 64 samples over the whole box, the field
+  evaluated exactly at every one (the frame's triangle grids built first, counted), once;
+- torch: the same dense algorithm written with torch on the CPU (benchmarks/torch_dense.py), on the
+  same grids, when torch is installed (never a dependency of the extension; null otherwise);
 - quality: the core's PSNR and alpha IoU against flat Cycles renders on a closed-mouth and the
-  most open-mouth frame, and its PSNR against the dense image.
+  most open-mouth frame, and its PSNR against the dense image (and torch's against NumPy's);
+- the warp cached on a coarse grid (core/warp.WarpGrid) against the exact warp, for a 10 mm nose
+  edit: error at the vertices and at a million sample-like points, and the time of each.
 Prints a table, then one JSON line.
 """
 from __future__ import annotations
@@ -65,7 +69,7 @@ def main() -> None:
     bpy.context.scene.collection.children.link(coll)
     cams = rig_objects.create_rig({"cameras": [cam]}, coll, bpy.context.scene)
     tex = texture.astype(np.float32) / 255.0
-    field = HF.from_take(take.vertices[0], take.faces, take.uvs, tex, density=1.5e6, width=0.0002)
+    field = HF.from_take(None, take.faces, take.uvs, tex)
 
     names = [cp.name for cp in take.control_points]
     gap = np.linalg.norm(take.vertices[:, take.control_points[names.index("upper_lip_center")].vertex]
@@ -79,41 +83,96 @@ def main() -> None:
         v = take.vertices[frame]
         for _ in range(args.runs):
             t0 = time.perf_counter()
-            colour, alpha, _d = HF.render_view_fast(field, v, cam["K"], cam["camera_to_world"], W, H)
+            colour, alpha, _d = HF.render_view_fast(field, np.asarray(v, np.float64), cam["K"], cam["camera_to_world"], W, H)
             core_times.append(time.perf_counter() - t0)
         seen = ref.sum(-1) > 0
         psnrs.append(psnr(colour, ref, seen | (alpha > 0.01)))
         ious.append(float(((alpha > 0.5) & seen).sum() / ((alpha > 0.5) | seen).sum()))
     core_s = statistics.median(core_times)
 
-    v0 = np.asarray(take.vertices[frames[0]])
-    frame_field = field.frame(v0)
-    lo, hi = v0.min(0) - 0.02, v0.max(0) + 0.02
+    v0 = np.asarray(take.vertices[frames[0]], np.float64)
     t0 = time.perf_counter()
-    dense, dense_alpha, _ = HF.render_view(frame_field, cam["K"], cam["camera_to_world"], W, H, lo, hi)
-    dense_s = time.perf_counter() - t0
+    frame_field = field.frame(v0)
+    frame_field.bounds()
+    build_s = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    dense, dense_alpha, _ = HF.render_view(frame_field, cam["K"], cam["camera_to_world"], W, H)
+    dense_s = build_s + time.perf_counter() - t0
     fast0, _, _ = HF.render_view_fast(field, v0, cam["K"], cam["camera_to_world"], W, H)
     core_vs_dense = psnr(fast0, dense)
     samples = W * H * 128
     peak_mb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
+    import tracemalloc
+    tracemalloc.start()
+    HF.render_view_fast(field, v0, cam["K"], cam["camera_to_world"], W, H)
+    core_alloc_mb = tracemalloc.get_traced_memory()[1] / 2 ** 20
+    tracemalloc.stop()
 
-    torch_s = None
+    torch_s = torch_vs_numpy = None
     try:
-        import torch  # noqa: F401  (not a dependency: only measured when present)
+        import torch
     except ImportError:
-        pass
+        torch = None
+    if torch is not None:
+        import torch_dense
+        torch.set_num_threads(os.cpu_count() or 1)
+        o, d = R.camera_rays(cam["K"], cam["camera_to_world"], W, H)
+        t0 = time.perf_counter()
+        torch_colour, _torch_alpha = torch_dense.render(frame_field, o, d)
+        torch_s = build_s + time.perf_counter() - t0
+        torch_vs_numpy = psnr(torch_colour.reshape(H, W, 3), dense)
+
+    # the warp on a coarse grid: a 10 mm push of the nose tip, radius 25 mm, among all 96 points
+    from headtake.core import warp as WARP
+    controls = v0[[cp.vertex for cp in take.control_points]]
+    disp = np.zeros_like(controls)
+    disp[names.index("nose_tip")] = (0.0, -0.010, 0.0)
+    radii = np.full(len(controls), 0.025)
+    lo, hi = v0.min(0) - 0.01, v0.max(0) + 0.01
+    cloud = np.random.default_rng(0).uniform(lo, hi, (1_000_000, 3))
+    t0 = time.perf_counter()
+    exact_v = WARP.warp_displacement(v0, controls, disp, radii)
+    exact_v_s = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    exact_c = WARP.warp_displacement(cloud, controls, disp, radii)
+    exact_c_s = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    grid = WARP.WarpGrid(lo, hi, controls, disp, radii, cells=32)
+    grid_build_s = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    grid_c = grid(cloud)
+    grid_c_s = time.perf_counter() - t0
+    err_v = np.linalg.norm(grid(v0) - exact_v, axis=1) * 1000
+    err_c = np.linalg.norm(grid_c - exact_c, axis=1) * 1000
 
     print(f"\nmachine: {machine()}")
-    print(f"{'path':<40} {'seconds per frame':>18} {'samples/s':>12}")
-    print(f"{'core (empty space skipped)':<40} {core_s:>18.3f} {samples / core_s:>12.3g}")
-    print(f"{'dense reference (KD field per sample)':<40} {dense_s:>18.1f} {samples / dense_s:>12.3g}")
-    print(f"speedup {dense_s / core_s:.0f}x; core vs dense {core_vs_dense:.1f} dB; core vs Cycles "
-          f"{min(psnrs):.1f} dB (min over frames {frames}), alpha IoU {min(ious):.4f}; peak RSS {peak_mb:.0f} MB")
+    print(f"{'path':<46} {'seconds per frame':>18} {'samples/s':>12}")
+    print(f"{'core (empty space skipped)':<46} {core_s:>18.3f} {samples / core_s:>12.3g}")
+    print(f"{'dense reference, NumPy (grids built in %.2f s)' % build_s:<46} {dense_s:>18.1f} {samples / dense_s:>12.3g}")
+    if torch_s is not None:
+        print(f"{'dense reference, torch %s CPU' % torch.__version__:<46} {torch_s:>18.1f} {samples / torch_s:>12.3g}")
+    else:
+        print(f"{'dense reference, torch':<46} {'(torch not installed)':>18}")
+    print(f"speedup {dense_s / core_s:.0f}x; core vs dense {core_vs_dense:.1f} dB"
+          + (f"; torch vs NumPy dense {torch_vs_numpy:.0f} dB" if torch_vs_numpy is not None else "")
+          + f"; core vs Cycles {min(psnrs):.1f} dB (min over frames {frames}), alpha IoU {min(ious):.4f}")
+    print(f"peak RSS {peak_mb:.0f} MB (Blender included); the core's own peak allocation {core_alloc_mb:.0f} MB")
+    print(f"warp on a 32^3 grid vs exact (10 mm nose push): vertices max {err_v.max():.4f} mm, median "
+          f"{np.median(err_v):.5f} mm; 1M points max {err_c.max():.4f} mm; time for 1M points: exact "
+          f"{exact_c_s:.2f} s, grid {grid_build_s:.3f} s to build + {grid_c_s:.3f} s to read "
+          f"(the 10K vertices exactly: {exact_v_s * 1000:.1f} ms)")
     print(json.dumps({"core_s_512x374": round(core_s, 3), "dense_s_512x374": round(dense_s, 1),
-                      "speedup_vs_dense": round(dense_s / core_s, 1), "torch_dense_s_512x374": torch_s,
+                      "speedup_vs_dense": round(dense_s / core_s, 1),
+                      "torch_dense_s_512x374": None if torch_s is None else round(torch_s, 1),
                       "psnr_vs_cycles_db_min": round(min(psnrs), 2), "alpha_iou_min": round(min(ious), 4),
-                      "core_vs_dense_psnr_db": round(core_vs_dense, 2), "samples_per_s_core": round(samples / core_s),
-                      "peak_rss_mb": round(peak_mb), "machine": machine()}))
+                      "core_vs_dense_psnr_db": round(core_vs_dense, 2),
+                      "torch_vs_numpy_dense_psnr_db": None if torch_vs_numpy is None else round(min(torch_vs_numpy, 999.0), 1),
+                      "samples_per_s_core": round(samples / core_s), "samples_per_s_dense": round(samples / dense_s),
+                      "peak_rss_mb": round(peak_mb), "core_peak_alloc_mb": round(core_alloc_mb),
+                      "warp_grid_error_mm_max": round(float(err_c.max()), 4),
+                      "warp_grid_vertex_error_mm_max": round(float(err_v.max()), 4),
+                      "warp_exact_1m_s": round(exact_c_s, 2), "warp_grid_1m_s": round(grid_build_s + grid_c_s, 3),
+                      "machine": machine()}))
 
 
 if __name__ == "__main__":

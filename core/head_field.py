@@ -384,6 +384,38 @@ class FrameField:
             entry[active[inside]] = t[active[inside]]
             t[active] += np.maximum(dist - w, 2.0 * w)
             active = active[~inside & (t[active] <= far[active])]
+            if len(active) < self.MARCH_BELOW:
+                break
+        return self._march(o, d, t, far, entry, active)
+
+    MARCH_BELOW = 512     # rays left: march them in blocks rather than one sphere step per call
+    MARCH_BLOCK = 32      # points per ray per block, 2 w apart
+
+    def _march(self, o, d, t, far, entry, active, max_blocks: int = 2000):
+        """Finish the rays sphere tracing leaves (those running alongside a surface, where its
+        steps shrink to 2 w): a block of points 2 w apart per call, or one sphere step where the
+        distance bound allows more."""
+        w = self.head.width
+        k = np.arange(self.MARCH_BLOCK) * 2.0 * w
+        for _ in range(max_blocks):
+            if not len(active):
+                break
+            lb = self.bounds().lower_bound(o[active] + t[active, None] * d[active])
+            leap = lb - w > k[-1] + 2.0 * w
+            jump = active[leap]
+            t[jump] += lb[leap] - w
+            walk = active[~leap]
+            if len(walk):
+                ts = t[walk, None] + k[None, :]
+                pts = o[walk, None, :] + ts[..., None] * d[walk, None, :]
+                inside = np.isfinite(self.grid.closest(pts.reshape(-1, 3), w)[0]).reshape(ts.shape)
+                inside &= ts <= far[walk, None]
+                got = inside.any(1)
+                entry[walk[got]] = ts[got, inside[got].argmax(1)]
+                t[walk] += k[-1] + 2.0 * w
+                walk = walk[~got]
+            active = np.concatenate([jump, walk])
+            active = active[t[active] <= far[active]]
         return entry
 
 

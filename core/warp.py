@@ -158,3 +158,41 @@ def rbf_displacement(points, controls, radii, coefficients, chunk: int = 4096) -
         d2 = np.sum((points[start:start + chunk, None] - controls[None]) ** 2, axis=-1)
         out[start:start + chunk] = np.exp(-d2 / r[None] ** 2) @ coefficients
     return out
+
+
+# ----------------------------------------------------------------------------- grid cache
+
+class WarpGrid:
+    """The warp's displacement cached on a regular grid: evaluated once per frame at the
+    (cells + 1)^3 nodes of a box around the points, then read trilinearly for any point (exact
+    at nodes; points outside the box get the exact warp). Worth it when many more points than
+    nodes are warped, as the samples of a ray marcher are; the error is measured in
+    benchmarks/radiance.py and bounded in the tests."""
+
+    def __init__(self, box_min, box_max, controls, displacements, radii, mode: str = DEFAULT_MODE,
+                 background: float = DEFAULT_BACKGROUND, cells: int = 32):
+        if cells < 1:
+            raise ValueError(f"a warp grid needs at least one cell, got {cells}")
+        self.lo = np.asarray(box_min, np.float64)
+        self.hi = np.asarray(box_max, np.float64)
+        self.cells = int(cells)
+        self.args = (np.asarray(controls, np.float64), np.asarray(displacements, np.float64), radii, mode, background)
+        axes = [np.linspace(self.lo[a], self.hi[a], self.cells + 1) for a in range(3)]
+        nodes = np.stack(np.meshgrid(*axes, indexing="ij"), -1).reshape(-1, 3)
+        self.values = warp_displacement(nodes, *self.args).reshape(self.cells + 1, self.cells + 1, self.cells + 1, 3)
+
+    def __call__(self, points: np.ndarray) -> np.ndarray:
+        p = np.asarray(points, np.float64)
+        u = (p - self.lo) / np.maximum(self.hi - self.lo, 1e-30) * self.cells
+        inside = ((u >= 0) & (u <= self.cells)).all(1)
+        i = np.clip(np.floor(u).astype(np.int64), 0, self.cells - 1)
+        f = np.clip(u - i, 0.0, 1.0)
+        out = np.zeros((len(p), 3))
+        for corner in range(8):
+            b = np.array([(corner >> k) & 1 for k in range(3)])
+            wgt = np.prod(np.where(b, f, 1.0 - f), axis=1)
+            j = i + b
+            out += wgt[:, None] * self.values[j[:, 0], j[:, 1], j[:, 2]]
+        if not inside.all():
+            out[~inside] = warp_displacement(p[~inside], *self.args)
+        return out

@@ -142,3 +142,21 @@ def test_nose_push_travels_with_the_head(sample):
     dist = np.linalg.norm(take.vertices - controls[:, k:k + 1], axis=2)
     far = dist > 3 * radii[k]
     assert np.linalg.norm(edited - take.vertices, axis=2)[far].max() < 1e-5
+
+
+def test_the_warp_grid_is_exact_at_nodes_close_between_and_exact_outside():
+    from headtake.core import warp as W
+    rng = np.random.default_rng(4)
+    controls = rng.uniform(-0.08, 0.08, (12, 3))
+    disp = rng.normal(scale=0.004, size=(12, 3))
+    radii = np.full(12, 0.03)
+    grid = W.WarpGrid([-0.1] * 3, [0.1] * 3, controls, disp, radii, cells=32)
+    nodes = np.array([[-0.1, -0.1, -0.1], [0.1, 0.1, 0.1], [-0.1 + 0.2 * 5 / 32, 0.0, 0.1]])
+    assert np.allclose(grid(nodes), W.warp_displacement(nodes, controls, disp, radii), atol=1e-12)
+    pts = rng.uniform(-0.1, 0.1, (4000, 3))
+    err = np.linalg.norm(grid(pts) - W.warp_displacement(pts, controls, disp, radii), axis=1)
+    assert err.max() < 0.1 * np.abs(disp).max() and np.median(err) < 2e-5
+    coarse = W.WarpGrid([-0.1] * 3, [0.1] * 3, controls, disp, radii, cells=8)
+    assert np.linalg.norm(coarse(pts) - W.warp_displacement(pts, controls, disp, radii), axis=1).max() > err.max()
+    outside = np.array([[0.3, 0.0, 0.0]])
+    assert np.allclose(grid(outside), W.warp_displacement(outside, controls, disp, radii))
