@@ -2,7 +2,8 @@
 
 F12, headless renders and the Preview operator render the active camera on the current frame with
 core/head_field.py's rasterization-guided path, from the take's evaluated head (so live edits show)
-and its shared texture. Progress is reported per block of rows; Esc cancels.
+and its shared texture. Progress is reported as the doubtful pixels (silhouettes, depth steps) go
+through the dense path; Esc cancels them (they are left empty, and the render says so).
 """
 from __future__ import annotations
 
@@ -87,6 +88,8 @@ class HeadTakeRadianceEngine(bpy.types.RenderEngine):
         lin[..., :3] = np.where(c <= 0.04045, c / 12.92, ((c + 0.055) / 1.055) ** 2.4)
         result.layers[0].passes["Combined"].rect = np.ascontiguousarray(lin[::-1]).reshape(-1, 4)
         self.end_result(result)
+        if self.test_break():
+            self.report({"WARNING"}, "Head Take Radiance: cancelled; silhouette pixels left empty")
 
 
 class HEADTAKE_OT_preview(bpy.types.Operator):

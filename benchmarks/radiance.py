@@ -130,20 +130,41 @@ def main() -> None:
     radii = np.full(len(controls), 0.025)
     lo, hi = v0.min(0) - 0.01, v0.max(0) + 0.01
     cloud = np.random.default_rng(0).uniform(lo, hi, (1_000_000, 3))
-    t0 = time.perf_counter()
-    exact_v = WARP.warp_displacement(v0, controls, disp, radii)
-    exact_v_s = time.perf_counter() - t0
-    t0 = time.perf_counter()
-    exact_c = WARP.warp_displacement(cloud, controls, disp, radii)
-    exact_c_s = time.perf_counter() - t0
-    t0 = time.perf_counter()
-    grid = WARP.WarpGrid(lo, hi, controls, disp, radii, cells=32)
-    grid_build_s = time.perf_counter() - t0
-    t0 = time.perf_counter()
-    grid_c = grid(cloud)
-    grid_c_s = time.perf_counter() - t0
-    err_v = np.linalg.norm(grid(v0) - exact_v, axis=1) * 1000
-    err_c = np.linalg.norm(grid_c - exact_c, axis=1) * 1000
+    warp_rows = {}
+    for mode in ("LOCAL", "NEP"):
+        t0 = time.perf_counter()
+        exact_v = WARP.warp_displacement(v0, controls, disp, radii, mode)
+        exact_v_s = time.perf_counter() - t0
+        t0 = time.perf_counter()
+        exact_c = WARP.warp_displacement(cloud, controls, disp, radii, mode)
+        exact_c_s = time.perf_counter() - t0
+        t0 = time.perf_counter()
+        grid = WARP.WarpGrid(lo, hi, controls, disp, radii, mode, cells=32)
+        grid_c = grid(cloud)
+        grid_c_s = time.perf_counter() - t0
+        warp_rows[mode] = dict(vertex_max=float(np.linalg.norm(grid(v0) - exact_v, axis=1).max() * 1000),
+                               cloud_max=float(np.linalg.norm(grid_c - exact_c, axis=1).max() * 1000),
+                               cloud_median=float(np.median(np.linalg.norm(grid_c - exact_c, axis=1)) * 1000),
+                               exact_v_s=exact_v_s, exact_c_s=exact_c_s, grid_c_s=grid_c_s)
+
+    # what the per-frame mesh buys over the warp alone (NeP without its time-conditioned field):
+    # the open-mouth frame made from the rest frame by its head pose and the 96 control points
+    open_frame = frames[1]
+    cps = [cp.vertex for cp in take.control_points]
+    rest, target = np.asarray(take.vertices[0], np.float64), np.asarray(take.vertices[open_frame], np.float64)
+    # NeP's scheme: the head's rigid pose (Kabsch on the stable vertices), then the warp in head space
+    from headtake.core.pose import rigid_fit
+    stable = take.stable_vertices
+    rot, trans = rigid_fit(rest[stable], target[None, stable])
+    rot, trans = rot[0], trans[0]
+    head_cps = (target[cps] - trans) @ rot          # R^T (x - t): the target points in the rest head's frame
+    warped = rest + WARP.warp_displacement(rest, rest[cps], head_cps - rest[cps], np.full(len(cps), 0.03), "NEP")
+    warped = warped @ rot.T + trans
+    ref = read_texture(work / f"cycles{open_frame}" / f"{cams[0].name}.png")[..., :3]
+    seen = ref.sum(-1) > 0
+    colour_w, alpha_w, _ = HF.render_view_fast(field, warped, cam["K"], cam["camera_to_world"], W, H)
+    warp_only_psnr = psnr(colour_w, ref, seen | (alpha_w > 0.01))
+    warp_only_iou = float(((alpha_w > 0.5) & seen).sum() / ((alpha_w > 0.5) | seen).sum())
 
     print(f"\nmachine: {machine()}")
     print(f"{'path':<46} {'seconds per frame':>18} {'samples/s':>12}")
@@ -157,10 +178,13 @@ def main() -> None:
           + (f"; torch vs NumPy dense {torch_vs_numpy:.0f} dB" if torch_vs_numpy is not None else "")
           + f"; core vs Cycles {min(psnrs):.1f} dB (min over frames {frames}), alpha IoU {min(ious):.4f}")
     print(f"peak RSS {peak_mb:.0f} MB (Blender included); the core's own peak allocation {core_alloc_mb:.0f} MB")
-    print(f"warp on a 32^3 grid vs exact (10 mm nose push): vertices max {err_v.max():.4f} mm, median "
-          f"{np.median(err_v):.5f} mm; 1M points max {err_c.max():.4f} mm; time for 1M points: exact "
-          f"{exact_c_s:.2f} s, grid {grid_build_s:.3f} s to build + {grid_c_s:.3f} s to read "
-          f"(the 10K vertices exactly: {exact_v_s * 1000:.1f} ms)")
+    for mode, row in warp_rows.items():
+        print(f"warp ({mode}) on a 32^3 grid vs exact, 10 mm nose push: vertices max {row['vertex_max']:.3f} mm; "
+              f"1M points max {row['cloud_max']:.3f} mm, median {row['cloud_median']:.5f} mm; 1M points exact "
+              f"{row['exact_c_s']:.2f} s, grid {row['grid_c_s']:.3f} s (the 10K vertices exactly: "
+              f"{row['exact_v_s'] * 1000:.1f} ms)")
+    print(f"open-mouth frame {open_frame} from the rest frame by head pose and control-point warp alone: {warp_only_psnr:.1f} dB, "
+          f"IoU {warp_only_iou:.4f} against Cycles (the per-frame mesh: {psnrs[1]:.1f} dB, IoU {ious[1]:.4f})")
     print(json.dumps({"core_s_512x374": round(core_s, 3), "dense_s_512x374": round(dense_s, 1),
                       "speedup_vs_dense": round(dense_s / core_s, 1),
                       "torch_dense_s_512x374": None if torch_s is None else round(torch_s, 1),
@@ -169,9 +193,11 @@ def main() -> None:
                       "torch_vs_numpy_dense_psnr_db": None if torch_vs_numpy is None else round(min(torch_vs_numpy, 999.0), 1),
                       "samples_per_s_core": round(samples / core_s), "samples_per_s_dense": round(samples / dense_s),
                       "peak_rss_mb": round(peak_mb), "core_peak_alloc_mb": round(core_alloc_mb),
-                      "warp_grid_error_mm_max": round(float(err_c.max()), 4),
-                      "warp_grid_vertex_error_mm_max": round(float(err_v.max()), 4),
-                      "warp_exact_1m_s": round(exact_c_s, 2), "warp_grid_1m_s": round(grid_build_s + grid_c_s, 3),
+                      "warp_grid_error_mm_max": {m: round(r["cloud_max"], 4) for m, r in warp_rows.items()},
+                      "warp_grid_vertex_error_mm_max": {m: round(r["vertex_max"], 4) for m, r in warp_rows.items()},
+                      "warp_exact_1m_s": {m: round(r["exact_c_s"], 2) for m, r in warp_rows.items()},
+                      "warp_grid_1m_s": {m: round(r["grid_c_s"], 3) for m, r in warp_rows.items()},
+                      "warp_only_psnr_db": round(warp_only_psnr, 2), "warp_only_iou": round(warp_only_iou, 4),
                       "machine": machine()}))
 
 

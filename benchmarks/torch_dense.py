@@ -2,7 +2,7 @@
 
 Not part of the extension (torch is never one of its dependencies). Same algorithm, step for step:
 the frame's triangle grids (built once by the NumPy core and shared, as tensors), sphere tracing to
-the shell's entry, 64 stratified samples over the box, 64 samples across the shell found (or from
+the shell's entry (the last rays marched in blocks), 64 stratified samples over the box, 64 samples across the shell found (or from
 the coarse weights), exact closest points for every sample, compositing.
 """
 from __future__ import annotations
@@ -170,6 +170,28 @@ def render(frame_field, origins: np.ndarray, dirs: np.ndarray, coarse: int = 64,
             entry[active[inside]] = tt[active[inside]]
             tt[active] += torch.clamp(dist - w, min=2 * w)
             active = active[~inside & (tt[active] <= far[active])]
+            if len(active) < frame_field.MARCH_BELOW:
+                break
+        k = torch.arange(frame_field.MARCH_BLOCK, dtype=torch.float64) * 2 * w
+        for _ in range(2000):                      # the rays left, in blocks of points 2 w apart
+            if not len(active):
+                break
+            lb = bounds.lower_bound(o[active] + tt[active, None] * d[active])
+            leap = lb - w > k[-1] + 2 * w
+            jump = active[leap]
+            tt[jump] += lb[leap] - w
+            walk = active[~leap]
+            if len(walk):
+                ts = tt[walk, None] + k[None, :]
+                pts = o[walk, None, :] + ts[..., None] * d[walk, None, :]
+                inside = torch.isfinite(grid.closest(pts.reshape(-1, 3), w)[0]).reshape(ts.shape)
+                inside &= ts <= far[walk, None]
+                got = inside.any(1)
+                entry[walk[got]] = ts[got, inside[got].long().argmax(1)]
+                tt[walk] += k[-1] + 2 * w
+                walk = walk[~got]
+            active = torch.cat([jump, walk])
+            active = active[tt[active] <= far[active]]
         sig, col = field((o[:, None] + d[:, None] * t[..., None]).reshape(-1, 3))
         sig, col = sig.reshape(t.shape), col.reshape(r, coarse, 3)
         edges = torch.cat([near[:, None], 0.5 * (t[:, 1:] + t[:, :-1]), far[:, None]], 1)
