@@ -212,3 +212,17 @@ def test_the_fast_path_matches_the_dense_reference():
     assert psnr(fast, dense) >= 40.0 and psnr(fast_alpha[..., None], dense_alpha[..., None]) >= 40.0
     both = (fast_alpha > 0.99) & (dense_alpha > 0.99)
     assert np.median(np.abs(fast_depth - dense_depth)[both]) < 2 * field.width
+
+
+def test_the_fast_path_reports_progress_and_cancels_to_a_partial_image():
+    from headtake.core import head_field as HF
+    take, field = _sample_frame()
+    cam = arc_rig(count=12, arc_degrees=120, distance=1.0, width=96, height=70, fov_degrees=26)["cameras"][4]
+    v = take.vertices[0].astype(np.float64)
+    seen = []
+    full, full_alpha, _ = HF.render_view_fast(field, v, cam["K"], cam["camera_to_world"], 96, 70, progress=seen.append)
+    assert seen and seen == sorted(seen) and seen[-1] == pytest.approx(1.0) and 0.0 <= seen[0]
+    part, part_alpha, _ = HF.render_view_fast(field, v, cam["K"], cam["camera_to_world"], 96, 70, cancelled=lambda: True)
+    same = part_alpha > 0
+    assert 0 < same.sum() < (full_alpha > 0).sum()            # the doubtful pixels were left empty
+    assert np.array_equal(part[same], full[same])
