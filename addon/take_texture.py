@@ -64,3 +64,41 @@ def texture_from_folder(settings, folder: Path, frame: int, size: int) -> dict:
     tex.use_material(settings, tex.textured_material(f"{settings.take_name} projected", image,
                                                      settings.head.data.uv_layers.active.name))
     return {"views": len(images), "seen": info["seen"], "mirrored": info["mirrored"], "texture": out}
+
+
+class _TakeFrames:
+    """The imported take's tracked frames, read from its frame stream on demand."""
+
+    def __init__(self, settings):
+        self.settings = settings
+
+    def __len__(self):
+        return self.settings.frame_count
+
+    def __getitem__(self, frame: int) -> np.ndarray:
+        return tex.take_vertices(self.settings, frame)
+
+
+FITTED_FILE = "fitted_texture.png"
+
+
+def fit_from_capture(settings, folder: Path, size: int, smoothness: float, progress=None) -> dict:
+    """Fit the radiance core's texture to a capture of this take (core/fit.py) on the capture's
+    training cameras; write it and fit.json into the capture folder, show it on the head, and
+    return the report (held-out PSNR and SSIM)."""
+    import json
+    from types import SimpleNamespace
+    from ..core import fit
+    mesh = settings.head.data
+    if not mesh.uv_layers:
+        raise ValueError("the head has no UV layout: unwrap it first")
+    take = SimpleNamespace(vertices=_TakeFrames(settings), faces=tex.mesh_faces(mesh), uvs=tex.get_uvs(mesh))
+    result, report = fit.fit_from_capture(folder, take, size, smoothness, progress=progress)
+    out = texture_io.write_texture(folder / FITTED_FILE, result.texture, 8)
+    tmp = folder / "fit.json.partial"
+    tmp.write_text(json.dumps(report, indent=2) + "\n")
+    tmp.replace(folder / "fit.json")
+    image = tex.image_from_pixels(f"{settings.take_name} fitted", result.texture)
+    tex.use_material(settings, tex.textured_material(f"{settings.take_name} fitted", image, mesh.uv_layers.active.name))
+    report["texture"] = str(out)
+    return report

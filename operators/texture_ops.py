@@ -200,5 +200,43 @@ class HEADTAKE_OT_texture_from_images(_TakeOperator, bpy.types.Operator):
         return {"FINISHED"}
 
 
+class HEADTAKE_OT_fit_texture(_TakeOperator, bpy.types.Operator):
+    """Fit the radiance core's texture to a capture of this take (its training cameras), and score it on the held-out ones"""
+    bl_idname = "headtake.fit_texture"
+    bl_label = "Fit Texture to Capture"
+    bl_options = {"REGISTER", "UNDO"}
+
+    directory: StringProperty(name="Capture", subtype="DIR_PATH",
+                              description="A capture folder of this take's unedited geometry (manifest.json, rig.json, images, masks)")
+    size: IntProperty(name="Size", default=512, min=16, max=4096)
+    smoothness: FloatProperty(name="Smoothness", default=0.02, min=0.0, max=10.0,
+                              description="Weight of the texel-to-neighbour term that fills texels no camera saw")
+
+    def invoke(self, context, event):
+        context.window_manager.fileselect_add(self)
+        return {"RUNNING_MODAL"}
+
+    def execute(self, context):
+        from ..addon import take_texture
+        from ..core.errors import TakeError
+        s = _take(context).headtake
+        started = time.perf_counter()
+        wm = context.window_manager
+        wm.progress_begin(0, 100)
+        try:
+            report = take_texture.fit_from_capture(s, Path(bpy.path.abspath(self.directory)), self.size,
+                                                   self.smoothness, progress=lambda f: wm.progress_update(int(100 * f)))
+        except (TakeError, ValueError, OSError) as exc:
+            self.report({"ERROR"}, f"Head Take: {exc}")
+            return {"CANCELLED"}
+        finally:
+            wm.progress_end()
+        self.report({"INFO"}, f"Fitted {self.size}^2 from {report['training_views']} views; held out "
+                              f"{', '.join(report['held_out_cameras'])}: {report['held_out_psnr_db']:.2f} dB PSNR, "
+                              f"SSIM {report['held_out_ssim']:.3f}; wrote {report['texture']} "
+                              f"({time.perf_counter() - started:.1f} s)")
+        return {"FINISHED"}
+
+
 classes = (HEADTAKE_OT_unwrap, HEADTAKE_OT_uv_quality, HEADTAKE_OT_uv_checker, HEADTAKE_OT_new_texture,
-           HEADTAKE_OT_save_texture, HEADTAKE_OT_texture_from_images)
+           HEADTAKE_OT_save_texture, HEADTAKE_OT_texture_from_images, HEADTAKE_OT_fit_texture)

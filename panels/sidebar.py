@@ -117,6 +117,7 @@ class HEADTAKE_PT_texture(_TakePanel, bpy.types.Panel):
         row.operator("headtake.new_texture", icon="IMAGE_DATA")
         row.operator("headtake.save_texture", text="", icon="FILE_TICK")
         layout.operator("headtake.texture_from_images", icon="CAMERA_DATA")
+        layout.operator("headtake.fit_texture", icon="IMAGE_REFERENCE")
 
 
 class HEADTAKE_PT_capture(_TakePanel, bpy.types.Panel):

@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import importlib
+import json
 import shutil
 
 import numpy as np
@@ -45,3 +46,30 @@ def test_a_texture_fitted_from_a_capture_renders_the_held_out_camera(blender, ex
     with pytest.raises(TakeError, match=r"cam05.*00000\.png|00000\.png.*cam05"):
         fit.fit_from_capture(broken, take, size=64)
     assert sorted(p.name for p in broken.rglob("*")) == before
+
+
+def test_the_fit_operator_shows_the_fitted_texture_and_refuses_a_broken_capture(blender, ext, small_take, tmp_path):
+    bpy = blender
+    from headtake.core.cameras import arc_rig
+    folder, _take = small_take
+    import_take(bpy, folder)
+    s = take_settings(bpy)
+    capture_scene = importlib.import_module(f"{ext.__name__}.addon.capture_scene")
+    core_capture = importlib.import_module(f"{ext.__name__}.core.capture")
+    rig = arc_rig(count=5, arc_degrees=90, distance=0.6, width=64, height=48, fov_degrees=30)
+    cs = core_capture.CaptureSettings(frames=[0, 3], samples=2, seed=1, lighting="ALBEDO", use_edits=False)
+    capture_scene.run_capture(bpy.context, s, rig, tmp_path / "cap", cs, (0, 1))
+    assert bpy.ops.headtake.fit_texture(directory=str(tmp_path / "cap"), size=64) == {"FINISHED"}
+    mat = s.head.active_material
+    node = next(n for n in mat.node_tree.nodes if n.bl_idname == "ShaderNodeTexImage")
+    assert node.image.name.endswith("fitted") and tuple(node.image.size) == (64, 64)
+    report = json.loads((tmp_path / "cap" / "fit.json").read_text())
+    assert report["training_views"] == 8 and report["held_out_views"] == 2 and report["held_out_psnr_db"] > 15
+    # a capture whose manifest is gone: refused, the head keeps its texture, nothing written
+    (tmp_path / "cap" / "manifest.json").unlink()
+    (tmp_path / "cap" / "fit.json").unlink()
+    images = len(bpy.data.images)
+    with pytest.raises(RuntimeError, match="manifest.json"):
+        bpy.ops.headtake.fit_texture(directory=str(tmp_path / "cap"), size=64)
+    assert s.head.active_material == mat and len(bpy.data.images) == images
+    assert not (tmp_path / "cap" / "fit.json").exists()
