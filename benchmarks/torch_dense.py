@@ -71,7 +71,7 @@ class TorchGrid:
         bary[sel] = bc[chosen[near]]
         return dist, face, bary
 
-    def lower_bound(self, p):
+    def lower_bound(self, p, pairs=True):
         cid = self.cells(p)
         ijk = torch.floor((p - self.box_min) / (self.cell * self.block)).long()
         shape = torch.as_tensor(self.cheb.shape[::-1])
@@ -84,7 +84,9 @@ class TorchGrid:
             box_max = self.box_min + self.dims * self.cell
             bound[outside] = torch.maximum(self.box_min - p[outside], p[outside] - box_max).max(1).values
         _cid, idx, pp, pt = self._pairs(p)
-        if len(idx):
+        if not pairs:
+            bound[idx] = 0.0
+        elif len(idx):
             q = p[idx][pp]
             plane = torch.abs(((q - self.tri[pt, 0]) * self.normal[pt]).sum(1))
             box = torch.clamp(torch.maximum(self.tri_lo[pt] - q, q - self.tri_hi[pt]), min=0.0)
@@ -150,7 +152,7 @@ def render(frame_field, origins: np.ndarray, dirs: np.ndarray, coarse: int = 64,
         t = near[:, None] + (far - near)[:, None] * u
         # skip to the first candidate bin, then sphere-trace
         half = ((far - near) / (2 * coarse))[:, None]
-        lb = bounds.lower_bound((o[:, None] + d[:, None] * t[..., None]).reshape(-1, 3)).reshape(t.shape)
+        lb = bounds.lower_bound((o[:, None] + d[:, None] * t[..., None]).reshape(-1, 3), pairs=False).reshape(t.shape)
         maybe = lb <= half + w
         first = maybe.long().argmax(1)
         tt = torch.where(maybe.any(1), t[torch.arange(r), first] - half[:, 0], far)

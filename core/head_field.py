@@ -228,7 +228,12 @@ class TriangleGrid:
         bary[sel] = bc[chosen[near]]
         return dist, face, bary
 
-    def lower_bound(self, points: np.ndarray) -> np.ndarray:
+    def cell_bound(self, points: np.ndarray) -> np.ndarray:
+        """A cheaper, looser lower bound (n,): 0 in a cell that lists triangles, else as
+        lower_bound (from the Chebyshev distance of empty space, or the grid's box)."""
+        return self.lower_bound(points, pairs=False)
+
+    def lower_bound(self, points: np.ndarray, pairs: bool = True) -> np.ndarray:
         """A lower bound (n,) on each point's distance to the mesh. Within the radius: the largest
         of the distances to a triangle's plane and to its box, the least over the cell's triangles;
         beyond: radius + (c - 1) cells for a cell c cells (Chebyshev) from the nearest listing one;
@@ -257,7 +262,9 @@ class TriangleGrid:
         start, stop = self.cell_start[cid[idx]], self.cell_start[cid[idx] + 1]
         some = stop > start
         idx, start, stop = idx[some], start[some], stop[some]
-        if len(idx):
+        if not pairs:
+            bound[idx] = 0.0
+        elif len(idx):
             count = stop - start
             first = np.cumsum(count) - count
             pair_point = np.repeat(idx, count)
@@ -354,7 +361,7 @@ class FrameField:
         or far when none is."""
         t = radiance.stratified(near, far, coarse)
         half = ((far - near) / (2 * coarse))[:, None]
-        lb = self.bounds().lower_bound((o[:, None, :] + d[:, None, :] * t[..., None]).reshape(-1, 3)).reshape(t.shape)
+        lb = self.bounds().cell_bound((o[:, None, :] + d[:, None, :] * t[..., None]).reshape(-1, 3)).reshape(t.shape)
         maybe = lb <= half + self.head.width
         first = maybe.argmax(1)
         return np.where(maybe.any(1), t[np.arange(len(t)), first] - half[:, 0], far)
