@@ -226,3 +226,29 @@ def test_the_fast_path_reports_progress_and_cancels_to_a_partial_image():
     same = part_alpha > 0
     assert 0 < same.sum() < (full_alpha > 0).sum()            # the doubtful pixels were left empty
     assert np.array_equal(part[same], full[same])
+
+
+def test_the_headless_radiance_tool_renders_a_rig_and_refuses_bad_input(small_take, tmp_path):
+    import sys
+    from pathlib import Path
+    sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "tools"))
+    import render_radiance
+    from headtake.core.rig import write_rig
+    from headtake.core.texture_io import read_texture, write_texture
+    folder, _take = small_take
+    rig = arc_rig(count=2, arc_degrees=60, distance=0.6, width=48, height=36, fov_degrees=30)
+    write_rig(rig, tmp_path / "rig.json")
+    write_texture(tmp_path / "tex.png", np.full((16, 16, 3), 0.6, np.float32), bits=8)
+    out = tmp_path / "out"
+    assert render_radiance.main([str(folder), str(out), "--rig", str(tmp_path / "rig.json"), "--frames", "0,5",
+                                 "--texture", str(tmp_path / "tex.png")]) == 0
+    files = sorted(p.relative_to(out).as_posix() for p in out.rglob("*.png"))
+    assert files == ["cam00/00000.png", "cam00/00005.png", "cam01/00000.png", "cam01/00005.png"]
+    rgba = read_texture(out / "cam01" / "00005.png")
+    assert rgba.shape == (36, 48, 4) and (rgba[..., 3] > 0.5).sum() > 50
+    (tmp_path / "junk.npz").write_bytes(b"not a field")
+    assert render_radiance.main([str(folder), str(tmp_path / "none"), "--field", str(tmp_path / "junk.npz")]) == 1
+    assert render_radiance.main([str(folder), str(tmp_path / "none"), "--frames", "99",
+                                 "--texture", str(tmp_path / "tex.png")]) == 1
+    assert render_radiance.main([str(folder), str(tmp_path / "none")]) == 1          # no texture anywhere
+    assert not (tmp_path / "none").exists()

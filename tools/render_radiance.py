@@ -1,0 +1,88 @@
+"""Render a take with the NumPy radiance core from a rig, headless and without Blender.
+
+    .venv/bin/python tools/render_radiance.py TAKE_DIR OUT_DIR [--rig rig.json | --preset NEP|TOFU]
+        [--cameras cam00,cam04] [--frames all|start:stop:step|a,b,c] [--texture FILE] [--field FILE.npz]
+
+Writes OUT_DIR/<camera>/<frame>.png: colour (sRGB as the texture is, premultiplied on black) with
+the core's alpha. The texture is the take's own unless --texture (for example a fitted one) or
+--field (a headtake.field .npz, which brings its texture and shell) is given. The geometry is the
+take's tracked frames. Each image is written under a temporary name and renamed.
+"""
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT / "tools"))
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("take", type=Path)
+    parser.add_argument("out", type=Path)
+    parser.add_argument("--rig", type=Path)
+    parser.add_argument("--preset", default="NEP", choices=("NEP", "TOFU"))
+    parser.add_argument("--cameras")
+    parser.add_argument("--frames", default="0")
+    parser.add_argument("--texture", type=Path)
+    parser.add_argument("--field", type=Path)
+    args = parser.parse_args(argv)
+    import package
+    package.load()
+    import numpy as np
+    from headtake.core import head_field
+    from headtake.core.cameras import PRESETS
+    from headtake.core.capture import frame_list
+    from headtake.core.errors import TakeError
+    from headtake.core.rig import load_rig
+    from headtake.core.take import load_take
+    from headtake.core.texture_io import read_texture, write_texture
+    try:
+        take = load_take(args.take)
+        rig = load_rig(args.rig) if args.rig else PRESETS[args.preset]()
+        cams = rig["cameras"]
+        if args.cameras:
+            wanted = args.cameras.split(",")
+            unknown = [c for c in wanted if c not in {cam["name"] for cam in cams}]
+            if unknown:
+                raise ValueError(f"cameras {unknown} are not in the rig")
+            cams = [cam for cam in cams if cam["name"] in wanted]
+        frames = frame_list(args.frames, take.frame_count)
+        if args.field:
+            field = head_field.load(args.field)
+            if field.faces.shape != take.faces.shape:
+                raise TakeError(f"the field has {len(field.faces)} faces, the take {len(take.faces)}", args.field)
+        else:
+            source = args.texture or take.texture
+            if source is None:
+                raise ValueError("the take has no texture: give --texture or --field")
+            try:
+                texture = read_texture(source)[..., :3]
+            except OSError as exc:
+                raise TakeError(f"unreadable texture: {exc}", source) from None
+            if take.uvs is None:
+                raise ValueError("the take has no UVs")
+            field = head_field.from_take(None, take.faces, take.uvs, texture)
+    except (TakeError, ValueError) as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 1
+    total, start = len(frames) * len(cams), time.perf_counter()
+    for n, (frame, cam) in enumerate(((f, c) for f in frames for c in cams), 1):
+        colour, alpha, _ = head_field.render_view_fast(field, np.asarray(take.vertices[frame], np.float64), cam["K"],
+                                                       cam["camera_to_world"], cam["width"], cam["height"])
+        path = args.out / cam["name"] / f"{frame:05d}.png"
+        path.parent.mkdir(parents=True, exist_ok=True)
+        tmp = path.with_name(path.stem + ".partial.png")
+        write_texture(tmp, np.concatenate([colour, alpha[..., None]], -1).astype(np.float32), bits=8)
+        tmp.replace(path)
+        print(f"radiance: {n}/{total} frame {frame:05d} camera {cam['name']} "
+              f"({(time.perf_counter() - start) / n:.2f} s per image)", flush=True)
+    print(f"radiance: {total} images in {time.perf_counter() - start:.1f} s -> {args.out}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
