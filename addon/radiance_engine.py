@@ -29,15 +29,12 @@ def head_texture(settings) -> np.ndarray:
     return np.full((4, 4, 3), 0.8, np.float32), None
 
 
-def render_camera(depsgraph, scene, camera, settings, width: int, height: int, progress=None, cancelled=None):
-    """RGBA (H, W, 4) float, premultiplied, of the take seen by `camera`, and depth (H, W)."""
+def field_of(settings, mesh=None):
+    """The radiance field of the head as shown: its triangles, the UV layer its texture uses (the
+    active one otherwise) and that texture."""
     from ..core import head_field
-    from . import rig_objects, texture_objects
-    head = settings.head.evaluated_get(depsgraph)
-    mesh = head.data
-    verts = np.empty(len(mesh.vertices) * 3, np.float32)
-    mesh.vertices.foreach_get("co", verts)
-    verts = verts.reshape(-1, 3) @ np.array(head.matrix_world)[:3, :3].T + np.array(head.matrix_world)[:3, 3]
+    from . import texture_objects
+    mesh = mesh or settings.head.data
     faces = texture_objects.mesh_faces(mesh)
     texture, node = head_texture(settings)
     uv_name = None
@@ -46,7 +43,40 @@ def render_camera(depsgraph, scene, camera, settings, width: int, height: int, p
         uv_name = uvn.uv_map if uvn else None
     uvs = texture_objects.get_uvs(mesh, uv_name if uv_name in mesh.uv_layers else None) if mesh.uv_layers else \
         np.zeros((len(faces), 3, 2), np.float32)
-    field = head_field.from_take(None, faces, uvs, np.asarray(texture, np.float32))
+    return head_field.from_take(None, faces, uvs, np.asarray(texture, np.float32))
+
+
+def export_field(settings, path) -> dict:
+    """Write the take's radiance field with its edits as per-frame warp parameters (.npz, see
+    core/head_field.save): what tools/render_radiance.py renders headless."""
+    from ..core import head_field
+    from ..core.take import load_take
+    from . import take_edits, take_objects
+    take = load_take(settings.source)
+    field = field_of(settings)
+    if field.faces.shape != take.faces.shape or not np.array_equal(field.faces, take.faces):
+        raise ValueError("the head's triangles are no longer the take's: re-import the take")
+    rotations, translations = take_objects.head_poses(take)
+    edits = take_edits.core_edit_list(settings)
+    field.warp = head_field.warp_from_edits(take.control_point_positions(), take_edits.radii(settings), rotations,
+                                            translations, edits, settings.warp_mode, settings.background_weight)
+    verts = np.asarray(take.vertices)
+    field.box = np.stack([verts.min(axis=(0, 1)), verts.max(axis=(0, 1))]).astype(np.float64)
+    head_field.save(field, path)
+    return {"frames": take.frame_count, "edits": sum(not e.muted for e in edits), "faces": len(field.faces),
+            "texture": field.texture.shape[0]}
+
+
+def render_camera(depsgraph, scene, camera, settings, width: int, height: int, progress=None, cancelled=None):
+    """RGBA (H, W, 4) float, premultiplied, of the take seen by `camera`, and depth (H, W)."""
+    from ..core import head_field
+    from . import rig_objects
+    head = settings.head.evaluated_get(depsgraph)
+    mesh = head.data
+    verts = np.empty(len(mesh.vertices) * 3, np.float32)
+    mesh.vertices.foreach_get("co", verts)
+    verts = verts.reshape(-1, 3) @ np.array(head.matrix_world)[:3, :3].T + np.array(head.matrix_world)[:3, 3]
+    field = field_of(settings, mesh)
     scene_w, scene_h = scene.render.resolution_x, scene.render.resolution_y
     rig = rig_objects.rig_from_cameras([camera], scene)["cameras"][0]
     K = np.array(rig["K"], np.float64)
@@ -116,6 +146,45 @@ class HEADTAKE_OT_preview(bpy.types.Operator):
         return {"FINISHED"}
 
 
+class HEADTAKE_OT_export_field(bpy.types.Operator):
+    """Write the take's radiance field (topology, UVs, texture, and its edits as per-frame warp parameters) for headless rendering"""
+    bl_idname = "headtake.export_field"
+    bl_label = "Export Radiance Field"
+    bl_options = {"REGISTER"}
+
+    filepath: bpy.props.StringProperty(subtype="FILE_PATH")
+    filename_ext = ".npz"
+    filter_glob: bpy.props.StringProperty(default="*.npz", options={"HIDDEN"})
+
+    @classmethod
+    def poll(cls, context):
+        return take_settings(context.scene) is not None
+
+    def invoke(self, context, event):
+        if not self.filepath:
+            self.filepath = f"{take_settings(context.scene).take_name}_field.npz"
+        context.window_manager.fileselect_add(self)
+        return {"RUNNING_MODAL"}
+
+    def execute(self, context):
+        from pathlib import Path
+        from ..core.errors import TakeError
+        if not self.filepath:
+            self.report({"ERROR"}, "Head Take: choose a file to write")
+            return {"CANCELLED"}
+        path = Path(bpy.path.abspath(self.filepath))
+        if path.suffix != ".npz":
+            path = path.with_suffix(".npz")
+        try:
+            info = export_field(take_settings(context.scene), path)
+        except (TakeError, ValueError, OSError) as exc:
+            self.report({"ERROR"}, f"Head Take: {exc}")
+            return {"CANCELLED"}
+        self.report({"INFO"}, f"Radiance field of {info['frames']} frames, {info['edits']} edits, "
+                              f"texture {info['texture']}^2 -> {path}")
+        return {"FINISHED"}
+
+
 def panels():
     """Panels that show in the Head Take Radiance engine (the output and dimensions ones)."""
     return [p for p in (getattr(bpy.types, n, None) for n in ("RENDER_PT_format", "RENDER_PT_frame_range",
@@ -133,4 +202,4 @@ def unregister_engine():
         p.COMPAT_ENGINES.discard(ENGINE_ID)
 
 
-classes = (HeadTakeRadianceEngine, HEADTAKE_OT_preview)
+classes = (HeadTakeRadianceEngine, HEADTAKE_OT_preview, HEADTAKE_OT_export_field)

@@ -40,16 +40,65 @@ from .project import bilinear
 
 
 @dataclass
+class FrameWarp:
+    """Per-frame warp parameters (core/warp.py): where an edit moves each frame's control points.
+    T frames, K control points."""
+    controls: np.ndarray        # (T, K, 3) float32 tracked control points
+    displacements: np.ndarray   # (T, K, 3) float32 propagated edit displacements (world)
+    radii: np.ndarray           # (T, K) float32
+    rotations: np.ndarray       # (T, 3, 3) float32 head pose relative to the rest frame
+    translations: np.ndarray    # (T, 3) float32
+    mode: str = "LOCAL"
+    background: float = 0.1
+
+    def apply(self, vertices: np.ndarray, frame: int) -> np.ndarray:
+        """Frame `frame`'s tracked vertices (N, 3), edited: + the warp's displacement."""
+        from . import warp as warp_math
+        v = np.asarray(vertices, np.float64)
+        if not np.any(self.displacements[frame]):
+            return v
+        return v + warp_math.warp_displacement(v, self.controls[frame], self.displacements[frame],
+                                               self.radii[frame], self.mode, self.background)
+
+
+def warp_from_edits(controls: np.ndarray, radii: np.ndarray, rotations: np.ndarray, translations: np.ndarray,
+                    edits, mode: str = "LOCAL", background: float = 0.1) -> FrameWarp:
+    """The per-frame warp of a take's edits (core/edits.py): controls (T, K, 3), radii (K,), head
+    pose rotations (T, 3, 3) and translations (T, 3); muted edits left out."""
+    from . import edits as core_edits
+    frames = len(controls)
+    for e in edits:
+        core_edits.validate_edit(e, np.shape(controls)[1])
+    live = [e for e in edits if not e.muted]
+    disp = core_edits.propagated_displacements(rotations, live, frames) if live else np.zeros(np.shape(controls))
+    return FrameWarp(controls=np.asarray(controls, np.float32), displacements=np.asarray(disp, np.float32),
+                     radii=np.asarray(core_edits.propagated_radii(radii, live, frames), np.float32),
+                     rotations=np.asarray(rotations, np.float32), translations=np.asarray(translations, np.float32),
+                     mode=mode, background=float(background))
+
+
+@dataclass
 class HeadField:
     faces: np.ndarray           # (F, 3) int
     face_uvs: np.ndarray        # (F, 3, 2) float32 per-corner UVs
     texture: np.ndarray         # (S, S, 3) float32 in [0, 1], row 0 = v 1
     width: float = 0.000025     # metres: the shell's half-thickness w
     optical_depth: float = 20.0  # tau through the shell at normal incidence: transmittance e^-tau
+    warp: FrameWarp | None = None    # per-frame edits, optional
+    box: np.ndarray | None = None    # (2, 3) the take's bounds over all frames, optional
 
     def frame(self, vertices: np.ndarray) -> "FrameField":
         """The field on one frame: vertices (N, 3) of that frame (tracked or edited)."""
         return FrameField(self, vertices)
+
+    def vertices(self, tracked: np.ndarray, frame: int) -> np.ndarray:
+        """The mesh the field places on take frame `frame`: the tracked vertices, edited by the
+        field's warp when it has one."""
+        if self.warp is None:
+            return np.asarray(tracked, np.float64)
+        if not 0 <= frame < len(self.warp.controls):
+            raise ValueError(f"frame {frame} is outside the field's warp ({len(self.warp.controls)} frames)")
+        return self.warp.apply(tracked, frame)
 
     def colour_at(self, face: np.ndarray, bary: np.ndarray) -> np.ndarray:
         """T_E at surface points given by face (n,) and barycentric coordinates (n, 3)."""
@@ -692,18 +741,30 @@ def _shell_table(head: HeadField, cos: np.ndarray, coarse: int, fine: int):
 FORMAT = "headtake.field"
 FORMAT_VERSION = 2
 _KEYS = ("faces", "face_uvs", "texture")
+_WARP_KEYS = ("warp_controls", "warp_displacements", "warp_radii", "head_rotations", "head_translations")
 
 
 def save(field: HeadField, path) -> None:
-    """Write a field as .npz: format, format_version, width (metres), optical_depth and the arrays
-    faces (F, 3) int32, face_uvs (F, 3, 2) float32, texture (S, S, 3) float32. Written atomically."""
+    """Write a field as .npz (written atomically): format, format_version, width (metres),
+    optical_depth and the arrays faces (F, 3) int32, face_uvs (F, 3, 2) float32, texture (S, S, 3)
+    float32; optionally box (2, 3) and the per-frame warp: warp_controls, warp_displacements
+    (T, K, 3), warp_radii (T, K), head_rotations (T, 3, 3), head_translations (T, 3) float32,
+    warp_mode ("LOCAL" or "NEP"), warp_background."""
     from pathlib import Path
     path = Path(path)
     tmp = path.with_name(path.name + ".partial.npz")
+    extra = {}
+    if field.box is not None:
+        extra["box"] = np.asarray(field.box, np.float64)
+    if field.warp is not None:
+        w = field.warp
+        extra.update(warp_controls=w.controls, warp_displacements=w.displacements, warp_radii=w.radii,
+                     head_rotations=w.rotations, head_translations=w.translations,
+                     warp_mode=np.array(w.mode), warp_background=np.array(w.background))
     np.savez_compressed(tmp, format=np.array(FORMAT), format_version=np.array(FORMAT_VERSION),
                         width=np.array(field.width), optical_depth=np.array(field.optical_depth),
                         faces=np.asarray(field.faces, np.int32), face_uvs=np.asarray(field.face_uvs, np.float32),
-                        texture=np.asarray(field.texture, np.float32))
+                        texture=np.asarray(field.texture, np.float32), **extra)
     os.replace(tmp, path)
 
 
@@ -711,6 +772,7 @@ def load(path) -> HeadField:
     """Read a field written by save(); errors name the file."""
     from pathlib import Path
     from .errors import TakeError
+    from .warp import MODES
     path = Path(path)
     try:
         data = np.load(path, allow_pickle=False)
@@ -725,6 +787,17 @@ def load(path) -> HeadField:
                 raise TakeError(f"not a {FORMAT} version {FORMAT_VERSION} file", path)
             arrays = {k: data[k] for k in _KEYS}
             width, tau = float(data["width"]), float(data["optical_depth"])
+            box = data["box"].astype(np.float64) if "box" in data.files else None
+            present = [k for k in _WARP_KEYS if k in data.files]
+            if present and len(present) != len(_WARP_KEYS):
+                raise TakeError(f"an incomplete warp: {', '.join(sorted(set(_WARP_KEYS) - set(present)))} missing", path)
+            warp = None
+            if present:
+                warp_arrays = {k: data[k].astype(np.float32) for k in _WARP_KEYS}
+                mode = str(data["warp_mode"]) if "warp_mode" in data.files else "LOCAL"
+                background = float(data["warp_background"]) if "warp_background" in data.files else 0.1
+        except TakeError:
+            raise
         except (ValueError, TypeError) as exc:  # object arrays (pickles) and the like
             raise TakeError(f"unreadable arrays: {exc}", path) from None
     faces, uvs, tex = arrays["faces"], arrays["face_uvs"], arrays["texture"]
@@ -735,5 +808,23 @@ def load(path) -> HeadField:
         raise TakeError(f"width {width} and optical depth {tau} must be > 0", path)
     if not (np.isfinite(uvs).all() and np.isfinite(tex).all()):
         raise TakeError("UVs and texture must be finite", path)
+    if box is not None and (box.shape != (2, 3) or not np.isfinite(box).all() or (box[1] < box[0]).any()):
+        raise TakeError("box must be finite (2, 3), min then max", path)
+    if present:
+        c, dsp, r = warp_arrays["warp_controls"], warp_arrays["warp_displacements"], warp_arrays["warp_radii"]
+        rot, tr = warp_arrays["head_rotations"], warp_arrays["head_translations"]
+        t = len(c)
+        if c.ndim != 3 or c.shape[2] != 3 or dsp.shape != c.shape or r.shape[:2] != c.shape[:2] \
+                or rot.shape != (t, 3, 3) or tr.shape != (t, 3):
+            raise TakeError("warp array shapes disagree", path)
+        if not all(np.isfinite(a).all() for a in warp_arrays.values()):
+            bad = next(k for k, a in warp_arrays.items() if not np.isfinite(a).all())
+            raise TakeError(f"{bad} is not finite", path, frame=int(np.argwhere(~np.isfinite(warp_arrays[bad]))[0][0]))
+        if (r <= 0).any():
+            raise TakeError("warp radii must be > 0", path, frame=int(np.argwhere(r <= 0)[0][0]))
+        if mode not in MODES or not (background > 0 and np.isfinite(background)):
+            raise TakeError(f"warp mode {mode!r} / background {background} invalid", path)
+        warp = FrameWarp(controls=c, displacements=dsp, radii=r, rotations=rot, translations=tr,
+                         mode=mode, background=background)
     return HeadField(faces=faces.astype(np.int64), face_uvs=uvs.astype(np.float32),
-                     texture=tex.astype(np.float32), width=width, optical_depth=tau)
+                     texture=tex.astype(np.float32), width=width, optical_depth=tau, warp=warp, box=box)

@@ -133,6 +133,7 @@ class HEADTAKE_PT_capture(_TakePanel, bpy.types.Panel):
         row.operator("headtake.export_rig", icon="EXPORT")
         layout.operator("headtake.capture", icon="RENDER_ANIMATION")
         layout.operator("headtake.preview", icon="SHADING_RENDERED")
+        layout.operator("headtake.export_field", icon="EXPORT")
 
 
 classes = (HEADTAKE_PT_take, HEADTAKE_UL_edits, HEADTAKE_PT_edit, HEADTAKE_PT_texture, HEADTAKE_PT_capture)

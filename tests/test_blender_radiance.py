@@ -4,6 +4,7 @@ from __future__ import annotations
 import importlib
 
 import numpy as np
+import pytest
 
 from test_blender_import import import_take
 from test_blender_warp import take_settings
@@ -101,3 +102,34 @@ def test_after_an_edit_the_core_follows_the_modifier(blender, ext, sample_take_d
     s.edits[0].muted = True
     unedited = engine.render_camera(bpy.context.evaluated_depsgraph_get(), scene, cams[0], s, 96, 70)[0][..., 3] > 0.5
     assert (unedited != got).sum() > 0
+
+
+def test_the_exported_field_carries_the_edits_as_the_modifier_warps_them(blender, ext, sample_take_dir, tmp_path):
+    bpy = blender
+    from headtake.core import head_field as HF
+    from headtake.core.errors import TakeError
+    from test_blender_warp import cp_object
+    folder, take, _ = sample_take_dir
+    import_take(bpy, folder)
+    s = take_settings(bpy)
+    scene = bpy.context.scene
+    scene.frame_set(s.first_frame + 10)
+    cp_object(s, "nose_tip").location = (0.0, -0.010, 0.0)
+    assert bpy.ops.headtake.propagate_edit(name="nose", start=5, end=60, ease_in=4, ease_out=4) == {"FINISHED"}
+    path = tmp_path / "field.npz"
+    assert bpy.ops.headtake.export_field(filepath=str(path)) == {"FINISHED"}
+    field = HF.load(path)
+    assert field.warp is not None and field.warp.controls.shape == (90, 96, 3) and field.box.shape == (2, 3)
+    for frame in (0, 7, 30, 80):
+        scene.frame_set(s.first_frame + frame)
+        mesh = s.head.evaluated_get(bpy.context.evaluated_depsgraph_get()).data
+        co = np.empty(len(mesh.vertices) * 3, np.float32)
+        mesh.vertices.foreach_get("co", co)
+        assert np.abs(field.vertices(take.vertices[frame], frame) - co.reshape(-1, 3)).max() < 1e-5, frame
+    assert np.abs(field.vertices(take.vertices[30], 30) - take.vertices[30]).max() > 0.005   # the edit is there
+    # a field file with a broken warp is refused, naming file and frame
+    data = dict(np.load(path))
+    data["warp_radii"][12, 3] = 0.0
+    np.savez(tmp_path / "bad.npz", **data)
+    with pytest.raises(TakeError, match=r"bad\.npz.*frame 12"):
+        HF.load(tmp_path / "bad.npz")

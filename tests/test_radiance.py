@@ -252,3 +252,43 @@ def test_the_headless_radiance_tool_renders_a_rig_and_refuses_bad_input(small_ta
                                  "--texture", str(tmp_path / "tex.png")]) == 1
     assert render_radiance.main([str(folder), str(tmp_path / "none")]) == 1          # no texture anywhere
     assert not (tmp_path / "none").exists()
+
+
+def test_a_field_with_a_warp_renders_the_edited_take(small_take, tmp_path):
+    import sys
+    from pathlib import Path
+    sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "tools"))
+    import render_radiance
+    from headtake.core import edits as E
+    from headtake.core import head_field as HF
+    from headtake.core.pose import rigid_fit
+    from headtake.core.rig import write_rig
+    from headtake.core.texture_io import read_texture
+    folder, take = small_take
+    controls = take.control_point_positions()
+    rest = take.vertices[0][take.stable_vertices]
+    rotations, translations = rigid_fit(rest, take.vertices[:, take.stable_vertices])
+    deltas = np.zeros((len(take.control_points), 3))
+    deltas[[cp.name for cp in take.control_points].index("nose_tip")] = (0.0, -0.012, 0.0)
+    edit = E.Edit(name="nose", deltas=deltas, start=1, end=4)
+    radii = np.full(len(deltas), 0.02)
+    field = HF.from_take(None, take.faces, take.uvs, np.full((8, 8, 3), 0.5, np.float32))
+    field.warp = HF.warp_from_edits(controls, radii, rotations, translations, [edit])
+    HF.save(field, tmp_path / "field.npz")
+    back = HF.load(tmp_path / "field.npz")
+    expected = E.apply_edits(take.vertices, controls, radii, rotations, [edit])
+    for frame in range(take.frame_count):
+        assert np.abs(back.vertices(take.vertices[frame], frame) - expected[frame]).max() < 1e-6
+    assert np.abs(expected[2] - take.vertices[2]).max() > 0.005 and np.array_equal(expected[0], take.vertices[0])
+    rig = arc_rig(count=3, arc_degrees=160, distance=0.6, width=96, height=72, fov_degrees=30)
+    write_rig(rig, tmp_path / "rig.json")
+    for name, extra in (("edited", ["--field", str(tmp_path / "field.npz")]), ("plain", [])):
+        plain_texture = ["--texture", str(tmp_path / "t.png")] if not extra else []
+        if not extra:
+            from headtake.core.texture_io import write_texture
+            write_texture(tmp_path / "t.png", np.full((8, 8, 3), 0.5, np.float32), bits=8)
+        assert render_radiance.main([str(folder), str(tmp_path / name), "--rig", str(tmp_path / "rig.json"),
+                                     "--frames", "2", "--cameras", "cam00", *extra, *plain_texture]) == 0
+    edited = read_texture(tmp_path / "edited" / "cam00" / "00002.png")[..., 3] > 0.5
+    plain = read_texture(tmp_path / "plain" / "cam00" / "00002.png")[..., 3] > 0.5
+    assert (edited != plain).sum() >= 4     # the pushed nose shows in the silhouette (deterministic core)

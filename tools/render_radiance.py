@@ -5,8 +5,9 @@
 
 Writes OUT_DIR/<camera>/<frame>.png: colour (sRGB as the texture is, premultiplied on black) with
 the core's alpha. The texture is the take's own unless --texture (for example a fitted one) or
---field (a headtake.field .npz, which brings its texture and shell) is given. The geometry is the
-take's tracked frames. Each image is written under a temporary name and renamed.
+--field (a headtake.field .npz, which brings its texture, shell and, when it has one, its per-frame
+warp: the edits exported from Blender) is given. The geometry is the take's tracked frames, edited
+by the field's warp. Each image is written under a temporary name and renamed.
 """
 from __future__ import annotations
 
@@ -55,6 +56,9 @@ def main(argv=None) -> int:
             field = head_field.load(args.field)
             if field.faces.shape != take.faces.shape:
                 raise TakeError(f"the field has {len(field.faces)} faces, the take {len(take.faces)}", args.field)
+            if field.warp is not None and len(field.warp.controls) != take.frame_count:
+                raise TakeError(f"the field's warp has {len(field.warp.controls)} frames, the take "
+                                f"{take.frame_count}", args.field)
         else:
             source = args.texture or take.texture
             if source is None:
@@ -71,8 +75,9 @@ def main(argv=None) -> int:
         return 1
     total, start = len(frames) * len(cams), time.perf_counter()
     for n, (frame, cam) in enumerate(((f, c) for f in frames for c in cams), 1):
-        colour, alpha, _ = head_field.render_view_fast(field, np.asarray(take.vertices[frame], np.float64), cam["K"],
-                                                       cam["camera_to_world"], cam["width"], cam["height"])
+        vertices = field.vertices(take.vertices[frame], frame)         # edited when the field has a warp
+        colour, alpha, _ = head_field.render_view_fast(field, vertices, cam["K"], cam["camera_to_world"],
+                                                       cam["width"], cam["height"])
         path = args.out / cam["name"] / f"{frame:05d}.png"
         path.parent.mkdir(parents=True, exist_ok=True)
         tmp = path.with_name(path.stem + ".partial.png")
