@@ -189,6 +189,7 @@ class TriangleGrid:
         lo = np.floor((tri.min(1) - reach - self.box_min) / cell).astype(np.int64).clip(0, self.dims - 1)
         hi = np.floor((tri.max(1) + reach - self.box_min) / cell).astype(np.int64).clip(0, self.dims - 1)
         normal = self.normal = face_normals_of(tri)
+        self._offset = _dot(tri[:, 0], normal)                     # each plane: n . x = offset
         # Cells whose centre lies within `reach` of the triangle's plane, inside its grown box:
         # enumerate the columns along the normal's largest axis k, then the run of k in each.
         k = np.abs(normal).argmax(1)
@@ -260,7 +261,7 @@ class TriangleGrid:
         pair_tri = self.cell_tris[np.repeat(start - first, count) + np.arange(count.sum())]
         q = p[idx][pair_point]
         # the plane's distance bounds the triangle's from below: most pairs end there
-        plane = np.abs(_dot(q - self.tri[pair_tri, 0], self.normal[pair_tri])) <= limit
+        plane = np.abs(_dot(q, self.normal[pair_tri]) - self._offset[pair_tri]) <= limit
         d2 = np.full(len(q), np.inf)
         t = self.tri[pair_tri[plane]]
         bc = np.zeros((len(q), 3))
@@ -319,10 +320,10 @@ class TriangleGrid:
             pair_point = np.repeat(idx, count)
             pair_tri = self.cell_tris[np.repeat(start - first, count) + np.arange(count.sum())]
             q = p[pair_point]
-            plane = np.abs(_dot(q - self.tri[pair_tri, 0], self.normal[pair_tri]))
+            plane2 = (_dot(q, self.normal[pair_tri]) - self._offset[pair_tri]) ** 2
             box = np.maximum(np.maximum(self._tri_lo[pair_tri] - q, q - self._tri_hi[pair_tri]), 0.0)
-            lb = np.maximum(plane, np.sqrt((box ** 2).sum(1)))
-            bound[idx] = np.minimum(np.minimum.reduceat(lb, first), self.radius)
+            lb2 = np.maximum(plane2, _dot(box, box))
+            bound[idx] = np.minimum(np.sqrt(np.minimum.reduceat(lb2, first)), self.radius)
         return bound
 
 
@@ -363,7 +364,7 @@ class FrameField:
         """The coarser grid that bounds distances far from the mesh."""
         with self._lock:
             if self._bounds is None:
-                cell = 2.0 * self.cell
+                cell = max(2.0 * self.cell, 0.002)
                 self._bounds = TriangleGrid(self.tri, self.box_min, self.box_max, cell, 1.25 * cell)
                 self._bounds.lower_bound(self.box_min[None])        # its Chebyshev distances, once
             return self._bounds
