@@ -1,12 +1,14 @@
 """Benchmark: the NumPy radiance core at NeP's size (512 x 374, 64 + 64 samples per ray).
 
-    .venv/bin/python benchmarks/radiance.py [--runs 3]
+    .venv/bin/python benchmarks/radiance.py [--runs 3] [--dense-runs 3]
 
 On the 10,000-vertex sample take, from NeP's held-out camera (index 4 of 12 over 120 degrees):
 - core: core/head_field.render_view_fast (empty space skipped by rasterizing the frame's mesh),
   median of --runs on each of two frames;
 - dense: core/head_field.render_view, the reference: 64 + 64 samples over the whole box, the field
-  evaluated exactly at every one (the frame's triangle grids built first, counted), once;
+  evaluated exactly at every one (the frame's triangle grids built first, counted), median of
+  --dense-runs, each followed by two core runs on the same frame: the speedup is the ratio of
+  those two medians;
 - torch: the same dense algorithm written with torch on the CPU (benchmarks/torch_dense.py), on the
   same grids, when torch is installed (never a dependency of the extension; null otherwise);
 - quality: the core's PSNR and alpha IoU against flat Cycles renders on a closed-mouth and the
@@ -41,6 +43,7 @@ W, H = 512, 374
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--runs", type=int, default=3)
+    parser.add_argument("--dense-runs", type=int, default=3)
     args = parser.parse_args()
 
     import package
@@ -84,21 +87,29 @@ def main() -> None:
         for _ in range(args.runs):
             t0 = time.perf_counter()
             colour, alpha, _d = HF.render_view_fast(field, np.asarray(v, np.float64), cam["K"], cam["camera_to_world"], W, H)
-            core_times.append(time.perf_counter() - t0)
+            core_times.append((frame, time.perf_counter() - t0))
         seen = ref.sum(-1) > 0
         psnrs.append(psnr(colour, ref, seen | (alpha > 0.01)))
         ious.append(float(((alpha > 0.5) & seen).sum() / ((alpha > 0.5) | seen).sum()))
-    core_s = statistics.median(core_times)
+    core_s = statistics.median(t for _f, t in core_times)
 
+    # the dense reference, interleaved with core runs on the same frame: this VM's timings drift,
+    # and the ratio of two medians taken side by side is what the comparison needs
     v0 = np.asarray(take.vertices[frames[0]], np.float64)
-    t0 = time.perf_counter()
-    frame_field = field.frame(v0)
-    frame_field.bounds()
-    build_s = time.perf_counter() - t0
-    t0 = time.perf_counter()
-    dense, dense_alpha, _ = HF.render_view(frame_field, cam["K"], cam["camera_to_world"], W, H)
-    dense_s = build_s + time.perf_counter() - t0
-    fast0, _, _ = HF.render_view_fast(field, v0, cam["K"], cam["camera_to_world"], W, H)
+    dense_times, build_times, side_core = [], [], []
+    for _ in range(args.dense_runs):
+        t0 = time.perf_counter()
+        frame_field = field.frame(v0)
+        frame_field.bounds()
+        build_times.append(time.perf_counter() - t0)
+        dense, dense_alpha, _ = HF.render_view(frame_field, cam["K"], cam["camera_to_world"], W, H)
+        dense_times.append(time.perf_counter() - t0)
+        for _ in range(2):
+            t0 = time.perf_counter()
+            fast0, _, _ = HF.render_view_fast(field, v0, cam["K"], cam["camera_to_world"], W, H)
+            side_core.append(time.perf_counter() - t0)
+    dense_s, build_s = statistics.median(dense_times), statistics.median(build_times)
+    core_s_same_frame = statistics.median(side_core)
     core_vs_dense = psnr(fast0, dense)
     samples = W * H * 128
     peak_mb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
@@ -174,7 +185,9 @@ def main() -> None:
         print(f"{'dense reference, torch %s CPU' % torch.__version__:<46} {torch_s:>18.1f} {samples / torch_s:>12.3g}")
     else:
         print(f"{'dense reference, torch':<46} {'(torch not installed)':>18}")
-    print(f"speedup {dense_s / core_s:.0f}x; core vs dense {core_vs_dense:.1f} dB"
+    print(f"speedup {dense_s / core_s_same_frame:.1f}x on frame {frames[0]} (core {core_s_same_frame:.3f} s there, "
+          f"runs interleaved with the dense ones; dense runs {', '.join(f'{t:.1f}' for t in dense_times)} s); "
+          f"core vs dense {core_vs_dense:.1f} dB"
           + (f"; torch vs NumPy dense {torch_vs_numpy:.0f} dB" if torch_vs_numpy is not None else "")
           + f"; core vs Cycles {min(psnrs):.1f} dB (min over frames {frames}), alpha IoU {min(ious):.4f}")
     print(f"peak RSS {peak_mb:.0f} MB (Blender included); the core's own peak allocation {core_alloc_mb:.0f} MB")
@@ -186,7 +199,8 @@ def main() -> None:
     print(f"open-mouth frame {open_frame} from the rest frame by head pose and control-point warp alone: {warp_only_psnr:.1f} dB, "
           f"IoU {warp_only_iou:.4f} against Cycles (the per-frame mesh: {psnrs[1]:.1f} dB, IoU {ious[1]:.4f})")
     print(json.dumps({"core_s_512x374": round(core_s, 3), "dense_s_512x374": round(dense_s, 1),
-                      "speedup_vs_dense": round(dense_s / core_s, 1),
+                      "speedup_vs_dense": round(dense_s / core_s_same_frame, 1),
+                      "core_s_frame0": round(core_s_same_frame, 3),
                       "torch_dense_s_512x374": None if torch_s is None else round(torch_s, 1),
                       "psnr_vs_cycles_db_min": round(min(psnrs), 2), "alpha_iou_min": round(min(ious), 4),
                       "core_vs_dense_psnr_db": round(core_vs_dense, 2),
