@@ -43,7 +43,7 @@ def field_of(settings, mesh=None):
         uv_name = uvn.uv_map if uvn else None
     uvs = texture_objects.get_uvs(mesh, uv_name if uv_name in mesh.uv_layers else None) if mesh.uv_layers else \
         np.zeros((len(faces), 3, 2), np.float32)
-    return head_field.from_take(None, faces, uvs, np.asarray(texture, np.float32))
+    return head_field.from_take(faces, uvs, np.asarray(texture, np.float32))
 
 
 def export_field(settings, path) -> dict:

@@ -72,7 +72,7 @@ def main() -> None:
     bpy.context.scene.collection.children.link(coll)
     cams = rig_objects.create_rig({"cameras": [cam]}, coll, bpy.context.scene)
     tex = texture.astype(np.float32) / 255.0
-    field = HF.from_take(None, take.faces, take.uvs, tex)
+    field = HF.from_take(take.faces, take.uvs, tex)
 
     names = [cp.name for cp in take.control_points]
     gap = np.linalg.norm(take.vertices[:, take.control_points[names.index("upper_lip_center")].vertex]

@@ -19,6 +19,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from . import head_field
+from .project import psnr  # noqa: F401  (the held-out score, with ssim below)
 
 
 @dataclass
@@ -61,8 +62,9 @@ def _equations(head: head_field.HeadField, views, size: int, min_alpha: float):
 def bilinear_taps(uv: np.ndarray, size: int):
     """The four texels (n, 4) (flat index y * size + x, row 0 = v 1) and weights (n, 4) that
     project.bilinear blends at uv (n, 2) on a size x size texture."""
-    x = np.clip(uv[:, 0] * size - 0.5, 0, size - 1)
-    y = np.clip((1.0 - uv[:, 1]) * size - 0.5, 0, size - 1)
+    from .project import uv_pixels
+    px = np.clip(uv_pixels(uv, size), 0, size - 1)
+    x, y = px[:, 0], px[:, 1]
     x0 = np.minimum(np.floor(x).astype(np.int64), size - 2)
     y0 = np.minimum(np.floor(y).astype(np.int64), size - 2)
     fx, fy = x - x0, y - y0
@@ -129,11 +131,6 @@ def _laplacian(x: np.ndarray, size: int) -> np.ndarray:
     return out.reshape(x.shape)
 
 
-def psnr(a: np.ndarray, b: np.ndarray, mask: np.ndarray | None = None) -> float:
-    from .project import psnr as _psnr
-    return _psnr(a, b, mask)
-
-
 def ssim(a: np.ndarray, b: np.ndarray, mask: np.ndarray | None = None) -> float:
     """Mean SSIM (Wang et al. 2004, OpenCV's quality module: 11 x 11 Gaussian window) over the
     channels, on the bounding box of mask (the whole image without one)."""
@@ -156,6 +153,7 @@ def fit_from_capture(capture: str, take, size: int = 512, smoothness: float = 0.
     Returns (FitResult, report dict)."""
     import json
     from pathlib import Path
+    from .capture import CaptureSettings, output_paths
     from .errors import TakeError
     from .rig import load_rig
     from .texture_io import read_texture
@@ -172,13 +170,15 @@ def fit_from_capture(capture: str, take, size: int = 512, smoothness: float = 0.
     if not held or not set(held) <= {c["name"] for c in cams}:
         raise TakeError(f"held-out cameras {held} are not all in the rig", root / "rig.json")
     frame_count = len(take.vertices)
+    layout = CaptureSettings(frames=frames, outputs=("images", "masks"))   # where core/capture.py writes them
     train, test = [], []
     for frame in frames:
         if not 0 <= frame < frame_count:
             raise TakeError(f"frame {frame} is not in the take ({frame_count} frames)", manifest_path)
+        vertices = np.asarray(take.vertices[frame], np.float64)          # once per frame, for every camera
         for cam in cams:
-            image_path = root / "images" / cam["name"] / f"{frame:05d}.png"
-            mask_path = root / "masks" / cam["name"] / f"{frame:05d}.png"
+            paths = output_paths(root, frame, cam["name"], layout)
+            image_path, mask_path = paths["images"], paths["masks"]
             for path in (image_path, mask_path):
                 if not path.is_file():
                     raise TakeError(f"missing for frame {frame}, camera {cam['name']}", path)
@@ -191,12 +191,12 @@ def fit_from_capture(capture: str, take, size: int = 512, smoothness: float = 0.
             if image.shape[:2] != (cam["height"], cam["width"]) or mask.shape != image.shape[:2]:
                 raise TakeError(f"size {image.shape[1]} x {image.shape[0]} is not the rig's "
                                 f"{cam['width']} x {cam['height']} (frame {frame})", image_path)
-            view = View(np.asarray(take.vertices[frame], np.float64), cam["K"], cam["camera_to_world"], image, mask)
+            view = View(vertices, cam["K"], cam["camera_to_world"], image, mask)
             (test if cam["name"] in held else train).append((frame, cam["name"], view))
-    blank = head_field.from_take(None, take.faces, take.uvs, np.zeros((2, 2, 3), np.float32))
+    blank = head_field.from_take(take.faces, take.uvs, np.zeros((2, 2, 3), np.float32))
     result = fit_texture(blank, [v for _f, _c, v in train], size, smoothness, iterations, progress=progress)
-    fitted = head_field.from_take(None, take.faces, take.uvs, result.texture)
-    truth = None if reference is None else head_field.from_take(None, take.faces, take.uvs, reference)
+    fitted = head_field.from_take(take.faces, take.uvs, result.texture)
+    truth = None if reference is None else head_field.from_take(take.faces, take.uvs, reference)
     scores = []
     for frame, name, view in test:
         h, w = view.image.shape[:2]

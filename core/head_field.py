@@ -108,10 +108,10 @@ class HeadField:
         return bilinear(self.texture, uv[:, 0] * w - 0.5, (1.0 - uv[:, 1]) * h - 0.5)
 
 
-def from_take(vertices0: np.ndarray, faces: np.ndarray, uvs: np.ndarray, texture: np.ndarray,
+def from_take(faces: np.ndarray, uvs: np.ndarray, texture: np.ndarray,
               width: float = 0.000025, optical_depth: float = 20.0) -> HeadField:
-    """A field from a take's topology, per-corner UVs (F, 3, 2) and texture (8-bit or float)."""
-    del vertices0  # the canonical part is topology, UVs and texture; every frame brings its vertices
+    """A field from a take's topology, per-corner UVs (F, 3, 2) and texture (8-bit or float): the
+    canonical part; every frame brings its vertices."""
     tex = np.asarray(texture, np.float32)
     if tex.max() > 1.5:
         tex = tex / 255.0
@@ -477,8 +477,7 @@ def _plane_shell(head: HeadField, v, f, o, d, t_hit, cos, n, coarse, fine):
     In units of w / cos from the crossing, the samples, densities and weights depend on the ray only
     through cos, so the 64 + 64-sample integral is computed once for a table of angles and each ray
     reads its alpha and depth from the table."""
-    table_cos = np.linspace(GRAZING_COS * 0.9, 1.0, 256)
-    table_alpha, table_depth = _shell_table(head, table_cos, coarse, fine)
+    table_cos, table_alpha, table_depth = _shell_table(head.width, head.optical_depth, coarse, fine)
     c = np.clip(cos, table_cos[0], 1.0)
     alpha = np.interp(c, table_cos, table_alpha)
     depth = t_hit + np.interp(c, table_cos, table_depth) * head.width / c
@@ -490,22 +489,28 @@ def _plane_shell(head: HeadField, v, f, o, d, t_hit, cos, n, coarse, fine):
     return alpha, depth, barycentric(x, tri[:, 0], tri[:, 1], tri[:, 2])
 
 
-def _shell_table(head: HeadField, cos: np.ndarray, coarse: int, fine: int):
-    """Alpha and mean depth (in units of w / cos past the crossing) of the 64 + 64-sample render of
-    the plane shell, for rays at each |cos| (K,) to the plane."""
-    half = 1.5 * head.width / cos
+@functools.lru_cache(maxsize=8)
+def _shell_table(width: float, optical_depth: float, coarse: int, fine: int):
+    """A table of angles |cos| (K,) from just under GRAZING_COS to 1, and for each the alpha and
+    mean depth (in units of w / cos past the crossing) of the 64 + 64-sample render of the plane
+    shell. Computed once per shell and sample counts (read-only arrays)."""
+    cos = np.linspace(GRAZING_COS * 0.9, 1.0, 256)
+    half = 1.5 * width / cos
     near, far = -half, half
     t = radiance.stratified(near, far, coarse)
-    sigma = shell_density(np.abs(t) * cos[:, None], head.width, head.optical_depth)
+    sigma = shell_density(np.abs(t) * cos[:, None], width, optical_depth)
     w = radiance.weights(sigma, radiance.deltas(t, near, far))
     if fine > 0:
         t2 = radiance.importance(radiance.edges(t, near, far), w, fine)
         t = np.sort(np.concatenate([t, t2], axis=1), axis=1)
-        sigma = shell_density(np.abs(t) * cos[:, None], head.width, head.optical_depth)
+        sigma = shell_density(np.abs(t) * cos[:, None], width, optical_depth)
         w = radiance.weights(sigma, radiance.deltas(t, near, far))
     alpha = w.sum(1)
     depth = (w * t).sum(1) / np.maximum(alpha, 1e-30)
-    return alpha, depth * cos / head.width
+    out = (cos, alpha, depth * cos / width)
+    for a in out:
+        a.setflags(write=False)
+    return out
 
 
 # --- file format ---------------------------------------------------------------------------------

@@ -25,7 +25,7 @@ def test_fast_path_matches_cycles_on_a_closed_and_an_open_mouth_frame(blender, e
     coll = bpy.data.collections.new("rig")
     bpy.context.scene.collection.children.link(coll)
     cams = rig_objects.create_rig({"cameras": [cam]}, coll, bpy.context.scene)
-    field = HF.from_take(take.vertices[0], take.faces, take.uvs, read_texture(folder / "texture.png"))
+    field = HF.from_take(take.faces, take.uvs, read_texture(folder / "texture.png"))
     names = [cp.name for cp in take.control_points]
     gap = np.linalg.norm(take.vertices[:, take.control_points[names.index("upper_lip_center")].vertex]
                          - take.vertices[:, take.control_points[names.index("lower_lip_center")].vertex], axis=1)

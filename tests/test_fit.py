@@ -13,7 +13,7 @@ from headtake.core.cameras import arc_rig
 def views():
     from headtake.sample_scenes.sample_take import build_sample_take
     take, texture, _ = build_sample_take(vertex_count=10000, frame_count=2, texture_size=128)
-    truth = HF.from_take(None, take.faces, take.uvs, texture)
+    truth = HF.from_take(take.faces, take.uvs, texture)
     rig = arc_rig(count=12, arc_degrees=120, distance=1.0, width=160, height=118, fov_degrees=26)["cameras"]
     out = []
     for cam in rig:
@@ -24,18 +24,18 @@ def views():
 
 def test_the_fit_recovers_the_texture_and_renders_a_held_out_camera(views):
     take, texture, all_views = views
-    blank = HF.from_take(None, take.faces, take.uvs, np.zeros((2, 2, 3), np.float32))
+    blank = HF.from_take(take.faces, take.uvs, np.zeros((2, 2, 3), np.float32))
     result = F.fit_texture(blank, [v for i, v in enumerate(all_views) if i != 4], size=128)
     seen = result.seen > 0.5
     assert seen.mean() > 0.3 and F.psnr(result.texture, texture, seen) >= 33.0
     held = all_views[4]
-    fitted = HF.from_take(None, take.faces, take.uvs, result.texture)
+    fitted = HF.from_take(take.faces, take.uvs, result.texture)
     colour, alpha, _ = HF.render_view_fast(fitted, held.vertices, held.K, held.camera_to_world, 160, 118)
     head = (alpha > 0.01) | (held.mask > 0.01)
     assert F.psnr(colour, held.image, head) >= 30.0 and F.ssim(colour, held.image, head) >= 0.97
     # and a fit from fewer cameras is worse on the held-out one: the views are what it learns from
     few = F.fit_texture(blank, [all_views[0], all_views[11]], size=128)
-    colour_few, _a, _d = HF.render_view_fast(HF.from_take(None, take.faces, take.uvs, few.texture),
+    colour_few, _a, _d = HF.render_view_fast(HF.from_take(take.faces, take.uvs, few.texture),
                                              held.vertices, held.K, held.camera_to_world, 160, 118)
     assert F.psnr(colour_few, held.image, head) < F.psnr(colour, held.image, head) - 3.0
 
@@ -50,7 +50,7 @@ def test_ssim_is_one_for_equal_images_and_falls_with_noise():
 
 def test_nothing_seen_is_a_clear_error(views):
     take, _texture, all_views = views
-    blank = HF.from_take(None, take.faces, take.uvs, np.zeros((2, 2, 3), np.float32))
+    blank = HF.from_take(take.faces, take.uvs, np.zeros((2, 2, 3), np.float32))
     away = all_views[0]
     behind = F.View(away.vertices + np.array([0.0, 0.0, 50.0]), away.K, away.camera_to_world, away.image, away.mask)
     with pytest.raises(ValueError, match="no camera sees the head"):

@@ -82,7 +82,7 @@ def test_a_take_field_renders_its_mesh():
     n = np.cross(v[f[:, 1]] - v[f[:, 0]], v[f[:, 2]] - v[f[:, 0]])
     f = np.where((np.einsum("fc,fc->f", n, centre) < 0)[:, None], f[:, ::-1], f)
     uvs = np.full((len(f), 3, 2), 0.5, np.float32)
-    field = HF.from_take(v, f, uvs, np.full((8, 8, 3), 0.3, np.float32), width=0.0005)
+    field = HF.from_take(f, uvs, np.full((8, 8, 3), 0.3, np.float32), width=0.0005)
     cam = arc_rig(count=1, width=32, height=24, distance=1.0, fov_degrees=30, target=(0, 0, 0),
                   elevation_degrees=25, facing=(0.6, -0.8, 0.0))["cameras"][0]
     colour, alpha, _ = HF.render_view(field.frame(v), cam["K"], cam["camera_to_world"], 32, 24)
@@ -98,7 +98,7 @@ def test_field_files_round_trip_and_refuse_bad_ones(tmp_path):
     from headtake.core.errors import TakeError
     v = np.array([[0.0, 0, 0], [1, 0, 0], [0, 1, 0]])
     f = np.array([[0, 1, 2]])
-    field = HF.from_take(v, f, np.full((1, 3, 2), 0.5, np.float32), np.full((4, 4, 3), 0.2, np.float32),
+    field = HF.from_take(f, np.full((1, 3, 2), 0.5, np.float32), np.full((4, 4, 3), 0.2, np.float32),
                          width=0.001, optical_depth=12.0)
     HF.save(field, tmp_path / "f.npz")
     back = HF.load(tmp_path / "f.npz")
@@ -140,7 +140,7 @@ def _sample_frame(vertex_count=2500):
     from headtake.core import head_field as HF
     from headtake.sample_scenes.sample_take import build_sample_take
     take, texture, _ = build_sample_take(vertex_count=vertex_count, frame_count=2, texture_size=256)
-    return take, HF.from_take(take.vertices[0], take.faces, take.uvs, texture)
+    return take, HF.from_take(take.faces, take.uvs, texture)
 
 
 def test_the_triangle_grid_finds_the_exact_closest_point_and_its_proposal_is_conservative():
@@ -272,7 +272,7 @@ def test_a_field_with_a_warp_renders_the_edited_take(small_take, tmp_path):
     deltas[[cp.name for cp in take.control_points].index("nose_tip")] = (0.0, -0.012, 0.0)
     edit = E.Edit(name="nose", deltas=deltas, start=1, end=4)
     radii = np.full(len(deltas), 0.02)
-    field = HF.from_take(None, take.faces, take.uvs, np.full((8, 8, 3), 0.5, np.float32))
+    field = HF.from_take(take.faces, take.uvs, np.full((8, 8, 3), 0.5, np.float32))
     field.warp = HF.warp_from_edits(controls, radii, rotations, translations, [edit])
     HF.save(field, tmp_path / "field.npz")
     back = HF.load(tmp_path / "field.npz")

@@ -69,7 +69,7 @@ def main(argv=None) -> int:
                 raise TakeError(f"unreadable texture: {exc}", source) from None
             if take.uvs is None:
                 raise ValueError("the take has no UVs")
-            field = head_field.from_take(None, take.faces, take.uvs, texture)
+            field = head_field.from_take(take.faces, take.uvs, texture)
     except (TakeError, ValueError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 1
