@@ -7,9 +7,11 @@ only in register(), and heavy modules only when an operator runs.
 
 def register():
     from .addon import registry
+
     registry.register()
 
 
 def unregister():
     from .addon import registry
+
     registry.unregister()

@@ -1,4 +1,5 @@
 """Keyframes from arrays, in Blender 5's slotted actions, without a per-key Python loop."""
+
 from __future__ import annotations
 
 import bpy
@@ -19,8 +20,15 @@ def channelbag_for(owner: bpy.types.ID, action_name: str):
     return anim_utils.action_ensure_channelbag_for_slot(action, anim.action_slot)
 
 
-def set_keyframes(channelbag, data_path: str, index: int, frames: np.ndarray, values: np.ndarray,
-                  group: str = "", interpolation: str = "LINEAR"):
+def set_keyframes(
+    channelbag,
+    data_path: str,
+    index: int,
+    frames: np.ndarray,
+    values: np.ndarray,
+    group: str = "",
+    interpolation: str = "LINEAR",
+):
     """Replace the F-curve (data_path, index) with keys at `frames` (T,) holding `values` (T,)."""
     old = channelbag.fcurves.find(data_path, index=index)
     if old is not None:

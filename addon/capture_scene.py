@@ -5,6 +5,7 @@ Normal and UV passes; core/capture.py's writers turn it into the documented file
 put back as it was afterwards (render settings, camera, materials; capture cameras and lights are
 removed).
 """
+
 from __future__ import annotations
 
 import math
@@ -25,6 +26,7 @@ TMP = ".capture_tmp"
 def read_passes(path: Path) -> dict[str, np.ndarray]:
     """Combined (H, W, 4), depth (H, W), normal (H, W, 3), uv (H, W, 3) from Blender's multilayer EXR."""
     import OpenImageIO as oiio
+
     inp = oiio.ImageInput.open(str(path))
     if inp is None:
         raise OSError(f"{path}: cannot read the render: {oiio.geterror()}")
@@ -42,8 +44,13 @@ def read_passes(path: Path) -> dict[str, np.ndarray]:
 
     def stack(prefix, comps):
         return np.stack([layers[f"{prefix}.{c}"] for c in comps], -1)
-    out = {"combined": stack("Combined", "RGBA"), "depth": layers["Depth.Z"],
-           "normal": stack("Normal", "XYZ"), "uv": stack("UV", "AUV")}
+
+    out = {
+        "combined": stack("Combined", "RGBA"),
+        "depth": layers["Depth.Z"],
+        "normal": stack("Normal", "XYZ"),
+        "uv": stack("UV", "AUV"),
+    }
     part = next((k for k in layers if k.startswith(PART_AOV + ".")), None)
     if part is not None:
         out["parts"] = layers[part]
@@ -91,14 +98,31 @@ def remove_part_output(scene, undo, head) -> None:
 class _SceneState:
     """Remember render settings we change, and put them back."""
 
-    PATHS = ("render.engine", "render.film_transparent", "render.filepath", "render.resolution_x",
-             "render.resolution_y", "render.resolution_percentage", "render.pixel_aspect_x",
-             "render.pixel_aspect_y", "render.use_persistent_data", "cycles.samples", "cycles.use_denoising",
-             "cycles.seed", "cycles.use_animated_seed", "cycles.use_adaptive_sampling", "render.threads_mode",
-             "render.threads",
-             "render.image_settings.media_type", "render.image_settings.file_format",
-             "render.image_settings.color_depth", "render.image_settings.exr_codec", "camera", "world",
-             "frame_current")
+    PATHS = (
+        "render.engine",
+        "render.film_transparent",
+        "render.filepath",
+        "render.resolution_x",
+        "render.resolution_y",
+        "render.resolution_percentage",
+        "render.pixel_aspect_x",
+        "render.pixel_aspect_y",
+        "render.use_persistent_data",
+        "cycles.samples",
+        "cycles.use_denoising",
+        "cycles.seed",
+        "cycles.use_animated_seed",
+        "cycles.use_adaptive_sampling",
+        "render.threads_mode",
+        "render.threads",
+        "render.image_settings.media_type",
+        "render.image_settings.file_format",
+        "render.image_settings.color_depth",
+        "render.image_settings.exr_codec",
+        "camera",
+        "world",
+        "frame_current",
+    )
 
     def __init__(self, scene):
         self.scene = scene
@@ -134,6 +158,7 @@ class _SceneState:
 
 def add_lighting(scene, preset: str, seed: int, frame: int, created: list) -> None:
     """Lights (and a world) for `preset`; everything made goes into `created` for removal."""
+
     def light(name, kind, location, energy, size=0.3, colour=(1.0, 1.0, 1.0)):
         data = bpy.data.lights.new(name, kind)
         data.energy = energy
@@ -143,6 +168,7 @@ def add_lighting(scene, preset: str, seed: int, frame: int, created: list) -> No
         obj = bpy.data.objects.new(name, data)
         obj.location = location
         from mathutils import Vector
+
         obj.rotation_euler = (-Vector(location)).to_track_quat("-Z", "Y").to_euler()
         scene.collection.objects.link(obj)
         created.extend([obj, data])
@@ -178,8 +204,16 @@ def add_lighting(scene, preset: str, seed: int, frame: int, created: list) -> No
         raise ValueError(f"lighting preset {preset!r} is not one of STUDIO, ENVIRONMENT, RANDOM, ALBEDO")
 
 
-def run_capture(context, settings, rig: dict, out: Path, cs: capture.CaptureSettings,
-                shard: tuple[int, int] = (0, 1), progress=None, should_stop=None) -> dict:
+def run_capture(
+    context,
+    settings,
+    rig: dict,
+    out: Path,
+    cs: capture.CaptureSettings,
+    shard: tuple[int, int] = (0, 1),
+    progress=None,
+    should_stop=None,
+) -> dict:
     """Capture the take of `settings` from `rig` into `out`; returns a summary dict.
 
     progress(done, total, frame, camera) is called after each job; should_stop() ends it early
@@ -198,8 +232,9 @@ def run_capture(context, settings, rig: dict, out: Path, cs: capture.CaptureSett
     return summary
 
 
-def capture_steps(context, settings, rig: dict, out: Path, cs: capture.CaptureSettings,
-                  shard: tuple[int, int] = (0, 1)):
+def capture_steps(
+    context, settings, rig: dict, out: Path, cs: capture.CaptureSettings, shard: tuple[int, int] = (0, 1)
+):
     """The capture as a generator: yields a summary after each job (a modal operator steps it and
     can stop between jobs); closing it early restores the scene all the same."""
     scene = context.scene
@@ -214,6 +249,7 @@ def capture_steps(context, settings, rig: dict, out: Path, cs: capture.CaptureSe
     lighting: list = []
     part_undo = None
     from concurrent.futures import ThreadPoolExecutor
+
     writer = ThreadPoolExecutor(max_workers=1, thread_name_prefix="headtake-capture-writer")
     writing: list = []
     head = settings.head
@@ -287,9 +323,16 @@ def capture_steps(context, settings, rig: dict, out: Path, cs: capture.CaptureSe
             writing.append(writer.submit(capture.write_outputs, passes, paths, cs))
             files += paths.values()
             rendered += 1
-            yield {"jobs": len(todo), "done": n + 1, "rendered": rendered, "skipped": skipped, "complete": False,
-                   "job": (frame, cam_name), "seconds": time.perf_counter() - started,
-                   "render_seconds": render_seconds}
+            yield {
+                "jobs": len(todo),
+                "done": n + 1,
+                "rendered": rendered,
+                "skipped": skipped,
+                "complete": False,
+                "job": (frame, cam_name),
+                "seconds": time.perf_counter() - started,
+                "render_seconds": render_seconds,
+            }
         for f in writing:
             f.result()
         writing.clear()
@@ -298,8 +341,13 @@ def capture_steps(context, settings, rig: dict, out: Path, cs: capture.CaptureSe
         complete = all(capture.job_done(capture.output_paths(out, f, c, cs)) for f, c in todo)
         if complete:
             _write_calibrations(out, rig, cs, settings.frame_count, head.data.get("headtake_parts"))
-            files += [out / "rig.json", out / "cameras.yaml", out / "transforms.json",
-                      out / "transforms_train.json", out / "transforms_test.json"]
+            files += [
+                out / "rig.json",
+                out / "cameras.yaml",
+                out / "transforms.json",
+                out / "transforms_train.json",
+                out / "transforms_test.json",
+            ]
             if (out / "parts.json").is_file():
                 files.append(out / "parts.json")
             capture.write_manifest(out, cs, shard, files, versions())
@@ -315,13 +363,29 @@ def capture_steps(context, settings, rig: dict, out: Path, cs: capture.CaptureSe
         _remove(lighting)
         _remove(created)
         bpy.data.collections.remove(coll)
-    yield {"jobs": len(todo), "done": len(todo), "rendered": rendered, "skipped": skipped, "complete": complete,
-           "job": None, "seconds": time.perf_counter() - started, "render_seconds": render_seconds,
-           "test_cameras": test}
+    yield {
+        "jobs": len(todo),
+        "done": len(todo),
+        "rendered": rendered,
+        "skipped": skipped,
+        "complete": complete,
+        "job": None,
+        "seconds": time.perf_counter() - started,
+        "render_seconds": render_seconds,
+        "test_cameras": test,
+    }
 
 
-_COLLECTION_OF = {"Object": "objects", "Camera": "cameras", "World": "worlds", "Light": "lights",
-                  "AreaLight": "lights", "PointLight": "lights", "SunLight": "lights", "SpotLight": "lights"}
+_COLLECTION_OF = {
+    "Object": "objects",
+    "Camera": "cameras",
+    "World": "worlds",
+    "Light": "lights",
+    "AreaLight": "lights",
+    "PointLight": "lights",
+    "SunLight": "lights",
+    "SpotLight": "lights",
+}
 
 
 def _remove(blocks: list) -> None:
@@ -334,11 +398,13 @@ def _remove(blocks: list) -> None:
     blocks.clear()
 
 
-def _write_calibrations(out: Path, rig: dict, cs: capture.CaptureSettings, frame_count: int,
-                        part_names: str | None = None) -> None:
+def _write_calibrations(
+    out: Path, rig: dict, cs: capture.CaptureSettings, frame_count: int, part_names: str | None = None
+) -> None:
     write_rig(rig, out / "rig.json")
     if part_names and "parts" in cs.outputs:
         import json
+
         names = {"0": "background", **{str(i + 1): n for i, n in enumerate(part_names.split(","))}}
         (out / "parts.json").write_text(json.dumps(names, indent=1) + "\n")
     calibration.write_opencv(rig, out / "cameras.yaml")
@@ -348,9 +414,12 @@ def _write_calibrations(out: Path, rig: dict, cs: capture.CaptureSettings, frame
         for cam in rig["cameras"]:
             rel = f"{frame:05d}"
             entry = calibration.transforms_frame(
-                cam, f"images/{cam['name']}/{rel}.png", frame / span,
+                cam,
+                f"images/{cam['name']}/{rel}.png",
+                frame / span,
                 mask_path=f"masks/{cam['name']}/{rel}.png" if "masks" in cs.outputs else None,
-                depth_path=f"depth/{cam['name']}/{rel}.exr" if "depth" in cs.outputs else None)
+                depth_path=f"depth/{cam['name']}/{rel}.exr" if "depth" in cs.outputs else None,
+            )
             by_split["test" if cam["name"] in cs.test_cameras else "train"].append(entry)
     extra = {"test_cameras": list(cs.test_cameras), "depth_unit_scale_factor": 1.0}
     calibration.write_transforms(by_split["train"] + by_split["test"], out / "transforms.json", extra)
@@ -362,6 +431,7 @@ def versions() -> dict:
     import tomllib
 
     import numpy
+
     manifest = Path(__file__).resolve().parent.parent / "blender_manifest.toml"
     version = tomllib.loads(manifest.read_text())["version"] if manifest.is_file() else "unknown"
     return {"blender": bpy.app.version_string, "numpy": numpy.__version__, "headtake": version}

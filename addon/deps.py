@@ -4,6 +4,7 @@ trimesh, xatlas and OpenCV arrive as the extension's bundled wheels. NumPy and O
 Blender itself; Blender-as-a-Python-module keeps its OpenImageIO in a folder that is not on sys.path,
 so we add that folder (at the end, so an already importable copy wins).
 """
+
 from __future__ import annotations
 
 import os
@@ -13,10 +14,12 @@ import sys
 def ensure_blender_python_modules() -> None:
     try:
         import OpenImageIO  # noqa: F401
+
         return
     except ImportError:
         pass
     import bpy
+
     version = f"python{sys.version_info.major}.{sys.version_info.minor}"
     folder = os.path.join(bpy.utils.resource_path("LOCAL"), "python", "lib", version, "site-packages")
     if os.path.isdir(folder) and folder not in sys.path:
@@ -31,6 +34,11 @@ def check_dependencies() -> dict[str, str]:
     import OpenImageIO
     import trimesh
     import xatlas
-    return {"numpy": numpy.__version__, "trimesh": trimesh.__version__, "cv2": cv2.__version__,
-            "OpenImageIO": OpenImageIO.VERSION_STRING,
-            "xatlas": getattr(xatlas, "__version__", "present")}
+
+    return {
+        "numpy": numpy.__version__,
+        "trimesh": trimesh.__version__,
+        "cv2": cv2.__version__,
+        "OpenImageIO": OpenImageIO.VERSION_STRING,
+        "xatlas": getattr(xatlas, "__version__", "present"),
+    }

@@ -1,8 +1,17 @@
 """Head Take's data on Blender datablocks: what a collection and its objects are to a take."""
+
 from __future__ import annotations
 
 import bpy
-from bpy.props import BoolProperty, CollectionProperty, EnumProperty, FloatProperty, IntProperty, PointerProperty, StringProperty
+from bpy.props import (
+    BoolProperty,
+    CollectionProperty,
+    EnumProperty,
+    FloatProperty,
+    IntProperty,
+    PointerProperty,
+    StringProperty,
+)
 
 ROLES = (
     ("NONE", "None", "Not part of a take"),
@@ -19,12 +28,14 @@ def _radius_changed(self, context):
     if coll is None or self.role != "CONTROL_POINT":
         return
     from . import take_edits
+
     obj.empty_display_size = self.radius
     take_edits.set_radius(coll.headtake, self.control_index, self.radius)
 
 
 def _warp_changed(self, context):
     from . import take_edits
+
     if self.head is not None:
         take_edits.sync_modifier_inputs(self)
 
@@ -33,9 +44,16 @@ class HeadTakeObjectSettings(bpy.types.PropertyGroup):
     role: EnumProperty(name="Role", items=ROLES, default="NONE")
     control_index: IntProperty(name="Control Point Index", min=0)
     control_group: StringProperty(name="Group")
-    radius: FloatProperty(name="Radius", description="Width r of this control point's influence (NeP eq. 4)",
-                          min=1e-4, soft_max=0.1, default=0.02, subtype="DISTANCE", unit="LENGTH",
-                          update=_radius_changed)
+    radius: FloatProperty(
+        name="Radius",
+        description="Width r of this control point's influence (NeP eq. 4)",
+        min=1e-4,
+        soft_max=0.1,
+        default=0.02,
+        subtype="DISTANCE",
+        unit="LENGTH",
+        update=_radius_changed,
+    )
 
 
 def _edit_muted(self, context):
@@ -44,6 +62,7 @@ def _edit_muted(self, context):
 
 class HeadTakeEdit(bpy.types.PropertyGroup):
     """One propagated edit: its head-space deltas live on `object`, its weight is keyed on the modifier."""
+
     object: PointerProperty(name="Deltas", type=bpy.types.Object)
     socket: StringProperty(name="Weight Socket")
     start: FloatProperty(name="Start", default=-1.0)
@@ -54,16 +73,23 @@ class HeadTakeEdit(bpy.types.PropertyGroup):
 
 
 def _edits_changed(edit):
-    coll = next((c for c in bpy.data.collections if c.headtake.is_take
-                 and any(e == edit for e in c.headtake.edits)), None)
+    coll = next(
+        (c for c in bpy.data.collections if c.headtake.is_take and any(e == edit for e in c.headtake.edits)),
+        None,
+    )
     if coll is not None:
         from . import take_edits
+
         take_edits.ensure_warp(coll.headtake)
 
 
 WARP_MODES = (
-    ("LOCAL", "Local", "Each control point lands where it is put; far from edited points nothing moves "
-                       "(Gaussian weights times r^2/d^2, with a background weight)"),
+    (
+        "LOCAL",
+        "Local",
+        "Each control point lands where it is put; far from edited points nothing moves "
+        "(Gaussian weights times r^2/d^2, with a background weight)",
+    ),
     ("NEP", "NeP", "NeP's normalized Gaussian blend (eqs. 3-4), as published"),
 )
 EVALUATIONS = (
@@ -75,7 +101,9 @@ EVALUATIONS = (
 class HeadTakeCollectionSettings(bpy.types.PropertyGroup):
     is_take: BoolProperty(name="Is Take", default=False)
     take_name: StringProperty(name="Take")
-    source: StringProperty(name="Source", description="Take folder this was imported from", subtype="DIR_PATH")
+    source: StringProperty(
+        name="Source", description="Take folder this was imported from", subtype="DIR_PATH"
+    )
     frame_count: IntProperty(name="Frames", min=0)
     vertex_count: IntProperty(name="Vertices", min=0)
     control_count: IntProperty(name="Control Points", min=0)
@@ -90,9 +118,14 @@ class HeadTakeCollectionSettings(bpy.types.PropertyGroup):
     edits: CollectionProperty(name="Edits", type=HeadTakeEdit)
     active_edit: IntProperty(name="Active Edit", default=0)
     warp_mode: EnumProperty(name="Warp", items=WARP_MODES, default="LOCAL", update=_warp_changed)
-    background_weight: FloatProperty(name="Background Weight", min=1e-4, soft_max=1.0, default=0.1,
-                                     description="How firmly points far from every edited control "
-                                                 "point stay put (Local warp)", update=_warp_changed)
+    background_weight: FloatProperty(
+        name="Background Weight",
+        min=1e-4,
+        soft_max=1.0,
+        default=0.1,
+        description="How firmly points far from every edited control point stay put (Local warp)",
+        update=_warp_changed,
+    )
     evaluation: EnumProperty(name="Evaluation", items=EVALUATIONS, default="SPATIAL", update=_warp_changed)
     bound_frame: IntProperty(name="Bound Frame", default=-1)
     surface_material: PointerProperty(name="Surface Material", type=bpy.types.Material)
@@ -122,7 +155,8 @@ def take_collection_of(obj: bpy.types.Object | None):
     if obj is None:
         return None
     for coll in bpy.data.collections:
-        if coll.headtake.is_take and (coll.headtake.head == obj or coll.headtake.head_pose == obj
-                                      or obj.name in coll.all_objects):
+        if coll.headtake.is_take and (
+            coll.headtake.head == obj or coll.headtake.head_pose == obj or obj.name in coll.all_objects
+        ):
             return coll
     return None

@@ -5,6 +5,7 @@ core/head_field.py's rasterization-guided path, from the take's evaluated head (
 and its shared texture. Progress is reported as the doubtful pixels (silhouettes, depth steps) go
 through the dense path; Esc cancels them (they are left empty, and the render says so).
 """
+
 from __future__ import annotations
 
 import bpy
@@ -14,13 +15,20 @@ ENGINE_ID = "HEADTAKE_RADIANCE"
 
 
 def take_settings(scene):
-    return next((c.headtake for c in bpy.data.collections if c.headtake.is_take and c.headtake.head is not None
-                 and c.headtake.head.name in scene.objects), None)
+    return next(
+        (
+            c.headtake
+            for c in bpy.data.collections
+            if c.headtake.is_take and c.headtake.head is not None and c.headtake.head.name in scene.objects
+        ),
+        None,
+    )
 
 
 def head_texture(settings) -> np.ndarray:
     """The head's surface texture (S, S, 3) float, from its material's first image."""
     from . import texture_objects
+
     mats = [m for m in settings.head.data.materials if m is not None]
     for mat in mats:
         node = next((n for n in mat.node_tree.nodes if n.bl_idname == "ShaderNodeTexImage" and n.image), None)
@@ -34,6 +42,7 @@ def field_of(settings, mesh=None):
     active one otherwise) and that texture."""
     from ..core import head_field
     from . import texture_objects
+
     mesh = mesh or settings.head.data
     faces = texture_objects.mesh_faces(mesh)
     texture, node = head_texture(settings)
@@ -41,8 +50,11 @@ def field_of(settings, mesh=None):
     if node is not None:
         uvn = next((n for n in node.id_data.nodes if n.bl_idname == "ShaderNodeUVMap"), None)
         uv_name = uvn.uv_map if uvn else None
-    uvs = texture_objects.get_uvs(mesh, uv_name if uv_name in mesh.uv_layers else None) if mesh.uv_layers else \
-        np.zeros((len(faces), 3, 2), np.float32)
+    uvs = (
+        texture_objects.get_uvs(mesh, uv_name if uv_name in mesh.uv_layers else None)
+        if mesh.uv_layers
+        else np.zeros((len(faces), 3, 2), np.float32)
+    )
     return head_field.from_take(faces, uvs, np.asarray(texture, np.float32))
 
 
@@ -52,25 +64,38 @@ def export_field(settings, path) -> dict:
     from ..core import head_field
     from ..core.take import load_take
     from . import take_edits, take_objects
+
     take = load_take(settings.source)
     field = field_of(settings)
     if field.faces.shape != take.faces.shape or not np.array_equal(field.faces, take.faces):
         raise ValueError("the head's triangles are no longer the take's: re-import the take")
     rotations, translations = take_objects.head_poses(take)
     edits = take_edits.core_edit_list(settings)
-    field.warp = head_field.warp_from_edits(take.control_point_positions(), take_edits.radii(settings), rotations,
-                                            translations, edits, settings.warp_mode, settings.background_weight)
+    field.warp = head_field.warp_from_edits(
+        take.control_point_positions(),
+        take_edits.radii(settings),
+        rotations,
+        translations,
+        edits,
+        settings.warp_mode,
+        settings.background_weight,
+    )
     verts = np.asarray(take.vertices)
     field.box = np.stack([verts.min(axis=(0, 1)), verts.max(axis=(0, 1))]).astype(np.float64)
     head_field.save(field, path)
-    return {"frames": take.frame_count, "edits": sum(not e.muted for e in edits), "faces": len(field.faces),
-            "texture": field.texture.shape[0]}
+    return {
+        "frames": take.frame_count,
+        "edits": sum(not e.muted for e in edits),
+        "faces": len(field.faces),
+        "texture": field.texture.shape[0],
+    }
 
 
 def render_camera(depsgraph, scene, camera, settings, width: int, height: int, progress=None, cancelled=None):
     """RGBA (H, W, 4) float, premultiplied, of the take seen by `camera`, and depth (H, W)."""
     from ..core import head_field
     from . import rig_objects
+
     head = settings.head.evaluated_get(depsgraph)
     mesh = head.data
     verts = np.empty(len(mesh.vertices) * 3, np.float32)
@@ -84,8 +109,9 @@ def render_camera(depsgraph, scene, camera, settings, width: int, height: int, p
     K[1] *= height / scene_h
     K[0, 2] = (rig["K"][0, 2] + 0.5) * width / scene_w - 0.5
     K[1, 2] = (rig["K"][1, 2] + 0.5) * height / scene_h - 0.5
-    colour, alpha, depth = head_field.render_view_fast(field, verts, K, rig["camera_to_world"], width, height,
-                                                       progress=progress, cancelled=cancelled)
+    colour, alpha, depth = head_field.render_view_fast(
+        field, verts, K, rig["camera_to_world"], width, height, progress=progress, cancelled=cancelled
+    )
     if progress is not None:
         progress(1.0)
     rgba = np.concatenate([colour, alpha[..., None]], -1).astype(np.float32)
@@ -94,6 +120,7 @@ def render_camera(depsgraph, scene, camera, settings, width: int, height: int, p
 
 class HeadTakeRadianceEngine(bpy.types.RenderEngine):
     """Renders the take with Head Take's NumPy radiance core."""
+
     bl_idname = ENGINE_ID
     bl_label = "Head Take Radiance"
     bl_use_preview = False
@@ -110,8 +137,16 @@ class HeadTakeRadianceEngine(bpy.types.RenderEngine):
             self.end_result(result)
             return
         self.update_stats("Head Take Radiance", "rendering")
-        rgba, _depth = render_camera(depsgraph, scene, scene.camera, settings, width, height,
-                                     progress=self.update_progress, cancelled=self.test_break)
+        rgba, _depth = render_camera(
+            depsgraph,
+            scene,
+            scene.camera,
+            settings,
+            width,
+            height,
+            progress=self.update_progress,
+            cancelled=self.test_break,
+        )
         # the texture is sRGB-encoded; the render result is linear
         lin = rgba.copy()
         c = np.clip(lin[..., :3], 0, 1)
@@ -124,12 +159,14 @@ class HeadTakeRadianceEngine(bpy.types.RenderEngine):
 
 class HEADTAKE_OT_preview(bpy.types.Operator):
     """Render the active camera with the radiance core into the image "Head Take Preview" (Image Editor)"""
+
     bl_idname = "headtake.preview"
     bl_label = "Radiance Preview"
     bl_options = {"REGISTER"}
 
-    scale: bpy.props.FloatProperty(name="Scale", default=0.5, min=0.05, max=2.0,
-                                   description="Of the scene's render resolution")
+    scale: bpy.props.FloatProperty(
+        name="Scale", default=0.5, min=0.05, max=2.0, description="Of the scene's render resolution"
+    )
 
     @classmethod
     def poll(cls, context):
@@ -137,10 +174,13 @@ class HEADTAKE_OT_preview(bpy.types.Operator):
 
     def execute(self, context):
         from . import texture_objects
+
         scene = context.scene
         w = max(8, int(scene.render.resolution_x * self.scale))
         h = max(8, int(scene.render.resolution_y * self.scale))
-        rgba, _ = render_camera(context.evaluated_depsgraph_get(), scene, scene.camera, take_settings(scene), w, h)
+        rgba, _ = render_camera(
+            context.evaluated_depsgraph_get(), scene, scene.camera, take_settings(scene), w, h
+        )
         texture_objects.image_from_pixels("Head Take Preview", rgba)
         self.report({"INFO"}, f"Radiance preview {w} x {h} in the image 'Head Take Preview'")
         return {"FINISHED"}
@@ -148,6 +188,7 @@ class HEADTAKE_OT_preview(bpy.types.Operator):
 
 class HEADTAKE_OT_export_field(bpy.types.Operator):
     """Write the take's radiance field (topology, UVs, texture, and its edits as per-frame warp parameters) for headless rendering"""
+
     bl_idname = "headtake.export_field"
     bl_label = "Export Radiance Field"
     bl_options = {"REGISTER"}
@@ -168,7 +209,9 @@ class HEADTAKE_OT_export_field(bpy.types.Operator):
 
     def execute(self, context):
         from pathlib import Path
+
         from ..core.errors import TakeError
+
         if not self.filepath:
             self.report({"ERROR"}, "Head Take: choose a file to write")
             return {"CANCELLED"}
@@ -180,16 +223,24 @@ class HEADTAKE_OT_export_field(bpy.types.Operator):
         except (TakeError, ValueError, OSError) as exc:
             self.report({"ERROR"}, f"Head Take: {exc}")
             return {"CANCELLED"}
-        self.report({"INFO"}, f"Radiance field of {info['frames']} frames, {info['edits']} edits, "
-                              f"texture {info['texture']}^2 -> {path}")
+        self.report(
+            {"INFO"},
+            f"Radiance field of {info['frames']} frames, {info['edits']} edits, "
+            f"texture {info['texture']}^2 -> {path}",
+        )
         return {"FINISHED"}
 
 
 def panels():
     """Panels that show in the Head Take Radiance engine (the output and dimensions ones)."""
-    return [p for p in (getattr(bpy.types, n, None) for n in ("RENDER_PT_format", "RENDER_PT_frame_range",
-                                                                "RENDER_PT_output", "RENDER_PT_encoding"))
-            if p is not None]
+    return [
+        p
+        for p in (
+            getattr(bpy.types, n, None)
+            for n in ("RENDER_PT_format", "RENDER_PT_frame_range", "RENDER_PT_output", "RENDER_PT_encoding")
+        )
+        if p is not None
+    ]
 
 
 def register_engine():

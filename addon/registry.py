@@ -1,4 +1,5 @@
 """The one registry: every class Head Take registers, in order, and the menus and properties."""
+
 from __future__ import annotations
 
 import bpy

@@ -4,6 +4,7 @@ A flat render shows the head's albedo as emission under the Standard view transf
 dithering and pixel-centre sampling, so each pixel is the texture seen through that camera: the
 ground truth for projecting images back into the texture.
 """
+
 from __future__ import annotations
 
 from pathlib import Path
@@ -19,7 +20,9 @@ def create_rig(rig: dict, collection: bpy.types.Collection, scene) -> list[bpy.t
     """Blender cameras for a rig (see core/rig.py), in `collection`; sets the render size."""
     objs = []
     for cam in rig["cameras"]:
-        b = cam_math.to_blender(np.asarray(cam["K"]), np.asarray(cam["camera_to_world"]), cam["width"], cam["height"])
+        b = cam_math.to_blender(
+            np.asarray(cam["K"]), np.asarray(cam["camera_to_world"]), cam["width"], cam["height"]
+        )
         data = bpy.data.cameras.new(cam["name"])
         data.sensor_fit = b["sensor_fit"]
         data.sensor_width = b["sensor_width"]
@@ -33,7 +36,9 @@ def create_rig(rig: dict, collection: bpy.types.Collection, scene) -> list[bpy.t
     first = rig["cameras"][0]
     scene.render.resolution_x, scene.render.resolution_y = first["width"], first["height"]
     scene.render.resolution_percentage = 100
-    aspect = cam_math.to_blender(np.asarray(first["K"]), np.eye(4), first["width"], first["height"])["pixel_aspect"]
+    aspect = cam_math.to_blender(np.asarray(first["K"]), np.eye(4), first["width"], first["height"])[
+        "pixel_aspect"
+    ]
     scene.render.pixel_aspect_x, scene.render.pixel_aspect_y = 1.0, aspect
     return objs
 
@@ -45,9 +50,12 @@ def rig_from_cameras(objects, scene) -> dict:
     cams = []
     for obj in objects:
         d = obj.data
-        K, c2w = cam_math.from_blender(d.lens, d.sensor_width, d.shift_x, d.shift_y, np.array(obj.matrix_world),
-                                       w, h, aspect)
-        cams.append({"name": obj.name, "width": w, "height": h, "K": K, "camera_to_world": c2w, "distortion": []})
+        K, c2w = cam_math.from_blender(
+            d.lens, d.sensor_width, d.shift_x, d.shift_y, np.array(obj.matrix_world), w, h, aspect
+        )
+        cams.append(
+            {"name": obj.name, "width": w, "height": h, "K": K, "camera_to_world": c2w, "distortion": []}
+        )
     return {"cameras": cams}
 
 
@@ -75,10 +83,20 @@ def render_flat_views(scene, head: bpy.types.Object, cameras, folder: Path, samp
     folder.mkdir(parents=True, exist_ok=True)
     mesh = head.data
     original = mesh.materials[0]
-    saved = (scene.camera, scene.render.engine, scene.cycles.samples, scene.cycles.use_denoising,
-             scene.view_settings.view_transform, scene.view_settings.look, scene.render.dither_intensity,
-             scene.cycles.filter_width, scene.render.filepath, scene.render.film_transparent,
-             scene.cycles.use_adaptive_sampling, scene.world)
+    saved = (
+        scene.camera,
+        scene.render.engine,
+        scene.cycles.samples,
+        scene.cycles.use_denoising,
+        scene.view_settings.view_transform,
+        scene.view_settings.look,
+        scene.render.dither_intensity,
+        scene.cycles.filter_width,
+        scene.render.filepath,
+        scene.render.film_transparent,
+        scene.cycles.use_adaptive_sampling,
+        scene.world,
+    )
     paths = []
     try:
         scene.world = None  # a black background: flat renders are premultiplied albedo
@@ -87,7 +105,7 @@ def render_flat_views(scene, head: bpy.types.Object, cameras, folder: Path, samp
         scene.cycles.samples = samples
         scene.cycles.use_denoising = False
         scene.cycles.use_adaptive_sampling = False
-        scene.cycles.filter_width = 0.01           # sample pixel centres: no filter blur
+        scene.cycles.filter_width = 0.01  # sample pixel centres: no filter blur
         scene.view_settings.view_transform = "Standard"
         scene.view_settings.look = "None"
         scene.render.dither_intensity = 0.0
@@ -102,8 +120,18 @@ def render_flat_views(scene, head: bpy.types.Object, cameras, folder: Path, samp
             paths.append(path)
     finally:
         mesh.materials[0] = original
-        (scene.camera, scene.render.engine, scene.cycles.samples, scene.cycles.use_denoising,
-         scene.view_settings.view_transform, scene.view_settings.look, scene.render.dither_intensity,
-         scene.cycles.filter_width, scene.render.filepath, scene.render.film_transparent,
-         scene.cycles.use_adaptive_sampling, scene.world) = saved
+        (
+            scene.camera,
+            scene.render.engine,
+            scene.cycles.samples,
+            scene.cycles.use_denoising,
+            scene.view_settings.view_transform,
+            scene.view_settings.look,
+            scene.render.dither_intensity,
+            scene.cycles.filter_width,
+            scene.render.filepath,
+            scene.render.film_transparent,
+            scene.cycles.use_adaptive_sampling,
+            scene.world,
+        ) = saved
     return paths

@@ -5,6 +5,7 @@ edit, shown at once by the warp modifier. Propagate turns the offsets into an ed
 holding one head-space delta per control point (and a radius scale attribute), plus a keyed weight
 on the modifier, and puts the empties back on their tracks. Edits stack, mute and remove.
 """
+
 from __future__ import annotations
 
 from pathlib import Path
@@ -20,8 +21,10 @@ from . import animation, warp_nodes
 
 def control_points(settings):
     """The take's control-point empties, in control-point order."""
-    return sorted((o for o in settings.control_tracks.children if o.headtake.role == "CONTROL_POINT"),
-                  key=lambda o: o.headtake.control_index)
+    return sorted(
+        (o for o in settings.control_tracks.children if o.headtake.role == "CONTROL_POINT"),
+        key=lambda o: o.headtake.control_index,
+    )
 
 
 def modifier(settings):
@@ -42,8 +45,11 @@ def sync_modifier_inputs(settings) -> None:
     mod = modifier(settings)
     if mod is None or mod.node_group is None:
         return
-    ids = {item.name: item.identifier for item in mod.node_group.interface.items_tree
-           if item.item_type == "SOCKET" and item.in_out == "INPUT"}
+    ids = {
+        item.name: item.identifier
+        for item in mod.node_group.interface.items_tree
+        if item.item_type == "SOCKET" and item.in_out == "INPUT"
+    }
     mod[ids["Local"]] = settings.warp_mode == "LOCAL"
     mod[ids["Background"]] = settings.background_weight
     mod[ids["Bound"]] = settings.evaluation == "BOUND"
@@ -78,14 +84,29 @@ def head_rotation(settings, depsgraph) -> np.ndarray:
     return np.array(pose.matrix_world, dtype=np.float64)[:3, :3]
 
 
-def propagate(context, settings, name: str, start: float | None = None, end: float | None = None,
-              ease_in: float = 0.0, ease_out: float = 0.0, radius_scale=None):
+def propagate(
+    context,
+    settings,
+    name: str,
+    start: float | None = None,
+    end: float | None = None,
+    ease_in: float = 0.0,
+    ease_out: float = 0.0,
+    radius_scale=None,
+):
     """Turn the live offsets into a keyed edit over [start, end] (take frames); returns the edit."""
     offsets = live_offsets(settings)
     rotation = head_rotation(settings, context.evaluated_depsgraph_get())
     deltas = core_edits.delta_from_world(offsets, rotation)
-    edit = core_edits.Edit(name=name, deltas=deltas, radius_scale=radius_scale, start=start, end=end,
-                           ease_in=ease_in, ease_out=ease_out)
+    edit = core_edits.Edit(
+        name=name,
+        deltas=deltas,
+        radius_scale=radius_scale,
+        start=start,
+        end=end,
+        ease_in=ease_in,
+        ease_out=ease_out,
+    )
     core_edits.validate_edit(edit, len(offsets))
     if not np.abs(deltas).max() > 0 and radius_scale is None:
         raise ValueError("no control point has been moved on this frame: nothing to propagate")
@@ -105,7 +126,11 @@ def add_edit(settings, edit: core_edits.Edit):
     deltas = np.asarray(edit.deltas, np.float32)
     mesh.vertices.add(len(deltas))
     mesh.vertices.foreach_set("co", deltas.ravel())
-    scale = np.ones(len(deltas), np.float32) if edit.radius_scale is None else np.asarray(edit.radius_scale, np.float32)
+    scale = (
+        np.ones(len(deltas), np.float32)
+        if edit.radius_scale is None
+        else np.asarray(edit.radius_scale, np.float32)
+    )
     mesh.attributes.new("ht_radius_scale", "FLOAT", "POINT").data.foreach_set("value", scale)
     mesh.update()
     obj = bpy.data.objects.new(mesh.name, mesh)
@@ -139,6 +164,7 @@ def remove_edit(settings, index: int) -> None:
     anim = settings.head.animation_data
     if anim and anim.action:
         from bpy_extras import anim_utils
+
         bag = anim_utils.action_get_channelbag_for_slot(anim.action, anim.action_slot)
         fc = bag.fcurves.find(weight_path(item)) if bag else None
         if fc is not None:
@@ -160,6 +186,7 @@ def edit_weights(settings, item) -> np.ndarray:
     fc = None
     if anim and anim.action and anim.action_slot:
         from bpy_extras import anim_utils
+
         bag = anim_utils.action_get_channelbag_for_slot(anim.action, anim.action_slot)
         fc = bag.fcurves.find(weight_path(item)) if bag else None
     if fc is None:
@@ -176,17 +203,29 @@ def core_edit_list(settings) -> list[core_edits.Edit]:
         mesh.vertices.foreach_get("co", d)
         s = np.empty(len(mesh.vertices), np.float32)
         mesh.attributes["ht_radius_scale"].data.foreach_get("value", s)
-        out.append(core_edits.Edit(name=item.name, deltas=d.reshape(-1, 3).astype(np.float64),
-                                   radius_scale=s.astype(np.float64), muted=item.muted,
-                                   weights=edit_weights(settings, item)))
+        out.append(
+            core_edits.Edit(
+                name=item.name,
+                deltas=d.reshape(-1, 3).astype(np.float64),
+                radius_scale=s.astype(np.float64),
+                muted=item.muted,
+                weights=edit_weights(settings, item),
+            )
+        )
     return out
 
 
 def bind(settings, take, frame: int) -> None:
     """Bind each head vertex to its strongest control points at take frame `frame` (bound mode)."""
     controls = take.control_point_positions(slice(frame, frame + 1))[0]
-    idx, w = core_warp.bind_weights(take.vertices[frame], controls, radii(settings),
-                                    settings.warp_mode, settings.background_weight, keep=warp_nodes.BOUND_KEEP)
+    idx, w = core_warp.bind_weights(
+        take.vertices[frame],
+        controls,
+        radii(settings),
+        settings.warp_mode,
+        settings.background_weight,
+        keep=warp_nodes.BOUND_KEEP,
+    )
     mesh = settings.head.data
     for j in range(warp_nodes.BOUND_KEEP):
         for name, kind, values in ((f"ht_bi{j}", "INT", idx[:, j]), (f"ht_bw{j}", "FLOAT", w[:, j])):
@@ -200,14 +239,31 @@ def bake(settings, take, folder: Path, progress=None) -> Path:
     """Write the edited take (every frame warped as the modifier does) to `folder` as a take."""
     from ..core import take as core_take
     from . import take_objects
+
     rotations, _ = take_objects.head_poses(take)
     controls = take.control_point_positions()
-    edited = core_edits.apply_edits(take.vertices, controls, radii(settings), rotations,
-                                    core_edit_list(settings), settings.warp_mode, settings.background_weight)
-    out = core_take.Take(name=f"{take.name}_edited", fps=take.fps, vertices=edited, faces=take.faces,
-                         control_points=take.control_points, uvs=take.uvs,
-                         free_control_points=take.free_control_points, stable_vertices=take.stable_vertices,
-                         texture=take.texture, rig=take.rig, extra=dict(take.extra))
+    edited = core_edits.apply_edits(
+        take.vertices,
+        controls,
+        radii(settings),
+        rotations,
+        core_edit_list(settings),
+        settings.warp_mode,
+        settings.background_weight,
+    )
+    out = core_take.Take(
+        name=f"{take.name}_edited",
+        fps=take.fps,
+        vertices=edited,
+        faces=take.faces,
+        control_points=take.control_points,
+        uvs=take.uvs,
+        free_control_points=take.free_control_points,
+        stable_vertices=take.stable_vertices,
+        texture=take.texture,
+        rig=take.rig,
+        extra=dict(take.extra),
+    )
     return core_take.write_take(out, folder)
 
 

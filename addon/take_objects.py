@@ -8,6 +8,7 @@ One collection per take holds:
 - a head-pose empty keyed on every frame with the rigid fit of the take's stable vertices.
 Take frame t is scene frame first_frame + t.
 """
+
 from __future__ import annotations
 
 import os
@@ -23,9 +24,15 @@ from . import animation
 FRAMES_MODIFIER = "Head Take Frames"
 PART_ATTRIBUTE = "ht_part"
 GROUP_COLOURS = {
-    "left_eye": (0.2, 0.6, 1.0), "right_eye": (0.2, 0.6, 1.0), "nose": (1.0, 0.6, 0.1),
-    "mouth": (1.0, 0.2, 0.3), "left_brow": (0.6, 0.4, 0.2), "right_brow": (0.6, 0.4, 0.2),
-    "outer_face": (0.3, 0.9, 0.3), "inner_face": (0.9, 0.9, 0.2), "other": (0.8, 0.8, 0.8),
+    "left_eye": (0.2, 0.6, 1.0),
+    "right_eye": (0.2, 0.6, 1.0),
+    "nose": (1.0, 0.6, 0.1),
+    "mouth": (1.0, 0.2, 0.3),
+    "left_brow": (0.6, 0.4, 0.2),
+    "right_brow": (0.6, 0.4, 0.2),
+    "outer_face": (0.3, 0.9, 0.3),
+    "inner_face": (0.9, 0.9, 0.2),
+    "other": (0.8, 0.8, 0.8),
 }
 
 
@@ -67,13 +74,21 @@ class _Created:
             path.unlink(missing_ok=True)
 
 
-_DATA_COLLECTIONS = {"Object": "objects", "Mesh": "meshes", "Collection": "collections", "Camera": "cameras",
-                     "Material": "materials", "Image": "images", "Action": "actions",
-                     "GeometryNodeTree": "node_groups"}
+_DATA_COLLECTIONS = {
+    "Object": "objects",
+    "Mesh": "meshes",
+    "Collection": "collections",
+    "Camera": "cameras",
+    "Material": "materials",
+    "Image": "images",
+    "Action": "actions",
+    "GeometryNodeTree": "node_groups",
+}
 
 
-def import_take(context, take: Take, cache_folder: Path | None = None, first_frame: int = 1,
-                progress=None) -> bpy.types.Collection:
+def import_take(
+    context, take: Take, cache_folder: Path | None = None, first_frame: int = 1, progress=None
+) -> bpy.types.Collection:
     """Build the take's collection in `context.scene`. On any failure nothing is left behind."""
     created = _Created()
     step = progress or (lambda _fraction: None)
@@ -105,6 +120,7 @@ def import_take(context, take: Take, cache_folder: Path | None = None, first_fra
         collection.objects.link(pose_obj)
         if take.rig is not None:
             from . import rig_objects
+
             rig_coll = created.add(bpy.data.collections.new(f"{take.name} Rig"))
             collection.children.link(rig_coll)
             for cam in rig_objects.create_rig(take.rig, rig_coll, context.scene):
@@ -125,6 +141,7 @@ def import_take(context, take: Take, cache_folder: Path | None = None, first_fra
         settings.control_cache = str(control_cache)
         settings.head, settings.head_pose, settings.control_tracks = head, pose_obj, tracks
         from . import take_edits
+
         take_edits.ensure_warp(settings)
         created.add(settings.warp_group)
 
@@ -194,8 +211,9 @@ def _albedo_material(take: Take, created: _Created) -> bpy.types.Material:
     return mat
 
 
-def _tracks_object(take: Take, first: np.ndarray, cache: Path, first_frame: int,
-                   created: _Created) -> bpy.types.Object:
+def _tracks_object(
+    take: Take, first: np.ndarray, cache: Path, first_frame: int, created: _Created
+) -> bpy.types.Object:
     mesh = created.add(bpy.data.meshes.new(f"{take.name} control tracks"))
     mesh.vertices.add(len(first))
     mesh.vertices.foreach_set("co", np.ascontiguousarray(first, np.float32).ravel())
@@ -227,8 +245,9 @@ def _control_point_object(take: Take, k: int, tracks, created: _Created) -> bpy.
     return obj
 
 
-def _head_pose_object(take: Take, rotations, translations, first_frame: int,
-                      created: _Created) -> bpy.types.Object:
+def _head_pose_object(
+    take: Take, rotations, translations, first_frame: int, created: _Created
+) -> bpy.types.Object:
     obj = created.add(bpy.data.objects.new(f"{take.name} head pose", None))
     obj.empty_display_type = "ARROWS"
     obj.empty_display_size = 0.05

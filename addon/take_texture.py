@@ -1,4 +1,5 @@
 """Texture from calibrated images for an imported take: read a capture folder, project, fill."""
+
 from __future__ import annotations
 
 from pathlib import Path
@@ -6,9 +7,8 @@ from pathlib import Path
 import bpy
 import numpy as np
 
-from ..core import pc2
+from ..core import pc2, texture_io
 from ..core import project as proj
-from ..core import texture_io
 from ..core.errors import TakeError
 from ..core.rig import load_rig
 from ..core.symmetry import symmetry_plane
@@ -37,8 +37,11 @@ def project_and_fill(settings, views, images, frame: int, size: int):
         filled_texture, mirrored = texture, np.zeros_like(seen)
     final = proj.inpaint_fill(filled_texture, seen | mirrored, region=surface.inside)
     inside = surface.inside
-    return final, np.clip(weight, 0.0, 1.0), {
-        "seen": float(seen[inside].mean()), "mirrored": float(mirrored[inside].mean()), "surface": surface}
+    return (
+        final,
+        np.clip(weight, 0.0, 1.0),
+        {"seen": float(seen[inside].mean()), "mirrored": float(mirrored[inside].mean()), "surface": surface},
+    )
 
 
 def texture_from_folder(settings, folder: Path, frame: int, size: int) -> dict:
@@ -54,15 +57,22 @@ def texture_from_folder(settings, folder: Path, frame: int, size: int) -> dict:
             raise TakeError(f"no image for camera '{cam['name']}'", path)
         img = texture_io.read_texture(path)
         if img.shape[:2] != (cam["height"], cam["width"]):
-            raise TakeError(f"image is {img.shape[1]} x {img.shape[0]}, camera '{cam['name']}' is "
-                            f"{cam['width']} x {cam['height']}", path)
+            raise TakeError(
+                f"image is {img.shape[1]} x {img.shape[0]}, camera '{cam['name']}' is "
+                f"{cam['width']} x {cam['height']}",
+                path,
+            )
         images.append(img[..., :3])
     texture, confidence, info = project_and_fill(settings, rig["cameras"], images, frame, size)
     out = texture_io.write_texture(folder / TEXTURE_FILE, texture, 8)
     texture_io.write_texture(folder / CONFIDENCE_FILE, confidence, 8)
     image = tex.image_from_pixels(f"{settings.take_name} projected", texture)
-    tex.use_material(settings, tex.textured_material(f"{settings.take_name} projected", image,
-                                                     settings.head.data.uv_layers.active.name))
+    tex.use_material(
+        settings,
+        tex.textured_material(
+            f"{settings.take_name} projected", image, settings.head.data.uv_layers.active.name
+        ),
+    )
     return {"views": len(images), "seen": info["seen"], "mirrored": info["mirrored"], "texture": out}
 
 
@@ -88,7 +98,9 @@ def fit_from_capture(settings, folder: Path, size: int, smoothness: float, progr
     return the report (held-out PSNR and SSIM)."""
     import json
     from types import SimpleNamespace
+
     from ..core import fit
+
     mesh = settings.head.data
     if not mesh.uv_layers:
         raise ValueError("the head has no UV layout: unwrap it first")
@@ -99,6 +111,8 @@ def fit_from_capture(settings, folder: Path, size: int, smoothness: float, progr
     tmp.write_text(json.dumps(report, indent=2) + "\n")
     tmp.replace(folder / "fit.json")
     image = tex.image_from_pixels(f"{settings.take_name} fitted", result.texture)
-    tex.use_material(settings, tex.textured_material(f"{settings.take_name} fitted", image, mesh.uv_layers.active.name))
+    tex.use_material(
+        settings, tex.textured_material(f"{settings.take_name} fitted", image, mesh.uv_layers.active.name)
+    )
     report["texture"] = str(out)
     return report

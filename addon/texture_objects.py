@@ -4,13 +4,13 @@ distortion colours, and camera rigs for projecting images.
 UVs live on the head mesh's corners. The frame cache and the warp move vertices only, so the same
 UVs serve every frame, before and after edits.
 """
+
 from __future__ import annotations
 
 from pathlib import Path
 
 import bpy
 import numpy as np
-
 
 ATLAS_LAYER = "Head Take Atlas"
 TAKE_LAYER = "UVMap"
@@ -73,8 +73,12 @@ def textured_material(name: str, image: bpy.types.Image, uv_layer: str) -> bpy.t
     mat = bpy.data.materials.get(name) or bpy.data.materials.new(name)
     tree = mat.node_tree
     bsdf = tree.nodes.get("Principled BSDF") or tree.nodes.new("ShaderNodeBsdfPrincipled")
-    tex = next((n for n in tree.nodes if n.bl_idname == "ShaderNodeTexImage"), None) or tree.nodes.new("ShaderNodeTexImage")
-    uvn = next((n for n in tree.nodes if n.bl_idname == "ShaderNodeUVMap"), None) or tree.nodes.new("ShaderNodeUVMap")
+    tex = next((n for n in tree.nodes if n.bl_idname == "ShaderNodeTexImage"), None) or tree.nodes.new(
+        "ShaderNodeTexImage"
+    )
+    uvn = next((n for n in tree.nodes if n.bl_idname == "ShaderNodeUVMap"), None) or tree.nodes.new(
+        "ShaderNodeUVMap"
+    )
     tex.image = image
     uvn.uv_map = uv_layer
     tex.location, uvn.location = (-400, 300), (-650, 300)
@@ -98,9 +102,12 @@ def use_material(settings, mat: bpy.types.Material) -> None:
 def show_checker(settings, on: bool, squares: int = 16, size: int = 1024) -> None:
     """Swap the head's material for a UV checker on its active layout, or back."""
     from ..core.uv import checker_texture
+
     mesh = settings.head.data
     if on:
-        image = bpy.data.images.get(CHECKER_IMAGE) or image_from_pixels(CHECKER_IMAGE, checker_texture(size, squares))
+        image = bpy.data.images.get(CHECKER_IMAGE) or image_from_pixels(
+            CHECKER_IMAGE, checker_texture(size, squares)
+        )
         checker = textured_material("Head Take Checker", image, mesh.uv_layers.active.name)
         current = mesh.materials[0] if len(mesh.materials) else None
         if current is not checker:
@@ -128,10 +135,12 @@ def store_distortion(mesh, colours: np.ndarray) -> None:
 def take_vertices(settings, frame: int) -> np.ndarray:
     """The tracked (unedited) vertices (N, 3) of take frame `frame`, read from the frame stream."""
     from ..core import pc2
+
     return np.array(pc2.read_pc2(bpy.path.abspath(settings.vertex_cache))[frame])
 
 
 def save_image(image: bpy.types.Image, path: Path, bits: int) -> Path:
     from ..core import texture_io
+
     pixels = image_pixels(image)[..., :3]
     return texture_io.write_texture(path, pixels, bits)

@@ -9,14 +9,15 @@ Two node groups:
   from the control tracks (s_t), the head pose (R_t), each edit's head-space deltas times its
   keyed weight, and the live offsets of the control-point empties the artist is dragging.
 """
-from __future__ import annotations
 
-import bpy
+from __future__ import annotations
 
 import os
 
+import bpy
+
 CORE_NAME = "Head Take Warp Core"
-ASSET_FILE = "assets/warp_nodes.blend"   # built by tools/build_node_assets.py, shipped in the zip
+ASSET_FILE = "assets/warp_nodes.blend"  # built by tools/build_node_assets.py, shipped in the zip
 PREBUILT_LIVE_COUNTS = (96,)
 CORE_VERSION = 6
 LOCAL_REACH = 4.5  # radii: beyond, a LOCAL edit moves a vertex by < 1e-9 of its size
@@ -66,8 +67,12 @@ class Builder:
         return self._inputs[key]
 
     def named(self, name, data_type):
-        return self._shared(("named", name, data_type), lambda: self.node(
-            "GeometryNodeInputNamedAttribute", (name,), data_type=data_type).outputs["Attribute"])
+        return self._shared(
+            ("named", name, data_type),
+            lambda: self.node("GeometryNodeInputNamedAttribute", (name,), data_type=data_type).outputs[
+                "Attribute"
+            ],
+        )
 
     def store(self, geometry, name, value, data_type, selection=None):  # noqa: PLR0913
         n = self.node("GeometryNodeStoreNamedAttribute", data_type=data_type, domain="POINT")
@@ -255,15 +260,27 @@ def core_group(fresh: bool = False) -> bpy.types.GeometryNodeTree:
     b.set(reach.inputs["Attribute"], b.named("ht_radius", "FLOAT"))
     prox = b.node("GeometryNodeProximity", target_element="POINTS")
     b.set(prox.inputs[0], edited.outputs["Selection"])
-    near = b.math("LESS_THAN", prox.outputs["Distance"], b.math("MULTIPLY", reach.outputs["Max"], LOCAL_REACH))
+    near = b.math(
+        "LESS_THAN", prox.outputs["Distance"], b.math("MULTIPLY", reach.outputs["Max"], LOCAL_REACH)
+    )
     marked = b.store(geo, "ht_near", near, "BOOLEAN")  # once, not per iteration
     in_reach = b.named("ht_near", "BOOLEAN")
     local_geo, sum_wd, sum_w = _accumulate(
-        b, marked, controls, count,
-        lambda q: b.math("DIVIDE", b.math("EXPONENT", b.math("MULTIPLY", q, -1.0)), b.math("MAXIMUM", q, EPSILON_Q)),
-        selection=in_reach)
-    local = b.remove(_offset(b, local_geo, b.vmath("DIVIDE", sum_wd, b.math("ADD", gin.outputs["Background"], sum_w)),
-                             in_reach), "ht_near")
+        b,
+        marked,
+        controls,
+        count,
+        lambda q: b.math(
+            "DIVIDE", b.math("EXPONENT", b.math("MULTIPLY", q, -1.0)), b.math("MAXIMUM", q, EPSILON_Q)
+        ),
+        selection=in_reach,
+    )
+    local = b.remove(
+        _offset(
+            b, local_geo, b.vmath("DIVIDE", sum_wd, b.math("ADD", gin.outputs["Background"], sum_w)), in_reach
+        ),
+        "ht_near",
+    )
 
     # NEP, spatial: d = sum psi D / sum psi, psi = exp(-q), kept relative to the running maximum
     # of -q (a streaming softmax), so no vertex underflows to 0 / 0 however far it is.
@@ -275,7 +292,9 @@ def core_group(fresh: bool = False) -> bpy.types.GeometryNodeTree:
     # Bound: weights stored on the mesh when the edit was bound.
     total = None
     for j in range(BOUND_KEEP):
-        d = b.sample(controls, b.named("ht_delta", "FLOAT_VECTOR"), b.named(f"ht_bi{j}", "INT"), "FLOAT_VECTOR")
+        d = b.sample(
+            controls, b.named("ht_delta", "FLOAT_VECTOR"), b.named(f"ht_bi{j}", "INT"), "FLOAT_VECTOR"
+        )
         term = b.vmath("SCALE", d, scale=b.named(f"ht_bw{j}", "FLOAT"))
         total = term if total is None else b.vmath("ADD", total, term)
     bound_moved = b.node("GeometryNodeSetPosition")
@@ -322,6 +341,7 @@ def live_targets_group(count: int, fresh: bool = False) -> bpy.types.GeometryNod
 
 # ----------------------------------------------------------------------------- one take's group
 
+
 def take_group(settings, edits) -> bpy.types.GeometryNodeTree:
     """(Re)build the per-take group for a take collection's settings and its edit list.
 
@@ -363,8 +383,10 @@ def take_group(settings, edits) -> bpy.types.GeometryNodeTree:
     pose.inputs["Object"].default_value = settings.head_pose
 
     # Live offsets: where each control-point empty is now, minus where its track is.
-    points = sorted((o for o in settings.control_tracks.children if o.headtake.role == "CONTROL_POINT"),
-                    key=lambda o: o.headtake.control_index)
+    points = sorted(
+        (o for o in settings.control_tracks.children if o.headtake.role == "CONTROL_POINT"),
+        key=lambda o: o.headtake.control_index,
+    )
     live = b.node("GeometryNodeGroup")
     live.node_tree = live_targets_group(len(points))
     for obj in points:
@@ -386,12 +408,15 @@ def take_group(settings, edits) -> bpy.types.GeometryNodeTree:
         b.set(world.inputs["Rotation"], pose.outputs["Rotation"])
         delta = b.vmath("ADD", delta, world.outputs[0])
         scale = b.sample(info.outputs["Geometry"], b.named("ht_radius_scale", "FLOAT"), b.index(), "FLOAT")
-        radius = b.math("MULTIPLY", radius,
-                        b.math("ADD", 1.0, b.math("MULTIPLY", weight, b.math("SUBTRACT", scale, 1.0))))
+        radius = b.math(
+            "MULTIPLY", radius, b.math("ADD", 1.0, b.math("MULTIPLY", weight, b.math("SUBTRACT", scale, 1.0)))
+        )
 
     controls = b.store(targets, "ht_delta", delta, "FLOAT_VECTOR")
     controls = b.store(controls, "ht_radius", radius, "FLOAT")
-    controls = b.store(controls, "ht_inv_r2", b.math("DIVIDE", 1.0, b.math("MULTIPLY", radius, radius)), "FLOAT")
+    controls = b.store(
+        controls, "ht_inv_r2", b.math("DIVIDE", 1.0, b.math("MULTIPLY", radius, radius)), "FLOAT"
+    )
     padded = -(-len(points) // UNROLL) * UNROLL
     if padded > len(points):  # inert points far away: zero weight, zero displacement
         pad = b.node("GeometryNodePoints", (padded - len(points), (1.0e4, 1.0e4, 1.0e4)))
@@ -412,5 +437,8 @@ def take_group(settings, edits) -> bpy.types.GeometryNodeTree:
     b.set(stat.inputs["Geometry"], controls)
     b.set(stat.inputs["Attribute"], b.vmath("LENGTH", b.named("ht_delta", "FLOAT_VECTOR")))
     moved = b.math("GREATER_THAN", stat.outputs["Max"], 0.0)
-    b.set(gout.inputs["Geometry"], b.switch("GEOMETRY", moved, gin.outputs["Geometry"], core.outputs["Geometry"]))
+    b.set(
+        gout.inputs["Geometry"],
+        b.switch("GEOMETRY", moved, gin.outputs["Geometry"], core.outputs["Geometry"]),
+    )
     return tree

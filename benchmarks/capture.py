@@ -8,6 +8,7 @@ Cycles' render calls (scene set-up, frame changes, reading the passes, writing t
 in the same run: Blender rendering the same jobs to single PNGs with no passes and no writers
 (what a bare render loop costs). Prints a table, then one JSON line.
 """
+
 from __future__ import annotations
 
 import argparse
@@ -34,16 +35,19 @@ def main() -> None:
     args = parser.parse_args()
 
     import package
+
     package.load()
-    import build_extension
     import bpy
+    import build_extension
+    from import_take import machine
+
     from headtake.core.take import write_take
     from headtake.sample_scenes.sample_take import build_sample_take
-    from import_take import machine
 
     work = Path(tempfile.mkdtemp(prefix="headtake-capture-"))
     take, _tex, _ = build_sample_take(vertex_count=10000, frame_count=max(2, args.frames), texture_size=256)
     import cv2
+
     write_take(take, work / "take", texture_bytes=cv2.imencode(".png", _tex[..., ::-1])[1].tobytes())
     build_extension.build_and_install(work)
     capture_scene = importlib.import_module(f"{MODULE}.addon.capture_scene")
@@ -52,7 +56,9 @@ def main() -> None:
     cameras = importlib.import_module(f"{MODULE}.core.cameras")
     bpy.ops.headtake.import_take(filepath=str(work / "take" / "take.json"))
     s = next(c for c in bpy.data.collections if c.headtake.is_take).headtake
-    rig = cameras.arc_rig(count=args.views, arc_degrees=120.0, distance=1.0, width=512, height=374, fov_degrees=26.0)
+    rig = cameras.arc_rig(
+        count=args.views, arc_degrees=120.0, distance=1.0, width=512, height=374, fov_degrees=26.0
+    )
     frames = list(range(args.frames))
     cs = core_capture.CaptureSettings(frames=frames, samples=args.samples, seed=0)
     summary = capture_scene.run_capture(bpy.context, s, rig, work / "capture", cs)
@@ -83,13 +89,29 @@ def main() -> None:
 
     print(f"\nmachine: {machine()}")
     print(f"{'what':<44} {'images':>6} {'seconds':>8} {'images/min':>10}")
-    print(f"{'Head Take capture (5 outputs, calibrations)':<44} {images:>6} {summary['seconds']:>8.1f} {per_min:>10.1f}")
-    print(f"{'bare Blender render loop, PNG only':<44} {len(frames) * len(cams):>6} {bare:>8.1f} {bare_per_min:>10.1f}")
-    print(f"time outside Cycles' render calls: {overhead:.1%}; capture / bare = {summary['seconds'] / bare:.2f}")
-    print(json.dumps({"images_per_min_512x374": round(per_min, 1), "overhead_fraction": round(overhead, 4),
-                      "bare_images_per_min_512x374": round(bare_per_min, 1),
-                      "capture_vs_bare": round(summary["seconds"] / bare, 3), "samples": args.samples,
-                      "views": args.views, "frames": args.frames, "machine": machine()}))
+    print(
+        f"{'Head Take capture (5 outputs, calibrations)':<44} {images:>6} {summary['seconds']:>8.1f} {per_min:>10.1f}"
+    )
+    print(
+        f"{'bare Blender render loop, PNG only':<44} {len(frames) * len(cams):>6} {bare:>8.1f} {bare_per_min:>10.1f}"
+    )
+    print(
+        f"time outside Cycles' render calls: {overhead:.1%}; capture / bare = {summary['seconds'] / bare:.2f}"
+    )
+    print(
+        json.dumps(
+            {
+                "images_per_min_512x374": round(per_min, 1),
+                "overhead_fraction": round(overhead, 4),
+                "bare_images_per_min_512x374": round(bare_per_min, 1),
+                "capture_vs_bare": round(summary["seconds"] / bare, 3),
+                "samples": args.samples,
+                "views": args.views,
+                "frames": args.frames,
+                "machine": machine(),
+            }
+        )
+    )
 
 
 if __name__ == "__main__":

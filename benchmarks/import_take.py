@@ -8,6 +8,7 @@ same run, two baselines on the same files: reading the raw vertex array (np.load
 and a naive importer that stores every frame as a shape key (what the Mesh Cache stream replaces).
 Prints a table, then one JSON line of the figures.
 """
+
 from __future__ import annotations
 
 import argparse
@@ -48,12 +49,14 @@ def child(mode: str, take_dir: Path) -> dict:
     """One measurement in this (fresh) process."""
     if mode == "raw":
         import numpy as np
+
         t = time.perf_counter()
         v = np.load(take_dir / "vertices.npy", allow_pickle=False)
         assert np.isfinite(v).all()
         return {"seconds": time.perf_counter() - t, "peak_rss_mb": rss_mb()}
     import bpy
     import numpy as np
+
     bpy.ops.wm.read_factory_settings(use_empty=True)
     bpy.ops.preferences.addon_enable(module=MODULE)
     base = rss_mb()
@@ -89,8 +92,13 @@ def child(mode: str, take_dir: Path) -> dict:
 
 
 def run_child(mode: str, take_dir: Path, env: dict) -> dict:
-    out = subprocess.run([sys.executable, __file__, "--child", mode, str(take_dir)], env=env,
-                         capture_output=True, text=True, check=True)
+    out = subprocess.run(
+        [sys.executable, __file__, "--child", mode, str(take_dir)],
+        env=env,
+        capture_output=True,
+        text=True,
+        check=True,
+    )
     return json.loads(out.stdout.strip().splitlines()[-1])
 
 
@@ -105,18 +113,30 @@ def main() -> None:
         return
 
     import package
+
     package.load()
     import build_extension
+
     from headtake.core.take import write_take
     from headtake.sample_scenes.sample_take import build_sample_take
 
     work = Path(tempfile.mkdtemp(prefix="headtake-bench-"))
     env = dict(os.environ, BLENDER_USER_RESOURCES=str(work / "blender_user"))
     zip_path = build_extension.build(work / "dist")
-    subprocess.run([sys.executable, "-c", (
-        "import bpy, sys; bpy.ops.wm.read_factory_settings(use_empty=True); "
-        f"r = bpy.ops.extensions.package_install_files(filepath={str(zip_path)!r}, repo='user_default', "
-        "enable_on_install=True); sys.exit(r != {'FINISHED'})")], env=env, check=True, capture_output=True)
+    subprocess.run(
+        [
+            sys.executable,
+            "-c",
+            (
+                "import bpy, sys; bpy.ops.wm.read_factory_settings(use_empty=True); "
+                f"r = bpy.ops.extensions.package_install_files(filepath={str(zip_path)!r}, repo='user_default', "
+                "enable_on_install=True); sys.exit(r != {'FINISHED'})"
+            ),
+        ],
+        env=env,
+        check=True,
+        capture_output=True,
+    )
 
     rows, figures = [], {}
     for case, (frames, verts) in CASES.items():
@@ -130,9 +150,12 @@ def main() -> None:
         modes = ["raw", "import"] + ([] if args.skip_shape_keys or case != "150x36942" else ["shape_keys"])
         for mode in modes:
             runs = [run_child(mode, take_dir, env) for _ in range(args.runs if mode != "shape_keys" else 1)]
-            results[mode] = {"seconds": statistics.median(r["seconds"] for r in runs),
-                             "peak_rss_mb": max(r["peak_rss_mb"] for r in runs),
-                             "base_rss_mb": max(r.get("base_rss_mb", 0.0) for r in runs), "runs": len(runs)}
+            results[mode] = {
+                "seconds": statistics.median(r["seconds"] for r in runs),
+                "peak_rss_mb": max(r["peak_rss_mb"] for r in runs),
+                "base_rss_mb": max(r.get("base_rss_mb", 0.0) for r in runs),
+                "runs": len(runs),
+            }
         imp = results["import"]
         figures[f"import_{case}_s"] = round(imp["seconds"], 3)
         figures[f"peak_rss_mb_{case}"] = round(imp["peak_rss_mb"], 1)
@@ -141,7 +164,9 @@ def main() -> None:
         figures[f"import_vs_raw_read_{case}"] = round(imp["seconds"] / results["raw"]["seconds"], 2)
         if "shape_keys" in results:
             figures[f"shape_keys_{case}_s"] = round(results["shape_keys"]["seconds"], 3)
-            figures[f"shape_keys_vs_import_{case}"] = round(results["shape_keys"]["seconds"] / imp["seconds"], 1)
+            figures[f"shape_keys_vs_import_{case}"] = round(
+                results["shape_keys"]["seconds"] / imp["seconds"], 1
+            )
         for mode, r in results.items():
             rows.append((case, f"{raw_mb:.0f} MB", mode, r["runs"], r["seconds"], r["peak_rss_mb"]))
 
@@ -149,8 +174,10 @@ def main() -> None:
     print(f"{'case':<10} {'raw data':>9} {'what':<11} {'runs':>4} {'median s':>9} {'peak RSS MB':>12}")
     for case, raw, mode, n, sec, rss in rows:
         print(f"{case:<10} {raw:>9} {mode:<11} {n:>4} {sec:>9.3f} {rss:>12.0f}")
-    print("raw = np.load + finite check of vertices.npy; import = File > Import > Head Take (validation, "
-          "head pose fit, PC2 streams, objects); shape_keys = a naive importer storing frames as shape keys")
+    print(
+        "raw = np.load + finite check of vertices.npy; import = File > Import > Head Take (validation, "
+        "head pose fit, PC2 streams, objects); shape_keys = a naive importer storing frames as shape keys"
+    )
     figures["machine"] = machine()
     print(json.dumps(figures))
 

@@ -17,6 +17,7 @@ On the 10,000-vertex sample take, from NeP's held-out camera (index 4 of 12 over
   edit: error at the vertices and at a million sample-like points, and the time of each.
 Prints a table, then one JSON line.
 """
+
 from __future__ import annotations
 
 import argparse
@@ -47,10 +48,13 @@ def main() -> None:
     args = parser.parse_args()
 
     import package
+
     package.load()
-    import build_extension
     import bpy
+    import build_extension
     import cv2
+    from import_take import machine
+
     from headtake.core import head_field as HF
     from headtake.core import radiance as R
     from headtake.core.cameras import PRESETS
@@ -58,7 +62,6 @@ def main() -> None:
     from headtake.core.take import write_take
     from headtake.core.texture_io import read_texture
     from headtake.sample_scenes.sample_take import build_sample_take
-    from import_take import machine
 
     work = Path(tempfile.mkdtemp(prefix="headtake-radiance-"))
     take, texture, _ = build_sample_take(vertex_count=10000, frame_count=90, texture_size=1024)
@@ -75,8 +78,11 @@ def main() -> None:
     field = HF.from_take(take.faces, take.uvs, tex)
 
     names = [cp.name for cp in take.control_points]
-    gap = np.linalg.norm(take.vertices[:, take.control_points[names.index("upper_lip_center")].vertex]
-                         - take.vertices[:, take.control_points[names.index("lower_lip_center")].vertex], axis=1)
+    gap = np.linalg.norm(
+        take.vertices[:, take.control_points[names.index("upper_lip_center")].vertex]
+        - take.vertices[:, take.control_points[names.index("lower_lip_center")].vertex],
+        axis=1,
+    )
     frames = [0, int(np.argmax(gap))]
     psnrs, ious, core_times = [], [], []
     for frame in frames:
@@ -86,7 +92,9 @@ def main() -> None:
         v = take.vertices[frame]
         for _ in range(args.runs):
             t0 = time.perf_counter()
-            colour, alpha, _d = HF.render_view_fast(field, np.asarray(v, np.float64), cam["K"], cam["camera_to_world"], W, H)
+            colour, alpha, _d = HF.render_view_fast(
+                field, np.asarray(v, np.float64), cam["K"], cam["camera_to_world"], W, H
+            )
             core_times.append((frame, time.perf_counter() - t0))
         seen = ref.sum(-1) > 0
         psnrs.append(psnr(colour, ref, seen | (alpha > 0.01)))
@@ -114,9 +122,10 @@ def main() -> None:
     samples = W * H * 128
     peak_mb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
     import tracemalloc
+
     tracemalloc.start()
     HF.render_view_fast(field, v0, cam["K"], cam["camera_to_world"], W, H)
-    core_alloc_mb = tracemalloc.get_traced_memory()[1] / 2 ** 20
+    core_alloc_mb = tracemalloc.get_traced_memory()[1] / 2**20
     tracemalloc.stop()
 
     torch_s = torch_vs_numpy = None
@@ -126,6 +135,7 @@ def main() -> None:
         torch = None
     if torch is not None:
         import torch_dense
+
         torch.set_num_threads(os.cpu_count() or 1)
         o, d = R.camera_rays(cam["K"], cam["camera_to_world"], W, H)
         t0 = time.perf_counter()
@@ -135,6 +145,7 @@ def main() -> None:
 
     # the warp on a coarse grid: a 10 mm push of the nose tip, radius 25 mm, among all 96 points
     from headtake.core import warp as WARP
+
     controls = v0[[cp.vertex for cp in take.control_points]]
     disp = np.zeros_like(controls)
     disp[names.index("nose_tip")] = (0.0, -0.010, 0.0)
@@ -153,10 +164,14 @@ def main() -> None:
         grid = WARP.WarpGrid(lo, hi, controls, disp, radii, mode, cells=32)
         grid_c = grid(cloud)
         grid_c_s = time.perf_counter() - t0
-        warp_rows[mode] = dict(vertex_max=float(np.linalg.norm(grid(v0) - exact_v, axis=1).max() * 1000),
-                               cloud_max=float(np.linalg.norm(grid_c - exact_c, axis=1).max() * 1000),
-                               cloud_median=float(np.median(np.linalg.norm(grid_c - exact_c, axis=1)) * 1000),
-                               exact_v_s=exact_v_s, exact_c_s=exact_c_s, grid_c_s=grid_c_s)
+        warp_rows[mode] = dict(
+            vertex_max=float(np.linalg.norm(grid(v0) - exact_v, axis=1).max() * 1000),
+            cloud_max=float(np.linalg.norm(grid_c - exact_c, axis=1).max() * 1000),
+            cloud_median=float(np.median(np.linalg.norm(grid_c - exact_c, axis=1)) * 1000),
+            exact_v_s=exact_v_s,
+            exact_c_s=exact_c_s,
+            grid_c_s=grid_c_s,
+        )
 
     # what the per-frame mesh buys over the warp alone (NeP without its time-conditioned field):
     # the open-mouth frame made from the rest frame by its head pose and the 96 control points
@@ -165,11 +180,14 @@ def main() -> None:
     rest, target = np.asarray(take.vertices[0], np.float64), np.asarray(take.vertices[open_frame], np.float64)
     # NeP's scheme: the head's rigid pose (Kabsch on the stable vertices), then the warp in head space
     from headtake.core.pose import rigid_fit
+
     stable = take.stable_vertices
     rot, trans = rigid_fit(rest[stable], target[None, stable])
     rot, trans = rot[0], trans[0]
-    head_cps = (target[cps] - trans) @ rot          # R^T (x - t): the target points in the rest head's frame
-    warped = rest + WARP.warp_displacement(rest, rest[cps], head_cps - rest[cps], np.full(len(cps), 0.03), "NEP")
+    head_cps = (target[cps] - trans) @ rot  # R^T (x - t): the target points in the rest head's frame
+    warped = rest + WARP.warp_displacement(
+        rest, rest[cps], head_cps - rest[cps], np.full(len(cps), 0.03), "NEP"
+    )
     warped = warped @ rot.T + trans
     ref = read_texture(work / f"cycles{open_frame}" / f"{cams[0].name}.png")[..., :3]
     seen = ref.sum(-1) > 0
@@ -180,39 +198,64 @@ def main() -> None:
     print(f"\nmachine: {machine()}")
     print(f"{'path':<46} {'seconds per frame':>18} {'samples/s':>12}")
     print(f"{'core (empty space skipped)':<46} {core_s:>18.3f} {samples / core_s:>12.3g}")
-    print(f"{'dense reference, NumPy (grids built in %.2f s)' % build_s:<46} {dense_s:>18.1f} {samples / dense_s:>12.3g}")
+    print(
+        f"{'dense reference, NumPy (grids built in %.2f s)' % build_s:<46} {dense_s:>18.1f} {samples / dense_s:>12.3g}"
+    )
     if torch_s is not None:
-        print(f"{'dense reference, torch %s CPU' % torch.__version__:<46} {torch_s:>18.1f} {samples / torch_s:>12.3g}")
+        print(
+            f"{'dense reference, torch %s CPU' % torch.__version__:<46} {torch_s:>18.1f} {samples / torch_s:>12.3g}"
+        )
     else:
         print(f"{'dense reference, torch':<46} {'(torch not installed)':>18}")
-    print(f"speedup {dense_s / core_s_same_frame:.1f}x on frame {frames[0]} (core {core_s_same_frame:.3f} s there, "
-          f"runs interleaved with the dense ones; dense runs {', '.join(f'{t:.1f}' for t in dense_times)} s); "
-          f"core vs dense {core_vs_dense:.1f} dB"
-          + (f"; torch vs NumPy dense {torch_vs_numpy:.0f} dB" if torch_vs_numpy is not None else "")
-          + f"; core vs Cycles {min(psnrs):.1f} dB (min over frames {frames}), alpha IoU {min(ious):.4f}")
-    print(f"peak RSS {peak_mb:.0f} MB (Blender included); the core's own peak allocation {core_alloc_mb:.0f} MB")
+    print(
+        f"speedup {dense_s / core_s_same_frame:.1f}x on frame {frames[0]} (core {core_s_same_frame:.3f} s there, "
+        f"runs interleaved with the dense ones; dense runs {', '.join(f'{t:.1f}' for t in dense_times)} s); "
+        f"core vs dense {core_vs_dense:.1f} dB"
+        + (f"; torch vs NumPy dense {torch_vs_numpy:.0f} dB" if torch_vs_numpy is not None else "")
+        + f"; core vs Cycles {min(psnrs):.1f} dB (min over frames {frames}), alpha IoU {min(ious):.4f}"
+    )
+    print(
+        f"peak RSS {peak_mb:.0f} MB (Blender included); the core's own peak allocation {core_alloc_mb:.0f} MB"
+    )
     for mode, row in warp_rows.items():
-        print(f"warp ({mode}) on a 32^3 grid vs exact, 10 mm nose push: vertices max {row['vertex_max']:.3f} mm; "
-              f"1M points max {row['cloud_max']:.3f} mm, median {row['cloud_median']:.5f} mm; 1M points exact "
-              f"{row['exact_c_s']:.2f} s, grid {row['grid_c_s']:.3f} s (the 10K vertices exactly: "
-              f"{row['exact_v_s'] * 1000:.1f} ms)")
-    print(f"open-mouth frame {open_frame} from the rest frame by head pose and control-point warp alone: {warp_only_psnr:.1f} dB, "
-          f"IoU {warp_only_iou:.4f} against Cycles (the per-frame mesh: {psnrs[1]:.1f} dB, IoU {ious[1]:.4f})")
-    print(json.dumps({"core_s_512x374": round(core_s, 3), "dense_s_512x374": round(dense_s, 1),
-                      "speedup_vs_dense": round(dense_s / core_s_same_frame, 1),
-                      "core_s_frame0": round(core_s_same_frame, 3),
-                      "torch_dense_s_512x374": None if torch_s is None else round(torch_s, 1),
-                      "psnr_vs_cycles_db_min": round(min(psnrs), 2), "alpha_iou_min": round(min(ious), 4),
-                      "core_vs_dense_psnr_db": round(core_vs_dense, 2),
-                      "torch_vs_numpy_dense_psnr_db": None if torch_vs_numpy is None else round(min(torch_vs_numpy, 999.0), 1),
-                      "samples_per_s_core": round(samples / core_s), "samples_per_s_dense": round(samples / dense_s),
-                      "peak_rss_mb": round(peak_mb), "core_peak_alloc_mb": round(core_alloc_mb),
-                      "warp_grid_error_mm_max": {m: round(r["cloud_max"], 4) for m, r in warp_rows.items()},
-                      "warp_grid_vertex_error_mm_max": {m: round(r["vertex_max"], 4) for m, r in warp_rows.items()},
-                      "warp_exact_1m_s": {m: round(r["exact_c_s"], 2) for m, r in warp_rows.items()},
-                      "warp_grid_1m_s": {m: round(r["grid_c_s"], 3) for m, r in warp_rows.items()},
-                      "warp_only_psnr_db": round(warp_only_psnr, 2), "warp_only_iou": round(warp_only_iou, 4),
-                      "machine": machine()}))
+        print(
+            f"warp ({mode}) on a 32^3 grid vs exact, 10 mm nose push: vertices max {row['vertex_max']:.3f} mm; "
+            f"1M points max {row['cloud_max']:.3f} mm, median {row['cloud_median']:.5f} mm; 1M points exact "
+            f"{row['exact_c_s']:.2f} s, grid {row['grid_c_s']:.3f} s (the 10K vertices exactly: "
+            f"{row['exact_v_s'] * 1000:.1f} ms)"
+        )
+    print(
+        f"open-mouth frame {open_frame} from the rest frame by head pose and control-point warp alone: {warp_only_psnr:.1f} dB, "
+        f"IoU {warp_only_iou:.4f} against Cycles (the per-frame mesh: {psnrs[1]:.1f} dB, IoU {ious[1]:.4f})"
+    )
+    print(
+        json.dumps(
+            {
+                "core_s_512x374": round(core_s, 3),
+                "dense_s_512x374": round(dense_s, 1),
+                "speedup_vs_dense": round(dense_s / core_s_same_frame, 1),
+                "core_s_frame0": round(core_s_same_frame, 3),
+                "torch_dense_s_512x374": None if torch_s is None else round(torch_s, 1),
+                "psnr_vs_cycles_db_min": round(min(psnrs), 2),
+                "alpha_iou_min": round(min(ious), 4),
+                "core_vs_dense_psnr_db": round(core_vs_dense, 2),
+                "torch_vs_numpy_dense_psnr_db": None
+                if torch_vs_numpy is None
+                else round(min(torch_vs_numpy, 999.0), 1),
+                "samples_per_s_core": round(samples / core_s),
+                "samples_per_s_dense": round(samples / dense_s),
+                "peak_rss_mb": round(peak_mb),
+                "core_peak_alloc_mb": round(core_alloc_mb),
+                "warp_grid_error_mm_max": {m: round(r["cloud_max"], 4) for m, r in warp_rows.items()},
+                "warp_grid_vertex_error_mm_max": {m: round(r["vertex_max"], 4) for m, r in warp_rows.items()},
+                "warp_exact_1m_s": {m: round(r["exact_c_s"], 2) for m, r in warp_rows.items()},
+                "warp_grid_1m_s": {m: round(r["grid_c_s"], 3) for m, r in warp_rows.items()},
+                "warp_only_psnr_db": round(warp_only_psnr, 2),
+                "warp_only_iou": round(warp_only_iou, 4),
+                "machine": machine(),
+            }
+        )
+    )
 
 
 if __name__ == "__main__":

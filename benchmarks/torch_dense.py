@@ -5,6 +5,7 @@ the frame's triangle grids (built once by the NumPy core and shared, as tensors)
 the shell's entry (the last rays marched in blocks), 64 stratified samples over the box, 64 samples across the shell found (or from
 the coarse weights), exact closest points for every sample, compositing.
 """
+
 from __future__ import annotations
 
 import numpy as np
@@ -40,7 +41,9 @@ class TorchGrid:
         count = stop - start
         first = torch.cumsum(count, 0) - count
         pair_point = torch.repeat_interleave(torch.arange(len(idx)), count)
-        pair_tri = self.cell_tris[torch.repeat_interleave(start - first, count) + torch.arange(int(count.sum()))]
+        pair_tri = self.cell_tris[
+            torch.repeat_interleave(start - first, count) + torch.arange(int(count.sum()))
+        ]
         return cid, idx, pair_point, pair_tri
 
     def closest(self, p, limit):
@@ -52,7 +55,7 @@ class TorchGrid:
         if not len(idx):
             return dist, face, bary
         q = p[idx][pp]
-        plane = (torch.abs(((q - self.tri[pt, 0]) * self.normal[pt]).sum(1)) <= limit)
+        plane = torch.abs(((q - self.tri[pt, 0]) * self.normal[pt]).sum(1)) <= limit
         d2 = torch.full((len(q),), float("inf"), dtype=torch.float64)
         bc = torch.zeros((len(q), 3), dtype=torch.float64)
         tri = self.tri[pt[plane]]
@@ -64,7 +67,7 @@ class TorchGrid:
         keep = torch.ones(len(owner), dtype=torch.bool)
         keep[1:] = owner[1:] != owner[:-1]
         chosen = at_min[keep]
-        near = best <= limit ** 2
+        near = best <= limit**2
         sel = idx[near]
         dist[sel] = torch.sqrt(best[near])
         face[sel] = pt[chosen[near]]
@@ -90,7 +93,7 @@ class TorchGrid:
             q = p[idx][pp]
             plane = torch.abs(((q - self.tri[pt, 0]) * self.normal[pt]).sum(1))
             box = torch.clamp(torch.maximum(self.tri_lo[pt] - q, q - self.tri_hi[pt]), min=0.0)
-            lb = torch.maximum(plane, torch.sqrt((box ** 2).sum(1)))
+            lb = torch.maximum(plane, torch.sqrt((box**2).sum(1)))
             seg = torch.full((len(idx),), float("inf"), dtype=torch.float64).scatter_reduce(0, pp, lb, "amin")
             bound[idx] = torch.clamp(seg, max=self.radius)
         return bound
@@ -108,20 +111,27 @@ def closest_on_triangles(p, a, b, c):
     den = va + vb + vc
     v, w = vb / den, vc / den
     zero, one = torch.zeros_like(d1), torch.ones_like(d1)
-    cases = [((va <= 0) & (d4 - d3 >= 0) & (d5 - d6 >= 0), 1 - s_bc, s_bc),
-             ((vb <= 0) & (d2 >= 0) & (d6 <= 0), zero, s_ac), ((d6 >= 0) & (d5 <= d6), zero, one),
-             ((vc <= 0) & (d1 >= 0) & (d3 <= 0), s_ab, zero), ((d3 >= 0) & (d4 <= d3), one, zero),
-             ((d1 <= 0) & (d2 <= 0), zero, zero)]
-    for cond, cv, cw in cases:                    # lowest priority first, as np.select reversed
+    cases = [
+        ((va <= 0) & (d4 - d3 >= 0) & (d5 - d6 >= 0), 1 - s_bc, s_bc),
+        ((vb <= 0) & (d2 >= 0) & (d6 <= 0), zero, s_ac),
+        ((d6 >= 0) & (d5 <= d6), zero, one),
+        ((vc <= 0) & (d1 >= 0) & (d3 <= 0), s_ab, zero),
+        ((d3 >= 0) & (d4 <= d3), one, zero),
+        ((d1 <= 0) & (d2 <= 0), zero, zero),
+    ]
+    for cond, cv, cw in cases:  # lowest priority first, as np.select reversed
         v, w = torch.where(cond, cv, v), torch.where(cond, cw, w)
     bad = ~(torch.isfinite(v) & torch.isfinite(w))
     v, w = torch.where(bad, zero, v), torch.where(bad, zero, w)
     return torch.stack([1.0 - v - w, v, w], 1)
 
 
-def render(frame_field, origins: np.ndarray, dirs: np.ndarray, coarse: int = 64, fine: int = 64, chunk: int = 2048):
+def render(
+    frame_field, origins: np.ndarray, dirs: np.ndarray, coarse: int = 64, fine: int = 64, chunk: int = 2048
+):
     """Colour (R, 3), alpha (R,) of the dense reference, with torch."""
     from headtake.core import radiance
+
     head = frame_field.head
     w = head.width
     tau = head.optical_depth
@@ -143,16 +153,18 @@ def render(frame_field, origins: np.ndarray, dirs: np.ndarray, coarse: int = 64,
         return sigma, colour
 
     for s in range(0, len(origins), chunk):
-        o = torch.as_tensor(origins[s:s + chunk])
-        d = torch.as_tensor(dirs[s:s + chunk])
-        near = torch.as_tensor(near_np[s:s + chunk])
-        far = torch.as_tensor(far_np[s:s + chunk])
+        o = torch.as_tensor(origins[s : s + chunk])
+        d = torch.as_tensor(dirs[s : s + chunk])
+        near = torch.as_tensor(near_np[s : s + chunk])
+        far = torch.as_tensor(far_np[s : s + chunk])
         r = len(o)
         u = (torch.arange(coarse, dtype=torch.float64) + 0.5) / coarse
         t = near[:, None] + (far - near)[:, None] * u
         # skip to the first candidate bin, then sphere-trace
         half = ((far - near) / (2 * coarse))[:, None]
-        lb = bounds.lower_bound((o[:, None] + d[:, None] * t[..., None]).reshape(-1, 3), pairs=False).reshape(t.shape)
+        lb = bounds.lower_bound((o[:, None] + d[:, None] * t[..., None]).reshape(-1, 3), pairs=False).reshape(
+            t.shape
+        )
         maybe = lb <= half + w
         first = maybe.long().argmax(1)
         tt = torch.where(maybe.any(1), t[torch.arange(r), first] - half[:, 0], far)
@@ -175,7 +187,7 @@ def render(frame_field, origins: np.ndarray, dirs: np.ndarray, coarse: int = 64,
             if len(active) < frame_field.MARCH_BELOW:
                 break
         k = torch.arange(frame_field.MARCH_BLOCK, dtype=torch.float64) * 2 * w
-        for _ in range(2000):                      # the rays left, in blocks of points 2 w apart
+        for _ in range(2000):  # the rays left, in blocks of points 2 w apart
             if not len(active):
                 break
             lb = bounds.lower_bound(o[active] + tt[active, None] * d[active])
@@ -209,7 +221,9 @@ def render(frame_field, origins: np.ndarray, dirs: np.ndarray, coarse: int = 64,
             cos = torch.abs((d[found] * n).sum(1)).clamp(0.05, 1.0)
             lo = torch.maximum(entry[found] - 2.5 * w, near[found])
             hi = torch.minimum(entry[found] + 2.2 * w / cos, far[found])
-            edges[found] = lo[:, None] + (hi - lo)[:, None] * torch.linspace(0, 1, coarse + 1, dtype=torch.float64)
+            edges[found] = lo[:, None] + (hi - lo)[:, None] * torch.linspace(
+                0, 1, coarse + 1, dtype=torch.float64
+            )
             pdf[found] = 1.0
         t2 = importance(edges, pdf, fine)
         t = torch.sort(torch.cat([t, t2], 1), 1).values
@@ -217,8 +231,8 @@ def render(frame_field, origins: np.ndarray, dirs: np.ndarray, coarse: int = 64,
         sig, col = sig.reshape(t.shape), col.reshape(r, -1, 3)
         edges = torch.cat([near[:, None], 0.5 * (t[:, 1:] + t[:, :-1]), far[:, None]], 1)
         wts = weights(sig, torch.diff(edges, dim=1).clamp(min=0))
-        out_c[s:s + chunk] = torch.einsum("rs,rsc->rc", wts, col).numpy()
-        out_a[s:s + chunk] = wts.sum(1).numpy()
+        out_c[s : s + chunk] = torch.einsum("rs,rsc->rc", wts, col).numpy()
+        out_a[s : s + chunk] = wts.sum(1).numpy()
     return out_c, out_a
 
 

@@ -8,6 +8,7 @@
   take's known albedo, projected into a 1024 x 1024 texture (time, and PSNR on seen texels).
 Medians of `--runs`. Prints a table, then one JSON line.
 """
+
 from __future__ import annotations
 
 import argparse
@@ -68,9 +69,13 @@ def main() -> None:
     args = parser.parse_args()
 
     import package
+
     package.load()
-    import build_extension
     import bpy
+    import build_extension
+    import cv2
+    from import_take import machine
+
     from headtake.core import uv
     from headtake.core.cameras import arc_rig
     from headtake.core.project import project_views, psnr, surface_map
@@ -78,8 +83,6 @@ def main() -> None:
     from headtake.core.texture_io import read_texture
     from headtake.sample_scenes.head import build_head
     from headtake.sample_scenes.sample_take import build_sample_take
-    from import_take import machine
-    import cv2
 
     figures, rows = {}, []
     for n in (10000, 36942):
@@ -91,14 +94,30 @@ def main() -> None:
         sq = uv.uv_quality(head.vertices, head.faces, smart_uvs)
         figures[f"unwrap_{tag}_s"] = round(seconds, 3)
         figures[f"smart_project_{tag}_s"] = round(smart_s, 3)
-        for name, sec, qq, charts in (("xatlas (Head Take)", seconds, q, info["charts"]),
-                                      ("Smart UV Project", smart_s, sq, None)):
-            rows.append((n, name, sec, qq["angle_mean"], qq["area_distortion_mean"], qq["texel_use"],
-                         qq["overlap_texels"], charts))
+        for name, sec, qq, charts in (
+            ("xatlas (Head Take)", seconds, q, info["charts"]),
+            ("Smart UV Project", smart_s, sq, None),
+        ):
+            rows.append(
+                (
+                    n,
+                    name,
+                    sec,
+                    qq["angle_mean"],
+                    qq["area_distortion_mean"],
+                    qq["texel_use"],
+                    qq["overlap_texels"],
+                    charts,
+                )
+            )
         if n == 10000:
-            figures.update(angle_10k=round(q["angle_mean"], 5), area_distortion_10k=round(q["area_distortion_mean"], 4),
-                           texel_use_10k=round(q["texel_use"], 4), overlap_texels_10k=q["overlap_texels"],
-                           charts_10k=info["charts"])
+            figures.update(
+                angle_10k=round(q["angle_mean"], 5),
+                area_distortion_10k=round(q["area_distortion_mean"], 4),
+                texel_use_10k=round(q["texel_use"], 4),
+                overlap_texels_10k=q["overlap_texels"],
+                charts_10k=info["charts"],
+            )
 
     # Projection: 12 flat Cycles views of the sample take's albedo, into 1024 x 1024.
     work = Path(tempfile.mkdtemp(prefix="headtake-unwrap-"))
@@ -110,8 +129,15 @@ def main() -> None:
     bpy.ops.headtake.import_take(filepath=str(folder / "take.json"))
     s = next(c for c in bpy.data.collections if c.headtake.is_take).headtake
     nose = take.vertices[0][[cp.vertex for cp in take.control_points if cp.name == "nose_tip"]][0]
-    rig = arc_rig(count=12, arc_degrees=120, distance=0.75, width=512, height=374, fov_degrees=26,
-                  facing=tuple(nose - take.vertices[0].mean(0)))
+    rig = arc_rig(
+        count=12,
+        arc_degrees=120,
+        distance=0.75,
+        width=512,
+        height=374,
+        fov_degrees=26,
+        facing=tuple(nose - take.vertices[0].mean(0)),
+    )
     coll = bpy.data.collections.new("rig")
     bpy.context.scene.collection.children.link(coll)
     cams = rig_objects.create_rig(rig, coll, bpy.context.scene)
@@ -122,19 +148,31 @@ def main() -> None:
     verts = np.asarray(take.vertices[0], np.float64)
     surface = surface_map(verts, take.faces, take.uvs, 1024)
     project_s, (got, weight, _) = timed(
-        lambda: project_views(verts, take.faces, take.uvs, rig["cameras"], images, 1024, surface=surface), args.runs)
+        lambda: project_views(verts, take.faces, take.uvs, rig["cameras"], images, 1024, surface=surface),
+        args.runs,
+    )
     truth = texture.astype(np.float32) / 255.0
     value = psnr(got, truth, weight > 0)
-    figures.update(project_12views_s=round(project_s, 3), projection_psnr_db=round(value, 2),
-                   render_12views_s=round(render_s, 2), seen_texels=round(float((weight > 0)[surface.inside].mean()), 3))
+    figures.update(
+        project_12views_s=round(project_s, 3),
+        projection_psnr_db=round(value, 2),
+        render_12views_s=round(render_s, 2),
+        seen_texels=round(float((weight > 0)[surface.inside].mean()), 3),
+    )
 
     print(f"\nmachine: {machine()}")
-    print(f"{'vertices':>8}  {'unwrap':<20} {'median s':>8} {'angle':>8} {'area':>7} {'texel use':>9} {'overlaps':>8} {'charts':>6}")
+    print(
+        f"{'vertices':>8}  {'unwrap':<20} {'median s':>8} {'angle':>8} {'area':>7} {'texel use':>9} {'overlaps':>8} {'charts':>6}"
+    )
     for n, name, sec, ang, area, use, ov, charts in rows:
-        print(f"{n:>8}  {name:<20} {sec:>8.3f} {ang:>8.4f} {area:>7.3f} {use:>9.1%} {ov:>8} {charts if charts else '':>6}")
-    print(f"projection: 12 views 512x374 -> 1024x1024 in {project_s:.3f} s (median of {args.runs}), "
-          f"PSNR {value:.2f} dB on seen texels ({figures['seen_texels']:.0%} of the layout); the 12 flat "
-          f"Cycles renders took {render_s:.1f} s")
+        print(
+            f"{n:>8}  {name:<20} {sec:>8.3f} {ang:>8.4f} {area:>7.3f} {use:>9.1%} {ov:>8} {charts if charts else '':>6}"
+        )
+    print(
+        f"projection: 12 views 512x374 -> 1024x1024 in {project_s:.3f} s (median of {args.runs}), "
+        f"PSNR {value:.2f} dB on seen texels ({figures['seen_texels']:.0%} of the layout); the 12 flat "
+        f"Cycles renders took {render_s:.1f} s"
+    )
     figures["machine"] = machine()
     print(json.dumps(figures))
 

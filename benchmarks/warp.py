@@ -13,6 +13,7 @@ the same object evaluated without the warp (the frame cache alone). Also: the la
 between bound and spatial over the take (mm), and the Propagate Edit operator on a 1,000-frame take.
 Prints a table, then one JSON line.
 """
+
 from __future__ import annotations
 
 import argparse
@@ -52,14 +53,26 @@ def reevaluate(bpy, obj):
     def run():
         obj.update_tag()
         bpy.context.evaluated_depsgraph_get().update()
+
     return run
 
 
 def make_edit(bpy, s):
     """Move 12 control points on the current frame and propagate them."""
-    names = ["nose_tip", "nose_left_ala", "nose_right_ala", "left_upper_lid_inner", "left_upper_lid_outer",
-             "right_upper_lid_inner", "right_upper_lid_outer", "mouth_left_corner", "mouth_right_corner",
-             "left_brow_2", "right_brow_2", "upper_lip_center"]
+    names = [
+        "nose_tip",
+        "nose_left_ala",
+        "nose_right_ala",
+        "left_upper_lid_inner",
+        "left_upper_lid_outer",
+        "right_upper_lid_inner",
+        "right_upper_lid_outer",
+        "mouth_left_corner",
+        "mouth_right_corner",
+        "left_brow_2",
+        "right_brow_2",
+        "upper_lip_center",
+    ]
     rng = np.random.default_rng(0)
     for n in names:
         obj = next(o for o in s.control_tracks.children if o.name == f"CP {n}")
@@ -69,8 +82,12 @@ def make_edit(bpy, s):
 
 def add_hooks(bpy, s, radii):
     head = s.head
-    for k, obj in enumerate(sorted((o for o in s.control_tracks.children if o.headtake.role == "CONTROL_POINT"),
-                                   key=lambda o: o.headtake.control_index)):
+    for k, obj in enumerate(
+        sorted(
+            (o for o in s.control_tracks.children if o.headtake.role == "CONTROL_POINT"),
+            key=lambda o: o.headtake.control_index,
+        )
+    ):
         hook = head.modifiers.new(f"Hook {k}", "HOOK")
         hook.object = obj
         hook.falloff_type = "SMOOTH"
@@ -86,15 +103,17 @@ def main() -> None:
     args = parser.parse_args()
 
     import package
+
     package.load()
+    import bpy
     import build_extension
-    from headtake.core import warp as W
+    from import_take import machine
+
     from headtake.core import edits as E
+    from headtake.core import warp as W
     from headtake.core.pose import rigid_fit
     from headtake.core.take import write_take
     from headtake.sample_scenes.sample_take import build_sample_take
-    from import_take import machine
-    import bpy
 
     work = Path(tempfile.mkdtemp(prefix="headtake-warp-"))
     ext = build_extension.build_and_install(work)
@@ -131,10 +150,13 @@ def main() -> None:
         radii = np.array([cp.radius for cp in take.control_points])
         edits = ext.addon.take_edits.core_edit_list(s)
         rot, _ = rigid_fit(take.vertices[0, take.stable_vertices], take.vertices[:, take.stable_vertices])
-        disp = E.propagated_displacements(rot, [E.Edit(e.name, e.deltas, weights=e.weights) for e in edits],
-                                          take.frame_count)
+        disp = E.propagated_displacements(
+            rot, [E.Edit(e.name, e.deltas, weights=e.weights) for e in edits], take.frame_count
+        )
         v = take.vertices[frame].astype(np.float64)
-        numpy_ms = median_ms(lambda: W.warp_displacement(v, controls[frame], disp[frame], radii), max(5, args.runs // 3))
+        numpy_ms = median_ms(
+            lambda: W.warp_displacement(v, controls[frame], disp[frame], radii), max(5, args.runs // 3)
+        )
         rows.append((n, "NumPy core/warp.py", numpy_ms))
 
         if n == 36942:
@@ -157,7 +179,9 @@ def main() -> None:
             add_hooks(bpy, s, radii)
             before = np.empty(n * 3, np.float32)
             bpy.context.evaluated_depsgraph_get().update()
-            s.head.evaluated_get(bpy.context.evaluated_depsgraph_get()).data.vertices.foreach_get("co", before)
+            s.head.evaluated_get(bpy.context.evaluated_depsgraph_get()).data.vertices.foreach_get(
+                "co", before
+            )
             for obj in s.control_tracks.children:  # the hand-built rig, dragged the same way
                 obj.location = (obj.location[0] + 0.001, obj.location[1], obj.location[2])
             hooks = median_ms(reevaluate(bpy, s.head), args.runs) - base
@@ -190,11 +214,15 @@ def main() -> None:
     for n, what, ms in rows:
         print(f"{n:>8}  {what:<32} {ms:>12.2f}")
     spatial_big = figures["gn_spatial_ms_36942"]
-    print(f"ratios at 36,942: hooks / spatial {figures['hooks_ms_36942'] / spatial_big:.2f}, "
-          f"numpy / spatial {figures['numpy_ms_36942'] / spatial_big:.2f}, "
-          f"spatial / bound {spatial_big / max(figures['gn_bound_ms_36942'], 1e-6):.1f}")
-    print(f"bound vs spatial over the take: {figures['bound_vs_spatial_max_mm']} mm; "
-          f"Propagate Edit, 96 points, 1,000 frames: {figures['propagate_1000_frames_s']} s")
+    print(
+        f"ratios at 36,942: hooks / spatial {figures['hooks_ms_36942'] / spatial_big:.2f}, "
+        f"numpy / spatial {figures['numpy_ms_36942'] / spatial_big:.2f}, "
+        f"spatial / bound {spatial_big / max(figures['gn_bound_ms_36942'], 1e-6):.1f}"
+    )
+    print(
+        f"bound vs spatial over the take: {figures['bound_vs_spatial_max_mm']} mm; "
+        f"Propagate Edit, 96 points, 1,000 frames: {figures['propagate_1000_frames_s']} s"
+    )
     figures["machine"] = machine()
     print(json.dumps(figures))
 

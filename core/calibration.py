@@ -9,6 +9,7 @@ transforms.json (instant-ngp / nerfstudio): `camera_model` "OPENCV", per-frame `
 +Y up, looking down -Z), `mask_path`, `depth_file_path`, `time` in [0, 1], `camera`. Its `cx`, `cy`
 use the continuous convention (the image centre is w / 2), that is OpenCV's cx + 0.5.
 """
+
 from __future__ import annotations
 
 import json
@@ -24,6 +25,7 @@ FLIP = np.diag([1.0, -1.0, -1.0, 1.0])
 
 def write_opencv(rig: dict, path: str | Path) -> Path:
     import cv2
+
     path = Path(path)
     tmp = path.with_name(path.stem + ".partial" + path.suffix)
     fs = cv2.FileStorage(str(tmp), cv2.FILE_STORAGE_WRITE)
@@ -46,6 +48,7 @@ def write_opencv(rig: dict, path: str | Path) -> Path:
 
 def read_opencv(path: str | Path) -> dict:
     import cv2
+
     path = Path(path)
     fs = cv2.FileStorage(str(path), cv2.FILE_STORAGE_READ)
     if not fs.isOpened():
@@ -65,23 +68,42 @@ def read_opencv(path: str | Path) -> dict:
             c2w = np.eye(4)
             c2w[:3, :3] = R.T
             c2w[:3, 3] = -R.T @ t
-            cams.append({"name": names[i] if i < len(names) else f"cam{i:02d}", "width": int(size[0]),
-                         "height": int(size[1]), "K": K, "camera_to_world": c2w,
-                         "distortion": [] if dist is None else dist.reshape(-1).tolist()})
+            cams.append(
+                {
+                    "name": names[i] if i < len(names) else f"cam{i:02d}",
+                    "width": int(size[0]),
+                    "height": int(size[1]),
+                    "K": K,
+                    "camera_to_world": c2w,
+                    "distortion": [] if dist is None else dist.reshape(-1).tolist(),
+                }
+            )
     finally:
         fs.release()
     return {"cameras": cams}
 
 
-def transforms_frame(cam: dict, file_path: str, time: float, mask_path: str | None = None,
-                     depth_path: str | None = None) -> dict:
+def transforms_frame(
+    cam: dict, file_path: str, time: float, mask_path: str | None = None, depth_path: str | None = None
+) -> dict:
     K = np.asarray(cam["K"], np.float64)
     dist = list(cam.get("distortion") or []) + [0.0] * 5
-    frame = {"file_path": file_path, "camera": cam["name"], "time": float(time),
-             "transform_matrix": (np.asarray(cam["camera_to_world"], np.float64) @ FLIP).tolist(),
-             "fl_x": float(K[0, 0]), "fl_y": float(K[1, 1]), "cx": float(K[0, 2] + 0.5),
-             "cy": float(K[1, 2] + 0.5), "w": int(cam["width"]), "h": int(cam["height"]),
-             "k1": float(dist[0]), "k2": float(dist[1]), "p1": float(dist[2]), "p2": float(dist[3])}
+    frame = {
+        "file_path": file_path,
+        "camera": cam["name"],
+        "time": float(time),
+        "transform_matrix": (np.asarray(cam["camera_to_world"], np.float64) @ FLIP).tolist(),
+        "fl_x": float(K[0, 0]),
+        "fl_y": float(K[1, 1]),
+        "cx": float(K[0, 2] + 0.5),
+        "cy": float(K[1, 2] + 0.5),
+        "w": int(cam["width"]),
+        "h": int(cam["height"]),
+        "k1": float(dist[0]),
+        "k2": float(dist[1]),
+        "p1": float(dist[2]),
+        "p2": float(dist[3]),
+    }
     if mask_path:
         frame["mask_path"] = mask_path
     if depth_path:
@@ -113,8 +135,18 @@ def cameras_from_transforms(doc: dict) -> dict:
         if name in seen:
             continue
         seen.add(name)
-        K = np.array([[get("fl_x"), 0.0, get("cx") - 0.5], [0.0, get("fl_y"), get("cy") - 0.5], [0.0, 0.0, 1.0]])
+        K = np.array(
+            [[get("fl_x"), 0.0, get("cx") - 0.5], [0.0, get("fl_y"), get("cy") - 0.5], [0.0, 0.0, 1.0]]
+        )
         c2w = np.asarray(f["transform_matrix"], np.float64) @ FLIP
-        cams.append({"name": name, "width": int(get("w")), "height": int(get("h")), "K": K,
-                     "camera_to_world": c2w, "distortion": [get(k) or 0.0 for k in ("k1", "k2", "p1", "p2")]})
+        cams.append(
+            {
+                "name": name,
+                "width": int(get("w")),
+                "height": int(get("h")),
+                "K": K,
+                "camera_to_world": c2w,
+                "distortion": [get(k) or 0.0 for k in ("k1", "k2", "p1", "p2")],
+            }
+        )
     return {"cameras": cams}

@@ -5,6 +5,7 @@ in pixels, pixel centres at integer coordinates (a centred camera has cx = W / 2
 Blender: the camera looks down -Z with +Y up, so its axes are OpenCV's times diag(1, -1, -1); its
 image window is continuous, pixel i spanning [i, i + 1), so OpenCV's x equals Blender's x - 0.5.
 """
+
 from __future__ import annotations
 
 import math
@@ -12,13 +13,13 @@ import math
 import numpy as np
 
 FLIP = np.diag([1.0, -1.0, -1.0, 1.0])  # OpenCV camera axes <-> Blender camera axes
-SENSOR_WIDTH = 36.0                     # mm; any value works with sensor fit HORIZONTAL
+SENSOR_WIDTH = 36.0  # mm; any value works with sensor fit HORIZONTAL
 
 
 def project(points: np.ndarray, K: np.ndarray, camera_to_world: np.ndarray):
     """Pixels (N, 2) (OpenCV: x right, y down, centres at integers) and depths (N,) along +Z."""
     c2w = np.asarray(camera_to_world, np.float64)
-    rel = (np.asarray(points, np.float64) - c2w[:3, 3]) @ c2w[:3, :3]   # world -> camera: R^T (X - C)
+    rel = (np.asarray(points, np.float64) - c2w[:3, 3]) @ c2w[:3, :3]  # world -> camera: R^T (X - C)
     z = rel[:, 2]
     safe = np.where(np.abs(z) > 1e-12, z, 1e-12)
     px = K[0, 0] * rel[:, 0] / safe + K[0, 2]
@@ -41,13 +42,25 @@ def to_blender(K: np.ndarray, camera_to_world: np.ndarray, width: int, height: i
     }
 
 
-def from_blender(lens: float, sensor_width: float, shift_x: float, shift_y: float, matrix_world: np.ndarray,
-                 width: int, height: int, pixel_aspect: float = 1.0):
+def from_blender(
+    lens: float,
+    sensor_width: float,
+    shift_x: float,
+    shift_y: float,
+    matrix_world: np.ndarray,
+    width: int,
+    height: int,
+    pixel_aspect: float = 1.0,
+):
     """K (3, 3) and camera_to_world (4, 4) in OpenCV conventions of a Blender camera (fit HORIZONTAL)."""
     fx = lens * width / sensor_width
-    K = np.array([[fx, 0.0, width / 2.0 - 0.5 - shift_x * width],
-                  [0.0, fx * pixel_aspect, height / 2.0 - 0.5 + shift_y * width],
-                  [0.0, 0.0, 1.0]])
+    K = np.array(
+        [
+            [fx, 0.0, width / 2.0 - 0.5 - shift_x * width],
+            [0.0, fx * pixel_aspect, height / 2.0 - 0.5 + shift_y * width],
+            [0.0, 0.0, 1.0],
+        ]
+    )
     return K, np.asarray(matrix_world, np.float64) @ FLIP
 
 
@@ -66,9 +79,18 @@ def look_at(eye, target, up=(0.0, 0.0, 1.0)) -> np.ndarray:
     return m
 
 
-def arc_rig(count: int = 12, arc_degrees: float = 120.0, distance: float = 0.9, width: int = 512,
-            height: int = 374, fov_degrees: float = 24.0, target=(0.0, 0.0, -0.02), elevation_degrees=0.0,
-            facing=(0.0, -1.0, 0.0), prefix: str = "cam") -> dict:
+def arc_rig(
+    count: int = 12,
+    arc_degrees: float = 120.0,
+    distance: float = 0.9,
+    width: int = 512,
+    height: int = 374,
+    fov_degrees: float = 24.0,
+    target=(0.0, 0.0, -0.02),
+    elevation_degrees=0.0,
+    facing=(0.0, -1.0, 0.0),
+    prefix: str = "cam",
+) -> dict:
     """Cameras on a horizontal arc around `target`, centred on the `facing` direction (default -Y,
     the front of a take). NeP's rig: 12 cameras over about 120 degrees at 512 x 374."""
     fx = width / 2.0 / math.tan(math.radians(fov_degrees) / 2.0)
@@ -78,23 +100,49 @@ def arc_rig(count: int = 12, arc_degrees: float = 120.0, distance: float = 0.9, 
     cams = []
     for i in range(count):
         a = base + math.radians(arc_degrees) * ((i / (count - 1) - 0.5) if count > 1 else 0.0)
-        eye = np.asarray(target) + distance * np.array([math.cos(a) * math.cos(el), math.sin(a) * math.cos(el),
-                                                         math.sin(el)])
-        cams.append({"name": f"{prefix}{i:02d}", "width": width, "height": height, "K": K.copy(),
-                     "camera_to_world": look_at(eye, target), "distortion": []})
+        eye = np.asarray(target) + distance * np.array(
+            [math.cos(a) * math.cos(el), math.sin(a) * math.cos(el), math.sin(el)]
+        )
+        cams.append(
+            {
+                "name": f"{prefix}{i:02d}",
+                "width": width,
+                "height": height,
+                "K": K.copy(),
+                "camera_to_world": look_at(eye, target),
+                "distortion": [],
+            }
+        )
     return {"cameras": cams}
 
 
-def ring_rig(rings=((0.0, 8),), span_degrees: float = 360.0, distance: float = 0.9, width: int = 512,
-             height: int = 374, fov_degrees: float = 24.0, target=(0.0, 0.0, -0.02), facing=(0.0, -1.0, 0.0),
-             prefix: str = "cam") -> dict:
+def ring_rig(
+    rings=((0.0, 8),),
+    span_degrees: float = 360.0,
+    distance: float = 0.9,
+    width: int = 512,
+    height: int = 374,
+    fov_degrees: float = 24.0,
+    target=(0.0, 0.0, -0.02),
+    facing=(0.0, -1.0, 0.0),
+    prefix: str = "cam",
+) -> dict:
     """Cameras on horizontal rings: `rings` is ((elevation_degrees, count), ...), each ring spanning
     `span_degrees` of azimuth centred on `facing`."""
     cams, i = [], 0
     for elevation, count in rings:
-        sub = arc_rig(count=count, arc_degrees=span_degrees * (1 - 1.0 / count) if span_degrees >= 360 else span_degrees,
-                      distance=distance, width=width, height=height, fov_degrees=fov_degrees, target=target,
-                      elevation_degrees=elevation, facing=facing, prefix=prefix)
+        sub = arc_rig(
+            count=count,
+            arc_degrees=span_degrees * (1 - 1.0 / count) if span_degrees >= 360 else span_degrees,
+            distance=distance,
+            width=width,
+            height=height,
+            fov_degrees=fov_degrees,
+            target=target,
+            elevation_degrees=elevation,
+            facing=facing,
+            prefix=prefix,
+        )
         for cam in sub["cameras"]:
             cam["name"] = f"{prefix}{i:02d}"
             cams.append(cam)
@@ -102,9 +150,16 @@ def ring_rig(rings=((0.0, 8),), span_degrees: float = 360.0, distance: float = 0
     return {"cameras": cams}
 
 
-def sphere_rig(count: int = 24, distance: float = 0.9, width: int = 512, height: int = 374,
-               fov_degrees: float = 24.0, target=(0.0, 0.0, -0.02), min_elevation_degrees: float = -30.0,
-               prefix: str = "cam") -> dict:
+def sphere_rig(
+    count: int = 24,
+    distance: float = 0.9,
+    width: int = 512,
+    height: int = 374,
+    fov_degrees: float = 24.0,
+    target=(0.0, 0.0, -0.02),
+    min_elevation_degrees: float = -30.0,
+    prefix: str = "cam",
+) -> dict:
     """Cameras spread evenly (a Fibonacci spiral) over the sphere above `min_elevation_degrees`."""
     fx = width / 2.0 / math.tan(math.radians(fov_degrees) / 2.0)
     K = np.array([[fx, 0.0, width / 2.0 - 0.5], [0.0, fx, height / 2.0 - 0.5], [0.0, 0.0, 1.0]])
@@ -116,15 +171,31 @@ def sphere_rig(count: int = 24, distance: float = 0.9, width: int = 512, height:
         r = math.sqrt(max(0.0, 1.0 - z * z))
         a = golden * i - math.pi / 2
         eye = np.asarray(target) + distance * np.array([r * math.cos(a), r * math.sin(a), z])
-        cams.append({"name": f"{prefix}{i:02d}", "width": width, "height": height, "K": K.copy(),
-                     "camera_to_world": look_at(eye, target), "distortion": []})
+        cams.append(
+            {
+                "name": f"{prefix}{i:02d}",
+                "width": width,
+                "height": height,
+                "K": K.copy(),
+                "camera_to_world": look_at(eye, target),
+                "distortion": [],
+            }
+        )
     return {"cameras": cams}
 
 
 PRESETS = {
     # NeP: 12 cameras over about 120 degrees, 512 x 374 training images
-    "NEP": lambda: arc_rig(count=12, arc_degrees=120.0, distance=1.0, width=512, height=374, fov_degrees=26.0),
+    "NEP": lambda: arc_rig(
+        count=12, arc_degrees=120.0, distance=1.0, width=512, height=374, fov_degrees=26.0
+    ),
     # ToFu: 15 views of the front hemisphere: three rows of five
-    "TOFU": lambda: ring_rig(rings=((-20.0, 5), (0.0, 5), (20.0, 5)), span_degrees=120.0, distance=1.0,
-                             width=512, height=512, fov_degrees=26.0),
+    "TOFU": lambda: ring_rig(
+        rings=((-20.0, 5), (0.0, 5), (20.0, 5)),
+        span_degrees=120.0,
+        distance=1.0,
+        width=512,
+        height=512,
+        fov_degrees=26.0,
+    ),
 }

@@ -17,6 +17,7 @@ Every file is written to a temporary name and renamed, so a file that exists is 
 capture skips jobs whose files all exist and redoes the rest. Jobs are (frame, camera) pairs in a
 fixed order; shard i of N takes jobs i, i + N, i + 2N, ...
 """
+
 from __future__ import annotations
 
 import hashlib
@@ -33,17 +34,17 @@ FORMAT = "headtake.capture"
 
 @dataclass
 class CaptureSettings:
-    frames: list[int]                       # take frames to capture
+    frames: list[int]  # take frames to capture
     samples: int = 16
     denoise: bool = False
     seed: int = 0
-    lighting: str = "STUDIO"                # STUDIO, ENVIRONMENT, RANDOM, ALBEDO
-    colour_bits: int = 8                    # PNG 8 or 16
+    lighting: str = "STUDIO"  # STUDIO, ENVIRONMENT, RANDOM, ALBEDO
+    colour_bits: int = 8  # PNG 8 or 16
     colour_exr: bool = False
     outputs: tuple = OUTPUTS
-    use_edits: bool = True                  # the edited take (warp on) or the original
-    deterministic: bool = False             # True: one render thread per process, for bit-exact passes
-    test_cameras: tuple = ()                # camera names held out; default: NeP's (index 4)
+    use_edits: bool = True  # the edited take (warp on) or the original
+    deterministic: bool = False  # True: one render thread per process, for bit-exact passes
+    test_cameras: tuple = ()  # camera names held out; default: NeP's (index 4)
     extra: dict = field(default_factory=dict)
 
 
@@ -103,6 +104,7 @@ def remove_partials(root: Path) -> int:
 
 # ----------------------------------------------------------------------------- writers
 
+
 def linear_to_srgb(x: np.ndarray) -> np.ndarray:
     x = np.clip(x, 0.0, 1.0)
     return np.where(x <= 0.0031308, 12.92 * x, 1.055 * np.power(x, 1 / 2.4) - 0.055)
@@ -112,6 +114,7 @@ def write_outputs(passes: dict[str, np.ndarray], paths: dict[str, Path], setting
     """Write one job's outputs from its render passes: combined (H, W, 4) linear premultiplied,
     depth (H, W), normal (H, W, 3), uv (H, W, 3) as (A, U, V) from Blender."""
     from .texture_io import write_texture
+
     for p in paths.values():
         p.parent.mkdir(parents=True, exist_ok=True)
     rgba = passes["combined"]
@@ -124,7 +127,9 @@ def write_outputs(passes: dict[str, np.ndarray], paths: dict[str, Path], setting
     if "masks" in paths:
         write_texture(paths["masks"], alpha, 8)
     if "depth" in paths:
-        depth = np.where(empty | ~np.isfinite(passes["depth"]) | (passes["depth"] > 1e9), 0.0, passes["depth"])
+        depth = np.where(
+            empty | ~np.isfinite(passes["depth"]) | (passes["depth"] > 1e9), 0.0, passes["depth"]
+        )
         write_texture(paths["depth"], depth.astype(np.float32), 32)
     if "normals" in paths:
         n = np.where(empty[..., None], 0.0, passes["normal"])
@@ -145,13 +150,23 @@ def sha256(path: Path) -> str:
     return h.hexdigest()
 
 
-def write_manifest(root: Path, settings: CaptureSettings, shard: tuple[int, int], files: list[Path],
-                   versions: dict) -> Path:
+def write_manifest(
+    root: Path, settings: CaptureSettings, shard: tuple[int, int], files: list[Path], versions: dict
+) -> Path:
     name = "manifest.json" if shard[1] == 1 else f"manifest-{shard[0]}-of-{shard[1]}.json"
-    doc = {"format": FORMAT, "format_version": 1, "settings": {**asdict(settings), "outputs": list(settings.outputs),
-                                                               "test_cameras": list(settings.test_cameras)},
-           "seed": settings.seed, "shard": list(shard), "versions": versions,
-           "files": {p.relative_to(root).as_posix(): sha256(p) for p in sorted(files)}}
+    doc = {
+        "format": FORMAT,
+        "format_version": 1,
+        "settings": {
+            **asdict(settings),
+            "outputs": list(settings.outputs),
+            "test_cameras": list(settings.test_cameras),
+        },
+        "seed": settings.seed,
+        "shard": list(shard),
+        "versions": versions,
+        "files": {p.relative_to(root).as_posix(): sha256(p) for p in sorted(files)},
+    }
     path = root / name
     tmp = path.with_name(path.name + ".partial")
     tmp.write_text(json.dumps(doc, indent=1) + "\n")

@@ -8,6 +8,7 @@ and the mesh of frame t is the warp (core/warp.py) of the tracked mesh between t
 Weight w(t): 0 outside [start, end]; inside, it ramps 0 -> 1 over the first `ease_in` frames and
 1 -> 0 over the last `ease_out` frames with a half-cosine (w = 1/2 - cos(pi u) / 2), else 1.
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass, field
@@ -20,14 +21,14 @@ from . import warp as warp_math
 @dataclass
 class Edit:
     name: str
-    deltas: np.ndarray                     # (K, 3) float, metres, head space
+    deltas: np.ndarray  # (K, 3) float, metres, head space
     radius_scale: np.ndarray | None = None  # (K,) float > 0, or None for unchanged radii
-    start: float | None = None              # first take frame (None: the take's first)
-    end: float | None = None                # last take frame, inclusive (None: the take's last)
-    ease_in: float = 0.0                    # frames
+    start: float | None = None  # first take frame (None: the take's first)
+    end: float | None = None  # last take frame, inclusive (None: the take's last)
+    ease_in: float = 0.0  # frames
     ease_out: float = 0.0
     muted: bool = False
-    weights: np.ndarray | None = None       # (T,) per-frame weights, overriding range and easing
+    weights: np.ndarray | None = None  # (T,) per-frame weights, overriding range and easing
     extra: dict = field(default_factory=dict)
 
 
@@ -42,19 +43,27 @@ def validate_edit(edit: Edit, control_count: int) -> None:
     if edit.radius_scale is not None:
         s = np.asarray(edit.radius_scale, dtype=np.float64)
         if s.shape != (control_count,):
-            raise ValueError(f"edit {edit.name!r}: radius scales have shape {s.shape}, expected ({control_count},)")
+            raise ValueError(
+                f"edit {edit.name!r}: radius scales have shape {s.shape}, expected ({control_count},)"
+            )
         bad = np.flatnonzero(~(np.isfinite(s) & (s > 0)))
         if len(bad):
-            raise ValueError(f"edit {edit.name!r}: control point {int(bad[0])} has radius scale "
-                             f"{s[bad[0]]}; it must be > 0")
+            raise ValueError(
+                f"edit {edit.name!r}: control point {int(bad[0])} has radius scale "
+                f"{s[bad[0]]}; it must be > 0"
+            )
     if edit.ease_in < 0 or edit.ease_out < 0:
         raise ValueError(f"edit {edit.name!r}: ease in and ease out must be >= 0 frames")
     if edit.start is not None and edit.end is not None:
         if edit.end < edit.start:
-            raise ValueError(f"edit {edit.name!r}: frame range ends ({edit.end}) before it starts ({edit.start})")
+            raise ValueError(
+                f"edit {edit.name!r}: frame range ends ({edit.end}) before it starts ({edit.start})"
+            )
         if edit.ease_in + edit.ease_out > edit.end - edit.start:
-            raise ValueError(f"edit {edit.name!r}: ease in + ease out ({edit.ease_in + edit.ease_out:g} frames) "
-                             f"is longer than the range ({edit.end - edit.start:g} frames)")
+            raise ValueError(
+                f"edit {edit.name!r}: ease in + ease out ({edit.ease_in + edit.ease_out:g} frames) "
+                f"is longer than the range ({edit.end - edit.start:g} frames)"
+            )
 
 
 def edit_weight(edit: Edit, frames: np.ndarray, frame_count: int) -> np.ndarray:
@@ -103,9 +112,17 @@ def delta_from_world(offsets: np.ndarray, rotation: np.ndarray) -> np.ndarray:
     return np.asarray(offsets, np.float64) @ np.asarray(rotation, np.float64)
 
 
-def apply_edits(vertices: np.ndarray, controls: np.ndarray, radii: np.ndarray, rotations: np.ndarray,
-                edits: list[Edit], mode: str = warp_math.DEFAULT_MODE,
-                background: float = warp_math.DEFAULT_BACKGROUND, frames=None, bound=None) -> np.ndarray:
+def apply_edits(
+    vertices: np.ndarray,
+    controls: np.ndarray,
+    radii: np.ndarray,
+    rotations: np.ndarray,
+    edits: list[Edit],
+    mode: str = warp_math.DEFAULT_MODE,
+    background: float = warp_math.DEFAULT_BACKGROUND,
+    frames=None,
+    bound=None,
+) -> np.ndarray:
     """Edited vertices (len(frames), N, 3) float32 of a take.
 
     vertices (T, N, 3), controls (T, K, 3) tracked control points, radii (K,), rotations (T, 3, 3).

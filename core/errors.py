@@ -1,4 +1,5 @@
 """The one error type for bad take data: it names the file and, where it applies, the frame."""
+
 from __future__ import annotations
 
 from pathlib import Path

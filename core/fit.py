@@ -12,6 +12,7 @@ no camera saw from their neighbours and keeps the system well posed:
 solved matrix-free by conjugate gradients from the per-texel average of what the cameras saw.
 Quality on a held-out camera: psnr() and ssim() (OpenCV's quality module).
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -24,19 +25,19 @@ from .project import psnr  # noqa: F401  (the held-out score, with ssim below)
 
 @dataclass
 class View:
-    vertices: np.ndarray       # (N, 3) the frame's mesh
-    K: np.ndarray              # (3, 3) OpenCV intrinsics
+    vertices: np.ndarray  # (N, 3) the frame's mesh
+    K: np.ndarray  # (3, 3) OpenCV intrinsics
     camera_to_world: np.ndarray  # (4, 4) OpenCV camera (x right, y down, z forward)
-    image: np.ndarray          # (H, W, 3) float in [0, 1], premultiplied on black
+    image: np.ndarray  # (H, W, 3) float in [0, 1], premultiplied on black
     mask: np.ndarray | None = None  # (H, W) float alpha matte, optional
 
 
 @dataclass
 class FitResult:
-    texture: np.ndarray        # (S, S, 3) float32
-    seen: np.ndarray           # (S, S) float32: bilinear weight of the observations per texel
-    equations: int             # pixels used
-    residual_rms: float        # over those pixels, after the fit
+    texture: np.ndarray  # (S, S, 3) float32
+    seen: np.ndarray  # (S, S) float32: bilinear weight of the observations per texel
+    equations: int  # pixels used
+    residual_rms: float  # over those pixels, after the fit
     iterations: int
 
 
@@ -45,8 +46,9 @@ def _equations(head: head_field.HeadField, views, size: int, min_alpha: float):
     ids, wts, rhs = [], [], []
     for view in views:
         h, w = view.image.shape[:2]
-        pix, face, bary, alpha = head_field.surface_pixels(head, view.vertices, view.K, view.camera_to_world, w, h,
-                                                           doubtful=True)
+        pix, face, bary, alpha = head_field.surface_pixels(
+            head, view.vertices, view.K, view.camera_to_world, w, h, doubtful=True
+        )
         keep = alpha > min_alpha
         if view.mask is not None:
             keep &= view.mask.ravel()[pix] > min_alpha
@@ -63,6 +65,7 @@ def bilinear_taps(uv: np.ndarray, size: int):
     """The four texels (n, 4) (flat index y * size + x, row 0 = v 1) and weights (n, 4) that
     project.bilinear blends at uv (n, 2) on a size x size texture."""
     from .project import uv_pixels
+
     px = np.clip(uv_pixels(uv, size), 0, size - 1)
     x, y = px[:, 0], px[:, 1]
     x0 = np.minimum(np.floor(x).astype(np.int64), size - 2)
@@ -73,8 +76,15 @@ def bilinear_taps(uv: np.ndarray, size: int):
     return ids, wts
 
 
-def fit_texture(head: head_field.HeadField, views, size: int = 512, smoothness: float = 0.02,
-                iterations: int = 60, min_alpha: float = 0.99, progress=None) -> FitResult:
+def fit_texture(
+    head: head_field.HeadField,
+    views,
+    size: int = 512,
+    smoothness: float = 0.02,
+    iterations: int = 60,
+    min_alpha: float = 0.99,
+    progress=None,
+) -> FitResult:
     """Solve for T_E (size x size x 3) so that the core's renders match the views' images."""
     if size < 2:
         raise ValueError("texture size must be at least 2")
@@ -83,16 +93,16 @@ def fit_texture(head: head_field.HeadField, views, size: int = 512, smoothness: 
         raise ValueError("no camera sees the head: nothing to fit")
     n = size * size
 
-    def normal_matvec(x):                     # (A^T A + lambda L) x, x (n, 3)
+    def normal_matvec(x):  # (A^T A + lambda L) x, x (n, 3)
         ax = np.einsum("rk,rkc->rc", wts, x[ids])
         out = np.zeros_like(x)
         for c in range(3):
-            out[:, c] = np.bincount(ids.ravel(), (wts * ax[:, c:c + 1]).ravel(), minlength=n)
+            out[:, c] = np.bincount(ids.ravel(), (wts * ax[:, c : c + 1]).ravel(), minlength=n)
         return out + smoothness * _laplacian(x, size)
 
     atb = np.zeros((n, 3))
     for c in range(3):
-        atb[:, c] = np.bincount(ids.ravel(), (wts * rhs[:, c:c + 1]).ravel(), minlength=n)
+        atb[:, c] = np.bincount(ids.ravel(), (wts * rhs[:, c : c + 1]).ravel(), minlength=n)
     seen = np.bincount(ids.ravel(), wts.ravel(), minlength=n)
     # start from the per-texel average; unseen texels from the mean colour
     x = np.where(seen[:, None] > 1e-6, atb / np.maximum(seen[:, None], 1e-6), rhs.mean(0))
@@ -114,8 +124,13 @@ def fit_texture(head: head_field.HeadField, views, size: int = 512, smoothness: 
         rs = rs_new
     fitted = np.einsum("rk,rkc->rc", wts, x[ids])
     texture = np.clip(x, 0.0, 1.0).reshape(size, size, 3).astype(np.float32)
-    return FitResult(texture=texture, seen=seen.reshape(size, size).astype(np.float32), equations=len(ids),
-                     residual_rms=float(np.sqrt(((fitted - rhs) ** 2).mean())), iterations=done)
+    return FitResult(
+        texture=texture,
+        seen=seen.reshape(size, size).astype(np.float32),
+        equations=len(ids),
+        residual_rms=float(np.sqrt(((fitted - rhs) ** 2).mean())),
+        iterations=done,
+    )
 
 
 def _laplacian(x: np.ndarray, size: int) -> np.ndarray:
@@ -135,17 +150,28 @@ def ssim(a: np.ndarray, b: np.ndarray, mask: np.ndarray | None = None) -> float:
     """Mean SSIM (Wang et al. 2004, OpenCV's quality module: 11 x 11 Gaussian window) over the
     channels, on the bounding box of mask (the whole image without one)."""
     import cv2
+
     a, b = np.asarray(a, np.float64), np.asarray(b, np.float64)
     if mask is not None and mask.any():
         ys, xs = np.nonzero(mask)
-        a = a[ys.min():ys.max() + 1, xs.min():xs.max() + 1]
-        b = b[ys.min():ys.max() + 1, xs.min():xs.max() + 1]
-    score, _map = cv2.quality.QualitySSIM_compute(np.ascontiguousarray(a * 255.0), np.ascontiguousarray(b * 255.0))
-    return float(np.mean(score[:a.shape[2] if a.ndim == 3 else 1]))
+        a = a[ys.min() : ys.max() + 1, xs.min() : xs.max() + 1]
+        b = b[ys.min() : ys.max() + 1, xs.min() : xs.max() + 1]
+    score, _map = cv2.quality.QualitySSIM_compute(
+        np.ascontiguousarray(a * 255.0), np.ascontiguousarray(b * 255.0)
+    )
+    return float(np.mean(score[: a.shape[2] if a.ndim == 3 else 1]))
 
 
-def fit_from_capture(capture: str, take, size: int = 512, smoothness: float = 0.02, iterations: int = 60,
-                     test_cameras: list[str] | None = None, reference: np.ndarray | None = None, progress=None):
+def fit_from_capture(
+    capture: str,
+    take,
+    size: int = 512,
+    smoothness: float = 0.02,
+    iterations: int = 60,
+    test_cameras: list[str] | None = None,
+    reference: np.ndarray | None = None,
+    progress=None,
+):
     """Fit T_E to a capture folder (core/capture.py's layout) of `take` (core/take.py, unedited
     geometry) on its training cameras, and score it on the held-out ones (the manifest's
     test_cameras unless given). With a reference texture (the take's own), the same views are also
@@ -153,10 +179,12 @@ def fit_from_capture(capture: str, take, size: int = 512, smoothness: float = 0.
     Returns (FitResult, report dict)."""
     import json
     from pathlib import Path
+
     from .capture import CaptureSettings, output_paths
     from .errors import TakeError
     from .rig import load_rig
     from .texture_io import read_texture
+
     root = Path(capture)
     manifest_path = root / "manifest.json"
     try:
@@ -170,12 +198,12 @@ def fit_from_capture(capture: str, take, size: int = 512, smoothness: float = 0.
     if not held or not set(held) <= {c["name"] for c in cams}:
         raise TakeError(f"held-out cameras {held} are not all in the rig", root / "rig.json")
     frame_count = len(take.vertices)
-    layout = CaptureSettings(frames=frames, outputs=("images", "masks"))   # where core/capture.py writes them
+    layout = CaptureSettings(frames=frames, outputs=("images", "masks"))  # where core/capture.py writes them
     train, test = [], []
     for frame in frames:
         if not 0 <= frame < frame_count:
             raise TakeError(f"frame {frame} is not in the take ({frame_count} frames)", manifest_path)
-        vertices = np.asarray(take.vertices[frame], np.float64)          # once per frame, for every camera
+        vertices = np.asarray(take.vertices[frame], np.float64)  # once per frame, for every camera
         for cam in cams:
             paths = output_paths(root, frame, cam["name"], layout)
             image_path, mask_path = paths["images"], paths["masks"]
@@ -186,11 +214,16 @@ def fit_from_capture(capture: str, take, size: int = 512, smoothness: float = 0.
                 image = read_texture(image_path)[..., :3].astype(np.float64)
                 mask = read_texture(mask_path)
             except OSError as exc:
-                raise TakeError(f"unreadable image (frame {frame}, camera {cam['name']}): {exc}", image_path) from None
+                raise TakeError(
+                    f"unreadable image (frame {frame}, camera {cam['name']}): {exc}", image_path
+                ) from None
             mask = (mask[..., 0] if mask.ndim == 3 else mask).astype(np.float64)
             if image.shape[:2] != (cam["height"], cam["width"]) or mask.shape != image.shape[:2]:
-                raise TakeError(f"size {image.shape[1]} x {image.shape[0]} is not the rig's "
-                                f"{cam['width']} x {cam['height']} (frame {frame})", image_path)
+                raise TakeError(
+                    f"size {image.shape[1]} x {image.shape[0]} is not the rig's "
+                    f"{cam['width']} x {cam['height']} (frame {frame})",
+                    image_path,
+                )
             view = View(vertices, cam["K"], cam["camera_to_world"], image, mask)
             (test if cam["name"] in held else train).append((frame, cam["name"], view))
     blank = head_field.from_take(take.faces, take.uvs, np.zeros((2, 2, 3), np.float32))
@@ -200,22 +233,39 @@ def fit_from_capture(capture: str, take, size: int = 512, smoothness: float = 0.
     scores = []
     for frame, name, view in test:
         h, w = view.image.shape[:2]
-        colour, alpha, _ = head_field.render_view_fast(fitted, view.vertices, view.K, view.camera_to_world, w, h)
+        colour, alpha, _ = head_field.render_view_fast(
+            fitted, view.vertices, view.K, view.camera_to_world, w, h
+        )
         head = (alpha > 0.01) | (view.mask > 0.01)
-        score = {"frame": frame, "camera": name, "psnr_db": round(psnr(colour, view.image, head), 3),
-                 "ssim": round(ssim(colour, view.image, head), 5)}
+        score = {
+            "frame": frame,
+            "camera": name,
+            "psnr_db": round(psnr(colour, view.image, head), 3),
+            "ssim": round(ssim(colour, view.image, head), 5),
+        }
         if truth is not None:
-            colour, alpha, _ = head_field.render_view_fast(truth, view.vertices, view.K, view.camera_to_world, w, h)
+            colour, alpha, _ = head_field.render_view_fast(
+                truth, view.vertices, view.K, view.camera_to_world, w, h
+            )
             head = (alpha > 0.01) | (view.mask > 0.01)
-            score.update(reference_psnr_db=round(psnr(colour, view.image, head), 3),
-                         reference_ssim=round(ssim(colour, view.image, head), 5))
+            score.update(
+                reference_psnr_db=round(psnr(colour, view.image, head), 3),
+                reference_ssim=round(ssim(colour, view.image, head), 5),
+            )
         scores.append(score)
-    report = {"training_views": len(train), "held_out_views": len(test), "held_out_cameras": held,
-              "texture_size": size, "equations": result.equations, "iterations": result.iterations,
-              "train_residual_rms": round(result.residual_rms, 5),
-              "held_out_psnr_db": round(float(np.mean([s["psnr_db"] for s in scores])), 3) if scores else None,
-              "held_out_ssim": round(float(np.mean([s["ssim"] for s in scores])), 5) if scores else None,
-              "per_view": scores, "lighting": settings.get("lighting")}
+    report = {
+        "training_views": len(train),
+        "held_out_views": len(test),
+        "held_out_cameras": held,
+        "texture_size": size,
+        "equations": result.equations,
+        "iterations": result.iterations,
+        "train_residual_rms": round(result.residual_rms, 5),
+        "held_out_psnr_db": round(float(np.mean([s["psnr_db"] for s in scores])), 3) if scores else None,
+        "held_out_ssim": round(float(np.mean([s["ssim"] for s in scores])), 5) if scores else None,
+        "per_view": scores,
+        "lighting": settings.get("lighting"),
+    }
     if truth is not None and scores:
         report["reference_psnr_db"] = round(float(np.mean([s["reference_psnr_db"] for s in scores])), 3)
         report["reference_ssim"] = round(float(np.mean([s["reference_ssim"] for s in scores])), 5)

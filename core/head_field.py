@@ -25,6 +25,7 @@ Two renderers of this one field:
   stays on that face), sampled 64 + 64 across it. Pixels where that may not hold (silhouettes, depth
   discontinuities, grazing rays) and the pixels around them take the dense path.
 """
+
 from __future__ import annotations
 
 import functools
@@ -37,58 +38,82 @@ import numpy as np
 
 from . import radiance
 from .project import bilinear
-from .triangle_grid import TriangleGrid, _dot, barycentric, closest_on_triangles, face_normals, face_normals_of  # noqa: F401
+from .triangle_grid import (
+    TriangleGrid,
+    _dot,
+    barycentric,
+    face_normals,
+    face_normals_of,
+)  # noqa: F401
 
 
 @dataclass
 class FrameWarp:
     """Per-frame warp parameters (core/warp.py): where an edit moves each frame's control points.
     T frames, K control points."""
-    controls: np.ndarray        # (T, K, 3) float32 tracked control points
-    displacements: np.ndarray   # (T, K, 3) float32 propagated edit displacements (world)
-    radii: np.ndarray           # (T, K) float32
-    rotations: np.ndarray       # (T, 3, 3) float32 head pose relative to the rest frame
-    translations: np.ndarray    # (T, 3) float32
+
+    controls: np.ndarray  # (T, K, 3) float32 tracked control points
+    displacements: np.ndarray  # (T, K, 3) float32 propagated edit displacements (world)
+    radii: np.ndarray  # (T, K) float32
+    rotations: np.ndarray  # (T, 3, 3) float32 head pose relative to the rest frame
+    translations: np.ndarray  # (T, 3) float32
     mode: str = "LOCAL"
     background: float = 0.1
 
     def apply(self, vertices: np.ndarray, frame: int) -> np.ndarray:
         """Frame `frame`'s tracked vertices (N, 3), edited: + the warp's displacement."""
         from . import warp as warp_math
+
         v = np.asarray(vertices, np.float64)
         if not np.any(self.displacements[frame]):
             return v
-        return v + warp_math.warp_displacement(v, self.controls[frame], self.displacements[frame],
-                                               self.radii[frame], self.mode, self.background)
+        return v + warp_math.warp_displacement(
+            v, self.controls[frame], self.displacements[frame], self.radii[frame], self.mode, self.background
+        )
 
 
-def warp_from_edits(controls: np.ndarray, radii: np.ndarray, rotations: np.ndarray, translations: np.ndarray,
-                    edits, mode: str = "LOCAL", background: float = 0.1) -> FrameWarp:
+def warp_from_edits(
+    controls: np.ndarray,
+    radii: np.ndarray,
+    rotations: np.ndarray,
+    translations: np.ndarray,
+    edits,
+    mode: str = "LOCAL",
+    background: float = 0.1,
+) -> FrameWarp:
     """The per-frame warp of a take's edits (core/edits.py): controls (T, K, 3), radii (K,), head
     pose rotations (T, 3, 3) and translations (T, 3); muted edits left out."""
     from . import edits as core_edits
+
     frames = len(controls)
     for e in edits:
         core_edits.validate_edit(e, np.shape(controls)[1])
     live = [e for e in edits if not e.muted]
-    disp = core_edits.propagated_displacements(rotations, live, frames) if live else np.zeros(np.shape(controls))
-    return FrameWarp(controls=np.asarray(controls, np.float32), displacements=np.asarray(disp, np.float32),
-                     radii=np.asarray(core_edits.propagated_radii(radii, live, frames), np.float32),
-                     rotations=np.asarray(rotations, np.float32), translations=np.asarray(translations, np.float32),
-                     mode=mode, background=float(background))
+    disp = (
+        core_edits.propagated_displacements(rotations, live, frames) if live else np.zeros(np.shape(controls))
+    )
+    return FrameWarp(
+        controls=np.asarray(controls, np.float32),
+        displacements=np.asarray(disp, np.float32),
+        radii=np.asarray(core_edits.propagated_radii(radii, live, frames), np.float32),
+        rotations=np.asarray(rotations, np.float32),
+        translations=np.asarray(translations, np.float32),
+        mode=mode,
+        background=float(background),
+    )
 
 
 @dataclass
 class HeadField:
-    faces: np.ndarray           # (F, 3) int
-    face_uvs: np.ndarray        # (F, 3, 2) float32 per-corner UVs
-    texture: np.ndarray         # (S, S, 3) float32 in [0, 1], row 0 = v 1
-    width: float = 0.000025     # metres: the shell's half-thickness w
+    faces: np.ndarray  # (F, 3) int
+    face_uvs: np.ndarray  # (F, 3, 2) float32 per-corner UVs
+    texture: np.ndarray  # (S, S, 3) float32 in [0, 1], row 0 = v 1
+    width: float = 0.000025  # metres: the shell's half-thickness w
     optical_depth: float = 20.0  # tau through the shell at normal incidence: transmittance e^-tau
-    warp: FrameWarp | None = None    # per-frame edits, optional
-    box: np.ndarray | None = None    # (2, 3) the take's bounds over all frames, optional
+    warp: FrameWarp | None = None  # per-frame edits, optional
+    box: np.ndarray | None = None  # (2, 3) the take's bounds over all frames, optional
 
-    def frame(self, vertices: np.ndarray) -> "FrameField":
+    def frame(self, vertices: np.ndarray) -> FrameField:
         """The field on one frame: vertices (N, 3) of that frame (tracked or edited)."""
         return FrameField(self, vertices)
 
@@ -108,8 +133,13 @@ class HeadField:
         return bilinear(self.texture, uv[:, 0] * w - 0.5, (1.0 - uv[:, 1]) * h - 0.5)
 
 
-def from_take(faces: np.ndarray, uvs: np.ndarray, texture: np.ndarray,
-              width: float = 0.000025, optical_depth: float = 20.0) -> HeadField:
+def from_take(
+    faces: np.ndarray,
+    uvs: np.ndarray,
+    texture: np.ndarray,
+    width: float = 0.000025,
+    optical_depth: float = 20.0,
+) -> HeadField:
     """A field from a take's topology, per-corner UVs (F, 3, 2) and texture (8-bit or float): the
     canonical part; every frame brings its vertices."""
     tex = np.asarray(texture, np.float32)
@@ -117,11 +147,17 @@ def from_take(faces: np.ndarray, uvs: np.ndarray, texture: np.ndarray,
         tex = tex / 255.0
     if not (width > 0 and np.isfinite(width)):
         raise ValueError(f"shell width {width} must be a positive number of metres")
-    return HeadField(faces=np.asarray(faces, np.int64), face_uvs=np.asarray(uvs, np.float32),
-                     texture=tex[..., :3], width=float(width), optical_depth=float(optical_depth))
+    return HeadField(
+        faces=np.asarray(faces, np.int64),
+        face_uvs=np.asarray(uvs, np.float32),
+        texture=tex[..., :3],
+        width=float(width),
+        optical_depth=float(optical_depth),
+    )
 
 
 # --- the field of one frame ----------------------------------------------------------------------
+
 
 class FrameField:
     """The shell field of one frame, evaluated exactly through a TriangleGrid (cells of max(5 w,
@@ -129,8 +165,14 @@ class FrameField:
     the last steps of the dense path's sphere tracing. A second, coarser grid (cells of two, radius
     2.5) bounds the distance for the steps before (built on first use)."""
 
-    def __init__(self, head: HeadField, vertices: np.ndarray, cell: float | None = None,
-                 faces: np.ndarray | None = None, executor=None):
+    def __init__(
+        self,
+        head: HeadField,
+        vertices: np.ndarray,
+        cell: float | None = None,
+        faces: np.ndarray | None = None,
+        executor=None,
+    ):
         """faces (K,) optional: only these faces (the rest never come within w of the rays asked).
         executor optional: builds the bounding grid on it meanwhile."""
         self.head = head
@@ -139,7 +181,7 @@ class FrameField:
             raise ValueError("frame vertices must be finite (N, 3)")
         self.vertices = v
         self.face_ids = np.arange(len(head.faces)) if faces is None else np.asarray(faces, np.int64)
-        self.tri = v[head.faces[self.face_ids]]                              # (F, 3, 3)
+        self.tri = v[head.faces[self.face_ids]]  # (F, 3, 3)
         w = head.width
         self.box_min = v.min(0) - 2.0 * w
         self.box_max = v.max(0) + 2.0 * w
@@ -157,7 +199,7 @@ class FrameField:
             if self._bounds is None:
                 cell = max(2.0 * self.cell, 0.002)
                 self._bounds = TriangleGrid(self.tri, self.box_min, self.box_max, cell, 1.25 * cell)
-                self._bounds.lower_bound(self.box_min[None])        # its Chebyshev distances, once
+                self._bounds.lower_bound(self.box_min[None])  # its Chebyshev distances, once
             return self._bounds
 
     def closest(self, points: np.ndarray):
@@ -202,7 +244,11 @@ class FrameField:
         or far when none is."""
         t = radiance.stratified(near, far, coarse)
         half = ((far - near) / (2 * coarse))[:, None]
-        lb = self.bounds().cell_bound((o[:, None, :] + d[:, None, :] * t[..., None]).reshape(-1, 3)).reshape(t.shape)
+        lb = (
+            self.bounds()
+            .cell_bound((o[:, None, :] + d[:, None, :] * t[..., None]).reshape(-1, 3))
+            .reshape(t.shape)
+        )
         maybe = lb <= half + self.head.width
         first = maybe.argmax(1)
         return np.where(maybe.any(1), t[np.arange(len(t)), first] - half[:, 0], far)
@@ -226,7 +272,7 @@ class FrameField:
             close = np.flatnonzero(dist <= 4.0 * w)
             inside = np.zeros(len(active), bool)
             if len(close):
-                exact = self.grid.closest(p[close])[0]     # inf: farther than 4 w
+                exact = self.grid.closest(p[close])[0]  # inf: farther than 4 w
                 dist[close] = np.where(np.isfinite(exact), exact, np.maximum(dist[close], 4.0 * w))
                 inside[close] = exact <= w
             entry[active[inside]] = t[active[inside]]
@@ -236,8 +282,8 @@ class FrameField:
                 break
         return self._march(o, d, t, far, entry, active)
 
-    MARCH_BELOW = 512     # rays left: march them in blocks rather than one sphere step per call
-    MARCH_BLOCK = 32      # points per ray per block, 2 w apart
+    MARCH_BELOW = 512  # rays left: march them in blocks rather than one sphere step per call
+    MARCH_BLOCK = 32  # points per ray per block, 2 w apart
 
     def _march(self, o, d, t, far, entry, active, max_blocks: int = 2000):
         """Finish the rays sphere tracing leaves (those running alongside a surface, where its
@@ -275,6 +321,7 @@ def shell_density(distance: np.ndarray, width: float, optical_depth: float) -> n
 
 # --- rendering -----------------------------------------------------------------------------------
 
+
 def _workers(workers):
     return max(1, min(workers or os.cpu_count() or 1, 8))
 
@@ -293,6 +340,7 @@ def _dense_rays(field: FrameField, o, d, coarse, fine, workers, chunk=2048, prog
 
     def trace(i):
         return field.trace(o[i], d[i], field.skip_to_candidate(o[i], d[i], near[i], far[i], coarse), far[i])
+
     if n_workers == 1:
         entry = trace(np.arange(len(o)))
     else:
@@ -303,16 +351,26 @@ def _dense_rays(field: FrameField, o, d, coarse, fine, workers, chunk=2048, prog
         if cancelled is not None and cancelled():
             return s, None
         sl = slice(s, s + chunk)
-        return s, radiance.render(field, o[sl], d[sl], field.box_min, field.box_max, coarse, fine, chunk=chunk,
-                                  proposal=functools.partial(field.proposal, entry=entry[sl]))
+        return s, radiance.render(
+            field,
+            o[sl],
+            d[sl],
+            field.box_min,
+            field.box_max,
+            coarse,
+            fine,
+            chunk=chunk,
+            proposal=functools.partial(field.proposal, entry=entry[sl]),
+        )
 
     def take(done, result):
         s, part = result
         if part is not None:
             for arr, val in zip(out, part):
-                arr[s:s + chunk] = val
+                arr[s : s + chunk] = val
         if progress is not None:
             progress(done / len(starts))
+
     if n_workers == 1 or len(starts) <= 1:
         for n, s in enumerate(starts, 1):
             take(n, run(s))
@@ -324,36 +382,50 @@ def _dense_rays(field: FrameField, o, d, coarse, fine, workers, chunk=2048, prog
     return out
 
 
-def render_view(field: FrameField, K: np.ndarray, camera_to_world: np.ndarray, width: int, height: int,
-                coarse: int = 64, fine: int = 64, workers: int | None = None, progress=None, cancelled=None):
+def render_view(
+    field: FrameField,
+    K: np.ndarray,
+    camera_to_world: np.ndarray,
+    width: int,
+    height: int,
+    coarse: int = 64,
+    fine: int = 64,
+    workers: int | None = None,
+    progress=None,
+    cancelled=None,
+):
     """The dense reference: premultiplied colour (H, W, 3), alpha (H, W) and depth (H, W)."""
     o, d = radiance.camera_rays(K, camera_to_world, width, height)
-    colour, alpha, depth = _dense_rays(field, o, d, coarse, fine, workers, progress=progress, cancelled=cancelled)
+    colour, alpha, depth = _dense_rays(
+        field, o, d, coarse, fine, workers, progress=progress, cancelled=cancelled
+    )
     return colour.reshape(height, width, 3), alpha.reshape(height, width), depth.reshape(height, width)
 
 
-GRAZING_COS = 0.15        # rays this oblique to the hit face take the dense path
-STEP_TOLERANCE = 0.001    # metres: a neighbour further than this from the hit face's plane is a step
+GRAZING_COS = 0.15  # rays this oblique to the hit face take the dense path
+STEP_TOLERANCE = 0.001  # metres: a neighbour further than this from the hit face's plane is a step
 
 
 @dataclass
 class _Pixels:
     """What rasterizing a frame tells each pixel (flattened, row-major)."""
-    face: np.ndarray       # (P,) int, -1 where the ray meets no triangle
-    o: np.ndarray          # (P, 3) ray origins
-    d: np.ndarray          # (P, 3) unit ray directions
-    t_hit: np.ndarray      # (P,) distance to the hit face's plane (inf where none)
-    cos: np.ndarray        # (P,) |cos| between the ray and that face's normal
-    normal: np.ndarray     # (P, 3) the hit face's unit normal
-    plane: np.ndarray      # (H, W) bool: the plane model holds
-    dense: np.ndarray      # (H, W) bool: take the dense path
-    vp: np.ndarray         # (N, 2) projected vertices
-    vz: np.ndarray         # (N,) their depths
+
+    face: np.ndarray  # (P,) int, -1 where the ray meets no triangle
+    o: np.ndarray  # (P, 3) ray origins
+    d: np.ndarray  # (P, 3) unit ray directions
+    t_hit: np.ndarray  # (P,) distance to the hit face's plane (inf where none)
+    cos: np.ndarray  # (P,) |cos| between the ray and that face's normal
+    normal: np.ndarray  # (P, 3) the hit face's unit normal
+    plane: np.ndarray  # (H, W) bool: the plane model holds
+    dense: np.ndarray  # (H, W) bool: take the dense path
+    vp: np.ndarray  # (N, 2) projected vertices
+    vz: np.ndarray  # (N,) their depths
 
 
 def _classify(head: HeadField, v: np.ndarray, K, camera_to_world, width: int, height: int) -> _Pixels:
     from . import cameras as cam_math
     from . import raster
+
     vp, vz = cam_math.project(v, K, camera_to_world)
     face = raster.rasterize(vp, head.faces, height, width, depth=vz)[0]
     o, d = radiance.camera_rays(K, camera_to_world, width, height)
@@ -364,7 +436,7 @@ def _classify(head: HeadField, v: np.ndarray, K, camera_to_world, width: int, he
     dn = _dot(d[hit], n)
     t_hit = np.full(height * width, np.inf)
     with np.errstate(divide="ignore", invalid="ignore"):
-        t_hit[hit] = _dot(a - o[hit], n) / dn                     # the exact ray-plane crossing
+        t_hit[hit] = _dot(a - o[hit], n) / dn  # the exact ray-plane crossing
     cos = np.zeros(height * width)
     cos[hit] = np.abs(dn)
 
@@ -389,10 +461,13 @@ def _classify(head: HeadField, v: np.ndarray, K, camera_to_world, width: int, he
             nrm, pt = N_[yd, xd], P_[yd, xd]
             with np.errstate(divide="ignore", invalid="ignore"):
                 pred = np.einsum("hwc,hwc->hw", pt - nb_o, nrm) / np.einsum("hwc,hwc->hw", nb_d, nrm)
-            bad = ~nb_h | ~(np.abs(nb_t - pred) <= STEP_TOLERANCE / np.maximum(cos.reshape(height, width)[yd, xd], 1e-3))
+            bad = ~nb_h | ~(
+                np.abs(nb_t - pred) <= STEP_TOLERANCE / np.maximum(cos.reshape(height, width)[yd, xd], 1e-3)
+            )
             step[yd, xd] |= bad & H_[yd, xd]
     doubt_img = doubt.reshape(height, width) | step
     import cv2
+
     kernel = np.ones((3, 3), np.uint8)
     near_hit = cv2.dilate(H_.astype(np.uint8), kernel) > 0
     # a surface within w (under a pixel) of a ray shows in that pixel's or a neighbour's rasterization
@@ -401,18 +476,38 @@ def _classify(head: HeadField, v: np.ndarray, K, camera_to_world, width: int, he
     return _Pixels(face.ravel(), o, d, t_hit, cos, normal, plane, dense, vp, vz)
 
 
-
-def render_view_fast(head: HeadField, vertices: np.ndarray, K: np.ndarray, camera_to_world: np.ndarray,
-                     width: int, height: int, coarse: int = 64, fine: int = 64, workers: int | None = None,
-                     field: FrameField | None = None, progress=None, cancelled=None):
+def render_view_fast(
+    head: HeadField,
+    vertices: np.ndarray,
+    K: np.ndarray,
+    camera_to_world: np.ndarray,
+    width: int,
+    height: int,
+    coarse: int = 64,
+    fine: int = 64,
+    workers: int | None = None,
+    field: FrameField | None = None,
+    progress=None,
+    cancelled=None,
+):
     """The field of render_view with empty space skipped; returns colour (H, W, 3), alpha, depth and
     agrees with render_view (see the module's docstring for how). progress(f in [0, 1]) is called on
     the calling thread; when cancelled() turns true the doubtful pixels left are left empty."""
     report = progress or (lambda f: None)
     v = np.asarray(vertices, np.float64)
     px = _classify(head, v, K, camera_to_world, width, height)
-    face, o, d, t_hit, cos, normal, plane, dense, vp, vz = (px.face, px.o, px.d, px.t_hit, px.cos, px.normal,
-                                                            px.plane, px.dense, px.vp, px.vz)
+    face, o, d, t_hit, cos, normal, plane, dense, vp, vz = (
+        px.face,
+        px.o,
+        px.d,
+        px.t_hit,
+        px.cos,
+        px.normal,
+        px.plane,
+        px.dense,
+        px.vp,
+        px.vz,
+    )
     colour = np.zeros((height * width, 3))
     alpha = np.zeros(height * width)
     depth = np.zeros(height * width)
@@ -423,24 +518,42 @@ def render_view_fast(head: HeadField, vertices: np.ndarray, K: np.ndarray, camer
             # f w / z of its pixel; a pixel more is kept
             margin = 1.0 + K[0, 0] * head.width / max(float(vz.min()), 1e-3)
             near_faces = _faces_near(vp, head.faces, dense, margin)
-            building = pool.submit(FrameField, head, v, None, near_faces, pool)   # meanwhile, the planes
+            building = pool.submit(FrameField, head, v, None, near_faces, pool)  # meanwhile, the planes
         pick = np.flatnonzero(plane.ravel())
         if len(pick):
-            al, de, bary = _plane_shell(head, v, face[pick], o[pick], d[pick], t_hit[pick], cos[pick],
-                                        normal[pick], coarse, fine)
+            al, de, bary = _plane_shell(
+                head, v, face[pick], o[pick], d[pick], t_hit[pick], cos[pick], normal[pick], coarse, fine
+            )
             colour[pick], alpha[pick], depth[pick] = al[:, None] * head.colour_at(face[pick], bary), al, de
         if len(band) and field is None:
             field = building.result()
     if len(band):
         report(0.3)
-        c, al, de = _dense_rays(field, o[band], d[band], coarse, fine, workers,
-                                progress=lambda f: report(0.3 + 0.7 * f), cancelled=cancelled)
+        c, al, de = _dense_rays(
+            field,
+            o[band],
+            d[band],
+            coarse,
+            fine,
+            workers,
+            progress=lambda f: report(0.3 + 0.7 * f),
+            cancelled=cancelled,
+        )
         colour[band], alpha[band], depth[band] = c, al, de
     return colour.reshape(height, width, 3), alpha.reshape(height, width), depth.reshape(height, width)
 
 
-def surface_pixels(head: HeadField, vertices: np.ndarray, K: np.ndarray, camera_to_world: np.ndarray,
-                   width: int, height: int, coarse: int = 64, fine: int = 64, doubtful: bool = False):
+def surface_pixels(
+    head: HeadField,
+    vertices: np.ndarray,
+    K: np.ndarray,
+    camera_to_world: np.ndarray,
+    width: int,
+    height: int,
+    coarse: int = 64,
+    fine: int = 64,
+    doubtful: bool = False,
+):
     """The pixels the fast path renders on the plane model (away from silhouettes and steps), where
     the core's colour is alpha * T_E at one surface point: pixel indices (n,) (row-major), face (n,),
     barycentric coordinates (n, 3) and alpha (n,). Linear in T_E: what fitting it needs.
@@ -448,10 +561,22 @@ def surface_pixels(head: HeadField, vertices: np.ndarray, K: np.ndarray, camera_
     the plane model's approximation of their colour."""
     v = np.asarray(vertices, np.float64)
     px = _classify(head, v, K, camera_to_world, width, height)
-    usable = px.plane.ravel() | ((px.face >= 0) & np.isfinite(px.t_hit) & (px.cos > 0.02) if doubtful else False)
+    usable = px.plane.ravel() | (
+        (px.face >= 0) & np.isfinite(px.t_hit) & (px.cos > 0.02) if doubtful else False
+    )
     pick = np.flatnonzero(usable)
-    alpha, _depth, bary = _plane_shell(head, v, px.face[pick], px.o[pick], px.d[pick], px.t_hit[pick],
-                                       px.cos[pick], px.normal[pick], coarse, fine)
+    alpha, _depth, bary = _plane_shell(
+        head,
+        v,
+        px.face[pick],
+        px.o[pick],
+        px.d[pick],
+        px.t_hit[pick],
+        px.cos[pick],
+        px.normal[pick],
+        coarse,
+        fine,
+    )
     return pick, px.face[pick], bary, alpha
 
 
@@ -528,6 +653,7 @@ def save(field: HeadField, path) -> None:
     (T, K, 3), warp_radii (T, K), head_rotations (T, 3, 3), head_translations (T, 3) float32,
     warp_mode ("LOCAL" or "NEP"), warp_background."""
     from pathlib import Path
+
     path = Path(path)
     tmp = path.with_name(path.name + ".partial.npz")
     extra = {}
@@ -535,28 +661,45 @@ def save(field: HeadField, path) -> None:
         extra["box"] = np.asarray(field.box, np.float64)
     if field.warp is not None:
         w = field.warp
-        extra.update(warp_controls=w.controls, warp_displacements=w.displacements, warp_radii=w.radii,
-                     head_rotations=w.rotations, head_translations=w.translations,
-                     warp_mode=np.array(w.mode), warp_background=np.array(w.background))
-    np.savez_compressed(tmp, format=np.array(FORMAT), format_version=np.array(FORMAT_VERSION),
-                        width=np.array(field.width), optical_depth=np.array(field.optical_depth),
-                        faces=np.asarray(field.faces, np.int32), face_uvs=np.asarray(field.face_uvs, np.float32),
-                        texture=np.asarray(field.texture, np.float32), **extra)
+        extra.update(
+            warp_controls=w.controls,
+            warp_displacements=w.displacements,
+            warp_radii=w.radii,
+            head_rotations=w.rotations,
+            head_translations=w.translations,
+            warp_mode=np.array(w.mode),
+            warp_background=np.array(w.background),
+        )
+    np.savez_compressed(
+        tmp,
+        format=np.array(FORMAT),
+        format_version=np.array(FORMAT_VERSION),
+        width=np.array(field.width),
+        optical_depth=np.array(field.optical_depth),
+        faces=np.asarray(field.faces, np.int32),
+        face_uvs=np.asarray(field.face_uvs, np.float32),
+        texture=np.asarray(field.texture, np.float32),
+        **extra,
+    )
     os.replace(tmp, path)
 
 
 def load(path) -> HeadField:
     """Read a field written by save(); errors name the file."""
     from pathlib import Path
+
     from .errors import TakeError
     from .warp import MODES
+
     path = Path(path)
     try:
         data = np.load(path, allow_pickle=False)
     except (OSError, ValueError, EOFError) as exc:
         raise TakeError(f"not a readable field file: {exc}", path) from None
     with data:
-        missing = [k for k in ("format", "format_version", "width", "optical_depth", *_KEYS) if k not in data.files]
+        missing = [
+            k for k in ("format", "format_version", "width", "optical_depth", *_KEYS) if k not in data.files
+        ]
         if missing:
             raise TakeError(f"missing {', '.join(missing)}", path)
         try:
@@ -567,7 +710,9 @@ def load(path) -> HeadField:
             box = data["box"].astype(np.float64) if "box" in data.files else None
             present = [k for k in _WARP_KEYS if k in data.files]
             if present and len(present) != len(_WARP_KEYS):
-                raise TakeError(f"an incomplete warp: {', '.join(sorted(set(_WARP_KEYS) - set(present)))} missing", path)
+                raise TakeError(
+                    f"an incomplete warp: {', '.join(sorted(set(_WARP_KEYS) - set(present)))} missing", path
+                )
             warp = None
             if present:
                 warp_arrays = {k: data[k].astype(np.float32) for k in _WARP_KEYS}
@@ -578,8 +723,15 @@ def load(path) -> HeadField:
         except (ValueError, TypeError) as exc:  # object arrays (pickles) and the like
             raise TakeError(f"unreadable arrays: {exc}", path) from None
     faces, uvs, tex = arrays["faces"], arrays["face_uvs"], arrays["texture"]
-    if faces.ndim != 2 or faces.shape[1] != 3 or uvs.shape != (len(faces), 3, 2) or tex.ndim != 3 \
-            or tex.shape[2] != 3 or faces.dtype.kind not in "iu" or (faces.size and faces.min() < 0):
+    if (
+        faces.ndim != 2
+        or faces.shape[1] != 3
+        or uvs.shape != (len(faces), 3, 2)
+        or tex.ndim != 3
+        or tex.shape[2] != 3
+        or faces.dtype.kind not in "iu"
+        or (faces.size and faces.min() < 0)
+    ):
         raise TakeError("array shapes disagree", path)
     if not (width > 0 and np.isfinite(width)) or not (tau > 0 and np.isfinite(tau)):
         raise TakeError(f"width {width} and optical depth {tau} must be > 0", path)
@@ -591,17 +743,39 @@ def load(path) -> HeadField:
         c, dsp, r = warp_arrays["warp_controls"], warp_arrays["warp_displacements"], warp_arrays["warp_radii"]
         rot, tr = warp_arrays["head_rotations"], warp_arrays["head_translations"]
         t = len(c)
-        if c.ndim != 3 or c.shape[2] != 3 or dsp.shape != c.shape or r.shape[:2] != c.shape[:2] \
-                or rot.shape != (t, 3, 3) or tr.shape != (t, 3):
+        if (
+            c.ndim != 3
+            or c.shape[2] != 3
+            or dsp.shape != c.shape
+            or r.shape[:2] != c.shape[:2]
+            or rot.shape != (t, 3, 3)
+            or tr.shape != (t, 3)
+        ):
             raise TakeError("warp array shapes disagree", path)
         if not all(np.isfinite(a).all() for a in warp_arrays.values()):
             bad = next(k for k, a in warp_arrays.items() if not np.isfinite(a).all())
-            raise TakeError(f"{bad} is not finite", path, frame=int(np.argwhere(~np.isfinite(warp_arrays[bad]))[0][0]))
+            raise TakeError(
+                f"{bad} is not finite", path, frame=int(np.argwhere(~np.isfinite(warp_arrays[bad]))[0][0])
+            )
         if (r <= 0).any():
             raise TakeError("warp radii must be > 0", path, frame=int(np.argwhere(r <= 0)[0][0]))
         if mode not in MODES or not (background > 0 and np.isfinite(background)):
             raise TakeError(f"warp mode {mode!r} / background {background} invalid", path)
-        warp = FrameWarp(controls=c, displacements=dsp, radii=r, rotations=rot, translations=tr,
-                         mode=mode, background=background)
-    return HeadField(faces=faces.astype(np.int64), face_uvs=uvs.astype(np.float32),
-                     texture=tex.astype(np.float32), width=width, optical_depth=tau, warp=warp, box=box)
+        warp = FrameWarp(
+            controls=c,
+            displacements=dsp,
+            radii=r,
+            rotations=rot,
+            translations=tr,
+            mode=mode,
+            background=background,
+        )
+    return HeadField(
+        faces=faces.astype(np.int64),
+        face_uvs=uvs.astype(np.float32),
+        texture=tex.astype(np.float32),
+        width=width,
+        optical_depth=tau,
+        warp=warp,
+        box=box,
+    )

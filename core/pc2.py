@@ -3,6 +3,7 @@
 Layout (little-endian): 12-byte signature b"POINTCACHE2\\0", int32 version 1, int32 point count,
 float32 start frame, float32 sample rate, int32 sample count, then samples x points x 3 float32.
 """
+
 from __future__ import annotations
 
 import os
@@ -27,7 +28,7 @@ def write_pc2(path: str | Path, vertices: np.ndarray, chunk_frames: int = 64) ->
         with open(tmp, "wb") as f:
             f.write(_HEADER.pack(SIGNATURE, 1, points, 0.0, 1.0, frames))
             for start in range(0, frames, chunk_frames):
-                block = np.ascontiguousarray(vertices[start:start + chunk_frames], dtype="<f4")
+                block = np.ascontiguousarray(vertices[start : start + chunk_frames], dtype="<f4")
                 f.write(block.tobytes())
         os.replace(tmp, path)
     finally:

@@ -2,6 +2,7 @@
 
 Convention: x_frame = R[t] @ x_rest + translation[t], with x in metres.
 """
+
 from __future__ import annotations
 
 import numpy as np
@@ -17,18 +18,18 @@ def rigid_fit(rest: np.ndarray, frames: np.ndarray, weights: np.ndarray | None =
     frames = np.asarray(frames, dtype=np.float64)
     w = np.ones(len(rest)) if weights is None else np.asarray(weights, dtype=np.float64)
     w = w / w.sum()
-    rest_centre = w @ rest                                    # (3,)
-    frame_centres = np.einsum("n,tnc->tc", w, frames)         # (T, 3)
-    a = rest - rest_centre                                    # (N, 3)
-    b = frames - frame_centres[:, None, :]                    # (T, N, 3)
-    cov = np.einsum("n,ni,tnj->tij", w, a, b)                 # (T, 3, 3): sum w a b^T
+    rest_centre = w @ rest  # (3,)
+    frame_centres = np.einsum("n,tnc->tc", w, frames)  # (T, 3)
+    a = rest - rest_centre  # (N, 3)
+    b = frames - frame_centres[:, None, :]  # (T, N, 3)
+    cov = np.einsum("n,ni,tnj->tij", w, a, b)  # (T, 3, 3): sum w a b^T
     u, _s, vt = np.linalg.svd(cov)
     # Flip the weakest axis where needed so every R is a rotation, never a reflection.
     d = np.sign(np.linalg.det(np.einsum("tij,tjk->tik", u, vt)))
     d[d == 0] = 1.0
     fix = np.ones((len(frames), 3))
     fix[:, 2] = d
-    rotations = np.einsum("tji,tj,tkj->tik", vt, fix, u)      # V diag(fix) U^T
+    rotations = np.einsum("tji,tj,tkj->tik", vt, fix, u)  # V diag(fix) U^T
     translations = frame_centres - np.einsum("tij,j->ti", rotations, rest_centre)
     return rotations, translations
 
@@ -53,8 +54,15 @@ def matrix_to_quaternion(rotations: np.ndarray) -> np.ndarray:
         r = m[sel]
         if k == 0:
             s = np.sqrt(1.0 + trace[sel]) * 2
-            q[sel] = np.stack([0.25 * s, (r[:, 2, 1] - r[:, 1, 2]) / s,
-                               (r[:, 0, 2] - r[:, 2, 0]) / s, (r[:, 1, 0] - r[:, 0, 1]) / s], 1)
+            q[sel] = np.stack(
+                [
+                    0.25 * s,
+                    (r[:, 2, 1] - r[:, 1, 2]) / s,
+                    (r[:, 0, 2] - r[:, 2, 0]) / s,
+                    (r[:, 1, 0] - r[:, 0, 1]) / s,
+                ],
+                1,
+            )
         else:
             i = k - 1
             j, l = (i + 1) % 3, (i + 2) % 3
@@ -80,7 +88,9 @@ def rotation_angle_deg(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """
     rel = np.einsum("...ji,...jk->...ik", np.asarray(a, np.float64), np.asarray(b, np.float64))
     cos = (np.trace(rel, axis1=-2, axis2=-1) - 1.0) / 2.0
-    axis = np.stack([rel[..., 2, 1] - rel[..., 1, 2], rel[..., 0, 2] - rel[..., 2, 0],
-                     rel[..., 1, 0] - rel[..., 0, 1]], -1)
+    axis = np.stack(
+        [rel[..., 2, 1] - rel[..., 1, 2], rel[..., 0, 2] - rel[..., 2, 0], rel[..., 1, 0] - rel[..., 0, 1]],
+        -1,
+    )
     sin = 0.5 * np.linalg.norm(axis, axis=-1)
     return np.degrees(np.arctan2(sin, cos))

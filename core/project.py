@@ -7,6 +7,7 @@ left/right symmetry in 3D (the mirrored surface point's colour: xatlas charts ar
 of each other, so flipping the image would not work), then by OpenCV inpainting. Also ASTD, NeP's
 measure of how much a per-frame texture moves over a take.
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -20,9 +21,10 @@ from . import raster
 @dataclass
 class SurfaceMap:
     """Texel -> surface, for a UV layout at `size` x `size` (row 0 = v 1, the top of the image)."""
-    face: np.ndarray        # (S, S) int32, -1 outside charts
-    position: np.ndarray    # (S, S, 3) float32
-    normal: np.ndarray      # (S, S, 3) float32, unit
+
+    face: np.ndarray  # (S, S) int32, -1 outside charts
+    position: np.ndarray  # (S, S, 3) float32
+    normal: np.ndarray  # (S, S, 3) float32, unit
 
     @property
     def inside(self) -> np.ndarray:
@@ -59,9 +61,17 @@ def surface_map(vertices: np.ndarray, faces: np.ndarray, uvs: np.ndarray, size: 
     return SurfaceMap(face=face, position=pos.astype(np.float32), normal=nor.astype(np.float32))
 
 
-def project_views(vertices: np.ndarray, faces: np.ndarray, uvs: np.ndarray, views: list[dict],
-                  images: list[np.ndarray], size: int, surface: SurfaceMap | None = None,
-                  depth_tolerance: float = 0.002, power: float = 4.0):
+def project_views(
+    vertices: np.ndarray,
+    faces: np.ndarray,
+    uvs: np.ndarray,
+    views: list[dict],
+    images: list[np.ndarray],
+    size: int,
+    surface: SurfaceMap | None = None,
+    depth_tolerance: float = 0.002,
+    power: float = 4.0,
+):
     """Blend the views into a texture.
 
     views: cameras as in rig.json (K, camera_to_world (OpenCV), width, height); images: (H, W, 3)
@@ -76,7 +86,12 @@ def project_views(vertices: np.ndarray, faces: np.ndarray, uvs: np.ndarray, view
     wsum = np.zeros(len(pts))
     v = np.asarray(vertices, np.float64)
     for view, image in zip(views, images):
-        K, c2w, w, h = np.asarray(view["K"]), np.asarray(view["camera_to_world"]), view["width"], view["height"]
+        K, c2w, w, h = (
+            np.asarray(view["K"]),
+            np.asarray(view["camera_to_world"]),
+            view["width"],
+            view["height"],
+        )
         vp, vz = cam_math.project(v, K, c2w)
         _, _, zbuf = raster.rasterize(vp, faces, h, w, depth=vz)
         tp, tz = cam_math.project(pts, K, c2w)
@@ -117,14 +132,21 @@ def bilinear(image: np.ndarray, x: np.ndarray, y: np.ndarray) -> np.ndarray:
     return top * (1 - fy) + bottom * fy
 
 
-def symmetric_fill(texture: np.ndarray, known: np.ndarray, surface: SurfaceMap, plane_normal: np.ndarray,
-                   plane_offset: float, max_distance: float = 0.003):
+def symmetric_fill(
+    texture: np.ndarray,
+    known: np.ndarray,
+    surface: SurfaceMap,
+    plane_normal: np.ndarray,
+    plane_offset: float,
+    max_distance: float = 0.003,
+):
     """Fill unknown chart texels with the colour of their mirror image's nearest known texel.
 
     plane: points x with x . normal = offset. Returns (texture, filled mask). Known texels are
     left exactly as they were.
     """
     import cv2
+
     out = np.array(texture, np.float32, copy=True)
     todo = surface.inside & ~known
     if not todo.any() or not known.any():
@@ -136,7 +158,7 @@ def symmetric_fill(texture: np.ndarray, known: np.ndarray, surface: SurfaceMap, 
     mirrored = (query - 2.0 * ((query @ n) - plane_offset)[:, None] * n).astype(np.float32)
     index = cv2.flann_Index(src, dict(algorithm=1, trees=4))  # a KD-tree forest
     idx, dist2 = index.knnSearch(mirrored, 1, params=dict(checks=64))
-    close = dist2[:, 0] <= max_distance ** 2
+    close = dist2[:, 0] <= max_distance**2
     colours = texture[known][idx[close, 0]]
     fill = np.zeros_like(known)
     rows, cols = np.nonzero(todo)
@@ -145,12 +167,14 @@ def symmetric_fill(texture: np.ndarray, known: np.ndarray, surface: SurfaceMap, 
     return out, fill
 
 
-def inpaint_fill(texture: np.ndarray, known: np.ndarray, region: np.ndarray | None = None, radius: int = 4,
-                 gutter: int = 4):
+def inpaint_fill(
+    texture: np.ndarray, known: np.ndarray, region: np.ndarray | None = None, radius: int = 4, gutter: int = 4
+):
     """Fill unknown texels inside `region` (the charts; everything if None) and a `gutter` of texels
     around it by OpenCV's Telea inpainting, per channel in float. Known texels are kept exactly;
     texels beyond the gutter take the mean known colour, so no black bleeds into the charts."""
     import cv2
+
     out = np.array(texture, np.float32, copy=True)
     if not known.any():
         return out
@@ -173,8 +197,8 @@ def psnr(a: np.ndarray, b: np.ndarray, mask: np.ndarray | None = None, peak: flo
     d = np.asarray(a, np.float64) - np.asarray(b, np.float64)
     if mask is not None:
         d = d[mask]
-    mse = float(np.mean(d ** 2))
-    return float("inf") if mse == 0 else 10.0 * np.log10(peak ** 2 / mse)
+    mse = float(np.mean(d**2))
+    return float("inf") if mse == 0 else 10.0 * np.log10(peak**2 / mse)
 
 
 def astd(textures: np.ndarray, mask: np.ndarray | None = None) -> float:

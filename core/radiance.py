@@ -12,6 +12,7 @@ Shapes: R rays, S samples per ray, C channels. Distances in metres along unit ra
 
 `render` chains them for a field function, in chunks of rays so memory stays bounded.
 """
+
 from __future__ import annotations
 
 import numpy as np
@@ -49,7 +50,11 @@ def ray_box(origins: np.ndarray, dirs: np.ndarray, box_min, box_max):
 
 def stratified(near: np.ndarray, far: np.ndarray, count: int, rng: np.random.Generator | None = None):
     """`count` samples (R, count) per ray, one in each equal bin of [near, far] (bin centres without rng)."""
-    u = (np.arange(count) + 0.5)[None, :] if rng is None else np.arange(count)[None, :] + rng.random((len(near), count))
+    u = (
+        (np.arange(count) + 0.5)[None, :]
+        if rng is None
+        else np.arange(count)[None, :] + rng.random((len(near), count))
+    )
     return near[:, None] + (far - near)[:, None] * (u / count)
 
 
@@ -72,16 +77,20 @@ def weights(sigma: np.ndarray, delta: np.ndarray) -> np.ndarray:
     return np.exp(-before) * (1.0 - np.exp(-tau))
 
 
-def importance(bin_edges: np.ndarray, bin_weights: np.ndarray, count: int,
-               rng: np.random.Generator | None = None) -> np.ndarray:
+def importance(
+    bin_edges: np.ndarray, bin_weights: np.ndarray, count: int, rng: np.random.Generator | None = None
+) -> np.ndarray:
     """`count` samples (R, count), sorted, drawn from the piecewise-constant pdf of the weights.
 
     bin_edges (R, S + 1), bin_weights (R, S). Without rng, evenly spaced quantiles."""
-    w = np.asarray(bin_weights, np.float64) + 1e-12          # a ray with no weight samples uniformly
+    w = np.asarray(bin_weights, np.float64) + 1e-12  # a ray with no weight samples uniformly
     cdf = np.cumsum(w, axis=1)
-    cdf = np.concatenate([np.zeros((len(w), 1)), cdf / cdf[:, -1:]], axis=1)   # (R, S + 1)
-    u = ((np.arange(count) + 0.5) / count)[None, :].repeat(len(w), 0) if rng is None else \
-        np.sort(rng.random((len(w), count)), axis=1)
+    cdf = np.concatenate([np.zeros((len(w), 1)), cdf / cdf[:, -1:]], axis=1)  # (R, S + 1)
+    u = (
+        ((np.arange(count) + 0.5) / count)[None, :].repeat(len(w), 0)
+        if rng is None
+        else np.sort(rng.random((len(w), count)), axis=1)
+    )
     idx = _searchsorted_rows(cdf, u, w.shape[1])
     lo_c = np.take_along_axis(cdf, idx, 1)
     hi_c = np.take_along_axis(cdf, idx + 1, 1)
@@ -94,7 +103,7 @@ def importance(bin_edges: np.ndarray, bin_weights: np.ndarray, count: int,
 def _searchsorted_rows(cdf: np.ndarray, u: np.ndarray, bins: int) -> np.ndarray:
     """Row-wise searchsorted without a Python loop: offset each row into its own range."""
     rows = np.arange(len(cdf))[:, None]
-    flat = (cdf + rows * 2.0).ravel()          # rows no longer overlap (each cdf lies in [0, 1])
+    flat = (cdf + rows * 2.0).ravel()  # rows no longer overlap (each cdf lies in [0, 1])
     pos = np.searchsorted(flat, (u + rows * 2.0).ravel(), side="right").reshape(u.shape)
     return np.clip(pos - rows * (bins + 1) - 1, 0, bins - 1)
 
@@ -115,8 +124,18 @@ def sdf_to_density(sdf: np.ndarray, width: float) -> np.ndarray:
     return 1.0 / (1.0 + np.exp(-x)) / width
 
 
-def render(field, origins: np.ndarray, dirs: np.ndarray, box_min, box_max, coarse: int = 64, fine: int = 64,
-           rng: np.random.Generator | None = None, chunk: int = 4096, proposal=None):
+def render(
+    field,
+    origins: np.ndarray,
+    dirs: np.ndarray,
+    box_min,
+    box_max,
+    coarse: int = 64,
+    fine: int = 64,
+    rng: np.random.Generator | None = None,
+    chunk: int = 4096,
+    proposal=None,
+):
     """Colour (R, C), alpha (R,) and depth (R,) of `field` along the rays: `coarse` stratified samples,
     then `fine` importance samples from the coarse weights, composited over both sets.
 
@@ -128,7 +147,13 @@ def render(field, origins: np.ndarray, dirs: np.ndarray, box_min, box_max, coars
     near, far, hit = ray_box(origins, dirs, box_min, box_max)
     out_c = out_a = out_d = None
     for s in range(0, len(origins), chunk):
-        o, d, n, f, h = origins[s:s + chunk], dirs[s:s + chunk], near[s:s + chunk], far[s:s + chunk], hit[s:s + chunk]
+        o, d, n, f, h = (
+            origins[s : s + chunk],
+            dirs[s : s + chunk],
+            near[s : s + chunk],
+            far[s : s + chunk],
+            hit[s : s + chunk],
+        )
         t = stratified(n, f, coarse, rng)
         sig, col = _query(field, o, d, t)
         w = weights(sig, deltas(t, n, f))
@@ -145,7 +170,7 @@ def render(field, origins: np.ndarray, dirs: np.ndarray, box_min, box_max, coars
             out_c = np.zeros((len(origins), c.shape[1]))
             out_a = np.zeros(len(origins))
             out_d = np.zeros(len(origins))
-        out_c[s:s + chunk], out_a[s:s + chunk], out_d[s:s + chunk] = c, a, dep
+        out_c[s : s + chunk], out_a[s : s + chunk], out_d[s : s + chunk] = c, a, dep
     return out_c, out_a, out_d
 
 

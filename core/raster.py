@@ -3,13 +3,20 @@
 Pixel (row i, column j) has its centre at (x, y) = (j, i), as in OpenCV. Used for depth maps seen
 from calibrated cameras (visibility) and for texel -> surface maps in UV space.
 """
+
 from __future__ import annotations
 
 import numpy as np
 
 
-def rasterize(points: np.ndarray, faces: np.ndarray, height: int, width: int,
-              depth: np.ndarray | None = None, chunk: int = 400_000):
+def rasterize(
+    points: np.ndarray,
+    faces: np.ndarray,
+    height: int,
+    width: int,
+    depth: np.ndarray | None = None,
+    chunk: int = 400_000,
+):
     """Rasterize triangles.
 
     points (N, 2) float pixel coordinates (x right, y down), faces (F, 3) int, depth (N,) optional
@@ -17,16 +24,17 @@ def rasterize(points: np.ndarray, faces: np.ndarray, height: int, width: int,
     Returns face (H, W) int32 (-1 where empty), bary (H, W, 3) float32, z (H, W) float32 (inf empty).
     """
     p = np.asarray(points, np.float64)
-    tri = p[faces]                                            # (F, 3, 2)
+    tri = p[faces]  # (F, 3, 2)
     zt = None if depth is None else np.asarray(depth, np.float64)[faces]
-    lo = np.clip(np.ceil(tri.min(axis=1)), 0, None).astype(np.int64)              # (F, 2)
+    lo = np.clip(np.ceil(tri.min(axis=1)), 0, None).astype(np.int64)  # (F, 2)
     hi = np.floor(tri.max(axis=1)).astype(np.int64)
     hi[:, 0] = np.minimum(hi[:, 0], width - 1)
     hi[:, 1] = np.minimum(hi[:, 1], height - 1)
     nx, ny = hi[:, 0] - lo[:, 0] + 1, hi[:, 1] - lo[:, 1] + 1
     keep = np.flatnonzero((nx > 0) & (ny > 0))
-    area = ((tri[:, 1, 0] - tri[:, 0, 0]) * (tri[:, 2, 1] - tri[:, 0, 1])
-            - (tri[:, 2, 0] - tri[:, 0, 0]) * (tri[:, 1, 1] - tri[:, 0, 1]))
+    area = (tri[:, 1, 0] - tri[:, 0, 0]) * (tri[:, 2, 1] - tri[:, 0, 1]) - (tri[:, 2, 0] - tri[:, 0, 0]) * (
+        tri[:, 1, 1] - tri[:, 0, 1]
+    )
     keep = keep[np.abs(area[keep]) > 1e-12]
     face_map = np.full(height * width, -1, np.int32)
     z_map = np.full(height * width, np.inf)
@@ -61,7 +69,7 @@ def rasterize(points: np.ndarray, faces: np.ndarray, height: int, width: int,
             bary_map[pix] = bw
             continue
         z = np.einsum("nk,nk->n", bw, zt[fid])
-        order = np.lexsort((z, pix))                        # nearest first within each pixel
+        order = np.lexsort((z, pix))  # nearest first within each pixel
         pix, fid, bw, z = pix[order], fid[order], bw[order], z[order]
         first = np.ones(len(pix), bool)
         first[1:] = pix[1:] != pix[:-1]
@@ -69,12 +77,16 @@ def rasterize(points: np.ndarray, faces: np.ndarray, height: int, width: int,
         nearer = z < z_map[pix]
         pix, fid, bw, z = pix[nearer], fid[nearer], bw[nearer], z[nearer]
         face_map[pix], bary_map[pix], z_map[pix] = fid, bw, z
-    return (face_map.reshape(height, width), bary_map.reshape(height, width, 3),
-            z_map.reshape(height, width).astype(np.float32))
+    return (
+        face_map.reshape(height, width),
+        bary_map.reshape(height, width, 3),
+        z_map.reshape(height, width).astype(np.float32),
+    )
 
 
-def coverage_counts(points: np.ndarray, faces: np.ndarray, height: int, width: int,
-                    margin: float = 1e-6) -> np.ndarray:
+def coverage_counts(
+    points: np.ndarray, faces: np.ndarray, height: int, width: int, margin: float = 1e-6
+) -> np.ndarray:
     """How many triangles strictly cover each pixel centre, (H, W) int32 (overlap test)."""
     p = np.asarray(points, np.float64)
     tri = p[faces]
@@ -84,8 +96,9 @@ def coverage_counts(points: np.ndarray, faces: np.ndarray, height: int, width: i
     hi[:, 0] = np.minimum(hi[:, 0], width - 1)
     hi[:, 1] = np.minimum(hi[:, 1], height - 1)
     nx, ny = hi[:, 0] - lo[:, 0] + 1, hi[:, 1] - lo[:, 1] + 1
-    area = ((tri[:, 1, 0] - tri[:, 0, 0]) * (tri[:, 2, 1] - tri[:, 0, 1])
-            - (tri[:, 2, 0] - tri[:, 0, 0]) * (tri[:, 1, 1] - tri[:, 0, 1]))
+    area = (tri[:, 1, 0] - tri[:, 0, 0]) * (tri[:, 2, 1] - tri[:, 0, 1]) - (tri[:, 2, 0] - tri[:, 0, 0]) * (
+        tri[:, 1, 1] - tri[:, 0, 1]
+    )
     keep = np.flatnonzero((nx > 0) & (ny > 0) & (np.abs(area) > 1e-12))
     c = (nx[keep] * ny[keep]).astype(np.int64)
     owner = np.repeat(np.arange(len(keep)), c)

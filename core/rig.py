@@ -9,6 +9,7 @@
 Pixel centres sit at integer coordinates (OpenCV), so a centred camera has cx = width / 2 - 0.5.
 World units are metres, the take's axes (+Z up).
 """
+
 from __future__ import annotations
 
 import json
@@ -41,8 +42,14 @@ def load_rig(path: str | Path) -> dict:
         if not isinstance(cam, dict):
             raise TakeError(f"{where} must be an object", path)
         name = cam.get("name")
-        if not isinstance(name, str) or not name or name in names or "/" in name or "\\" in name \
-                or name in (".", ".."):
+        if (
+            not isinstance(name, str)
+            or not name
+            or name in names
+            or "/" in name
+            or "\\" in name
+            or name in (".", "..")
+        ):
             raise TakeError(f"{where}: 'name' must be a unique plain name, got {name!r}", path)
         names.add(name)
         w, h = cam.get("width"), cam.get("height")
@@ -53,15 +60,27 @@ def load_rig(path: str | Path) -> dict:
             raise TakeError(f"{where} ({name}): 'K' needs fx, fy > 0 and last row 0 0 1", path)
         c2w = _matrix(cam.get("camera_to_world"), (4, 4), f"{where} ({name}): 'camera_to_world'", path)
         rot = c2w[:3, :3]
-        if not np.allclose(rot.T @ rot, np.eye(3), atol=1e-5) or np.linalg.det(rot) < 0 \
-                or not np.allclose(c2w[3], [0, 0, 0, 1]):
+        if (
+            not np.allclose(rot.T @ rot, np.eye(3), atol=1e-5)
+            or np.linalg.det(rot) < 0
+            or not np.allclose(c2w[3], [0, 0, 0, 1])
+        ):
             raise TakeError(f"{where} ({name}): 'camera_to_world' must be a rigid transform", path)
         dist = cam.get("distortion", [])
-        if not isinstance(dist, list) or not all(isinstance(d, (int, float)) and not isinstance(d, bool)
-                                                 and math.isfinite(d) for d in dist):
+        if not isinstance(dist, list) or not all(
+            isinstance(d, (int, float)) and not isinstance(d, bool) and math.isfinite(d) for d in dist
+        ):
             raise TakeError(f"{where} ({name}): 'distortion' must be a list of numbers", path)
-        out.append({"name": name, "width": w, "height": h, "K": K, "camera_to_world": c2w,
-                    "distortion": [float(d) for d in dist]})
+        out.append(
+            {
+                "name": name,
+                "width": w,
+                "height": h,
+                "K": K,
+                "camera_to_world": c2w,
+                "distortion": [float(d) for d in dist],
+            }
+        )
     return {"cameras": out}
 
 
@@ -76,9 +95,18 @@ def _matrix(value, shape, what, path) -> np.ndarray:
 
 
 def write_rig(rig: dict, path: str | Path) -> None:
-    cams = [{"name": c["name"], "width": int(c["width"]), "height": int(c["height"]),
-             "K": np.asarray(c["K"], float).tolist(),
-             "camera_to_world": np.asarray(c["camera_to_world"], float).tolist(),
-             "distortion": list(c.get("distortion", []))} for c in rig["cameras"]]
-    Path(path).write_text(json.dumps({"format": FORMAT_NAME, "format_version": 1, "cameras": cams},
-                                     indent=1) + "\n", encoding="utf-8")
+    cams = [
+        {
+            "name": c["name"],
+            "width": int(c["width"]),
+            "height": int(c["height"]),
+            "K": np.asarray(c["K"], float).tolist(),
+            "camera_to_world": np.asarray(c["camera_to_world"], float).tolist(),
+            "distortion": list(c.get("distortion", [])),
+        }
+        for c in rig["cameras"]
+    ]
+    Path(path).write_text(
+        json.dumps({"format": FORMAT_NAME, "format_version": 1, "cameras": cams}, indent=1) + "\n",
+        encoding="utf-8",
+    )

@@ -1,4 +1,5 @@
 """Left/right symmetry of a head: control-point partners and the mirror plane."""
+
 from __future__ import annotations
 
 import numpy as np
@@ -44,8 +45,11 @@ def symmetry_plane(names: list[str], points: np.ndarray):
     """The mirror plane (unit normal (3,), offset) with x . normal = offset on the plane, from the
     left/right-named control points at `points` (K, 3); the normal points to the subject's left."""
     index = {n: i for i, n in enumerate(names)}
-    pairs = [(i, index[n.replace("left", "right")]) for n, i in index.items()
-             if "left" in n and n.replace("left", "right") in index]
+    pairs = [
+        (i, index[n.replace("left", "right")])
+        for n, i in index.items()
+        if "left" in n and n.replace("left", "right") in index
+    ]
     if not pairs:
         raise ValueError("no left/right control point pairs: cannot find the head's mirror plane")
     return _plane(np.asarray(points, np.float64), pairs)

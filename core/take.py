@@ -17,6 +17,7 @@ Control points are listed in take.json: name, group, vertex index (or null for a
 whose positions come from free_control_points.npy in list order) and radius in metres.
 Loading validates everything and raises TakeError naming the file and the frame.
 """
+
 from __future__ import annotations
 
 import json
@@ -33,8 +34,17 @@ from .errors import TakeError
 FORMAT_NAME = "headtake.take"
 FORMAT_VERSION = 1
 TAKE_FILE = "take.json"
-CONTROL_GROUPS = ("left_eye", "right_eye", "nose", "mouth", "left_brow", "right_brow",
-                  "outer_face", "inner_face", "other")
+CONTROL_GROUPS = (
+    "left_eye",
+    "right_eye",
+    "nose",
+    "mouth",
+    "left_brow",
+    "right_brow",
+    "outer_face",
+    "inner_face",
+    "other",
+)
 _FRAME_PATTERN = re.compile(r"^[^{}]*\{frame(:0?[1-9]d)?\}[^{}]*$")
 _MESH_SUFFIXES = (".obj", ".ply")
 
@@ -42,6 +52,7 @@ _MESH_SUFFIXES = (".obj", ".ply")
 @dataclass
 class ControlPoint:
     """A semantic point on the head. `vertex` is its mesh vertex, or None for a free point."""
+
     name: str
     group: str
     vertex: int | None
@@ -51,18 +62,19 @@ class ControlPoint:
 @dataclass
 class Take:
     """A loaded take. Arrays are in metres; T frames, N vertices, F triangles, K control points."""
+
     name: str
     fps: float
-    vertices: np.ndarray                      # (T, N, 3) float32; may be a read-only memory map
-    faces: np.ndarray                         # (F, 3) int32
+    vertices: np.ndarray  # (T, N, 3) float32; may be a read-only memory map
+    faces: np.ndarray  # (F, 3) int32
     control_points: list[ControlPoint]
-    uvs: np.ndarray | None = None             # (F, 3, 2) float32 per-corner
+    uvs: np.ndarray | None = None  # (F, 3, 2) float32 per-corner
     free_control_points: np.ndarray | None = None  # (T, P, 3) float32
     stable_vertices: np.ndarray | None = None  # (S,) int32
-    texture: Path | None = None               # absolute path of the albedo image
-    rig: dict | None = None                   # parsed rig.json, see core/rig.py
-    parts: dict | None = None                 # {"names": [str], "labels": (N,) int} facial parts per vertex
-    folder: Path | None = None                # where it was loaded from
+    texture: Path | None = None  # absolute path of the albedo image
+    rig: dict | None = None  # parsed rig.json, see core/rig.py
+    parts: dict | None = None  # {"names": [str], "labels": (N,) int} facial parts per vertex
+    folder: Path | None = None  # where it was loaded from
     extra: dict = field(default_factory=dict)  # unknown take.json keys, kept for round trips
 
     @property
@@ -89,6 +101,7 @@ class Take:
 
 # ----------------------------------------------------------------------------- reading
 
+
 def load_take(folder: str | Path, check_finite: bool = True) -> Take:
     """Read and validate the take in `folder` (or the folder of a take.json path)."""
     folder = Path(folder)
@@ -107,8 +120,10 @@ def load_take(folder: str | Path, check_finite: bool = True) -> Take:
         raise TakeError(f"'format' is {fmt!r}, expected {FORMAT_NAME!r}", meta_path)
     version = meta.get("format_version")
     if not isinstance(version, int) or isinstance(version, bool) or not 1 <= version <= FORMAT_VERSION:
-        raise TakeError(f"'format_version' {version!r} is not supported (this Head Take reads 1 to "
-                        f"{FORMAT_VERSION})", meta_path)
+        raise TakeError(
+            f"'format_version' {version!r} is not supported (this Head Take reads 1 to {FORMAT_VERSION})",
+            meta_path,
+        )
     units = meta.get("units", "m")
     if units != "m":
         raise TakeError(f"'units' is {units!r}; takes are in metres ('m')", meta_path)
@@ -129,10 +144,14 @@ def load_take(folder: str | Path, check_finite: bool = True) -> Take:
     bad = np.flatnonzero((faces < 0).any(1) | (faces >= vertex_count).any(1))
     if len(bad):
         f = int(bad[0])
-        raise TakeError(f"face {f} has vertex index {faces[f].tolist()} outside 0..{vertex_count - 1} "
-                        f"({len(bad)} faces out of range)", faces_path)
-    degenerate = np.flatnonzero((faces[:, 0] == faces[:, 1]) | (faces[:, 1] == faces[:, 2])
-                                | (faces[:, 0] == faces[:, 2]))
+        raise TakeError(
+            f"face {f} has vertex index {faces[f].tolist()} outside 0..{vertex_count - 1} "
+            f"({len(bad)} faces out of range)",
+            faces_path,
+        )
+    degenerate = np.flatnonzero(
+        (faces[:, 0] == faces[:, 1]) | (faces[:, 1] == faces[:, 2]) | (faces[:, 0] == faces[:, 2])
+    )
     if len(degenerate):
         f = int(degenerate[0])
         raise TakeError(f"face {f} repeats a vertex: {faces[f].tolist()}", faces_path)
@@ -144,8 +163,9 @@ def load_take(folder: str | Path, check_finite: bool = True) -> Take:
         uv_path = _member(folder, meta, "uvs", meta_path)
         uvs = _load_array(uv_path, kind="f", ndim=3, last=2, what="per-corner UVs")
         if uvs.shape[:2] != faces.shape:
-            raise TakeError(f"shape {uvs.shape}, expected ({len(faces)}, 3, 2): one UV per face corner",
-                            uv_path)
+            raise TakeError(
+                f"shape {uvs.shape}, expected ({len(faces)}, 3, 2): one UV per face corner", uv_path
+            )
         if not np.isfinite(uvs).all():
             raise TakeError("UVs hold NaN or Inf", uv_path)
         uvs = uvs.astype(np.float32, copy=False)
@@ -167,8 +187,11 @@ def load_take(folder: str | Path, check_finite: bool = True) -> Take:
         fp = _member(folder, meta, "free_control_points", meta_path)
         free = _load_array(fp, kind="f", ndim=3, last=3, what="free control points")
         if free.shape != (frame_count, n_free, 3):
-            raise TakeError(f"shape {free.shape}, expected ({frame_count}, {n_free}, 3): one position "
-                            f"per frame for each control point whose vertex is null", fp)
+            raise TakeError(
+                f"shape {free.shape}, expected ({frame_count}, {n_free}, 3): one position "
+                f"per frame for each control point whose vertex is null",
+                fp,
+            )
         finite = np.isfinite(free).all(axis=(1, 2))
         if not finite.all():
             raise TakeError("control point position is NaN or Inf", fp, int(np.argmin(finite)))
@@ -182,8 +205,13 @@ def load_take(folder: str | Path, check_finite: bool = True) -> Take:
     if meta.get("parts") is not None:
         spec = meta["parts"]
         names = spec.get("names") if isinstance(spec, dict) else None
-        if not isinstance(names, list) or not names or len(set(names)) != len(names) \
-                or not all(isinstance(n, str) and n for n in names) or len(names) > 255:
+        if (
+            not isinstance(names, list)
+            or not names
+            or len(set(names)) != len(names)
+            or not all(isinstance(n, str) and n for n in names)
+            or len(names) > 255
+        ):
             raise TakeError("'parts.names' must be a list of up to 255 unique names", meta_path)
         lp = resolve_member(folder, spec.get("labels"), meta_path, "parts.labels")
         if not lp.is_file():
@@ -193,21 +221,51 @@ def load_take(folder: str | Path, check_finite: bool = True) -> Take:
             raise TakeError(f"shape {labels.shape}, expected ({vertex_count},): one part per vertex", lp)
         bad = labels[(labels < 0) | (labels >= len(names))]
         if len(bad):
-            raise TakeError(f"part label {int(bad[0])} is not an index into parts.names (0..{len(names) - 1})", lp)
+            raise TakeError(
+                f"part label {int(bad[0])} is not an index into parts.names (0..{len(names) - 1})", lp
+            )
         parts = {"names": list(names), "labels": labels.astype(np.int32)}
 
     rig = None
     if meta.get("rig") is not None:
         from .rig import load_rig
+
         rig = load_rig(_member(folder, meta, "rig", meta_path))
 
-    known = {"format", "format_version", "name", "fps", "frame_count", "vertex_count", "units",
-             "vertices", "faces", "uvs", "texture", "stable_vertices", "control_points",
-             "free_control_points", "rig", "parts"}
+    known = {
+        "format",
+        "format_version",
+        "name",
+        "fps",
+        "frame_count",
+        "vertex_count",
+        "units",
+        "vertices",
+        "faces",
+        "uvs",
+        "texture",
+        "stable_vertices",
+        "control_points",
+        "free_control_points",
+        "rig",
+        "parts",
+    }
     extra = {k: v for k, v in meta.items() if k not in known}
-    return Take(name=name, fps=fps, vertices=vertices, faces=faces, control_points=control_points,
-                uvs=uvs, free_control_points=free, stable_vertices=stable, texture=texture, rig=rig,
-                parts=parts, folder=folder, extra=extra)
+    return Take(
+        name=name,
+        fps=fps,
+        vertices=vertices,
+        faces=faces,
+        control_points=control_points,
+        uvs=uvs,
+        free_control_points=free,
+        stable_vertices=stable,
+        texture=texture,
+        rig=rig,
+        parts=parts,
+        folder=folder,
+        extra=extra,
+    )
 
 
 def _read_json(path: Path):
@@ -271,13 +329,15 @@ def _load_npy(path: Path, mmap: bool = False) -> np.ndarray:
     return array
 
 
-def _load_array(path: Path, kind: str, ndim: int, last: int | None = None, what: str = "array",
-                mmap: bool = False) -> np.ndarray:
+def _load_array(
+    path: Path, kind: str, ndim: int, last: int | None = None, what: str = "array", mmap: bool = False
+) -> np.ndarray:
     array = _load_npy(path, mmap=mmap)
     ok_kind = array.dtype.kind in ("iu" if kind == "i" else "f")
     if not ok_kind:
-        raise TakeError(f"{what} have dtype {array.dtype}, expected {'integers' if kind == 'i' else 'floats'}",
-                        path)
+        raise TakeError(
+            f"{what} have dtype {array.dtype}, expected {'integers' if kind == 'i' else 'floats'}", path
+        )
     if array.ndim != ndim or (last is not None and array.shape[-1] != last):
         want = "(" + ", ".join(["n"] * (ndim - 1) + [str(last) if last else "n"]) + ")"
         raise TakeError(f"{what} have shape {array.shape}, expected {want}", path)
@@ -291,11 +351,18 @@ def _load_vertices(folder, meta, meta_path, frame_count, vertex_count, faces, ch
     path = _member(folder, meta, "vertices", meta_path)
     verts = _load_array(path, kind="f", ndim=3, last=3, what="vertices", mmap=True)
     if verts.shape[0] != frame_count:
-        missing = f"; frames {verts.shape[0]} to {frame_count - 1} are missing" if verts.shape[0] < frame_count else ""
-        raise TakeError(f"holds {verts.shape[0]} frames, take.json says frame_count {frame_count}{missing}", path)
+        missing = (
+            f"; frames {verts.shape[0]} to {frame_count - 1} are missing"
+            if verts.shape[0] < frame_count
+            else ""
+        )
+        raise TakeError(
+            f"holds {verts.shape[0]} frames, take.json says frame_count {frame_count}{missing}", path
+        )
     if verts.shape[1] != vertex_count:
-        raise TakeError(f"holds {verts.shape[1]} vertices per frame, take.json says vertex_count "
-                        f"{vertex_count}", path)
+        raise TakeError(
+            f"holds {verts.shape[1]} vertices per frame, take.json says vertex_count {vertex_count}", path
+        )
     if verts.dtype != np.float32:
         verts = np.ascontiguousarray(verts, dtype=np.float32)
     if check_finite:
@@ -305,7 +372,7 @@ def _load_vertices(folder, meta, meta_path, frame_count, vertex_count, faces, ch
 
 def _check_finite_frames(verts: np.ndarray, path: Path, chunk: int = 64) -> None:
     for start in range(0, len(verts), chunk):
-        block = verts[start:start + chunk]
+        block = verts[start : start + chunk]
         finite = np.isfinite(block).all(axis=2)
         if not finite.all():
             bad_frame, bad_vertex = np.argwhere(~finite)[0]
@@ -315,8 +382,11 @@ def _check_finite_frames(verts: np.ndarray, path: Path, chunk: int = 64) -> None
 def _load_frame_files(folder, spec, meta_path, frame_count, vertex_count, faces, check_finite):
     pattern = spec.get("frames")
     if not isinstance(pattern, str) or not _FRAME_PATTERN.match(pattern):
-        raise TakeError("'vertices.frames' must be a relative file pattern with one {frame} field, "
-                        f"such as 'frames/{{frame:04d}}.obj'; got {pattern!r}", meta_path)
+        raise TakeError(
+            "'vertices.frames' must be a relative file pattern with one {frame} field, "
+            f"such as 'frames/{{frame:04d}}.obj'; got {pattern!r}",
+            meta_path,
+        )
     first = int(spec.get("first_frame", 0)) if isinstance(spec.get("first_frame", 0), int) else None
     if first is None or first < 0:
         raise TakeError("'vertices.first_frame' must be an integer >= 0", meta_path)
@@ -330,8 +400,12 @@ def _load_frame_files(folder, spec, meta_path, frame_count, vertex_count, faces,
             raise TakeError("frame file is missing", path, t)
         verts, frame_faces = read_mesh_file(path, t)
         if len(verts) != vertex_count:
-            raise TakeError(f"has {len(verts)} vertices, the take has {vertex_count}: every frame needs "
-                            f"the same topology", path, t)
+            raise TakeError(
+                f"has {len(verts)} vertices, the take has {vertex_count}: every frame needs "
+                f"the same topology",
+                path,
+                t,
+            )
         if frame_faces is not None and len(frame_faces) and not np.array_equal(frame_faces, faces):
             raise TakeError("faces differ from faces.npy: every frame needs the same topology", path, t)
         if check_finite and not np.isfinite(verts).all():
@@ -344,6 +418,7 @@ def _load_frame_files(folder, spec, meta_path, frame_count, vertex_count, faces,
 def read_mesh_file(path: Path, frame: int | None = None):
     """Vertices (N, 3) float32 and triangle faces (F, 3) int32 (or None) of an OBJ or PLY, in file order."""
     import trimesh
+
     try:
         mesh = trimesh.load(path, process=False, maintain_order=True, force="mesh")
     except Exception as exc:  # trimesh raises many types for broken files
@@ -376,12 +451,17 @@ def _parse_control_points(meta: dict, path: Path, vertex_count: int) -> list[Con
             if isinstance(vertex, bool) or not isinstance(vertex, int) or not 0 <= vertex < vertex_count:
                 raise TakeError(f"{where}: vertex {vertex!r} is not an index in 0..{vertex_count - 1}", path)
             if vertex in vertices:
-                raise TakeError(f"{where}: vertex {vertex} already carries control point "
-                                f"{vertices[vertex]!r}", path)
+                raise TakeError(
+                    f"{where}: vertex {vertex} already carries control point {vertices[vertex]!r}", path
+                )
             vertices[vertex] = name
         radius = entry.get("radius")
-        if isinstance(radius, bool) or not isinstance(radius, (int, float)) or not math.isfinite(radius) \
-                or radius <= 0:
+        if (
+            isinstance(radius, bool)
+            or not isinstance(radius, (int, float))
+            or not math.isfinite(radius)
+            or radius <= 0
+        ):
             raise TakeError(f"{where}: radius must be a number > 0 (metres), got {radius!r}", path)
         names.add(name)
         points.append(ControlPoint(name=name, group=group, vertex=vertex, radius=float(radius)))
@@ -389,6 +469,7 @@ def _parse_control_points(meta: dict, path: Path, vertex_count: int) -> list[Con
 
 
 # ----------------------------------------------------------------------------- writing
+
 
 def write_take(take: Take, folder: str | Path, texture_bytes: bytes | None = None) -> Path:
     """Write `take` as a take folder (vertices as .npy) and return the take.json path.
@@ -431,6 +512,7 @@ def write_take(take: Take, folder: str | Path, texture_bytes: bytes | None = Non
         meta["parts"] = {"names": list(take.parts["names"]), "labels": "parts.npy"}
     if take.rig is not None:
         from .rig import write_rig
+
         write_rig(take.rig, folder / "rig.json")
         meta["rig"] = "rig.json"
     meta["control_points"] = [

@@ -4,6 +4,7 @@ Arrays are (H, W, C) with row 0 at the top. Float arrays are linear-light or dis
 the caller means them; integer files are written from [0, 1] floats or uint8 / uint16 as given.
 Writes go to a temporary file first, then replace the target.
 """
+
 from __future__ import annotations
 
 import os
@@ -17,13 +18,16 @@ FORMATS = {(".png", 8): "uint8", (".png", 16): "uint16", (".exr", 16): "half", (
 def write_texture(path: str | Path, pixels: np.ndarray, bits: int | None = None) -> Path:
     """Write `pixels` (H, W, C) to `path` (.png or .exr) at `bits` (8/16 for PNG, 16/32 for EXR)."""
     import OpenImageIO as oiio
+
     path = Path(path)
     suffix = path.suffix.lower()
     bits = bits or (8 if suffix == ".png" else 32)
     kind = FORMATS.get((suffix, bits))
     if kind is None:
-        raise ValueError(f"{path}: cannot write {bits}-bit {suffix or 'files without an extension'}; "
-                         f"choose PNG 8 or 16 bit, or EXR 16 or 32 bit")
+        raise ValueError(
+            f"{path}: cannot write {bits}-bit {suffix or 'files without an extension'}; "
+            f"choose PNG 8 or 16 bit, or EXR 16 or 32 bit"
+        )
     data = np.asarray(pixels)
     if data.ndim == 2:
         data = data[..., None]
@@ -55,6 +59,7 @@ def write_texture(path: str | Path, pixels: np.ndarray, bits: int | None = None)
 def read_texture(path: str | Path) -> np.ndarray:
     """Read an image as (H, W, C) float32 (integer formats scaled to [0, 1])."""
     import OpenImageIO as oiio
+
     path = Path(path)
     inp = oiio.ImageInput.open(str(path))
     if inp is None:

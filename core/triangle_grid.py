@@ -7,6 +7,7 @@
 
 Used by core/head_field.py for the radiance field's density and its sphere tracing.
 """
+
 from __future__ import annotations
 
 import numpy as np
@@ -32,9 +33,14 @@ def closest_on_triangles(p: np.ndarray, a: np.ndarray, b: np.ndarray, c: np.ndar
         den = va + vb + vc
         v_in, w_in = vb / den, vc / den
     zero, one = np.zeros_like(d1), np.ones_like(d1)
-    conds = [(d1 <= 0) & (d2 <= 0), (d3 >= 0) & (d4 <= d3), (vc <= 0) & (d1 >= 0) & (d3 <= 0),
-             (d6 >= 0) & (d5 <= d6), (vb <= 0) & (d2 >= 0) & (d6 <= 0),
-             (va <= 0) & (d4 - d3 >= 0) & (d5 - d6 >= 0)]
+    conds = [
+        (d1 <= 0) & (d2 <= 0),
+        (d3 >= 0) & (d4 <= d3),
+        (vc <= 0) & (d1 >= 0) & (d3 <= 0),
+        (d6 >= 0) & (d5 <= d6),
+        (vb <= 0) & (d2 >= 0) & (d6 <= 0),
+        (va <= 0) & (d4 - d3 >= 0) & (d5 - d6 >= 0),
+    ]
     v = np.select(conds, [zero, one, s_ab, zero, zero, 1 - s_bc], v_in)
     w = np.select(conds, [zero, zero, zero, one, s_ac, s_bc], w_in)
     bad = ~(np.isfinite(v) & np.isfinite(w))
@@ -64,7 +70,7 @@ class TriangleGrid:
     that is within `radius`; a point whose cell lists nothing is farther than `radius` from the mesh."""
 
     MAX_CELLS = 1 << 25
-    BLOCK = 4          # cells per block side for the Chebyshev distances of empty space
+    BLOCK = 4  # cells per block side for the Chebyshev distances of empty space
 
     def __init__(self, tri: np.ndarray, box_min, box_max, cell: float, radius: float):
         self.tri, self.radius = tri, float(radius)
@@ -77,7 +83,7 @@ class TriangleGrid:
         lo = np.floor((tri.min(1) - reach - self.box_min) / cell).astype(np.int64).clip(0, self.dims - 1)
         hi = np.floor((tri.max(1) + reach - self.box_min) / cell).astype(np.int64).clip(0, self.dims - 1)
         normal = self.normal = face_normals_of(tri)
-        self._offset = _dot(tri[:, 0], normal)                     # each plane: n . x = offset
+        self._offset = _dot(tri[:, 0], normal)  # each plane: n . x = offset
         # Cells whose centre lies within `reach` of the triangle's plane, inside its grown box:
         # enumerate the columns along the normal's largest axis k, then the run of k in each.
         k = np.abs(normal).argmax(1)
@@ -85,8 +91,8 @@ class TriangleGrid:
         rows = np.arange(len(tri))
         n_i, n_j = hi[rows, i] - lo[rows, i] + 1, hi[rows, j] - lo[rows, j] + 1
         owners, cells = [], []
-        for s in range(0, len(tri), 4096):           # bounded memory: a block of triangles at a time
-            f = rows[s:s + 4096]
+        for s in range(0, len(tri), 4096):  # bounded memory: a block of triangles at a time
+            f = rows[s : s + 4096]
             c = n_i[f] * n_j[f]
             col = np.repeat(f, c)
             local = np.arange(c.sum()) - np.repeat(np.cumsum(c) - c, c)
@@ -94,14 +100,19 @@ class TriangleGrid:
             ci = lo[col, ki] + local % n_i[col]
             cj = lo[col, kj] + local // n_i[col]
             a0, nrm = tri[col, 0], normal[col]
-            r0 = (nrm[np.arange(len(col)), ki] * (self.box_min[ki] + (ci + 0.5) * cell - a0[np.arange(len(col)), ki])
-                  + nrm[np.arange(len(col)), kj] * (self.box_min[kj] + (cj + 0.5) * cell - a0[np.arange(len(col)), kj]))
+            r0 = nrm[np.arange(len(col)), ki] * (
+                self.box_min[ki] + (ci + 0.5) * cell - a0[np.arange(len(col)), ki]
+            ) + nrm[np.arange(len(col)), kj] * (
+                self.box_min[kj] + (cj + 0.5) * cell - a0[np.arange(len(col)), kj]
+            )
             nk = nrm[np.arange(len(col)), kk]
             x1 = a0[np.arange(len(col)), kk] + (-reach - r0) / nk
             x2 = a0[np.arange(len(col)), kk] + (reach - r0) / nk
             base = self.box_min[kk]
             c_lo = np.maximum(np.ceil((np.minimum(x1, x2) - base) / cell - 0.5), lo[col, kk]).astype(np.int64)
-            c_hi = np.minimum(np.floor((np.maximum(x1, x2) - base) / cell - 0.5), hi[col, kk]).astype(np.int64)
+            c_hi = np.minimum(np.floor((np.maximum(x1, x2) - base) / cell - 0.5), hi[col, kk]).astype(
+                np.int64
+            )
             run = np.maximum(c_hi - c_lo + 1, 0)
             owner = np.repeat(col, run)
             step = np.arange(run.sum()) - np.repeat(np.cumsum(run) - run, run)
@@ -156,10 +167,10 @@ class TriangleGrid:
         bc[plane] = closest_on_triangles(q[plane], t[:, 0], t[:, 1], t[:, 2])
         d2[plane] = ((np.einsum("nk,nkc->nc", bc[plane], t) - q[plane]) ** 2).sum(1)
         best = np.minimum.reduceat(d2, first)
-        at_min = np.flatnonzero(d2 == best[pair_point])        # the first pair of each point at its minimum
+        at_min = np.flatnonzero(d2 == best[pair_point])  # the first pair of each point at its minimum
         owner = pair_point[at_min]
         chosen = at_min[np.concatenate([[True], owner[1:] != owner[:-1]])]
-        near = best <= limit ** 2
+        near = best <= limit**2
         sel = idx[near]
         dist[sel] = np.sqrt(best[near])
         face[sel] = pair_tri[chosen[near]]

@@ -3,6 +3,7 @@
 A take has one topology, so per-corner UVs made on one frame are the UVs of every frame: the unwrap
 runs once, on the rest frame, and the result is shared by construction.
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -14,13 +15,13 @@ from . import raster
 
 @dataclass
 class UnwrapOptions:
-    resolution: int = 1024          # atlas size in texels the packing aims at
-    padding: int = 4                # texels between charts
-    max_iterations: int = 1         # chart growing passes (xatlas ChartOptions.max_iterations)
+    resolution: int = 1024  # atlas size in texels the packing aims at
+    padding: int = 4  # texels between charts
+    max_iterations: int = 1  # chart growing passes (xatlas ChartOptions.max_iterations)
     normal_deviation_weight: float = 2.0
     roundness_weight: float = 0.01
     straightness_weight: float = 6.0
-    max_cost: float = 2.0           # higher: fewer, larger, more distorted charts
+    max_cost: float = 2.0  # higher: fewer, larger, more distorted charts
     rotate_charts: bool = True
 
 
@@ -30,6 +31,7 @@ def unwrap(vertices: np.ndarray, faces: np.ndarray, options: UnwrapOptions | Non
     Returns (uvs, info) with info = {"charts", "utilization", "width", "height"} from xatlas.
     """
     import xatlas
+
     o = options or UnwrapOptions()
     atlas = xatlas.Atlas()
     atlas.add_mesh(np.ascontiguousarray(vertices, np.float32), np.ascontiguousarray(faces, np.uint32))
@@ -49,17 +51,22 @@ def unwrap(vertices: np.ndarray, faces: np.ndarray, options: UnwrapOptions | Non
     if not np.array_equal(vmapping[indices], faces):
         raise RuntimeError("xatlas changed the face order; per-corner UVs would not match the take")
     uvs = uv[indices].astype(np.float32)
-    info = {"charts": int(atlas.chart_count), "utilization": float(atlas.utilization),
-            "width": int(atlas.width), "height": int(atlas.height)}
+    info = {
+        "charts": int(atlas.chart_count),
+        "utilization": float(atlas.utilization),
+        "width": int(atlas.width),
+        "height": int(atlas.height),
+    }
     return uvs, info
 
 
 # ----------------------------------------------------------------------------- quality
 
+
 def _tangent_gradients(vertices, faces, uvs):
     """Surface gradients of u and v on each triangle, (F, 3) each, and the 3D and UV areas (F,)."""
-    p = np.asarray(vertices, np.float64)[faces]                # (F, 3, 3)
-    t = np.asarray(uvs, np.float64)                            # (F, 3, 2)
+    p = np.asarray(vertices, np.float64)[faces]  # (F, 3, 3)
+    t = np.asarray(uvs, np.float64)  # (F, 3, 2)
     e1, e2 = p[:, 1] - p[:, 0], p[:, 2] - p[:, 0]
     n = np.cross(e1, e2)
     area2 = np.linalg.norm(n, axis=1)
@@ -95,8 +102,10 @@ def uv_quality(vertices: np.ndarray, faces: np.ndarray, uvs: np.ndarray, resolut
     counts = raster.coverage_counts(pts, tri, resolution, resolution)
     w = share3d
     return {
-        "angle": angle, "area": area_log,
-        "angle_mean": float(w @ angle), "angle_p95": float(np.percentile(angle, 95)),
+        "angle": angle,
+        "area": area_log,
+        "angle_mean": float(w @ angle),
+        "angle_p95": float(np.percentile(angle, 95)),
         "area_distortion_mean": float(w @ np.abs(area_log)),
         "texel_use": float((counts > 0).mean()),
         "overlap_texels": int((counts > 1).sum()),
@@ -128,7 +137,7 @@ def checker_texture(size: int = 1024, squares: int = 16) -> np.ndarray:
     dark = ((cx + cy) % 2 == 0)[..., None]
     img = np.where(dark, base * 0.35, base)
     fx, fy = (x % cell) / cell, (y % cell) / cell
-    dot = ((fx - 0.2) ** 2 + (fy - 0.2) ** 2) < 0.08 ** 2
+    dot = ((fx - 0.2) ** 2 + (fy - 0.2) ** 2) < 0.08**2
     img = np.where(dot[..., None], np.array([1.0, 1.0, 1.0]), img)
     line = (np.minimum(fx, 1 - fx) < 0.015) | (np.minimum(fy, 1 - fy) < 0.015)
     img = np.where(line[..., None], np.array([0.05, 0.05, 0.05]), img)

@@ -18,6 +18,7 @@ displacements equals evaluating in NeP's stable head space and rotating back. Ra
 per axis (K, 3), as in the public NeP code. Every function is vectorized over points, chunked so
 memory stays bounded, and returns finite values for any finite input.
 """
+
 from __future__ import annotations
 
 import numpy as np
@@ -25,7 +26,7 @@ import numpy as np
 MODES = ("NEP", "LOCAL")
 DEFAULT_MODE = "LOCAL"
 DEFAULT_BACKGROUND = 0.1
-_Q_FLOOR = 1e-12   # |x - s|^2 / r^2 below this counts as "on the control point"
+_Q_FLOOR = 1e-12  # |x - s|^2 / r^2 below this counts as "on the control point"
 
 
 def check_radii(radii: np.ndarray, count: int) -> np.ndarray:
@@ -43,16 +44,22 @@ def check_radii(radii: np.ndarray, count: int) -> np.ndarray:
 
 def _log_weights(points, controls, r, mode):
     """log psi (NEP) or log phi (LOCAL), shape (n, K, A)."""
-    d2 = np.sum((points[:, None, :] - controls[None, :, :]) ** 2, axis=-1)   # (n, K)
-    q = d2[:, :, None] / (r[None] ** 2)                                       # (n, K, A)
+    d2 = np.sum((points[:, None, :] - controls[None, :, :]) ** 2, axis=-1)  # (n, K)
+    q = d2[:, :, None] / (r[None] ** 2)  # (n, K, A)
     if mode == "NEP":
         return -q
     return -q - np.log(np.maximum(q, _Q_FLOOR))
 
 
-def warp_displacement(points: np.ndarray, controls: np.ndarray, displacements: np.ndarray,
-                      radii: np.ndarray, mode: str = DEFAULT_MODE, background: float = DEFAULT_BACKGROUND,
-                      chunk: int = 4096) -> np.ndarray:
+def warp_displacement(
+    points: np.ndarray,
+    controls: np.ndarray,
+    displacements: np.ndarray,
+    radii: np.ndarray,
+    mode: str = DEFAULT_MODE,
+    background: float = DEFAULT_BACKGROUND,
+    chunk: int = 4096,
+) -> np.ndarray:
     """Displacement (N, 3) float64 of `points` (N, 3) under the warp (see the module docstring).
 
     controls (K, 3) and displacements (K, 3) in the same space as points; radii (K,) or (K, 3).
@@ -70,31 +77,41 @@ def warp_displacement(points: np.ndarray, controls: np.ndarray, displacements: n
         return out
     log_b = np.log(background) if mode == "LOCAL" else None
     for start in range(0, len(points), chunk):
-        lw = _log_weights(points[start:start + chunk], controls, r, mode)       # (n, K, A)
-        top = lw.max(axis=1, keepdims=True)                                      # stability: no 0/0
-        w = np.exp(lw - top)                                                     # (n, K, A), max 1
-        total = w.sum(axis=1)                                                    # (n, A) >= 1
-        blend = np.einsum("nka,ka->na", w, disp) if r.shape[1] == 3 else \
-            np.einsum("nk,kc->nc", w[:, :, 0], disp)
+        lw = _log_weights(points[start : start + chunk], controls, r, mode)  # (n, K, A)
+        top = lw.max(axis=1, keepdims=True)  # stability: no 0/0
+        w = np.exp(lw - top)  # (n, K, A), max 1
+        total = w.sum(axis=1)  # (n, A) >= 1
+        blend = (
+            np.einsum("nka,ka->na", w, disp) if r.shape[1] == 3 else np.einsum("nk,kc->nc", w[:, :, 0], disp)
+        )
         blend /= total
         if mode == "LOCAL":
             # share of the control points against the background: sigmoid(log S - log b), stable
             t = np.clip(log_b - top[:, 0, :] - np.log(total), -700.0, 700.0)
             blend *= 1.0 / (1.0 + np.exp(t))
-        out[start:start + chunk] = blend
+        out[start : start + chunk] = blend
     return out
 
 
 def warp(points, controls, displacements, radii, mode=DEFAULT_MODE, background=DEFAULT_BACKGROUND):
     """Warped points (N, 3) float64: points + warp_displacement(...)."""
-    return np.asarray(points, np.float64) + warp_displacement(points, controls, displacements, radii,
-                                                              mode, background)
+    return np.asarray(points, np.float64) + warp_displacement(
+        points, controls, displacements, radii, mode, background
+    )
 
 
 # ----------------------------------------------------------------------------- bound weights
 
-def bind_weights(points: np.ndarray, controls: np.ndarray, radii: np.ndarray, mode: str = DEFAULT_MODE,
-                 background: float = DEFAULT_BACKGROUND, keep: int = 8, chunk: int = 4096):
+
+def bind_weights(
+    points: np.ndarray,
+    controls: np.ndarray,
+    radii: np.ndarray,
+    mode: str = DEFAULT_MODE,
+    background: float = DEFAULT_BACKGROUND,
+    keep: int = 8,
+    chunk: int = 4096,
+):
     """Each point's `keep` strongest control points and their weights, fixed at this pose.
 
     Returns indices (N, keep) int32 and weights (N, keep) float32 such that
@@ -109,7 +126,7 @@ def bind_weights(points: np.ndarray, controls: np.ndarray, radii: np.ndarray, mo
     idx = np.empty((len(points), keep), np.int32)
     wts = np.empty((len(points), keep), np.float32)
     for start in range(0, len(points), chunk):
-        lw = _log_weights(points[start:start + chunk], controls, r, mode)[:, :, 0]
+        lw = _log_weights(points[start : start + chunk], controls, r, mode)[:, :, 0]
         top = lw.max(axis=1, keepdims=True)
         w = np.exp(lw - top)
         total = w.sum(axis=1, keepdims=True)
@@ -121,8 +138,8 @@ def bind_weights(points: np.ndarray, controls: np.ndarray, radii: np.ndarray, mo
         bw = np.take_along_axis(w, best, axis=1)
         if mode == "NEP":
             bw /= bw.sum(axis=1, keepdims=True)  # the blend stays a partition of unity
-        idx[start:start + chunk] = best
-        wts[start:start + chunk] = bw
+        idx[start : start + chunk] = best
+        wts[start : start + chunk] = bw
     return idx, wts
 
 
@@ -134,8 +151,10 @@ def bound_displacement(indices: np.ndarray, weights: np.ndarray, displacements: 
 
 # ----------------------------------------------------------------------------- exact RBF
 
-def rbf_coefficients(controls: np.ndarray, radii: np.ndarray, displacements: np.ndarray,
-                     regularization: float = 1e-10) -> np.ndarray:
+
+def rbf_coefficients(
+    controls: np.ndarray, radii: np.ndarray, displacements: np.ndarray, regularization: float = 1e-10
+) -> np.ndarray:
     """Coefficients c (K, 3) of the Gaussian RBF that moves every control point exactly by D.
 
     Solves Psi c = D with Psi_jk = psi_k(s_j); a tiny ridge keeps near-duplicate points solvable.
@@ -155,12 +174,13 @@ def rbf_displacement(points, controls, radii, coefficients, chunk: int = 4096) -
     r = check_radii(radii, len(controls))[:, 0]
     out = np.empty((len(points), 3))
     for start in range(0, len(points), chunk):
-        d2 = np.sum((points[start:start + chunk, None] - controls[None]) ** 2, axis=-1)
-        out[start:start + chunk] = np.exp(-d2 / r[None] ** 2) @ coefficients
+        d2 = np.sum((points[start : start + chunk, None] - controls[None]) ** 2, axis=-1)
+        out[start : start + chunk] = np.exp(-d2 / r[None] ** 2) @ coefficients
     return out
 
 
 # ----------------------------------------------------------------------------- grid cache
+
 
 class WarpGrid:
     """The warp's displacement cached on a regular grid: evaluated once per frame at the
@@ -169,17 +189,34 @@ class WarpGrid:
     nodes are warped, as the samples of a ray marcher are; the error is measured in
     benchmarks/radiance.py and bounded in the tests."""
 
-    def __init__(self, box_min, box_max, controls, displacements, radii, mode: str = DEFAULT_MODE,
-                 background: float = DEFAULT_BACKGROUND, cells: int = 32):
+    def __init__(
+        self,
+        box_min,
+        box_max,
+        controls,
+        displacements,
+        radii,
+        mode: str = DEFAULT_MODE,
+        background: float = DEFAULT_BACKGROUND,
+        cells: int = 32,
+    ):
         if cells < 1:
             raise ValueError(f"a warp grid needs at least one cell, got {cells}")
         self.lo = np.asarray(box_min, np.float64)
         self.hi = np.asarray(box_max, np.float64)
         self.cells = int(cells)
-        self.args = (np.asarray(controls, np.float64), np.asarray(displacements, np.float64), radii, mode, background)
+        self.args = (
+            np.asarray(controls, np.float64),
+            np.asarray(displacements, np.float64),
+            radii,
+            mode,
+            background,
+        )
         axes = [np.linspace(self.lo[a], self.hi[a], self.cells + 1) for a in range(3)]
         nodes = np.stack(np.meshgrid(*axes, indexing="ij"), -1).reshape(-1, 3)
-        self.values = warp_displacement(nodes, *self.args).reshape(self.cells + 1, self.cells + 1, self.cells + 1, 3)
+        self.values = warp_displacement(nodes, *self.args).reshape(
+            self.cells + 1, self.cells + 1, self.cells + 1, 3
+        )
 
     def __call__(self, points: np.ndarray) -> np.ndarray:
         p = np.asarray(points, np.float64)

@@ -1,4 +1,5 @@
 """Operators that edit a take: propagate, reset, mirror, remove, bind, bake."""
+
 from __future__ import annotations
 
 import time
@@ -10,6 +11,7 @@ from bpy.props import BoolProperty, FloatProperty, IntProperty, StringProperty
 
 def _take(context):
     from ..addon.properties import take_collection_of
+
     return take_collection_of(context.active_object)
 
 
@@ -26,13 +28,19 @@ class _TakeOperator:
 def check_control_points(settings) -> str | None:
     """Why the take's control points cannot be edited now, or None."""
     import math
+
     from ..addon import take_edits
+
     tracks = settings.control_tracks
     count = len(tracks.data.vertices)
     for obj in take_edits.control_points(settings):
         k = obj.headtake.control_index
-        if obj.parent != tracks or obj.parent_type != "VERTEX" or not 0 <= obj.parent_vertices[0] < count \
-                or obj.parent_vertices[0] != k:
+        if (
+            obj.parent != tracks
+            or obj.parent_type != "VERTEX"
+            or not 0 <= obj.parent_vertices[0] < count
+            or obj.parent_vertices[0] != k
+        ):
             return f"control point '{obj.name}' (index {k}) sits on no control track vertex"
         if not all(math.isfinite(c) for c in obj.location):
             return f"control point '{obj.name}' (index {k}) has a NaN or Inf offset"
@@ -43,13 +51,15 @@ def check_control_points(settings) -> str | None:
 
 class HEADTAKE_OT_propagate_edit(_TakeOperator, bpy.types.Operator):
     """Turn the control points moved on this frame into an edit of the whole take (or a frame range), in the head's own frame"""
+
     bl_idname = "headtake.propagate_edit"
     bl_label = "Propagate Edit"
     bl_options = {"REGISTER", "UNDO"}
 
     name: StringProperty(name="Name", default="Edit")
-    use_range: BoolProperty(name="Frame Range", default=False,
-                            description="Apply the edit to a range of frames only")
+    use_range: BoolProperty(
+        name="Frame Range", default=False, description="Apply the edit to a range of frames only"
+    )
     start: IntProperty(name="Start", default=1, description="First scene frame of the edit")
     end: IntProperty(name="End", default=250, description="Last scene frame of the edit")
     ease_in: FloatProperty(name="Ease In", min=0.0, default=0.0, description="Frames to fade the edit in")
@@ -62,6 +72,7 @@ class HEADTAKE_OT_propagate_edit(_TakeOperator, bpy.types.Operator):
 
     def execute(self, context):
         from ..addon import take_edits
+
         s = _take(context).headtake
         problem = check_control_points(s)
         if problem:
@@ -76,13 +87,17 @@ class HEADTAKE_OT_propagate_edit(_TakeOperator, bpy.types.Operator):
             self.report({"ERROR"}, f"Head Take: {exc}")
             return {"CANCELLED"}
         moved = int((abs(edit.deltas).max(axis=1) > 0).sum())
-        self.report({"INFO"}, f"Propagated edit '{s.edits[-1].name}': {moved} control points, "
-                              f"{'frames %d-%d' % (self.start, self.end) if self.use_range else 'every frame'}")
+        self.report(
+            {"INFO"},
+            f"Propagated edit '{s.edits[-1].name}': {moved} control points, "
+            f"{'frames %d-%d' % (self.start, self.end) if self.use_range else 'every frame'}",
+        )
         return {"FINISHED"}
 
 
 class HEADTAKE_OT_reset_edit(_TakeOperator, bpy.types.Operator):
     """Put control points moved on this frame back on their tracks (the not yet propagated edit)"""
+
     bl_idname = "headtake.reset_edit"
     bl_label = "Reset Edit"
     bl_options = {"REGISTER", "UNDO"}
@@ -91,6 +106,7 @@ class HEADTAKE_OT_reset_edit(_TakeOperator, bpy.types.Operator):
 
     def execute(self, context):
         from ..addon import take_edits
+
         s = _take(context).headtake
         count = 0
         for obj in take_edits.control_points(s):
@@ -103,12 +119,14 @@ class HEADTAKE_OT_reset_edit(_TakeOperator, bpy.types.Operator):
 
 class HEADTAKE_OT_mirror_edit(_TakeOperator, bpy.types.Operator):
     """Copy the moves of the selected control points onto their left/right partners, mirrored"""
+
     bl_idname = "headtake.mirror_edit"
     bl_label = "Mirror Edit"
     bl_options = {"REGISTER", "UNDO"}
 
     def execute(self, context):
         from ..addon import take_edits
+
         s = _take(context).headtake
         selected = {o.headtake.control_index for o in take_edits.control_points(s) if o.select_get()}
         if not selected:
@@ -121,6 +139,7 @@ class HEADTAKE_OT_mirror_edit(_TakeOperator, bpy.types.Operator):
 
 class HEADTAKE_OT_remove_edit(_TakeOperator, bpy.types.Operator):
     """Remove a propagated edit from the take"""
+
     bl_idname = "headtake.remove_edit"
     bl_label = "Remove Edit"
     bl_options = {"REGISTER", "UNDO"}
@@ -129,6 +148,7 @@ class HEADTAKE_OT_remove_edit(_TakeOperator, bpy.types.Operator):
 
     def execute(self, context):
         from ..addon import take_edits
+
         s = _take(context).headtake
         i = s.active_edit if self.index < 0 else self.index
         if not 0 <= i < len(s.edits):
@@ -143,6 +163,7 @@ class HEADTAKE_OT_remove_edit(_TakeOperator, bpy.types.Operator):
 
 class HEADTAKE_OT_bind_weights(_TakeOperator, bpy.types.Operator):
     """Bind each vertex to its strongest control points on this frame: fast playback (Bound evaluation)"""
+
     bl_idname = "headtake.bind_weights"
     bl_label = "Bind Weights"
     bl_options = {"REGISTER", "UNDO"}
@@ -151,10 +172,13 @@ class HEADTAKE_OT_bind_weights(_TakeOperator, bpy.types.Operator):
         from ..addon import take_edits
         from ..core.errors import TakeError
         from ..core.take import load_take
+
         s = _take(context).headtake
         frame = take_edits.take_frame(s, context.scene)
         if not 0 <= frame < s.frame_count:
-            self.report({"ERROR"}, f"Head Take: scene frame {context.scene.frame_current} is outside the take")
+            self.report(
+                {"ERROR"}, f"Head Take: scene frame {context.scene.frame_current} is outside the take"
+            )
             return {"CANCELLED"}
         try:
             take = load_take(s.source, check_finite=False)
@@ -169,6 +193,7 @@ class HEADTAKE_OT_bind_weights(_TakeOperator, bpy.types.Operator):
 
 class HEADTAKE_OT_bake_edit(_TakeOperator, bpy.types.Operator):
     """Write the edited take, every frame warped, as a new take folder"""
+
     bl_idname = "headtake.bake_edit"
     bl_label = "Bake Edit"
     bl_options = {"REGISTER"}
@@ -183,6 +208,7 @@ class HEADTAKE_OT_bake_edit(_TakeOperator, bpy.types.Operator):
         from ..addon import take_edits
         from ..core.errors import TakeError
         from ..core.take import load_take
+
         s = _take(context).headtake
         if not self.directory:
             self.report({"ERROR"}, "Head Take: choose a folder to bake into")
@@ -202,10 +228,18 @@ class HEADTAKE_OT_bake_edit(_TakeOperator, bpy.types.Operator):
             return {"CANCELLED"}
         finally:
             wm.progress_end()
-        self.report({"INFO"}, f"Baked {s.frame_count} edited frames to {folder} in "
-                              f"{time.perf_counter() - started:.1f} s")
+        self.report(
+            {"INFO"},
+            f"Baked {s.frame_count} edited frames to {folder} in {time.perf_counter() - started:.1f} s",
+        )
         return {"FINISHED"}
 
 
-classes = (HEADTAKE_OT_propagate_edit, HEADTAKE_OT_reset_edit, HEADTAKE_OT_mirror_edit,
-           HEADTAKE_OT_remove_edit, HEADTAKE_OT_bind_weights, HEADTAKE_OT_bake_edit)
+classes = (
+    HEADTAKE_OT_propagate_edit,
+    HEADTAKE_OT_reset_edit,
+    HEADTAKE_OT_mirror_edit,
+    HEADTAKE_OT_remove_edit,
+    HEADTAKE_OT_bind_weights,
+    HEADTAKE_OT_bake_edit,
+)

@@ -1,4 +1,5 @@
 """File > Import > Head Take, and the sidebar's Import button."""
+
 from __future__ import annotations
 
 import time
@@ -11,6 +12,7 @@ from bpy_extras.io_utils import ImportHelper
 
 class HEADTAKE_OT_import_take(bpy.types.Operator, ImportHelper):
     """Import a Head Take folder (its take.json) as an animated head with control points"""
+
     bl_idname = "headtake.import_take"
     bl_label = "Import Head Take"
     bl_options = {"REGISTER", "UNDO", "PRESET"}
@@ -18,11 +20,14 @@ class HEADTAKE_OT_import_take(bpy.types.Operator, ImportHelper):
     filename_ext = ".json"
     filter_glob: StringProperty(default="take.json", options={"HIDDEN"})
     cache_folder: StringProperty(
-        name="Cache Folder", subtype="DIR_PATH",
+        name="Cache Folder",
+        subtype="DIR_PATH",
         description="Where the per-frame vertex stream is written. Empty: the take's own cache/ "
-                    "folder, or the extension's user folder when the take is read-only")
-    first_frame: IntProperty(name="First Frame", default=1, min=0,
-                             description="Scene frame that shows the take's frame 0")
+        "folder, or the extension's user folder when the take is read-only",
+    )
+    first_frame: IntProperty(
+        name="First Frame", default=1, min=0, description="Scene frame that shows the take's frame 0"
+    )
 
     @classmethod
     def poll(cls, context):
@@ -40,8 +45,12 @@ class HEADTAKE_OT_import_take(bpy.types.Operator, ImportHelper):
         try:
             take = load_take(path if path.name else path.parent)
             collection = take_objects.import_take(
-                context, take, cache_folder=Path(bpy.path.abspath(self.cache_folder)) if self.cache_folder else None,
-                first_frame=self.first_frame, progress=wm.progress_update)
+                context,
+                take,
+                cache_folder=Path(bpy.path.abspath(self.cache_folder)) if self.cache_folder else None,
+                first_frame=self.first_frame,
+                progress=wm.progress_update,
+            )
         except TakeError as exc:
             self.report({"ERROR"}, f"Head Take: {exc}")
             return {"CANCELLED"}
@@ -55,9 +64,12 @@ class HEADTAKE_OT_import_take(bpy.types.Operator, ImportHelper):
         head = collection.headtake.head
         head.select_set(True)
         context.view_layer.objects.active = head
-        self.report({"INFO"}, f"Imported take '{take.name}': {take.frame_count} frames, "
-                              f"{take.vertex_count} vertices, {len(take.control_points)} control points "
-                              f"in {time.perf_counter() - started:.2f} s")
+        self.report(
+            {"INFO"},
+            f"Imported take '{take.name}': {take.frame_count} frames, "
+            f"{take.vertex_count} vertices, {len(take.control_points)} control points "
+            f"in {time.perf_counter() - started:.2f} s",
+        )
         return {"FINISHED"}
 
 

@@ -1,5 +1,6 @@
 """Operators for the take's shared UV layout and texture: unwrap, quality, checker, texture
 creation and saving, and texture from calibrated images."""
+
 from __future__ import annotations
 
 import time
@@ -13,22 +14,37 @@ from .edit_ops import _take, _TakeOperator
 
 class HEADTAKE_OT_unwrap(_TakeOperator, bpy.types.Operator):
     """Unwrap the head with xatlas on one frame into one UV layout shared by every frame"""
+
     bl_idname = "headtake.unwrap"
     bl_label = "Unwrap Take"
     bl_options = {"REGISTER", "UNDO"}
 
-    resolution: IntProperty(name="Resolution", default=1024, min=64, max=16384,
-                            description="Texture size the charts are packed for")
+    resolution: IntProperty(
+        name="Resolution",
+        default=1024,
+        min=64,
+        max=16384,
+        description="Texture size the charts are packed for",
+    )
     padding: IntProperty(name="Padding", default=4, min=0, max=64, description="Texels between charts")
-    max_cost: FloatProperty(name="Chart Cost", default=2.0, min=0.1, max=20.0,
-                            description="Higher: fewer, larger charts with more distortion")
+    max_cost: FloatProperty(
+        name="Chart Cost",
+        default=2.0,
+        min=0.1,
+        max=20.0,
+        description="Higher: fewer, larger charts with more distortion",
+    )
     rest_frame: IntProperty(name="Rest Frame", default=0, min=0, description="Take frame to unwrap")
-    use_take_uvs: BoolProperty(name="Keep the Take's UVs", default=False,
-                               description="Use the UVs the take came with instead of unwrapping")
+    use_take_uvs: BoolProperty(
+        name="Keep the Take's UVs",
+        default=False,
+        description="Use the UVs the take came with instead of unwrapping",
+    )
 
     def execute(self, context):
         from ..addon import texture_objects as tex
         from ..core import uv
+
         s = _take(context).headtake
         mesh = s.head.data
         if self.use_take_uvs:
@@ -40,7 +56,10 @@ class HEADTAKE_OT_unwrap(_TakeOperator, bpy.types.Operator):
             self.report({"INFO"}, "Using the take's own UVs")
             return {"FINISHED"}
         if not 0 <= self.rest_frame < s.frame_count:
-            self.report({"ERROR"}, f"Head Take: rest frame {self.rest_frame} is outside the take (0-{s.frame_count - 1})")
+            self.report(
+                {"ERROR"},
+                f"Head Take: rest frame {self.rest_frame} is outside the take (0-{s.frame_count - 1})",
+            )
             return {"CANCELLED"}
         faces = tex.mesh_faces(mesh)
         started = time.perf_counter()
@@ -48,9 +67,11 @@ class HEADTAKE_OT_unwrap(_TakeOperator, bpy.types.Operator):
         wm.progress_begin(0, 1)
         try:
             verts = tex.take_vertices(s, self.rest_frame)
-            uvs, info = uv.unwrap(verts, faces,
-                                  uv.UnwrapOptions(resolution=self.resolution, padding=self.padding,
-                                                   max_cost=self.max_cost))
+            uvs, info = uv.unwrap(
+                verts,
+                faces,
+                uv.UnwrapOptions(resolution=self.resolution, padding=self.padding, max_cost=self.max_cost),
+            )
         except (OSError, ValueError, RuntimeError) as exc:
             self.report({"ERROR"}, f"Head Take: unwrap failed: {exc}")
             return {"CANCELLED"}
@@ -60,13 +81,17 @@ class HEADTAKE_OT_unwrap(_TakeOperator, bpy.types.Operator):
         s.uv_charts = info["charts"]
         if s.checker:
             tex.show_checker(s, True)
-        self.report({"INFO"}, f"Unwrapped take frame {self.rest_frame}: {info['charts']} charts, "
-                              f"{info['utilization']:.0%} used, in {time.perf_counter() - started:.1f} s")
+        self.report(
+            {"INFO"},
+            f"Unwrapped take frame {self.rest_frame}: {info['charts']} charts, "
+            f"{info['utilization']:.0%} used, in {time.perf_counter() - started:.1f} s",
+        )
         return {"FINISHED"}
 
 
 class HEADTAKE_OT_uv_quality(_TakeOperator, bpy.types.Operator):
     """Measure the active UV layout: angle and area distortion, texel use, overlaps; colour the faces"""
+
     bl_idname = "headtake.uv_quality"
     bl_label = "UV Quality"
     bl_options = {"REGISTER", "UNDO"}
@@ -76,6 +101,7 @@ class HEADTAKE_OT_uv_quality(_TakeOperator, bpy.types.Operator):
     def execute(self, context):
         from ..addon import texture_objects as tex
         from ..core import uv
+
         s = _take(context).headtake
         mesh = s.head.data
         if not mesh.uv_layers:
@@ -85,9 +111,11 @@ class HEADTAKE_OT_uv_quality(_TakeOperator, bpy.types.Operator):
         tex.store_distortion(mesh, uv.distortion_colours(q["angle"], q["area"]))
         s.uv_angle, s.uv_area = q["angle_mean"], q["area_distortion_mean"]
         s.uv_texel_use, s.uv_overlaps = q["texel_use"], q["overlap_texels"]
-        summary = (f"UV '{mesh.uv_layers.active.name}': angle {q['angle_mean']:.4f} (95% {q['angle_p95']:.4f}), "
-                   f"area {q['area_distortion_mean']:.3f} log2, texel use {q['texel_use']:.1%}, "
-                   f"{q['overlap_texels']} overlapping texels")
+        summary = (
+            f"UV '{mesh.uv_layers.active.name}': angle {q['angle_mean']:.4f} (95% {q['angle_p95']:.4f}), "
+            f"area {q['area_distortion_mean']:.3f} log2, texel use {q['texel_use']:.1%}, "
+            f"{q['overlap_texels']} overlapping texels"
+        )
         print(f"Head Take: {summary}")
         self.report({"INFO"}, summary)
         return {"FINISHED"}
@@ -95,6 +123,7 @@ class HEADTAKE_OT_uv_quality(_TakeOperator, bpy.types.Operator):
 
 class HEADTAKE_OT_uv_checker(_TakeOperator, bpy.types.Operator):
     """Show a UV checker on the head, to see that a point of the texture stays put over the frames"""
+
     bl_idname = "headtake.uv_checker"
     bl_label = "UV Checker"
     bl_options = {"REGISTER", "UNDO"}
@@ -103,6 +132,7 @@ class HEADTAKE_OT_uv_checker(_TakeOperator, bpy.types.Operator):
 
     def execute(self, context):
         from ..addon import texture_objects as tex
+
         s = _take(context).headtake
         tex.show_checker(s, self.show)
         return {"FINISHED"}
@@ -110,6 +140,7 @@ class HEADTAKE_OT_uv_checker(_TakeOperator, bpy.types.Operator):
 
 class HEADTAKE_OT_new_texture(_TakeOperator, bpy.types.Operator):
     """Create the take's shared texture on the active UV layout and a material to paint it with"""
+
     bl_idname = "headtake.new_texture"
     bl_label = "New Texture"
     bl_options = {"REGISTER", "UNDO"}
@@ -119,7 +150,9 @@ class HEADTAKE_OT_new_texture(_TakeOperator, bpy.types.Operator):
 
     def execute(self, context):
         import numpy as np
+
         from ..addon import texture_objects as tex
+
         s = _take(context).headtake
         mesh = s.head.data
         if not mesh.uv_layers:
@@ -127,13 +160,16 @@ class HEADTAKE_OT_new_texture(_TakeOperator, bpy.types.Operator):
             return {"CANCELLED"}
         name = self.name or f"{s.take_name} texture"
         image = tex.image_from_pixels(name, np.full((self.size, self.size, 3), 0.8, np.float32))
-        tex.use_material(s, tex.textured_material(f"{s.take_name} painted", image, mesh.uv_layers.active.name))
+        tex.use_material(
+            s, tex.textured_material(f"{s.take_name} painted", image, mesh.uv_layers.active.name)
+        )
         self.report({"INFO"}, f"Texture '{image.name}' ({self.size} x {self.size}) ready to paint")
         return {"FINISHED"}
 
 
 class HEADTAKE_OT_save_texture(_TakeOperator, bpy.types.Operator):
     """Save the head's texture through OpenImageIO (PNG 8/16-bit, OpenEXR 16/32-bit)"""
+
     bl_idname = "headtake.save_texture"
     bl_label = "Save Texture"
     bl_options = {"REGISTER"}
@@ -147,10 +183,14 @@ class HEADTAKE_OT_save_texture(_TakeOperator, bpy.types.Operator):
 
     def execute(self, context):
         from ..addon import texture_objects as tex
+
         s = _take(context).headtake
         mat = s.surface_material or (s.head.data.materials[0] if len(s.head.data.materials) else None)
-        node = next((n for n in mat.node_tree.nodes if n.bl_idname == "ShaderNodeTexImage" and n.image), None) \
-            if mat else None
+        node = (
+            next((n for n in mat.node_tree.nodes if n.bl_idname == "ShaderNodeTexImage" and n.image), None)
+            if mat
+            else None
+        )
         if node is None:
             self.report({"ERROR"}, "Head Take: the head's material has no texture to save")
             return {"CANCELLED"}
@@ -165,14 +205,20 @@ class HEADTAKE_OT_save_texture(_TakeOperator, bpy.types.Operator):
 
 class HEADTAKE_OT_texture_from_images(_TakeOperator, bpy.types.Operator):
     """Project calibrated photos of one frame into the take's texture, filling unseen texels by symmetry and inpainting"""
+
     bl_idname = "headtake.texture_from_images"
     bl_label = "Texture from Images"
     bl_options = {"REGISTER", "UNDO"}
 
-    directory: StringProperty(name="Folder", subtype="DIR_PATH",
-                              description="Folder holding rig.json and one image per camera, <camera>.png")
+    directory: StringProperty(
+        name="Folder",
+        subtype="DIR_PATH",
+        description="Folder holding rig.json and one image per camera, <camera>.png",
+    )
     size: IntProperty(name="Size", default=1024, min=16, max=8192)
-    frame: IntProperty(name="Take Frame", default=-1, description="Frame the images show (-1: the current one)")
+    frame: IntProperty(
+        name="Take Frame", default=-1, description="Frame the images show (-1: the current one)"
+    )
 
     def invoke(self, context, event):
         context.window_manager.fileselect_add(self)
@@ -181,36 +227,52 @@ class HEADTAKE_OT_texture_from_images(_TakeOperator, bpy.types.Operator):
     def execute(self, context):
         from ..addon import take_texture
         from ..core.errors import TakeError
+
         s = _take(context).headtake
         from ..addon.take_edits import take_frame
+
         frame = take_frame(s, context.scene) if self.frame < 0 else self.frame
         started = time.perf_counter()
         wm = context.window_manager
         wm.progress_begin(0, 1)
         try:
-            result = take_texture.texture_from_folder(s, Path(bpy.path.abspath(self.directory)), frame, self.size)
+            result = take_texture.texture_from_folder(
+                s, Path(bpy.path.abspath(self.directory)), frame, self.size
+            )
         except (TakeError, ValueError, OSError) as exc:
             self.report({"ERROR"}, f"Head Take: {exc}")
             return {"CANCELLED"}
         finally:
             wm.progress_end()
-        self.report({"INFO"}, f"Texture from {result['views']} views: {result['seen']:.0%} of texels seen, "
-                              f"{result['mirrored']:.0%} filled by symmetry, the rest inpainted; wrote "
-                              f"{result['texture']} ({time.perf_counter() - started:.1f} s)")
+        self.report(
+            {"INFO"},
+            f"Texture from {result['views']} views: {result['seen']:.0%} of texels seen, "
+            f"{result['mirrored']:.0%} filled by symmetry, the rest inpainted; wrote "
+            f"{result['texture']} ({time.perf_counter() - started:.1f} s)",
+        )
         return {"FINISHED"}
 
 
 class HEADTAKE_OT_fit_texture(_TakeOperator, bpy.types.Operator):
     """Fit the radiance core's texture to a capture of this take (its training cameras), and score it on the held-out ones"""
+
     bl_idname = "headtake.fit_texture"
     bl_label = "Fit Texture to Capture"
     bl_options = {"REGISTER", "UNDO"}
 
-    directory: StringProperty(name="Capture", subtype="DIR_PATH",
-                              description="A capture folder of this take's unedited geometry (manifest.json, rig.json, images, masks)")
+    directory: StringProperty(
+        name="Capture",
+        subtype="DIR_PATH",
+        description="A capture folder of this take's unedited geometry (manifest.json, rig.json, images, masks)",
+    )
     size: IntProperty(name="Size", default=512, min=16, max=4096)
-    smoothness: FloatProperty(name="Smoothness", default=0.02, min=0.0, max=10.0,
-                              description="Weight of the texel-to-neighbour term that fills texels no camera saw")
+    smoothness: FloatProperty(
+        name="Smoothness",
+        default=0.02,
+        min=0.0,
+        max=10.0,
+        description="Weight of the texel-to-neighbour term that fills texels no camera saw",
+    )
 
     def invoke(self, context, event):
         context.window_manager.fileselect_add(self)
@@ -219,24 +281,40 @@ class HEADTAKE_OT_fit_texture(_TakeOperator, bpy.types.Operator):
     def execute(self, context):
         from ..addon import take_texture
         from ..core.errors import TakeError
+
         s = _take(context).headtake
         started = time.perf_counter()
         wm = context.window_manager
         wm.progress_begin(0, 100)
         try:
-            report = take_texture.fit_from_capture(s, Path(bpy.path.abspath(self.directory)), self.size,
-                                                   self.smoothness, progress=lambda f: wm.progress_update(int(100 * f)))
+            report = take_texture.fit_from_capture(
+                s,
+                Path(bpy.path.abspath(self.directory)),
+                self.size,
+                self.smoothness,
+                progress=lambda f: wm.progress_update(int(100 * f)),
+            )
         except (TakeError, ValueError, OSError) as exc:
             self.report({"ERROR"}, f"Head Take: {exc}")
             return {"CANCELLED"}
         finally:
             wm.progress_end()
-        self.report({"INFO"}, f"Fitted {self.size}^2 from {report['training_views']} views; held out "
-                              f"{', '.join(report['held_out_cameras'])}: {report['held_out_psnr_db']:.2f} dB PSNR, "
-                              f"SSIM {report['held_out_ssim']:.3f}; wrote {report['texture']} "
-                              f"({time.perf_counter() - started:.1f} s)")
+        self.report(
+            {"INFO"},
+            f"Fitted {self.size}^2 from {report['training_views']} views; held out "
+            f"{', '.join(report['held_out_cameras'])}: {report['held_out_psnr_db']:.2f} dB PSNR, "
+            f"SSIM {report['held_out_ssim']:.3f}; wrote {report['texture']} "
+            f"({time.perf_counter() - started:.1f} s)",
+        )
         return {"FINISHED"}
 
 
-classes = (HEADTAKE_OT_unwrap, HEADTAKE_OT_uv_quality, HEADTAKE_OT_uv_checker, HEADTAKE_OT_new_texture,
-           HEADTAKE_OT_save_texture, HEADTAKE_OT_texture_from_images, HEADTAKE_OT_fit_texture)
+classes = (
+    HEADTAKE_OT_unwrap,
+    HEADTAKE_OT_uv_quality,
+    HEADTAKE_OT_uv_checker,
+    HEADTAKE_OT_new_texture,
+    HEADTAKE_OT_save_texture,
+    HEADTAKE_OT_texture_from_images,
+    HEADTAKE_OT_fit_texture,
+)

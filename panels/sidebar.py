@@ -1,4 +1,5 @@
 """The Head Take sidebar tab (View3D > Sidebar > Head Take)."""
+
 from __future__ import annotations
 
 import bpy
@@ -13,6 +14,7 @@ class HEADTAKE_PT_take(bpy.types.Panel):
 
     def draw(self, context):
         from ..addon.properties import take_collection_of
+
         layout = self.layout
         layout.operator("headtake.import_take", icon="IMPORT")
         coll = take_collection_of(context.active_object)
@@ -23,10 +25,14 @@ class HEADTAKE_PT_take(bpy.types.Panel):
         box = layout.box()
         box.label(text=s.take_name, icon="OUTLINER_COLLECTION")
         grid = box.grid_flow(columns=2, even_columns=True)
-        grid.label(text="Frames"); grid.label(text=f"{s.frame_count}")
-        grid.label(text="Vertices"); grid.label(text=f"{s.vertex_count:,}")
-        grid.label(text="Control points"); grid.label(text=f"{s.control_count}")
-        grid.label(text="FPS"); grid.label(text=f"{s.fps:g}")
+        grid.label(text="Frames")
+        grid.label(text=f"{s.frame_count}")
+        grid.label(text="Vertices")
+        grid.label(text=f"{s.vertex_count:,}")
+        grid.label(text="Control points")
+        grid.label(text=f"{s.control_count}")
+        grid.label(text="FPS")
+        grid.label(text=f"{s.fps:g}")
         box.label(text=bpy.path.basename(s.source.rstrip("/")) or s.source, icon="FILE_FOLDER")
         obj = context.active_object
         if obj is not None and obj.headtake.role == "CONTROL_POINT":
@@ -36,10 +42,9 @@ class HEADTAKE_PT_take(bpy.types.Panel):
             cp.prop(obj.headtake, "radius")
 
 
-
-
 class _TakePanel:
     """A sidebar panel shown when the active object belongs to a take."""
+
     bl_space_type = "VIEW_3D"
     bl_region_type = "UI"
     bl_category = "Head Take"
@@ -47,6 +52,7 @@ class _TakePanel:
     @classmethod
     def poll(cls, context):
         from ..addon.properties import take_collection_of
+
         return take_collection_of(context.active_object) is not None
 
 
@@ -65,6 +71,7 @@ class HEADTAKE_PT_edit(_TakePanel, bpy.types.Panel):
 
     def draw(self, context):
         from ..addon.properties import take_collection_of
+
         s = take_collection_of(context.active_object).headtake
         layout = self.layout
         col = layout.column(align=True)
@@ -75,8 +82,10 @@ class HEADTAKE_PT_edit(_TakePanel, bpy.types.Panel):
         row.prop(s, "evaluation", expand=True)
         if s.evaluation == "BOUND":
             row = layout.row()
-            row.label(text=f"Bound on frame {s.bound_frame}" if s.bound_frame >= 0 else "Not bound yet",
-                      icon="LINKED" if s.bound_frame >= 0 else "ERROR")
+            row.label(
+                text=f"Bound on frame {s.bound_frame}" if s.bound_frame >= 0 else "Not bound yet",
+                icon="LINKED" if s.bound_frame >= 0 else "ERROR",
+            )
             row.operator("headtake.bind_weights", text="Rebind")
         layout.label(text="Move control points, then:")
         row = layout.row(align=True)
@@ -96,6 +105,7 @@ class HEADTAKE_PT_texture(_TakePanel, bpy.types.Panel):
 
     def draw(self, context):
         from ..addon.properties import take_collection_of
+
         s = take_collection_of(context.active_object).headtake
         mesh = s.head.data
         layout = self.layout
@@ -106,12 +116,20 @@ class HEADTAKE_PT_texture(_TakePanel, bpy.types.Panel):
             layout.label(text=f"Layout: {mesh.uv_layers.active.name}", icon="GROUP_UVS")
         if s.uv_angle >= 0:
             grid = layout.grid_flow(columns=2, even_columns=True)
-            grid.label(text="Angle"); grid.label(text=f"{s.uv_angle:.4f}")
-            grid.label(text="Area (log2)"); grid.label(text=f"{s.uv_area:.3f}")
-            grid.label(text="Texel use"); grid.label(text=f"{s.uv_texel_use:.1%}")
-            grid.label(text="Overlaps"); grid.label(text=f"{s.uv_overlaps}")
-        op = layout.operator("headtake.uv_checker", text="Hide Checker" if s.checker else "Show Checker",
-                             icon="TEXTURE", depress=s.checker)
+            grid.label(text="Angle")
+            grid.label(text=f"{s.uv_angle:.4f}")
+            grid.label(text="Area (log2)")
+            grid.label(text=f"{s.uv_area:.3f}")
+            grid.label(text="Texel use")
+            grid.label(text=f"{s.uv_texel_use:.1%}")
+            grid.label(text="Overlaps")
+            grid.label(text=f"{s.uv_overlaps}")
+        op = layout.operator(
+            "headtake.uv_checker",
+            text="Hide Checker" if s.checker else "Show Checker",
+            icon="TEXTURE",
+            depress=s.checker,
+        )
         op.show = not s.checker
         row = layout.row(align=True)
         row.operator("headtake.new_texture", icon="IMAGE_DATA")

@@ -7,6 +7,7 @@ of the slit are doubled, so the lids can open and close and the lips can part. E
 cavity are separate closed parts of the same mesh. Axes: metres, +Z up, the face looking down -Y,
 the subject's left at +X.
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass, field
@@ -24,6 +25,7 @@ CRANIUM_CENTRE = np.array([0.0, 0.012, Z_BROW_SPLIT])
 
 # ----------------------------------------------------------------------------- signed distance
 
+
 def _ellipsoid(p, centre, radii):
     q = (p - centre) / radii
     k0 = np.linalg.norm(q, axis=-1)
@@ -38,7 +40,7 @@ def _smin(a, b, k):
 
 def head_sdf(p: np.ndarray) -> np.ndarray:
     """Signed distance (approximate, metres) of points (..., 3) to the head; negative inside."""
-    d = _ellipsoid(p, np.array([0.0, 0.012, 0.028]), np.array([0.076, 0.097, 0.100]))        # cranium
+    d = _ellipsoid(p, np.array([0.0, 0.012, 0.028]), np.array([0.076, 0.097, 0.100]))  # cranium
     d = _smin(d, _ellipsoid(p, np.array([0.0, -0.022, -0.045]), np.array([0.062, 0.074, 0.078])), 0.02)
     neck_r = np.hypot(p[..., 0] / 0.047, (p[..., 1] - 0.022) / 0.052)
     neck = (neck_r - 1.0) * 0.05
@@ -46,23 +48,32 @@ def head_sdf(p: np.ndarray) -> np.ndarray:
     d = _smin(d, neck, 0.022)
     d = _smin(d, _ellipsoid(p, np.array([0.0, -0.076, 0.034]), np.array([0.05, 0.015, 0.011])), 0.014)
     for sx in (-1.0, 1.0):
-        d = _smin(d, _ellipsoid(p, np.array([sx * 0.038, -0.062, -0.022]),
-                                np.array([0.022, 0.018, 0.020])), 0.012)                  # cheeks
-        d = _smin(d, _ellipsoid(p, np.array([sx * EYE_X, EYE_CENTRE_Y, Z_EYE]),
-                                np.full(3, EYE_RADIUS + 0.0016)), 0.004)                  # lids over eyes
+        d = _smin(
+            d, _ellipsoid(p, np.array([sx * 0.038, -0.062, -0.022]), np.array([0.022, 0.018, 0.020])), 0.012
+        )  # cheeks
+        d = _smin(
+            d,
+            _ellipsoid(p, np.array([sx * EYE_X, EYE_CENTRE_Y, Z_EYE]), np.full(3, EYE_RADIUS + 0.0016)),
+            0.004,
+        )  # lids over eyes
         ear = _ellipsoid(p, np.array([sx * 0.079, 0.014, -0.004]), np.array([0.016, 0.016, 0.030]))
         d = _smin(d, ear, 0.006)
     # Nose: bridge, tip and wings.
     d = _smin(d, _ellipsoid(p, np.array([0.0, -0.094, -0.010]), np.array([0.0095, 0.016, 0.030])), 0.008)
     d = _smin(d, _ellipsoid(p, np.array([0.0, -0.104, -0.034]), np.array([0.011, 0.010, 0.010])), 0.006)
     for sx in (-1.0, 1.0):
-        d = _smin(d, _ellipsoid(p, np.array([sx * 0.0125, -0.091, -0.038]),
-                                np.array([0.0075, 0.008, 0.0065])), 0.005)
+        d = _smin(
+            d,
+            _ellipsoid(p, np.array([sx * 0.0125, -0.091, -0.038]), np.array([0.0075, 0.008, 0.0065])),
+            0.005,
+        )
     # Lips and chin.
-    d = _smin(d, _ellipsoid(p, np.array([0.0, -0.082, Z_MOUTH + 0.0055]), np.array([0.026, 0.011, 0.0065])),
-              0.006)
-    d = _smin(d, _ellipsoid(p, np.array([0.0, -0.080, Z_MOUTH - 0.0065]), np.array([0.023, 0.011, 0.0070])),
-              0.006)
+    d = _smin(
+        d, _ellipsoid(p, np.array([0.0, -0.082, Z_MOUTH + 0.0055]), np.array([0.026, 0.011, 0.0065])), 0.006
+    )
+    d = _smin(
+        d, _ellipsoid(p, np.array([0.0, -0.080, Z_MOUTH - 0.0065]), np.array([0.023, 0.011, 0.0070])), 0.006
+    )
     d = _smin(d, _ellipsoid(p, np.array([0.0, -0.064, -0.104]), np.array([0.024, 0.020, 0.018])), 0.014)
     return d
 
@@ -81,9 +92,11 @@ def cast(origins: np.ndarray, directions: np.ndarray, far: float = 0.25, steps: 
 
 # ----------------------------------------------------------------------------- the grid
 
+
 @dataclass
 class Slit:
     """A cut along grid row `row` between columns `first` and `last` (shared end vertices)."""
+
     name: str
     row: int
     first: int
@@ -94,16 +107,17 @@ class Slit:
 @dataclass
 class Head:
     """The rest head. Vertex ids: grid (rows x cols), crown, slit duplicates, eyeballs, mouth cavity."""
-    vertices: np.ndarray        # (N, 3) float64 rest positions
-    faces: np.ndarray           # (F, 3) int32
-    uvs: np.ndarray             # (F, 3, 2) float32 per-corner
+
+    vertices: np.ndarray  # (N, 3) float64 rest positions
+    faces: np.ndarray  # (F, 3) int32
+    uvs: np.ndarray  # (F, 3, 2) float32 per-corner
     rows: int
     cols: int
-    grid_z: np.ndarray          # (rows,) row heights on the face (neck and face rows) or nan (cranium)
-    slits: dict                 # name -> Slit
-    parts: dict                 # name -> (N_part,) vertex ids: "skin", "left_eyeball", ...
-    lower_side: np.ndarray      # (N,) bool: vertex lies below a slit's cut (lower lid, lower lip side)
-    uv_grid: tuple              # (u of columns (cols + 1,), v of rows (rows,)) of the skin chart
+    grid_z: np.ndarray  # (rows,) row heights on the face (neck and face rows) or nan (cranium)
+    slits: dict  # name -> Slit
+    parts: dict  # name -> (N_part,) vertex ids: "skin", "left_eyeball", ...
+    lower_side: np.ndarray  # (N,) bool: vertex lies below a slit's cut (lower lid, lower lip side)
+    uv_grid: tuple  # (u of columns (cols + 1,), v of rows (rows,)) of the skin chart
 
     def grid_id(self, row, col):
         return row * self.cols + (col % self.cols)
@@ -111,7 +125,7 @@ class Head:
 
 def _column_angles(cols: int, beta: float = 0.55) -> np.ndarray:
     """Azimuth of each column, 0 at the face (-Y), denser at the front by (1 - beta)."""
-    u = np.arange(cols) / cols * 2.0 - 1.0 + 1.0 / cols          # (-1, 1), symmetric about 0
+    u = np.arange(cols) / cols * 2.0 - 1.0 + 1.0 / cols  # (-1, 1), symmetric about 0
     return np.pi * (u - beta * np.sin(np.pi * u) / np.pi)
 
 
@@ -125,8 +139,12 @@ def _row_levels(rows: int):
     weight = neck_len / 2.0 + face_len
     n_neck = max(2, int(round(n_lower * (neck_len / 2.0) / weight)))
     n_face = n_lower - n_neck
-    z = np.concatenate([np.linspace(Z_NECK, z_face, n_neck, endpoint=False),
-                        np.linspace(z_face, Z_BROW_SPLIT, n_face, endpoint=False)])
+    z = np.concatenate(
+        [
+            np.linspace(Z_NECK, z_face, n_neck, endpoint=False),
+            np.linspace(z_face, Z_BROW_SPLIT, n_face, endpoint=False),
+        ]
+    )
     for target in (Z_EYE, Z_MOUTH):  # a row exactly on each slit
         z[np.argmin(np.abs(z - target))] = target
     elevation = np.linspace(0.0, np.radians(86.0), n_upper + 1)[:n_upper] + np.radians(86.0) / n_upper * 0.5
@@ -139,11 +157,15 @@ def _grid_rays(rows: int, cols: int):
     dx, dy = np.sin(az), -np.cos(az)
     origins, dirs = [], []
     for zr in z:
-        o = np.zeros((cols, 3)); o[:, 1] = 0.012; o[:, 2] = zr
-        origins.append(o); dirs.append(np.stack([dx, dy, np.zeros(cols)], 1))
+        o = np.zeros((cols, 3))
+        o[:, 1] = 0.012
+        o[:, 2] = zr
+        origins.append(o)
+        dirs.append(np.stack([dx, dy, np.zeros(cols)], 1))
     for e in elev:
         o = np.tile(CRANIUM_CENTRE, (cols, 1))
-        origins.append(o); dirs.append(np.stack([dx * np.cos(e), dy * np.cos(e), np.full(cols, np.sin(e))], 1))
+        origins.append(o)
+        dirs.append(np.stack([dx * np.cos(e), dy * np.cos(e), np.full(cols, np.sin(e))], 1))
     return np.concatenate(origins), np.concatenate(dirs), z, az
 
 
@@ -175,15 +197,20 @@ def _uv_sphere(centre, radius, rings, segs, axis_front=True):
         for r in range(n_ring - 1):
             a, b, c, d = vid(r, s), vid(r, s + 1), vid(r + 1, s + 1), vid(r + 1, s)
             faces += [(a, b, c), (a, c, d)]
-            uvs += [(uv_of(r, s), uv_of(r, s + 1), uv_of(r + 1, s + 1)),
-                    (uv_of(r, s), uv_of(r + 1, s + 1), uv_of(r + 1, s))]
+            uvs += [
+                (uv_of(r, s), uv_of(r, s + 1), uv_of(r + 1, s + 1)),
+                (uv_of(r, s), uv_of(r + 1, s + 1), uv_of(r + 1, s)),
+            ]
     return verts, np.array(faces), np.array(uvs, dtype=np.float64)
 
 
 # UV charts (u0, v0, u1, v1): the skin takes the top, the small parts share the bottom strip.
 SKIN_CHART = (0.0, 0.2, 1.0, 1.0)
-PART_CHARTS = {"left_eyeball": (0.01, 0.01, 0.18, 0.18), "right_eyeball": (0.20, 0.01, 0.37, 0.18),
-               "mouth_cavity": (0.40, 0.01, 0.70, 0.18)}
+PART_CHARTS = {
+    "left_eyeball": (0.01, 0.01, 0.18, 0.18),
+    "right_eyeball": (0.20, 0.01, 0.37, 0.18),
+    "mouth_cavity": (0.40, 0.01, 0.70, 0.18),
+}
 
 
 def _sizes(rows, cols):
@@ -200,11 +227,16 @@ def _choose_resolution(vertex_count: int):
         # slit duplicate counts depend on the columns only (the slit rows sit at fixed heights)
         row_pts = {}
         for name, zr in (("eye", Z_EYE), ("mouth", Z_MOUTH)):
-            o = np.zeros((cols, 3)); o[:, 1] = 0.012; o[:, 2] = zr
+            o = np.zeros((cols, 3))
+            o[:, 1] = 0.012
+            o[:, 2] = zr
             row_pts[name] = cast(o, np.stack([np.sin(az), -np.cos(az), np.zeros(cols)], 1), steps=30)
         dup = 0
-        for xc, half, key in ((EYE_X, EYE_HALF_WIDTH, "eye"), (-EYE_X, EYE_HALF_WIDTH, "eye"),
-                              (0.0, MOUTH_HALF_WIDTH, "mouth")):
+        for xc, half, key in (
+            (EYE_X, EYE_HALF_WIDTH, "eye"),
+            (-EYE_X, EYE_HALF_WIDTH, "eye"),
+            (0.0, MOUTH_HALF_WIDTH, "mouth"),
+        ):
             a, b = _slit_columns(row_pts[key], xc, half)
             dup += b - a - 1
         for eye_rings, eye_segs in ((r, s) for r in range(8, 17) for s in range(12, 29, 2)):
@@ -238,9 +270,11 @@ def build_head(vertex_count: int = 10000) -> Head:
     slits = {}
     eye_row = int(np.argmin(np.abs(z_rows - Z_EYE)))
     mouth_row = int(np.argmin(np.abs(z_rows - Z_MOUTH)))
-    for name, row, xc, half in (("left_eye", eye_row, EYE_X, EYE_HALF_WIDTH),
-                                ("right_eye", eye_row, -EYE_X, EYE_HALF_WIDTH),
-                                ("mouth", mouth_row, 0.0, MOUTH_HALF_WIDTH)):
+    for name, row, xc, half in (
+        ("left_eye", eye_row, EYE_X, EYE_HALF_WIDTH),
+        ("right_eye", eye_row, -EYE_X, EYE_HALF_WIDTH),
+        ("mouth", mouth_row, 0.0, MOUTH_HALF_WIDTH),
+    ):
         a, b = _slit_columns(grid[row], xc, half)
         cols_inside = np.arange(a + 1, b)
         dup_ids = np.arange(n, n + len(cols_inside))
@@ -270,7 +304,13 @@ def build_head(vertex_count: int = 10000) -> Head:
     top = rows - 1
     for c in range(cols):
         faces.append((gid(top, c), gid(top, c + 1), rows * cols))
-        uvs.append(((u_cols[c], v_rows[top]), (u_cols[c + 1], v_rows[top]), ((u_cols[c] + u_cols[c + 1]) / 2, uv_pole)))
+        uvs.append(
+            (
+                (u_cols[c], v_rows[top]),
+                (u_cols[c + 1], v_rows[top]),
+                ((u_cols[c] + u_cols[c + 1]) / 2, uv_pole),
+            )
+        )
     # The neck's open bottom ring is closed by a fan-free cap: leave it open, as tracked meshes are.
 
     parts = {"skin": np.arange(n)}
@@ -297,8 +337,18 @@ def build_head(vertex_count: int = 10000) -> Head:
     add_part("mouth_cavity", pv, pf, puv)
 
     vertices = np.concatenate(verts)
-    lower = np.zeros(len(vertices), bool); lower[:len(lower_side)] = lower_side
+    lower = np.zeros(len(vertices), bool)
+    lower[: len(lower_side)] = lower_side
     assert len(vertices) == vertex_count, (len(vertices), vertex_count)
-    return Head(vertices=vertices, faces=np.asarray(faces, np.int32), uvs=np.asarray(uvs, np.float32),
-                rows=rows, cols=cols, grid_z=np.concatenate([z_rows, np.full(rows - len(z_rows), np.nan)]),
-                slits=slits, parts=parts, lower_side=lower, uv_grid=(u_cols, v_rows))
+    return Head(
+        vertices=vertices,
+        faces=np.asarray(faces, np.int32),
+        uvs=np.asarray(uvs, np.float32),
+        rows=rows,
+        cols=cols,
+        grid_z=np.concatenate([z_rows, np.full(rows - len(z_rows), np.nan)]),
+        slits=slits,
+        parts=parts,
+        lower_side=lower,
+        uv_grid=(u_cols, v_rows),
+    )

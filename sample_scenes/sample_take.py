@@ -4,6 +4,7 @@ Motion: the head turns from 30 degrees right to 30 degrees left, nods and sways,
 neck held; the jaw opens and closes, the eyes blink twice, and the take ends on a smile. The skull moves
 rigidly, so the true head pose of every frame is known (returned with the take, for tests).
 """
+
 from __future__ import annotations
 
 import numpy as np
@@ -45,7 +46,8 @@ class Performance:
     def __init__(self, head: H.Head):
         self.head = head
         v = head.vertices
-        skin = np.zeros(len(v), bool); skin[head.parts["skin"]] = True
+        skin = np.zeros(len(v), bool)
+        skin[head.parts["skin"]] = True
         self.skin = skin
         rows = np.full(len(v), -1)
         rows[: head.rows * head.cols] = np.repeat(np.arange(head.rows), head.cols)
@@ -71,8 +73,12 @@ class Performance:
             def falloff(d, width):
                 x = np.clip(d / width, 0, 1)
                 return (1 - x) ** 2
-            disp = np.where(upper, up_h * profile * falloff(np.maximum(dz, 0), 2.5 * up_h),
-                            -lo_h * profile * falloff(np.maximum(-dz, 0), 2.5 * lo_h))
+
+            disp = np.where(
+                upper,
+                up_h * profile * falloff(np.maximum(dz, 0), 2.5 * up_h),
+                -lo_h * profile * falloff(np.maximum(-dz, 0), 2.5 * lo_h),
+            )
             radial = np.linalg.norm(v - centre, axis=1)
             keep_radius = 1 - _smoothstep((radial - (H.EYE_RADIUS + 0.002)) / 0.004)
             self.lids.append((np.flatnonzero(disp != 0), disp, centre, radial, keep_radius))
@@ -118,10 +124,10 @@ class Performance:
         rest = self.head.vertices
         for corner in self.corners:
             side = np.sign(corner[0])
-            g = np.exp(-np.sum((rest - corner) ** 2, 1) / (2 * 0.011 ** 2)) * self.skin
+            g = np.exp(-np.sum((rest - corner) ** 2, 1) / (2 * 0.011**2)) * self.skin
             v += amount * g[:, None] * np.array([side * 0.0035, 0.0025, 0.0045])
             cheek = np.array([side * 0.036, -0.07, -0.035])
-            g2 = np.exp(-np.sum((rest - cheek) ** 2, 1) / (2 * 0.015 ** 2)) * self.skin
+            g2 = np.exp(-np.sum((rest - cheek) ** 2, 1) / (2 * 0.015**2)) * self.skin
             v += amount * g2[:, None] * np.array([0.0, -0.001, 0.0022])
         return v
 
@@ -129,10 +135,12 @@ class Performance:
 def head_motion(frame_count: int, fps: float):
     """Per-frame yaw, pitch, roll (radians) and translation (metres) of the skull."""
     t = np.arange(frame_count) / max(frame_count - 1, 1)
-    yaw = -np.radians(30.0) * np.cos(np.pi * t)          # a 60-degree turn, left to right
-    pitch = np.radians(8.0) * np.sin(3 * np.pi * t)       # nod down, up, down
+    yaw = -np.radians(30.0) * np.cos(np.pi * t)  # a 60-degree turn, left to right
+    pitch = np.radians(8.0) * np.sin(3 * np.pi * t)  # nod down, up, down
     roll = np.radians(3.0) * np.sin(2 * np.pi * t + 0.7) - np.radians(3.0) * np.sin(0.7)
-    trans = np.stack([0.010 * np.sin(2 * np.pi * t), 0.005 * np.sin(4 * np.pi * t), 0.004 * np.sin(2 * np.pi * t)], 1)
+    trans = np.stack(
+        [0.010 * np.sin(2 * np.pi * t), 0.005 * np.sin(4 * np.pi * t), 0.004 * np.sin(2 * np.pi * t)], 1
+    )
     return yaw, pitch, roll, trans
 
 
@@ -141,7 +149,7 @@ def expressions(frame_count: int):
     t = np.arange(frame_count) / max(frame_count - 1, 1)
     blink = np.maximum(_bump(t, 0.12, 0.20), _bump(t, 0.70, 0.78))
     jaw = np.radians(14.0) * _bump(t, 0.28, 0.58)
-    smile = _smoothstep((t - 0.62) / 0.3)                # ends on a held smile
+    smile = _smoothstep((t - 0.62) / 0.3)  # ends on a held smile
     return 1.0 - blink, jaw, smile
 
 
@@ -159,8 +167,13 @@ def _pose_vertices(v, follow, yaw, pitch, roll, trans):
     return out, r_full
 
 
-def build_sample_take(vertex_count: int = 10000, frame_count: int = 90, fps: float = 30.0,
-                      texture_size: int = 1024, name: str = "sample_head"):
+def build_sample_take(
+    vertex_count: int = 10000,
+    frame_count: int = 90,
+    fps: float = 30.0,
+    texture_size: int = 1024,
+    name: str = "sample_head",
+):
     """The sample take. Returns (take, texture (S, S, 3) uint8 sRGB, truth) where truth holds the
     skull's rotations (T, 3, 3) and translations (T, 3) with x_t = R x_rest + t."""
     head = H.build_head(vertex_count)
@@ -182,8 +195,16 @@ def build_sample_take(vertex_count: int = 10000, frame_count: int = 90, fps: flo
         rotations[f] = r
         translations[f] = PIVOT + trans[f] - r @ PIVOT
     cps = control_points(head)
-    take = Take(name=name, fps=fps, vertices=verts, faces=head.faces, uvs=head.uvs,
-                control_points=cps, stable_vertices=stable_vertices(head), parts=facial_parts(head, cps))
+    take = Take(
+        name=name,
+        fps=fps,
+        vertices=verts,
+        faces=head.faces,
+        uvs=head.uvs,
+        control_points=cps,
+        stable_vertices=stable_vertices(head),
+        parts=facial_parts(head, cps),
+    )
     texture = paint_albedo(head, texture_size)
     return take, texture, {"rotations": rotations, "translations": translations, "head": head}
 
@@ -215,6 +236,7 @@ def stable_vertices(head: H.Head) -> np.ndarray:
 
 
 # ----------------------------------------------------------------------------- control points
+
 
 def control_points(head: H.Head) -> list[ControlPoint]:
     """96 named control points in NeP's groups: eyes 6 + 6, nose 10, mouth 8, brows 5 + 5,
@@ -254,11 +276,18 @@ def control_points(head: H.Head) -> list[ControlPoint]:
             add(f"{name}_upper_lid_{tag}", grp, head.grid_id(slit.row, cols[k]), 0.007)
             add(f"{name}_lower_lid_{tag}", grp, slit.duplicates[k], 0.007)
 
-    nose = [("nose_root", (0, -0.085, 0.012)), ("nose_bridge_upper", (0, -0.094, -0.002)),
-            ("nose_bridge_lower", (0, -0.101, -0.018)), ("nose_tip", (0, -0.116, -0.034)),
-            ("nose_columella", (0, -0.104, -0.044)), ("nose_subnasale", (0, -0.094, -0.047)),
-            ("nose_left_ala", (0.018, -0.094, -0.037)), ("nose_right_ala", (-0.018, -0.094, -0.037)),
-            ("nose_left_nostril", (0.010, -0.100, -0.045)), ("nose_right_nostril", (-0.010, -0.100, -0.045))]
+    nose = [
+        ("nose_root", (0, -0.085, 0.012)),
+        ("nose_bridge_upper", (0, -0.094, -0.002)),
+        ("nose_bridge_lower", (0, -0.101, -0.018)),
+        ("nose_tip", (0, -0.116, -0.034)),
+        ("nose_columella", (0, -0.104, -0.044)),
+        ("nose_subnasale", (0, -0.094, -0.047)),
+        ("nose_left_ala", (0.018, -0.094, -0.037)),
+        ("nose_right_ala", (-0.018, -0.094, -0.037)),
+        ("nose_left_nostril", (0.010, -0.100, -0.045)),
+        ("nose_right_nostril", (-0.010, -0.100, -0.045)),
+    ]
     for nm, p in nose:
         add(nm, "nose", nearest(p), 0.010)
 
@@ -303,12 +332,21 @@ def control_points(head: H.Head) -> list[ControlPoint]:
     counts = {}
     for p in points:
         counts[p.group] = counts.get(p.group, 0) + 1
-    assert counts == {"left_eye": 6, "right_eye": 6, "nose": 10, "mouth": 8, "left_brow": 5,
-                      "right_brow": 5, "outer_face": 27, "inner_face": 29}, counts
+    assert counts == {
+        "left_eye": 6,
+        "right_eye": 6,
+        "nose": 10,
+        "mouth": 8,
+        "left_brow": 5,
+        "right_brow": 5,
+        "outer_face": 27,
+        "inner_face": 29,
+    }, counts
     return points
 
 
 # ----------------------------------------------------------------------------- albedo
+
 
 def _noise(p, freq, seed):
     rng = np.random.default_rng(seed)
@@ -316,7 +354,7 @@ def _noise(p, freq, seed):
     for _ in range(6):
         k = rng.normal(size=3) * freq
         out += np.sin(p @ k + rng.uniform(0, 2 * np.pi))
-    return out / 6 ** 0.5
+    return out / 6**0.5
 
 
 def paint_albedo(head: H.Head, size: int = 1024) -> np.ndarray:
@@ -331,21 +369,23 @@ def paint_albedo(head: H.Head, size: int = 1024) -> np.ndarray:
     u_cols, v_rows = head.uv_grid
     grid = head.vertices[: head.rows * head.cols].reshape(head.rows, head.cols, 3)
     grid = np.concatenate([grid, grid[:, :1]], 1)  # close the seam
-    in_skin = (V >= v_rows[0]) & (V <= v_rows[-1])
+    in_skin = (v_rows[0] <= V) & (v_rows[-1] >= V)
     cf = np.clip(U * head.cols, 0, head.cols - 1e-6)
     rf = np.clip((V - v_rows[0]) / (v_rows[-1] - v_rows[0]) * (head.rows - 1), 0, head.rows - 1 - 1e-6)
     c0, r0 = cf.astype(int), rf.astype(int)
     fc, fr = (cf - c0)[..., None], (rf - r0)[..., None]
-    p = ((grid[r0, c0] * (1 - fc) + grid[r0, c0 + 1] * fc) * (1 - fr)
-         + (grid[r0 + 1, c0] * (1 - fc) + grid[r0 + 1, c0 + 1] * fc) * fr)
+    p = (grid[r0, c0] * (1 - fc) + grid[r0, c0 + 1] * fc) * (1 - fr) + (
+        grid[r0 + 1, c0] * (1 - fc) + grid[r0 + 1, c0 + 1] * fc
+    ) * fr
     # above the last row the crown
-    p = np.where((V > v_rows[-1])[..., None], head.vertices[head.rows * head.cols], p)
-    in_skin |= (V > v_rows[-1]) & (V <= H.SKIN_CHART[3])
+    p = np.where((v_rows[-1] < V)[..., None], head.vertices[head.rows * head.cols], p)
+    in_skin |= (v_rows[-1] < V) & (H.SKIN_CHART[3] >= V)
     x, y, z = p[..., 0], p[..., 1], p[..., 2]
 
-    skin = np.array([0.86, 0.64, 0.53]) * (1 + 0.035 * _noise(p, 60, 1)[..., None]
-                                           + 0.02 * _noise(p, 300, 2)[..., None])
-    cheek = np.exp(-((np.abs(x) - 0.042) ** 2 + (z + 0.03) ** 2) / (2 * 0.015 ** 2)) * (y < -0.03)
+    skin = np.array([0.86, 0.64, 0.53]) * (
+        1 + 0.035 * _noise(p, 60, 1)[..., None] + 0.02 * _noise(p, 300, 2)[..., None]
+    )
+    cheek = np.exp(-((np.abs(x) - 0.042) ** 2 + (z + 0.03) ** 2) / (2 * 0.015**2)) * (y < -0.03)
     col = skin + cheek[..., None] * np.array([0.05, -0.04, -0.03])
     ear = _smoothstep((np.abs(x) - 0.068) / 0.01) * (np.abs(z) < 0.04)
     col = col + ear[..., None] * np.array([0.03, -0.05, -0.04])
@@ -353,7 +393,7 @@ def paint_albedo(head: H.Head, size: int = 1024) -> np.ndarray:
     # Lips.
     front = y < -0.055
     lh = np.where(z > H.Z_MOUTH, 0.0075, 0.0085)
-    lip = ((x / (H.MOUTH_HALF_WIDTH * 1.08)) ** 2 + ((z - H.Z_MOUTH) / lh) ** 2)
+    lip = (x / (H.MOUTH_HALF_WIDTH * 1.08)) ** 2 + ((z - H.Z_MOUTH) / lh) ** 2
     lip_mask = (1 - _smoothstep((lip - 0.8) / 0.4)) * front
     col = col * (1 - lip_mask[..., None]) + lip_mask[..., None] * np.array([0.72, 0.33, 0.35])
 
@@ -370,7 +410,7 @@ def paint_albedo(head: H.Head, size: int = 1024) -> np.ndarray:
         col = np.where(lid[..., None], col * np.array([0.92, 0.85, 0.84]), col)
         lash = (np.abs(s) < 1.0) & (z >= H.Z_EYE - 0.0002) & (z < H.Z_EYE + 0.0011) & (y < -0.04)
         col = np.where(lash[..., None], np.array([0.08, 0.06, 0.05]), col)
-        nostril = np.exp(-((x - side * 0.0105) ** 2 + (y + 0.099) ** 2 + (z + 0.0445) ** 2) / (2 * 0.0025 ** 2))
+        nostril = np.exp(-((x - side * 0.0105) ** 2 + (y + 0.099) ** 2 + (z + 0.0445) ** 2) / (2 * 0.0025**2))
         col = col * (1 - 0.7 * nostril[..., None])
 
     # Hair: a hairline high on the forehead, low at the back, the ears left clear.
@@ -383,7 +423,7 @@ def paint_albedo(head: H.Head, size: int = 1024) -> np.ndarray:
     # Eyeballs: the pole at v = 0 looks forward.
     for name in ("left_eyeball", "right_eyeball"):
         u0, v0, u1, v1 = H.PART_CHARTS[name]
-        inside = (U >= u0) & (U <= u1) & (V >= v0) & (V <= v1)
+        inside = (u0 <= U) & (u1 >= U) & (v0 <= V) & (v1 >= V)
         theta = ((V - v0) / (v1 - v0)) * np.pi  # the sphere's v is its polar angle / pi
         eye = np.where((theta < 0.42)[..., None], np.array([0.30, 0.48, 0.55]), np.array([0.93, 0.91, 0.88]))
         ring = (theta > 0.36) & (theta < 0.42)
@@ -391,6 +431,6 @@ def paint_albedo(head: H.Head, size: int = 1024) -> np.ndarray:
         eye = np.where((theta < 0.17)[..., None], np.array([0.02, 0.02, 0.02]), eye)
         img = np.where(inside[..., None], eye, img)
     u0, v0, u1, v1 = H.PART_CHARTS["mouth_cavity"]
-    inside = (U >= u0) & (U <= u1) & (V >= v0) & (V <= v1)
+    inside = (u0 <= U) & (u1 >= U) & (v0 <= V) & (v1 >= V)
     img = np.where(inside[..., None], np.array([0.30, 0.07, 0.08]), img)
     return (np.clip(img, 0, 1) * 255 + 0.5).astype(np.uint8)

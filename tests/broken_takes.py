@@ -1,5 +1,6 @@
 """A corpus of broken takes: each case breaks a copy of a good take folder in one way and says
 what the error must name."""
+
 from __future__ import annotations
 
 import json
@@ -67,38 +68,68 @@ def _escape_symlink(folder: Path) -> None:
 # name -> (break(folder), fragments the message must contain: file name first, frame if any)
 CASES = {
     "no_take_json": (lambda d: os.remove(d / "take.json"), ["no take.json"]),
-    "invalid_json": (lambda d: (d / "take.json").write_text("{\"format\": "), ["take.json", "not valid JSON"]),
+    "invalid_json": (lambda d: (d / "take.json").write_text('{"format": '), ["take.json", "not valid JSON"]),
     "wrong_format": (lambda d: _set_meta(d, format="something.else"), ["take.json", "'format'"]),
     "future_version": (lambda d: _set_meta(d, format_version=99), ["take.json", "format_version"]),
     "zero_fps": (lambda d: _set_meta(d, fps=0), ["take.json", "'fps' must be > 0"]),
-    "nan_fps": (lambda d: (d / "take.json").write_text((d / "take.json").read_text().replace(
-        '"fps": 30.0', '"fps": NaN')), ["take.json", "NaN"]),
+    "nan_fps": (
+        lambda d: (d / "take.json").write_text(
+            (d / "take.json").read_text().replace('"fps": 30.0', '"fps": NaN')
+        ),
+        ["take.json", "NaN"],
+    ),
     "vertices_missing": (lambda d: os.remove(d / "vertices.npy"), ["vertices.npy", "missing"]),
-    "wrong_vertex_count": (lambda d: _edit_vertices(d, lambda v: v[:, :-1]), ["vertices.npy", "vertex_count"]),
+    "wrong_vertex_count": (
+        lambda d: _edit_vertices(d, lambda v: v[:, :-1]),
+        ["vertices.npy", "vertex_count"],
+    ),
     "missing_frames": (lambda d: _edit_vertices(d, lambda v: v[:-2]), ["vertices.npy", "frames", "missing"]),
-    "nan_vertex": (lambda d: _edit_vertices(d, lambda v: (v.__setitem__((3, 17, 1), np.nan), v)[1]),
-                   ["vertices.npy", "frame 3", "vertex 17", "NaN"]),
-    "inf_vertex": (lambda d: _edit_vertices(d, lambda v: (v.__setitem__((5, 2, 0), np.inf), v)[1]),
-                   ["vertices.npy", "frame 5", "vertex 2"]),
-    "face_out_of_range": (lambda d: np.save(d / "faces.npy", np.concatenate(
-        [np.load(d / "faces.npy"), [[0, 1, 10 ** 7]]]).astype(np.int32)), ["faces.npy", "outside"]),
-    "float_faces": (lambda d: np.save(d / "faces.npy", np.load(d / "faces.npy").astype(np.float32)),
-                    ["faces.npy", "dtype"]),
+    "nan_vertex": (
+        lambda d: _edit_vertices(d, lambda v: (v.__setitem__((3, 17, 1), np.nan), v)[1]),
+        ["vertices.npy", "frame 3", "vertex 17", "NaN"],
+    ),
+    "inf_vertex": (
+        lambda d: _edit_vertices(d, lambda v: (v.__setitem__((5, 2, 0), np.inf), v)[1]),
+        ["vertices.npy", "frame 5", "vertex 2"],
+    ),
+    "face_out_of_range": (
+        lambda d: np.save(
+            d / "faces.npy", np.concatenate([np.load(d / "faces.npy"), [[0, 1, 10**7]]]).astype(np.int32)
+        ),
+        ["faces.npy", "outside"],
+    ),
+    "float_faces": (
+        lambda d: np.save(d / "faces.npy", np.load(d / "faces.npy").astype(np.float32)),
+        ["faces.npy", "dtype"],
+    ),
     "pickled_faces": (_pickle_faces, ["faces.npy", "not a readable .npy"]),
     "truncated_vertices": (lambda d: _truncate(d, "vertices.npy"), ["vertices.npy", "not a readable .npy"]),
-    "control_vertex_out_of_range": (lambda d: _control_points(d, lambda cps: cps[4].__setitem__("vertex", 10 ** 6)),
-                                    ["take.json", "control point 4", "not an index"]),
-    "zero_radius": (lambda d: _control_points(d, lambda cps: cps[2].__setitem__("radius", 0.0)),
-                    ["take.json", "control point 2", "radius"]),
-    "duplicate_control_name": (lambda d: _control_points(d, lambda cps: cps[1].__setitem__("name", cps[0]["name"])),
-                               ["take.json", "used twice"]),
+    "control_vertex_out_of_range": (
+        lambda d: _control_points(d, lambda cps: cps[4].__setitem__("vertex", 10**6)),
+        ["take.json", "control point 4", "not an index"],
+    ),
+    "zero_radius": (
+        lambda d: _control_points(d, lambda cps: cps[2].__setitem__("radius", 0.0)),
+        ["take.json", "control point 2", "radius"],
+    ),
+    "duplicate_control_name": (
+        lambda d: _control_points(d, lambda cps: cps[1].__setitem__("name", cps[0]["name"])),
+        ["take.json", "used twice"],
+    ),
     "path_escapes": (lambda d: _set_meta(d, faces="../faces.npy"), ["take.json", "leaves the take folder"]),
     "absolute_path": (lambda d: _set_meta(d, faces="/etc/passwd"), ["take.json", "must be relative"]),
     "symlink_escapes": (_escape_symlink, ["take.json", "leaves the take folder"]),
-    "hostile_pattern": (lambda d: _set_meta(d, vertices={"frames": "{frame.__class__}.obj"}),
-                        ["take.json", "{frame} field"]),
-    "part_label_out_of_range": (lambda d: np.save(d / "parts.npy", np.full(len(np.load(d / "vertices.npy")[0]), 9,
-                                                                              np.uint8)), ["parts.npy", "part label 9"]),
+    "hostile_pattern": (
+        lambda d: _set_meta(d, vertices={"frames": "{frame.__class__}.obj"}),
+        ["take.json", "{frame} field"],
+    ),
+    "part_label_out_of_range": (
+        lambda d: np.save(d / "parts.npy", np.full(len(np.load(d / "vertices.npy")[0]), 9, np.uint8)),
+        ["parts.npy", "part label 9"],
+    ),
     "frame_file_missing": (lambda d: _per_frame_objs(d, 3, "missing"), ["0003.obj", "frame 3", "missing"]),
-    "frame_topology_differs": (lambda d: _per_frame_objs(d, 2, "fewer"), ["0002.obj", "frame 2", "same topology"]),
+    "frame_topology_differs": (
+        lambda d: _per_frame_objs(d, 2, "fewer"),
+        ["0002.obj", "frame 2", "same topology"],
+    ),
 }

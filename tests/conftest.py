@@ -1,5 +1,6 @@
 """Shared fixtures. Core tests need only NumPy; Blender tests run bpy in this process with the real
 extension, built from this tree into a zip and installed into a private user folder."""
+
 from __future__ import annotations
 
 import importlib
@@ -26,15 +27,18 @@ EXTENSION_MODULE = "bl_ext.user_default.headtake"
 @pytest.fixture(scope="session")
 def extension_zip(tmp_path_factory) -> Path:
     import build_extension
+
     return build_extension.build(tmp_path_factory.mktemp("dist"))
 
 
 @pytest.fixture(scope="session")
 def installed_extension(extension_zip):
     import bpy
+
     bpy.ops.wm.read_factory_settings(use_empty=True)
-    result = bpy.ops.extensions.package_install_files(filepath=str(extension_zip), repo="user_default",
-                                                      enable_on_install=True)
+    result = bpy.ops.extensions.package_install_files(
+        filepath=str(extension_zip), repo="user_default", enable_on_install=True
+    )
     assert result == {"FINISHED"}
     return importlib.import_module(EXTENSION_MODULE)
 
@@ -43,6 +47,7 @@ def installed_extension(extension_zip):
 def blender(installed_extension):
     """bpy, from factory settings, with the installed extension enabled."""
     import bpy
+
     bpy.ops.wm.read_factory_settings(use_empty=True)
     bpy.ops.preferences.addon_enable(module=EXTENSION_MODULE)
     assert EXTENSION_MODULE in bpy.context.preferences.addons
@@ -58,9 +63,11 @@ def ext(installed_extension):
 @pytest.fixture(scope="session")
 def sample_take_dir(tmp_path_factory):
     """The default sample take (10,000 vertices, 90 frames) on disk, with its true head motion."""
+    import cv2
+
     from headtake.core.take import write_take
     from headtake.sample_scenes.sample_take import build_sample_take
-    import cv2
+
     take, texture, truth = build_sample_take(texture_size=256)
     folder = tmp_path_factory.mktemp("sample_take")
     ok, png = cv2.imencode(".png", texture[..., ::-1])
@@ -73,6 +80,7 @@ def small_take(tmp_path):
     """A small sample take folder: 2,500 vertices, 6 frames."""
     from headtake.core.take import write_take
     from headtake.sample_scenes.sample_take import build_sample_take
+
     take, _texture, truth = build_sample_take(vertex_count=2500, frame_count=6, texture_size=32)
     folder = tmp_path / "small_take"
     write_take(take, folder)

@@ -1,5 +1,6 @@
 """Capture with Cycles: cameras in every written format project onto Blender's own projection,
 depth reproduces the surface, killed captures resume byte for byte, shards split the work."""
+
 from __future__ import annotations
 
 import hashlib
@@ -8,7 +9,6 @@ import json
 
 import numpy as np
 import pytest
-
 from test_blender_import import import_take
 from test_blender_warp import take_settings
 
@@ -17,6 +17,7 @@ W, H = 64, 48
 
 def tiny_rig():
     from headtake.core.cameras import arc_rig
+
     return arc_rig(count=3, arc_degrees=90, distance=0.55, width=W, height=H, fov_degrees=30)
 
 
@@ -28,13 +29,17 @@ def capture(bpy, ext, s, out, rig, shard=(0, 1), stop_after=None, frames=(0, 3),
 
     def progress(*_):
         count["n"] += 1
+
     stop = (lambda: count["n"] >= stop_after) if stop_after else None
     return capture_scene.run_capture(bpy.context, s, rig, out, cs, shard, progress=progress, should_stop=stop)
 
 
 def digests(folder):
-    return {p.relative_to(folder).as_posix(): hashlib.sha256(p.read_bytes()).hexdigest()
-            for p in sorted(folder.rglob("*")) if p.is_file() and not p.name.startswith("manifest")}
+    return {
+        p.relative_to(folder).as_posix(): hashlib.sha256(p.read_bytes()).hexdigest()
+        for p in sorted(folder.rglob("*"))
+        if p.is_file() and not p.name.startswith("manifest")
+    }
 
 
 @pytest.fixture
@@ -51,15 +56,28 @@ def captured(blender, ext, small_take, tmp_path):
 def test_capture_writes_every_output_and_leaves_the_scene(captured):
     bpy, s, take, rig, out, summary = captured
     assert summary["complete"] and summary["rendered"] == 6
-    for kind, ext in (("images", "png"), ("masks", "png"), ("depth", "exr"), ("normals", "exr"), ("uv", "exr"),
-                      ("parts", "png")):
+    for kind, ext in (
+        ("images", "png"),
+        ("masks", "png"),
+        ("depth", "exr"),
+        ("normals", "exr"),
+        ("uv", "exr"),
+        ("parts", "png"),
+    ):
         assert len(list((out / kind).glob(f"*/*.{ext}"))) == 6, kind
-    for name in ("rig.json", "cameras.yaml", "transforms.json", "transforms_train.json", "transforms_test.json",
-                 "manifest.json"):
+    for name in (
+        "rig.json",
+        "cameras.yaml",
+        "transforms.json",
+        "transforms_train.json",
+        "transforms_test.json",
+        "manifest.json",
+    ):
         assert (out / name).is_file(), name
     manifest = json.loads((out / "manifest.json").read_text())
     assert manifest["seed"] == 7 and len(manifest["files"]) == 6 * 6 + 6  # 6 outputs per view, parts.json
     from headtake.core.texture_io import read_texture
+
     names = json.loads((out / "parts.json").read_text())
     assert names == {"0": "background", "1": "rest", "2": "nose", "3": "eyes", "4": "mouth"}
     front = rig["cameras"][1]["name"]
@@ -81,12 +99,19 @@ def test_control_points_project_onto_blenders_camera_in_every_format(captured, e
     bpy, s, take, rig, out, _ = captured
     from bpy_extras.object_utils import world_to_camera_view
     from mathutils import Vector
+
     from headtake.core import calibration
     from headtake.core.cameras import project
     from headtake.core.rig import load_rig
     from headtake.core.texture_io import read_texture
-    formats = {"rig.json": load_rig(out / "rig.json"), "cameras.yaml": calibration.read_opencv(out / "cameras.yaml"),
-               "transforms.json": calibration.cameras_from_transforms(json.loads((out / "transforms.json").read_text()))}
+
+    formats = {
+        "rig.json": load_rig(out / "rig.json"),
+        "cameras.yaml": calibration.read_opencv(out / "cameras.yaml"),
+        "transforms.json": calibration.cameras_from_transforms(
+            json.loads((out / "transforms.json").read_text())
+        ),
+    }
     rig_objects = importlib.import_module(f"{ext.__name__}.addon.rig_objects")
     coll = bpy.data.collections.new("check")
     bpy.context.scene.collection.children.link(coll)
@@ -106,8 +131,14 @@ def test_control_points_project_onto_blenders_camera_in_every_format(captured, e
         mask = read_texture(out / "masks" / cam["name"] / f"{frame:05d}.png")[..., 0]
         inside = (px[:, 0] >= 0) & (px[:, 0] < W - 0.5) & (px[:, 1] >= 0) & (px[:, 1] < H - 0.5)
         xi, yi = np.rint(px[inside]).astype(int).T
-        near = np.max([mask[np.clip(yi + dy, 0, H - 1), np.clip(xi + dx, 0, W - 1)]
-                       for dy in (-1, 0, 1) for dx in (-1, 0, 1)], axis=0)
+        near = np.max(
+            [
+                mask[np.clip(yi + dy, 0, H - 1), np.clip(xi + dx, 0, W - 1)]
+                for dy in (-1, 0, 1)
+                for dx in (-1, 0, 1)
+            ],
+            axis=0,
+        )
         names = [cp.name for k, cp in enumerate(take.control_points) if inside[k]]
         assert inside.sum() > 10 and (near > 0).all(), [n for n, v in zip(names, near) if v == 0]
 
@@ -118,6 +149,7 @@ def test_depth_back_projects_onto_the_surface(captured):
     from headtake.core.cameras import project
     from headtake.core.capture import depth_to_points
     from headtake.core.texture_io import read_texture
+
     frame = 3
     verts = take.vertices[frame].astype(np.float64)
     for cam in rig["cameras"]:
@@ -129,7 +161,7 @@ def test_depth_back_projects_onto_the_surface(captured):
         interior = covered.copy()
         for dy in (-1, 0, 1):
             for dx in (-1, 0, 1):
-                interior[1:-1, 1:-1] &= covered[1 + dy:H - 1 + dy, 1 + dx:W - 1 + dx]
+                interior[1:-1, 1:-1] &= covered[1 + dy : H - 1 + dy, 1 + dx : W - 1 + dx]
         interior[[0, -1]] = False
         interior[:, [0, -1]] = False
         sel = interior & (depth > 0)
@@ -155,7 +187,9 @@ def test_killed_capture_resumes_byte_identical_and_shards_split_the_work(capture
     assert a["rendered"] + b["rendered"] == 6 and a["rendered"] == 3
     ma = json.loads((shards / "manifest-0-of-2.json").read_text())["files"]
     mb = json.loads((shards / "manifest-1-of-2.json").read_text())["files"]
-    images = lambda m: {k for k in m if k.startswith(("images/", "masks/", "depth/", "normals/", "uv/", "parts/"))}  # noqa: E731
+    images = lambda m: {
+        k for k in m if k.startswith(("images/", "masks/", "depth/", "normals/", "uv/", "parts/"))
+    }  # noqa: E731
     assert not images(ma) & images(mb)
     assert digests(shards) == digests(full)
 
@@ -163,6 +197,7 @@ def test_killed_capture_resumes_byte_identical_and_shards_split_the_work(capture
 def test_rig_export_and_import_round_trip(blender, ext, tmp_path):
     bpy = blender
     from headtake.core.rig import load_rig
+
     assert bpy.ops.headtake.add_rig.poll() is False  # needs a take selected
     rig_objects = importlib.import_module(f"{ext.__name__}.addon.rig_objects")
     coll = bpy.data.collections.new("r")
@@ -172,7 +207,9 @@ def test_rig_export_and_import_round_trip(blender, ext, tmp_path):
     assert bpy.ops.headtake.export_rig(directory=str(tmp_path)) == {"FINISHED"}
     back = load_rig(tmp_path / "rig.json")
     for a, b in zip(rig["cameras"], back["cameras"]):
-        assert np.allclose(a["K"], b["K"], atol=1e-6) and np.allclose(a["camera_to_world"], b["camera_to_world"], atol=1e-6)
+        assert np.allclose(a["K"], b["K"], atol=1e-6) and np.allclose(
+            a["camera_to_world"], b["camera_to_world"], atol=1e-6
+        )
     for name in ("rig.json", "cameras.yaml", "transforms.json"):
         before = len(bpy.data.cameras)
         assert bpy.ops.headtake.import_rig(filepath=str(tmp_path / name)) == {"FINISHED"}
@@ -187,9 +224,21 @@ def test_capture_operator_with_a_custom_rig(blender, small_take, tmp_path):
     folder, _take = small_take
     import_take(bpy, folder)
     out = tmp_path / "op"
-    assert bpy.ops.headtake.capture(directory=str(out), rig_kind="SPHERE", count=2, width=32, height=24,
-                                    frames="0:6:5", samples=1, lighting="RANDOM", colour_bits="16",
-                                    colour_exr=True) == {"FINISHED"}
-    assert len(list((out / "images").glob("*/*.png"))) == 4 and len(list((out / "images_exr").glob("*/*.exr"))) == 4
+    assert bpy.ops.headtake.capture(
+        directory=str(out),
+        rig_kind="SPHERE",
+        count=2,
+        width=32,
+        height=24,
+        frames="0:6:5",
+        samples=1,
+        lighting="RANDOM",
+        colour_bits="16",
+        colour_exr=True,
+    ) == {"FINISHED"}
+    assert (
+        len(list((out / "images").glob("*/*.png"))) == 4
+        and len(list((out / "images_exr").glob("*/*.exr"))) == 4
+    )
     with pytest.raises(RuntimeError, match="frames"):
         bpy.ops.headtake.capture(directory=str(out), frames="2,7")

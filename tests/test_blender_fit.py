@@ -1,4 +1,5 @@
 """Fitting T_E from a real Cycles capture, scored on its held-out camera."""
+
 from __future__ import annotations
 
 import importlib
@@ -7,7 +8,6 @@ import shutil
 
 import numpy as np
 import pytest
-
 from test_blender_import import import_take
 from test_blender_warp import take_settings
 
@@ -19,14 +19,16 @@ def test_a_texture_fitted_from_a_capture_renders_the_held_out_camera(blender, ex
     from headtake.core.errors import TakeError
     from headtake.core.take import load_take
     from headtake.core.texture_io import read_texture
+
     folder, _take, _ = sample_take_dir
     import_take(bpy, folder)
     s = take_settings(bpy)
     capture_scene = importlib.import_module(f"{ext.__name__}.addon.capture_scene")
     core_capture = importlib.import_module(f"{ext.__name__}.core.capture")
     rig = arc_rig(count=8, arc_degrees=120, distance=1.0, width=96, height=70, fov_degrees=26)
-    cs = core_capture.CaptureSettings(frames=[0], samples=4, seed=3, lighting="ALBEDO", use_edits=False,
-                                      test_cameras=("cam03",))
+    cs = core_capture.CaptureSettings(
+        frames=[0], samples=4, seed=3, lighting="ALBEDO", use_edits=False, test_cameras=("cam03",)
+    )
     capture_scene.run_capture(bpy.context, s, rig, tmp_path / "cap", cs, (0, 1))
     take = load_take(folder)
     reference = read_texture(take.texture)[..., :3]
@@ -48,9 +50,12 @@ def test_a_texture_fitted_from_a_capture_renders_the_held_out_camera(blender, ex
     assert sorted(p.name for p in broken.rglob("*")) == before
 
 
-def test_the_fit_operator_shows_the_fitted_texture_and_refuses_a_broken_capture(blender, ext, small_take, tmp_path):
+def test_the_fit_operator_shows_the_fitted_texture_and_refuses_a_broken_capture(
+    blender, ext, small_take, tmp_path
+):
     bpy = blender
     from headtake.core.cameras import arc_rig
+
     folder, _take = small_take
     import_take(bpy, folder)
     s = take_settings(bpy)

@@ -1,12 +1,12 @@
 """Importing takes into Blender: exact frames, control points on their vertices, head pose,
 scene settings, and bad input leaving nothing behind. Runs real bpy with the installed extension."""
+
 from __future__ import annotations
 
 import shutil
 
 import numpy as np
 import pytest
-
 from broken_takes import CASES
 
 DATA = ("objects", "meshes", "materials", "images", "actions", "collections", "cameras")
@@ -38,8 +38,10 @@ def test_every_frame_matches_the_file(blender, sample_take_dir):
     assert (scene.frame_start, scene.frame_end) == (1, take.frame_count)
     assert scene.render.fps / scene.render.fps_base == pytest.approx(take.fps)
     assert take.frame_count >= 60
-    points = sorted((o for o in coll.all_objects if o.headtake.role == "CONTROL_POINT"),
-                    key=lambda o: o.headtake.control_index)
+    points = sorted(
+        (o for o in coll.all_objects if o.headtake.role == "CONTROL_POINT"),
+        key=lambda o: o.headtake.control_index,
+    )
     assert len(points) == 96
     worst_vertex = worst_point = 0.0
     for t in range(take.frame_count):
@@ -57,6 +59,7 @@ def test_every_frame_matches_the_file(blender, sample_take_dir):
 def test_head_pose_object_follows_the_skull(blender, sample_take_dir):
     bpy = blender
     from headtake.core.pose import rotation_angle_deg
+
     folder, take, truth = sample_take_dir
     import_take(bpy, folder)
     coll = next(c for c in bpy.data.collections if c.headtake.is_take)
@@ -102,6 +105,7 @@ def test_import_is_one_undoable_operator(blender):
 def test_large_take_streams_instead_of_copying_frames(blender, tmp_path):
     bpy = blender
     from headtake.core.take import ControlPoint, Take, write_take
+
     rng = np.random.default_rng(0)
     frames, n = 400, 5000
     verts = (rng.normal(size=(1, n, 3)) + 0.001 * rng.normal(size=(frames, 1, 3))).astype(np.float32)
@@ -119,6 +123,7 @@ def test_large_take_streams_instead_of_copying_frames(blender, tmp_path):
 def test_bad_take_leaves_the_scene_and_files_as_they_were(blender, small_take, tmp_path, case):
     bpy = blender
     from test_take_format import folder_digest
+
     folder, _take = small_take
     broken = tmp_path / "broken"
     shutil.copytree(folder, broken)

@@ -1,21 +1,24 @@
 """The radiance core's rasterization-guided path against flat Cycles renders of the sample take."""
+
 from __future__ import annotations
 
 import importlib
 
 import numpy as np
 import pytest
-
 from test_blender_import import import_take
 from test_blender_warp import take_settings
 
 
-def test_fast_path_matches_cycles_on_a_closed_and_an_open_mouth_frame(blender, ext, sample_take_dir, tmp_path):
+def test_fast_path_matches_cycles_on_a_closed_and_an_open_mouth_frame(
+    blender, ext, sample_take_dir, tmp_path
+):
     bpy = blender
     from headtake.core import head_field as HF
     from headtake.core.cameras import arc_rig
     from headtake.core.project import psnr
     from headtake.core.texture_io import read_texture
+
     folder, take, _ = sample_take_dir
     import_take(bpy, folder)
     s = take_settings(bpy)
@@ -27,14 +30,19 @@ def test_fast_path_matches_cycles_on_a_closed_and_an_open_mouth_frame(blender, e
     cams = rig_objects.create_rig({"cameras": [cam]}, coll, bpy.context.scene)
     field = HF.from_take(take.faces, take.uvs, read_texture(folder / "texture.png"))
     names = [cp.name for cp in take.control_points]
-    gap = np.linalg.norm(take.vertices[:, take.control_points[names.index("upper_lip_center")].vertex]
-                         - take.vertices[:, take.control_points[names.index("lower_lip_center")].vertex], axis=1)
+    gap = np.linalg.norm(
+        take.vertices[:, take.control_points[names.index("upper_lip_center")].vertex]
+        - take.vertices[:, take.control_points[names.index("lower_lip_center")].vertex],
+        axis=1,
+    )
     open_mouth = int(np.argmax(gap))
     for frame in (0, open_mouth):
         bpy.context.scene.frame_set(s.first_frame + frame)
         rig_objects.render_flat_views(bpy.context.scene, s.head, cams, tmp_path / str(frame))
         ref = read_texture(tmp_path / str(frame) / f"{cams[0].name}.png")[..., :3]
-        colour, alpha, _ = HF.render_view_fast(field, take.vertices[frame], cam["K"], cam["camera_to_world"], W, H)
+        colour, alpha, _ = HF.render_view_fast(
+            field, take.vertices[frame], cam["K"], cam["camera_to_world"], W, H
+        )
         head = (alpha > 0.01) | (ref.sum(-1) > 0)
         seen = ref.sum(-1) > 0
         iou = ((alpha > 0.5) & seen).sum() / ((alpha > 0.5) | seen).sum()
@@ -48,6 +56,7 @@ def test_render_engine_and_preview(blender, ext, sample_take_dir, tmp_path):
     from headtake.core.cameras import arc_rig
     from headtake.core.project import psnr
     from headtake.core.texture_io import read_texture
+
     folder, take, _ = sample_take_dir
     import_take(bpy, folder)
     s = take_settings(bpy)
@@ -75,9 +84,11 @@ def test_render_engine_and_preview(blender, ext, sample_take_dir, tmp_path):
 
 def test_after_an_edit_the_core_follows_the_modifier(blender, ext, sample_take_dir, tmp_path):
     bpy = blender
+    from test_blender_warp import cp_object
+
     from headtake.core.cameras import arc_rig
     from headtake.core.texture_io import read_texture
-    from test_blender_warp import cp_object
+
     folder, take, _ = sample_take_dir
     import_take(bpy, folder)
     s = take_settings(bpy)
@@ -100,22 +111,31 @@ def test_after_an_edit_the_core_follows_the_modifier(blender, ext, sample_take_d
     assert (got & seen).sum() / (got | seen).sum() >= 0.97
     # and the edit is there: the unedited silhouette differs
     s.edits[0].muted = True
-    unedited = engine.render_camera(bpy.context.evaluated_depsgraph_get(), scene, cams[0], s, 96, 70)[0][..., 3] > 0.5
+    unedited = (
+        engine.render_camera(bpy.context.evaluated_depsgraph_get(), scene, cams[0], s, 96, 70)[0][..., 3]
+        > 0.5
+    )
     assert (unedited != got).sum() > 0
 
 
-def test_the_exported_field_carries_the_edits_as_the_modifier_warps_them(blender, ext, sample_take_dir, tmp_path):
+def test_the_exported_field_carries_the_edits_as_the_modifier_warps_them(
+    blender, ext, sample_take_dir, tmp_path
+):
     bpy = blender
+    from test_blender_warp import cp_object
+
     from headtake.core import head_field as HF
     from headtake.core.errors import TakeError
-    from test_blender_warp import cp_object
+
     folder, take, _ = sample_take_dir
     import_take(bpy, folder)
     s = take_settings(bpy)
     scene = bpy.context.scene
     scene.frame_set(s.first_frame + 10)
     cp_object(s, "nose_tip").location = (0.0, -0.010, 0.0)
-    assert bpy.ops.headtake.propagate_edit(name="nose", start=5, end=60, ease_in=4, ease_out=4) == {"FINISHED"}
+    assert bpy.ops.headtake.propagate_edit(name="nose", start=5, end=60, ease_in=4, ease_out=4) == {
+        "FINISHED"
+    }
     path = tmp_path / "field.npz"
     assert bpy.ops.headtake.export_field(filepath=str(path)) == {"FINISHED"}
     field = HF.load(path)
@@ -126,7 +146,9 @@ def test_the_exported_field_carries_the_edits_as_the_modifier_warps_them(blender
         co = np.empty(len(mesh.vertices) * 3, np.float32)
         mesh.vertices.foreach_get("co", co)
         assert np.abs(field.vertices(take.vertices[frame], frame) - co.reshape(-1, 3)).max() < 1e-5, frame
-    assert np.abs(field.vertices(take.vertices[30], 30) - take.vertices[30]).max() > 0.005   # the edit is there
+    assert (
+        np.abs(field.vertices(take.vertices[30], 30) - take.vertices[30]).max() > 0.005
+    )  # the edit is there
     # a field file with a broken warp is refused, naming file and frame
     data = dict(np.load(path))
     data["warp_radii"][12, 3] = 0.0

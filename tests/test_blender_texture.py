@@ -1,12 +1,10 @@
 """The shared UV layout and texture in Blender: unwrap, identical UVs on every frame, quality,
 checker, texture files, and a texture projected back from 12 Cycles views of the known albedo."""
-from __future__ import annotations
 
-import json
+from __future__ import annotations
 
 import numpy as np
 import pytest
-
 from test_blender_import import import_take
 from test_blender_warp import cp_object, take_settings
 
@@ -44,6 +42,7 @@ def test_unwrapped_uvs_are_identical_on_every_frame_and_through_edits(blender, s
 def test_quality_checker_and_texture_files(blender, sample_take_dir, tmp_path):
     bpy = blender
     from headtake.core.texture_io import read_texture
+
     folder, take, _ = sample_take_dir
     import_take(bpy, folder)
     s = take_settings(bpy)
@@ -72,18 +71,29 @@ def test_texture_projected_from_twelve_cycles_views(blender, ext, sample_take_di
     from headtake.core.project import psnr
     from headtake.core.rig import write_rig
     from headtake.core.texture_io import read_texture
+
     folder, take, _ = sample_take_dir
     import_take(bpy, folder)
     s = take_settings(bpy)
     scene = bpy.context.scene
     frame = 0
     scene.frame_set(s.first_frame + frame)
-    rig = arc_rig(count=12, arc_degrees=120, distance=0.75, width=512, height=374, fov_degrees=26,
-                  facing=tuple(take.vertices[0][[cp.vertex for cp in take.control_points if cp.name == "nose_tip"]][0]
-                               - take.vertices[0].mean(0)))
+    rig = arc_rig(
+        count=12,
+        arc_degrees=120,
+        distance=0.75,
+        width=512,
+        height=374,
+        fov_degrees=26,
+        facing=tuple(
+            take.vertices[0][[cp.vertex for cp in take.control_points if cp.name == "nose_tip"]][0]
+            - take.vertices[0].mean(0)
+        ),
+    )
     rig_coll = bpy.data.collections.new("rig")
     scene.collection.children.link(rig_coll)
     import importlib
+
     rig_objects = importlib.import_module(f"{ext.__name__}.addon.rig_objects")
     cams = rig_objects.create_rig(rig, rig_coll, scene)
     capture = tmp_path / "capture"

@@ -1,10 +1,10 @@
 """The warp in Blender: the geometry-nodes modifier against core/warp.py, propagation of a nose
 push with the head's turn, ranges and easing, bound weights, bad input, bake."""
+
 from __future__ import annotations
 
 import numpy as np
 import pytest
-
 from test_blender_import import evaluated_vertices, import_take
 
 
@@ -24,13 +24,16 @@ def face_normal(take, frame, vertex):
 
 
 def core_reference(ext, take, settings, mode, background, bound=None):
-    from headtake.core import edits as E, pose
+    from headtake.core import edits as E
+    from headtake.core import pose
+
     rot, _ = pose.rigid_fit(take.vertices[0, take.stable_vertices], take.vertices[:, take.stable_vertices])
     radii = np.array([cp.radius for cp in take.control_points])
     edits = ext.addon.take_edits.core_edit_list(settings)
     core_list = [E.Edit(e.name, e.deltas, e.radius_scale, muted=e.muted, weights=e.weights) for e in edits]
-    return E.apply_edits(take.vertices, take.control_point_positions(), radii, rot, core_list, mode,
-                         background, bound=bound)
+    return E.apply_edits(
+        take.vertices, take.control_point_positions(), radii, rot, core_list, mode, background, bound=bound
+    )
 
 
 @pytest.fixture
@@ -50,8 +53,9 @@ def edited(blender, ext, sample_take_dir):
         cp_object(s, f"{side}_upper_lid_inner").location = (0.0, 0.0, 0.002)
         cp_object(s, f"{side}_lower_lid_inner").location = (0.0, 0.0, -0.0015)
         cp_object(s, f"{side}_eye_outer_corner").location = (sign * 0.002, 0.0, 0.0)
-    assert bpy.ops.headtake.propagate_edit(name="eyes", use_range=True, start=s.first_frame + 10,
-                                           end=s.first_frame + 70, ease_in=8, ease_out=12) == {"FINISHED"}
+    assert bpy.ops.headtake.propagate_edit(
+        name="eyes", use_range=True, start=s.first_frame + 10, end=s.first_frame + 70, ease_in=8, ease_out=12
+    ) == {"FINISHED"}
     return bpy, s, take
 
 
@@ -71,6 +75,7 @@ def test_modifier_equals_core_on_every_frame(edited, ext, mode):
 @pytest.mark.parametrize("mode", ["LOCAL", "NEP"])
 def test_bound_modifier_equals_core_on_every_frame(edited, ext, mode):
     from headtake.core import warp as W
+
     bpy, s, take = edited
     s.warp_mode = mode
     bpy.context.scene.frame_set(s.first_frame + 20)
@@ -102,6 +107,7 @@ def test_nose_push_follows_the_head_on_every_frame(blender, sample_take_dir):
     assert bpy.ops.headtake.propagate_edit(name="push") == {"FINISHED"}
     assert not any(cp_object(s, "nose_tip").location), "the empty is back on its track"
     from headtake.core import pose
+
     rot, _ = pose.rigid_fit(take.vertices[0, take.stable_vertices], take.vertices[:, take.stable_vertices])
     controls = take.control_point_positions()
     r = take.control_points[k].radius
@@ -119,8 +125,16 @@ def test_edit_weight_at_range_ends_and_midpoint(edited):
     item = s.edits["eyes"]
     mod = s.head.modifiers["Head Take Warp"]
     f0 = s.first_frame
-    expected = {f0 + 9: 0.0, f0 + 10: 0.0, f0 + 14: 0.5, f0 + 18: 1.0, f0 + 40: 1.0, f0 + 64: 0.5,
-                f0 + 70: 0.0, f0 + 71: 0.0}
+    expected = {
+        f0 + 9: 0.0,
+        f0 + 10: 0.0,
+        f0 + 14: 0.5,
+        f0 + 18: 1.0,
+        f0 + 40: 1.0,
+        f0 + 64: 0.5,
+        f0 + 70: 0.0,
+        f0 + 71: 0.0,
+    }
     for frame, weight in expected.items():
         bpy.context.scene.frame_set(frame)
         assert mod[item.socket] == pytest.approx(weight, abs=1e-6), frame
@@ -197,6 +211,7 @@ def test_nothing_moved_is_refused(blender, sample_take_dir):
 def test_bake_writes_the_edited_take(edited, ext, tmp_path):
     bpy, s, take = edited
     from headtake.core.take import load_take
+
     assert bpy.ops.headtake.bake_edit(directory=str(tmp_path / "baked")) == {"FINISHED"}
     baked = load_take(tmp_path / "baked")
     reference = core_reference(ext, take, s, s.warp_mode, s.background_weight)

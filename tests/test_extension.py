@@ -1,5 +1,6 @@
 """The extension package: manifest, zip contents, and a full install / use / uninstall cycle in a
 Python that holds bpy alone, as an artist's Blender does."""
+
 from __future__ import annotations
 
 import ast
@@ -34,8 +35,11 @@ def test_manifest_says_what_the_issue_asks():
 def test_validate_passes():
     sys.path.insert(0, str(ROOT / "tools"))
     import build_extension
+
     tool = build_extension.blender_ext_tool()
-    result = subprocess.run([sys.executable, str(tool), "validate", str(ROOT)], capture_output=True, text=True)
+    result = subprocess.run(
+        [sys.executable, str(tool), "validate", str(ROOT)], capture_output=True, text=True
+    )
     assert result.returncode == 0, result.stdout + result.stderr
 
 
@@ -62,8 +66,17 @@ def test_core_never_imports_bpy():
 def test_install_enable_use_disable_uninstall_in_an_artists_blender(extension_zip, tmp_path):
     if not ARTIST_PYTHON.exists():
         pytest.fail(f"{ARTIST_PYTHON} is missing: run tools/setup.sh (the test command does)")
-    result = subprocess.run([str(ARTIST_PYTHON), str(ROOT / "tools" / "check_installed_extension.py"),
-                             str(extension_zip), str(tmp_path)], capture_output=True, text=True, timeout=600)
+    result = subprocess.run(
+        [
+            str(ARTIST_PYTHON),
+            str(ROOT / "tools" / "check_installed_extension.py"),
+            str(extension_zip),
+            str(tmp_path),
+        ],
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
     last = result.stdout.strip().splitlines()[-1] if result.stdout.strip() else "{}"
     findings = json.loads(last)
     assert result.returncode == 0 and findings.get("ok"), result.stdout[-3000:] + result.stderr[-3000:]
@@ -72,6 +85,7 @@ def test_install_enable_use_disable_uninstall_in_an_artists_blender(extension_zi
 
 def test_import_uses_the_prebuilt_current_node_groups(blender, ext, small_take):
     import importlib
+
     bpy = blender
     warp_nodes = importlib.import_module(f"{ext.__name__}.addon.warp_nodes")
     folder, _take = small_take

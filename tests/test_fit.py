@@ -1,4 +1,5 @@
 """Fitting T_E in NumPy: recover a known texture from views the core rendered with it."""
+
 from __future__ import annotations
 
 import numpy as np
@@ -12,12 +13,15 @@ from headtake.core.cameras import arc_rig
 @pytest.fixture(scope="module")
 def views():
     from headtake.sample_scenes.sample_take import build_sample_take
+
     take, texture, _ = build_sample_take(vertex_count=10000, frame_count=2, texture_size=128)
     truth = HF.from_take(take.faces, take.uvs, texture)
     rig = arc_rig(count=12, arc_degrees=120, distance=1.0, width=160, height=118, fov_degrees=26)["cameras"]
     out = []
     for cam in rig:
-        colour, alpha, _ = HF.render_view_fast(truth, take.vertices[1], cam["K"], cam["camera_to_world"], 160, 118)
+        colour, alpha, _ = HF.render_view_fast(
+            truth, take.vertices[1], cam["K"], cam["camera_to_world"], 160, 118
+        )
         out.append(F.View(take.vertices[1], cam["K"], cam["camera_to_world"], colour, alpha))
     return take, texture.astype(np.float32) / 255.0, out
 
@@ -35,8 +39,9 @@ def test_the_fit_recovers_the_texture_and_renders_a_held_out_camera(views):
     assert F.psnr(colour, held.image, head) >= 30.0 and F.ssim(colour, held.image, head) >= 0.97
     # and a fit from fewer cameras is worse on the held-out one: the views are what it learns from
     few = F.fit_texture(blank, [all_views[0], all_views[11]], size=128)
-    colour_few, _a, _d = HF.render_view_fast(HF.from_take(take.faces, take.uvs, few.texture),
-                                             held.vertices, held.K, held.camera_to_world, 160, 118)
+    colour_few, _a, _d = HF.render_view_fast(
+        HF.from_take(take.faces, take.uvs, few.texture), held.vertices, held.K, held.camera_to_world, 160, 118
+    )
     assert F.psnr(colour_few, held.image, head) < F.psnr(colour, held.image, head) - 3.0
 
 
@@ -44,7 +49,9 @@ def test_ssim_is_one_for_equal_images_and_falls_with_noise():
     rng = np.random.default_rng(0)
     img = rng.random((40, 50, 3))
     assert F.ssim(img, img) == pytest.approx(1.0, abs=1e-9)
-    noisy = [F.ssim(img, np.clip(img + rng.normal(scale=sigma, size=img.shape), 0, 1)) for sigma in (0.05, 0.2)]
+    noisy = [
+        F.ssim(img, np.clip(img + rng.normal(scale=sigma, size=img.shape), 0, 1)) for sigma in (0.05, 0.2)
+    ]
     assert 1.0 > noisy[0] > noisy[1] and noisy[1] < 0.9
 
 
@@ -52,6 +59,8 @@ def test_nothing_seen_is_a_clear_error(views):
     take, _texture, all_views = views
     blank = HF.from_take(take.faces, take.uvs, np.zeros((2, 2, 3), np.float32))
     away = all_views[0]
-    behind = F.View(away.vertices + np.array([0.0, 0.0, 50.0]), away.K, away.camera_to_world, away.image, away.mask)
+    behind = F.View(
+        away.vertices + np.array([0.0, 0.0, 50.0]), away.K, away.camera_to_world, away.image, away.mask
+    )
     with pytest.raises(ValueError, match="no camera sees the head"):
         F.fit_texture(blank, [behind], size=64)

@@ -1,10 +1,12 @@
 """The volume-rendering functions against cases worked out by hand (no bpy)."""
+
 from __future__ import annotations
 
 import numpy as np
 import pytest
 
 from headtake.core import radiance as R
+from headtake.core import triangle_grid
 from headtake.core.cameras import arc_rig, project
 
 
@@ -41,7 +43,8 @@ def test_constant_slab_gives_the_closed_form_transmittance():
 def test_importance_samples_gather_at_a_surface():
     near, far = np.array([0.0]), np.array([1.0])
     t = R.stratified(near, far, 10)
-    w = np.zeros((1, 10)); w[0, 6] = 1.0                  # all weight in [0.6, 0.7)
+    w = np.zeros((1, 10))
+    w[0, 6] = 1.0  # all weight in [0.6, 0.7)
     fine = R.importance(R.edges(t, near, far), w, 32, np.random.default_rng(0))
     assert ((fine >= 0.6) & (fine <= 0.7)).mean() > 0.99 and (np.diff(fine, axis=1) >= 0).all()
 
@@ -50,6 +53,7 @@ def test_a_ray_that_misses_the_box_has_no_alpha_and_a_sphere_renders_its_disk():
     def field(p):
         d = np.linalg.norm(p, axis=1) - 0.5
         return R.sdf_to_density(d, 0.001), np.ones((len(p), 3)) * 0.7
+
     cam = arc_rig(count=1, width=40, height=30, distance=2.0, fov_degrees=40, target=(0, 0, 0))["cameras"][0]
     o, d = R.camera_rays(cam["K"], cam["camera_to_world"], 40, 30)
     colour, alpha, depth = R.render(field, o, d, [-0.6] * 3, [0.6] * 3, rng=np.random.default_rng(1))
@@ -59,7 +63,10 @@ def test_a_ray_that_misses_the_box_has_no_alpha_and_a_sphere_renders_its_disk():
     got = alpha > 0.5
     iou = (got & inside).sum() / (got | inside).sum()
     assert iou > 0.97
-    miss_o, miss_d = np.array([[0.0, -2.0, 0.9], [2.0, 2.0, 0.0]]), np.array([[0.0, 1.0, 0.0], [1.0, 0.0, 0.0]])
+    miss_o, miss_d = (
+        np.array([[0.0, -2.0, 0.9], [2.0, 2.0, 0.0]]),
+        np.array([[0.0, 1.0, 0.0], [1.0, 0.0, 0.0]]),
+    )
     _c, miss_alpha, _d = R.render(field, miss_o, miss_d, [-0.6] * 3, [0.6] * 3)
     assert not R.ray_box(miss_o, miss_d, [-0.6] * 3, [0.6] * 3)[2].any() and (miss_alpha == 0).all()
     front = inside & (closest < 0.3)
@@ -74,17 +81,40 @@ def test_a_take_field_renders_its_mesh():
     is the texture (premultiplied)."""
     from headtake.core import head_field as HF
     from headtake.core import raster
+
     v = np.array([[x, y, z] for x in (-0.1, 0.1) for y in (-0.1, 0.1) for z in (-0.1, 0.1)])
-    f = np.array([[0, 1, 3], [0, 3, 2], [4, 6, 7], [4, 7, 5], [0, 4, 5], [0, 5, 1],
-                  [2, 3, 7], [2, 7, 6], [0, 2, 6], [0, 6, 4], [1, 5, 7], [1, 7, 3]])
+    f = np.array(
+        [
+            [0, 1, 3],
+            [0, 3, 2],
+            [4, 6, 7],
+            [4, 7, 5],
+            [0, 4, 5],
+            [0, 5, 1],
+            [2, 3, 7],
+            [2, 7, 6],
+            [0, 2, 6],
+            [0, 6, 4],
+            [1, 5, 7],
+            [1, 7, 3],
+        ]
+    )
     # outward winding for every face
     centre = v[f].mean(1)
     n = np.cross(v[f[:, 1]] - v[f[:, 0]], v[f[:, 2]] - v[f[:, 0]])
     f = np.where((np.einsum("fc,fc->f", n, centre) < 0)[:, None], f[:, ::-1], f)
     uvs = np.full((len(f), 3, 2), 0.5, np.float32)
     field = HF.from_take(f, uvs, np.full((8, 8, 3), 0.3, np.float32), width=0.0005)
-    cam = arc_rig(count=1, width=32, height=24, distance=1.0, fov_degrees=30, target=(0, 0, 0),
-                  elevation_degrees=25, facing=(0.6, -0.8, 0.0))["cameras"][0]
+    cam = arc_rig(
+        count=1,
+        width=32,
+        height=24,
+        distance=1.0,
+        fov_degrees=30,
+        target=(0, 0, 0),
+        elevation_degrees=25,
+        facing=(0.6, -0.8, 0.0),
+    )["cameras"][0]
     colour, alpha, _ = HF.render_view(field.frame(v), cam["K"], cam["camera_to_world"], 32, 24)
     px, z = project(v, cam["K"], cam["camera_to_world"])
     covered = raster.rasterize(px, f, 24, 32, depth=z)[0] >= 0
@@ -96,10 +126,15 @@ def test_a_take_field_renders_its_mesh():
 def test_field_files_round_trip_and_refuse_bad_ones(tmp_path):
     from headtake.core import head_field as HF
     from headtake.core.errors import TakeError
-    v = np.array([[0.0, 0, 0], [1, 0, 0], [0, 1, 0]])
+
     f = np.array([[0, 1, 2]])
-    field = HF.from_take(f, np.full((1, 3, 2), 0.5, np.float32), np.full((4, 4, 3), 0.2, np.float32),
-                         width=0.001, optical_depth=12.0)
+    field = HF.from_take(
+        f,
+        np.full((1, 3, 2), 0.5, np.float32),
+        np.full((4, 4, 3), 0.2, np.float32),
+        width=0.001,
+        optical_depth=12.0,
+    )
     HF.save(field, tmp_path / "f.npz")
     back = HF.load(tmp_path / "f.npz")
     for k in ("faces", "face_uvs", "texture"):
@@ -109,8 +144,15 @@ def test_field_files_round_trip_and_refuse_bad_ones(tmp_path):
     with pytest.raises(TakeError, match="bad.npz"):
         HF.load(tmp_path / "bad.npz")
     hostile = {k: np.asarray(getattr(field, k)) for k in ("faces", "face_uvs")}
-    np.savez(tmp_path / "hostile.npz", format=np.array(HF.FORMAT), format_version=np.array(HF.FORMAT_VERSION),
-             width=np.array(0.001), optical_depth=np.array(20.0), texture=np.array([{"x": 1}], dtype=object), **hostile)
+    np.savez(
+        tmp_path / "hostile.npz",
+        format=np.array(HF.FORMAT),
+        format_version=np.array(HF.FORMAT_VERSION),
+        width=np.array(0.001),
+        optical_depth=np.array(20.0),
+        texture=np.array([{"x": 1}], dtype=object),
+        **hostile,
+    )
     with pytest.raises(TakeError, match="hostile.npz"):
         HF.load(tmp_path / "hostile.npz")
     (tmp_path / "junk.npz").write_bytes(b"junk")
@@ -119,33 +161,36 @@ def test_field_files_round_trip_and_refuse_bad_ones(tmp_path):
 
 
 def test_closest_points_on_triangles_match_a_brute_force_search():
-    from headtake.core import head_field as HF
+
     rng = np.random.default_rng(3)
     tri = rng.normal(size=(400, 3, 3))
-    tri[:20, 2] = tri[:20, 0] + 0.5 * (tri[:20, 1] - tri[:20, 0])          # degenerate: a segment
+    tri[:20, 2] = tri[:20, 0] + 0.5 * (tri[:20, 1] - tri[:20, 0])  # degenerate: a segment
     p = rng.normal(size=(400, 3)) * 1.5
-    bc = HF.closest_on_triangles(p, tri[:, 0], tri[:, 1], tri[:, 2])
+    bc = triangle_grid.closest_on_triangles(p, tri[:, 0], tri[:, 1], tri[:, 2])
     assert (bc >= -1e-9).all() and np.allclose(bc.sum(1), 1.0)
     got = np.linalg.norm(np.einsum("nk,nkc->nc", bc, tri) - p, axis=1)
     # brute force over a fine barycentric lattice of each triangle
     u, v = np.meshgrid(np.linspace(0, 1, 201), np.linspace(0, 1, 201))
     keep = u + v <= 1
-    lattice = np.stack([1 - u[keep] - v[keep], u[keep], v[keep]], 1)                 # (L, 3)
+    lattice = np.stack([1 - u[keep] - v[keep], u[keep], v[keep]], 1)  # (L, 3)
     pts = np.einsum("lk,nkc->nlc", lattice, tri)
     brute = np.linalg.norm(pts - p[:, None], axis=2).min(1)
-    assert (got <= brute + 1e-12).all() and np.allclose(got, brute, atol=0.02 * np.linalg.norm(tri[:, 1] - tri[:, 0], axis=1).max())
+    assert (got <= brute + 1e-12).all() and np.allclose(
+        got, brute, atol=0.02 * np.linalg.norm(tri[:, 1] - tri[:, 0], axis=1).max()
+    )
 
 
 def _sample_frame(vertex_count=2500):
     from headtake.core import head_field as HF
     from headtake.sample_scenes.sample_take import build_sample_take
+
     take, texture, _ = build_sample_take(vertex_count=vertex_count, frame_count=2, texture_size=256)
     return take, HF.from_take(take.faces, take.uvs, texture)
 
 
 def test_the_triangle_grid_finds_the_exact_closest_point_and_its_proposal_is_conservative():
     take, field = _sample_frame()
-    from headtake.core import head_field as HF
+
     v = take.vertices[0].astype(np.float64)
     frame = field.frame(v)
     rng = np.random.default_rng(5)
@@ -156,17 +201,26 @@ def test_the_triangle_grid_finds_the_exact_closest_point_and_its_proposal_is_con
     dist, face, bary = frame.closest(p)
     tri = v[take.faces]
     exact = np.full(len(p), np.inf)
-    for s in range(0, len(tri), 500):            # brute force: every triangle
-        t = tri[s:s + 500]
-        bc = HF.closest_on_triangles(np.repeat(p, len(t), 0), np.tile(t[:, 0], (len(p), 1)),
-                                     np.tile(t[:, 1], (len(p), 1)), np.tile(t[:, 2], (len(p), 1)))
+    for s in range(0, len(tri), 500):  # brute force: every triangle
+        t = tri[s : s + 500]
+        bc = triangle_grid.closest_on_triangles(
+            np.repeat(p, len(t), 0),
+            np.tile(t[:, 0], (len(p), 1)),
+            np.tile(t[:, 1], (len(p), 1)),
+            np.tile(t[:, 2], (len(p), 1)),
+        )
         q = np.einsum("nk,nkc->nc", bc, np.tile(t, (len(p), 1, 1)))
-        exact = np.minimum(exact, np.linalg.norm(q - np.repeat(p, len(t), 0), axis=1).reshape(len(p), -1).min(1))
+        exact = np.minimum(
+            exact, np.linalg.norm(q - np.repeat(p, len(t), 0), axis=1).reshape(len(p), -1).min(1)
+        )
     within = exact <= field.width
     assert within.sum() > 1000 and (~within).sum() > 100
     assert np.allclose(dist[within], exact[within], atol=1e-12) and np.isinf(dist[~within]).all()
-    assert np.allclose(np.linalg.norm(np.einsum("nk,nkc->nc", bary[within], tri[face[within]]) - p[within], axis=1),
-                       exact[within], atol=1e-12)
+    assert np.allclose(
+        np.linalg.norm(np.einsum("nk,nkc->nc", bary[within], tri[face[within]]) - p[within], axis=1),
+        exact[within],
+        atol=1e-12,
+    )
     # the bound that the dense path's sphere tracing steps by is a true lower bound
     q = p + rng.normal(size=p.shape) * 0.003
     lb = frame.bounds().lower_bound(q)
@@ -186,14 +240,18 @@ def test_the_triangle_grid_finds_the_exact_closest_point_and_its_proposal_is_con
     found = np.isfinite(first)
     assert found.sum() > 150 and np.isfinite(entry[found]).mean() > 0.97
     both = found & np.isfinite(entry)
-    assert (entry[both] >= first[both] - 1e-5).all() and (entry[both] <= first[both] + 2.0 * field.width + 1e-5).all()
+    assert (entry[both] >= first[both] - 1e-5).all() and (
+        entry[both] <= first[both] + 2.0 * field.width + 1e-5
+    ).all()
 
 
 def brute_distance(points, tri):
-    from headtake.core import head_field as HF
+
     best = np.full(len(points), np.inf)
     for t in tri:
-        bc = HF.closest_on_triangles(points, *(np.broadcast_to(t[k], points.shape) for k in range(3)))
+        bc = triangle_grid.closest_on_triangles(
+            points, *(np.broadcast_to(t[k], points.shape) for k in range(3))
+        )
         best = np.minimum(best, np.linalg.norm(bc @ t - points, axis=1))
     return best
 
@@ -203,6 +261,7 @@ def test_the_fast_path_matches_the_dense_reference():
     one (64 + 64 samples over the whole box, the field evaluated at every sample) to >= 40 dB."""
     from headtake.core import head_field as HF
     from headtake.core.project import psnr
+
     take, field = _sample_frame(10000)
     cam = arc_rig(count=12, arc_degrees=120, distance=1.0, width=96, height=70, fov_degrees=26)["cameras"][4]
     v = take.vertices[1].astype(np.float64)
@@ -216,54 +275,85 @@ def test_the_fast_path_matches_the_dense_reference():
 
 def test_the_fast_path_reports_progress_and_cancels_to_a_partial_image():
     from headtake.core import head_field as HF
+
     take, field = _sample_frame()
     cam = arc_rig(count=12, arc_degrees=120, distance=1.0, width=96, height=70, fov_degrees=26)["cameras"][4]
     v = take.vertices[0].astype(np.float64)
     seen = []
-    full, full_alpha, _ = HF.render_view_fast(field, v, cam["K"], cam["camera_to_world"], 96, 70, progress=seen.append)
-    assert seen and seen == sorted(seen) and seen[-1] == pytest.approx(1.0) and 0.0 <= seen[0]
-    part, part_alpha, _ = HF.render_view_fast(field, v, cam["K"], cam["camera_to_world"], 96, 70, cancelled=lambda: True)
+    full, full_alpha, _ = HF.render_view_fast(
+        field, v, cam["K"], cam["camera_to_world"], 96, 70, progress=seen.append
+    )
+    assert seen and seen == sorted(seen) and seen[-1] == pytest.approx(1.0) and seen[0] >= 0.0
+    part, part_alpha, _ = HF.render_view_fast(
+        field, v, cam["K"], cam["camera_to_world"], 96, 70, cancelled=lambda: True
+    )
     same = part_alpha > 0
-    assert 0 < same.sum() < (full_alpha > 0).sum()            # the doubtful pixels were left empty
+    assert 0 < same.sum() < (full_alpha > 0).sum()  # the doubtful pixels were left empty
     assert np.array_equal(part[same], full[same])
 
 
 def test_the_headless_radiance_tool_renders_a_rig_and_refuses_bad_input(small_take, tmp_path):
     import sys
     from pathlib import Path
+
     sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "tools"))
     import render_radiance
+
     from headtake.core.rig import write_rig
     from headtake.core.texture_io import read_texture, write_texture
+
     folder, _take = small_take
     rig = arc_rig(count=2, arc_degrees=60, distance=0.6, width=48, height=36, fov_degrees=30)
     write_rig(rig, tmp_path / "rig.json")
     write_texture(tmp_path / "tex.png", np.full((16, 16, 3), 0.6, np.float32), bits=8)
     out = tmp_path / "out"
-    assert render_radiance.main([str(folder), str(out), "--rig", str(tmp_path / "rig.json"), "--frames", "0,5",
-                                 "--texture", str(tmp_path / "tex.png")]) == 0
+    assert (
+        render_radiance.main(
+            [
+                str(folder),
+                str(out),
+                "--rig",
+                str(tmp_path / "rig.json"),
+                "--frames",
+                "0,5",
+                "--texture",
+                str(tmp_path / "tex.png"),
+            ]
+        )
+        == 0
+    )
     files = sorted(p.relative_to(out).as_posix() for p in out.rglob("*.png"))
     assert files == ["cam00/00000.png", "cam00/00005.png", "cam01/00000.png", "cam01/00005.png"]
     rgba = read_texture(out / "cam01" / "00005.png")
     assert rgba.shape == (36, 48, 4) and (rgba[..., 3] > 0.5).sum() > 50
     (tmp_path / "junk.npz").write_bytes(b"not a field")
-    assert render_radiance.main([str(folder), str(tmp_path / "none"), "--field", str(tmp_path / "junk.npz")]) == 1
-    assert render_radiance.main([str(folder), str(tmp_path / "none"), "--frames", "99",
-                                 "--texture", str(tmp_path / "tex.png")]) == 1
-    assert render_radiance.main([str(folder), str(tmp_path / "none")]) == 1          # no texture anywhere
+    assert (
+        render_radiance.main([str(folder), str(tmp_path / "none"), "--field", str(tmp_path / "junk.npz")])
+        == 1
+    )
+    assert (
+        render_radiance.main(
+            [str(folder), str(tmp_path / "none"), "--frames", "99", "--texture", str(tmp_path / "tex.png")]
+        )
+        == 1
+    )
+    assert render_radiance.main([str(folder), str(tmp_path / "none")]) == 1  # no texture anywhere
     assert not (tmp_path / "none").exists()
 
 
 def test_a_field_with_a_warp_renders_the_edited_take(small_take, tmp_path):
     import sys
     from pathlib import Path
+
     sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "tools"))
     import render_radiance
+
     from headtake.core import edits as E
     from headtake.core import head_field as HF
     from headtake.core.pose import rigid_fit
     from headtake.core.rig import write_rig
     from headtake.core.texture_io import read_texture
+
     folder, take = small_take
     controls = take.control_point_positions()
     rest = take.vertices[0][take.stable_vertices]
@@ -279,16 +369,34 @@ def test_a_field_with_a_warp_renders_the_edited_take(small_take, tmp_path):
     expected = E.apply_edits(take.vertices, controls, radii, rotations, [edit])
     for frame in range(take.frame_count):
         assert np.abs(back.vertices(take.vertices[frame], frame) - expected[frame]).max() < 1e-6
-    assert np.abs(expected[2] - take.vertices[2]).max() > 0.005 and np.array_equal(expected[0], take.vertices[0])
+    assert np.abs(expected[2] - take.vertices[2]).max() > 0.005 and np.array_equal(
+        expected[0], take.vertices[0]
+    )
     rig = arc_rig(count=3, arc_degrees=160, distance=0.6, width=96, height=72, fov_degrees=30)
     write_rig(rig, tmp_path / "rig.json")
     for name, extra in (("edited", ["--field", str(tmp_path / "field.npz")]), ("plain", [])):
         plain_texture = ["--texture", str(tmp_path / "t.png")] if not extra else []
         if not extra:
             from headtake.core.texture_io import write_texture
+
             write_texture(tmp_path / "t.png", np.full((8, 8, 3), 0.5, np.float32), bits=8)
-        assert render_radiance.main([str(folder), str(tmp_path / name), "--rig", str(tmp_path / "rig.json"),
-                                     "--frames", "2", "--cameras", "cam00", *extra, *plain_texture]) == 0
+        assert (
+            render_radiance.main(
+                [
+                    str(folder),
+                    str(tmp_path / name),
+                    "--rig",
+                    str(tmp_path / "rig.json"),
+                    "--frames",
+                    "2",
+                    "--cameras",
+                    "cam00",
+                    *extra,
+                    *plain_texture,
+                ]
+            )
+            == 0
+        )
     edited = read_texture(tmp_path / "edited" / "cam00" / "00002.png")[..., 3] > 0.5
     plain = read_texture(tmp_path / "plain" / "cam00" / "00002.png")[..., 3] > 0.5
-    assert (edited != plain).sum() >= 4     # the pushed nose shows in the silhouette (deterministic core)
+    assert (edited != plain).sum() >= 4  # the pushed nose shows in the silhouette (deterministic core)

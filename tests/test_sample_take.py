@@ -1,10 +1,11 @@
 """The procedural sample head and its take (no bpy)."""
+
 from __future__ import annotations
 
 import numpy as np
 import pytest
 
-from headtake.core.pose import rigid_fit, rotation_angle_deg
+from headtake.core.pose import rigid_fit
 from headtake.sample_scenes import head as H
 from headtake.sample_scenes.sample_take import build_sample_take
 
@@ -37,8 +38,16 @@ def test_control_points_follow_nep_groups(sample):
     groups = {}
     for cp in take.control_points:
         groups[cp.group] = groups.get(cp.group, 0) + 1
-    assert groups == {"left_eye": 6, "right_eye": 6, "nose": 10, "mouth": 8, "left_brow": 5,
-                      "right_brow": 5, "outer_face": 27, "inner_face": 29}
+    assert groups == {
+        "left_eye": 6,
+        "right_eye": 6,
+        "nose": 10,
+        "mouth": 8,
+        "left_brow": 5,
+        "right_brow": 5,
+        "outer_face": 27,
+        "inner_face": 29,
+    }
     assert len({cp.vertex for cp in take.control_points}) == 96
     tip = next(cp for cp in take.control_points if cp.name == "nose_tip")
     assert rest[tip.vertex, 1] - rest[:, 1].min() < 0.002, "the nose tip leads the face"
@@ -58,8 +67,13 @@ def test_head_turns_45_degrees_and_nods(sample):
 def test_jaw_opens_and_eyes_blink(sample):
     take, _, truth = sample
     names = {cp.name: cp.vertex for cp in take.control_points}
-    gap_mouth = np.linalg.norm(take.vertices[:, names["upper_lip_center"]] - take.vertices[:, names["lower_lip_center"]], axis=1)
-    gap_eye = np.linalg.norm(take.vertices[:, names["left_upper_lid_inner"]] - take.vertices[:, names["left_lower_lid_inner"]], axis=1)
+    gap_mouth = np.linalg.norm(
+        take.vertices[:, names["upper_lip_center"]] - take.vertices[:, names["lower_lip_center"]], axis=1
+    )
+    gap_eye = np.linalg.norm(
+        take.vertices[:, names["left_upper_lid_inner"]] - take.vertices[:, names["left_lower_lid_inner"]],
+        axis=1,
+    )
     assert gap_mouth.max() > 2.0 * gap_mouth[0] and gap_mouth.max() - gap_mouth[0] > 0.008
     assert gap_eye.min() < 0.2 * gap_eye[0], "the lids meet in a blink"
     assert gap_eye[-1] == pytest.approx(gap_eye[0], rel=0.05)

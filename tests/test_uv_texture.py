@@ -1,4 +1,5 @@
 """UV layout, its quality, the rasterizer, texture filling, ASTD and texture files (no bpy)."""
+
 from __future__ import annotations
 
 import numpy as np
@@ -36,6 +37,7 @@ def test_quality_of_a_perfect_layout_is_perfect():
 @pytest.fixture(scope="module")
 def head():
     from headtake.sample_scenes.head import build_head
+
     return build_head(4000)
 
 
@@ -51,16 +53,18 @@ def test_camera_conversion_round_trips_and_projects():
     rig = arc_rig(count=3, width=64, height=48)
     for cam in rig["cameras"]:
         b = to_blender(cam["K"], cam["camera_to_world"], 64, 48)
-        K, c2w = from_blender(b["lens"], b["sensor_width"], b["shift_x"], b["shift_y"], b["matrix_world"], 64, 48)
+        K, c2w = from_blender(
+            b["lens"], b["sensor_width"], b["shift_x"], b["shift_y"], b["matrix_world"], 64, 48
+        )
         assert np.allclose(K, cam["K"]) and np.allclose(c2w, cam["camera_to_world"])
         px, z = project(np.array([[0.0, 0.0, -0.02]]), cam["K"], cam["camera_to_world"])
         assert np.allclose(px, [[31.5, 23.5]]) and z[0] > 0  # the target sits on the centre
 
 
 def test_fills_keep_seen_texels_and_symmetry_beats_inpainting(head):
-    from headtake.sample_scenes.sample_take import paint_albedo
     from headtake.core.symmetry import symmetry_plane
-    from headtake.sample_scenes.sample_take import control_points
+    from headtake.sample_scenes.sample_take import control_points, paint_albedo
+
     size = 256
     albedo = paint_albedo(head, size).astype(np.float32) / 255
     surface = P.surface_map(head.vertices, head.faces, head.uvs, size)

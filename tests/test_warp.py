@@ -1,9 +1,11 @@
 """The control-point warp and the edit model, against hand-worked cases (no bpy)."""
+
 from __future__ import annotations
 
 import numpy as np
 import pytest
-from hypothesis import given, settings, strategies as st
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from headtake.core import edits as E
 from headtake.core import warp as W
@@ -29,7 +31,8 @@ def test_midpoint_of_two_points_takes_the_average_in_nep_mode():
 def test_local_mode_lands_control_points_exactly_and_stays_local():
     rng = np.random.default_rng(1)
     s = rng.normal(scale=0.05, size=(20, 3))
-    D = np.zeros((20, 3)); D[3] = [0.0, -0.01, 0.0]
+    D = np.zeros((20, 3))
+    D[3] = [0.0, -0.01, 0.0]
     r = np.full(20, 0.01)
     d = W.warp_displacement(s, s, D, r, "LOCAL")
     assert np.abs(d - D).max() < 1e-9
@@ -50,7 +53,7 @@ def test_points_a_million_radii_away_are_finite():
 
 
 @settings(max_examples=40, deadline=None)
-@given(seed=st.integers(0, 2 ** 31 - 1), scale=st.floats(1e-4, 1e4), mode=st.sampled_from(W.MODES))
+@given(seed=st.integers(0, 2**31 - 1), scale=st.floats(1e-4, 1e4), mode=st.sampled_from(W.MODES))
 def test_finite_for_any_finite_input(seed, scale, mode):
     rng = np.random.default_rng(seed)
     s = rng.normal(scale=scale, size=(6, 3))
@@ -75,7 +78,9 @@ def test_bound_weights_keeping_all_points_equal_spatial():
     r = rng.uniform(0.5, 2.0, 10)
     for mode in W.MODES:
         idx, w = W.bind_weights(pts, s, r, mode, keep=10)
-        assert np.allclose(W.bound_displacement(idx, w, D), W.warp_displacement(pts, s, D, r, mode), atol=1e-6)
+        assert np.allclose(
+            W.bound_displacement(idx, w, D), W.warp_displacement(pts, s, D, r, mode), atol=1e-6
+        )
 
 
 def test_exact_rbf_interpolates():
@@ -97,7 +102,9 @@ def test_edit_weight_at_range_ends_and_midpoint():
     e = E.Edit("e", np.zeros((1, 3)), start=10, end=30, ease_in=4, ease_out=6)
     w = E.edit_weight(e, np.array([9, 10, 12, 14, 20, 27, 30, 31.0]), 100)
     assert np.allclose(w, [0, 0, 0.5, 1, 1, 0.5, 0, 0])
-    assert np.allclose(E.edit_weight(E.Edit("f", np.zeros((1, 3)), start=10, end=30), np.array([10, 20, 30.0]), 100), 1)
+    assert np.allclose(
+        E.edit_weight(E.Edit("f", np.zeros((1, 3)), start=10, end=30), np.array([10, 20, 30.0]), 100), 1
+    )
     assert not E.edit_weight(E.Edit("m", np.zeros((1, 3)), muted=True), np.arange(5.0), 5).any()
 
 
@@ -110,8 +117,9 @@ def test_bad_edits_are_refused():
 
 @pytest.fixture(scope="module")
 def sample():
-    from headtake.sample_scenes.sample_take import build_sample_take
     from headtake.core.pose import rigid_fit
+    from headtake.sample_scenes.sample_take import build_sample_take
+
     take, _tex, truth = build_sample_take(frame_count=40, texture_size=16)
     rot, _ = rigid_fit(take.vertices[0, take.stable_vertices], take.vertices[:, take.stable_vertices])
     return take, rot
@@ -137,15 +145,16 @@ def test_nose_push_travels_with_the_head(sample):
     edited = E.apply_edits(take.vertices, controls, radii, rot, [E.Edit("nose", deltas)])
     moved = edited[:, tip] - take.vertices[:, tip]
     expected = np.einsum("tij,j->ti", rot, 0.010 * normal0)
-    assert np.abs(np.linalg.norm(moved - expected, axis=1)).max() < 1e-4   # 0.1 mm
+    assert np.abs(np.linalg.norm(moved - expected, axis=1)).max() < 1e-4  # 0.1 mm
     # local: vertices beyond 3 radii of the edited point stay put (0.01 mm)
-    dist = np.linalg.norm(take.vertices - controls[:, k:k + 1], axis=2)
+    dist = np.linalg.norm(take.vertices - controls[:, k : k + 1], axis=2)
     far = dist > 3 * radii[k]
     assert np.linalg.norm(edited - take.vertices, axis=2)[far].max() < 1e-5
 
 
 def test_the_warp_grid_is_exact_at_nodes_close_between_and_exact_outside():
     from headtake.core import warp as W
+
     rng = np.random.default_rng(4)
     controls = rng.uniform(-0.08, 0.08, (12, 3))
     disp = rng.normal(scale=0.004, size=(12, 3))
@@ -157,6 +166,9 @@ def test_the_warp_grid_is_exact_at_nodes_close_between_and_exact_outside():
     err = np.linalg.norm(grid(pts) - W.warp_displacement(pts, controls, disp, radii), axis=1)
     assert err.max() < 0.1 * np.abs(disp).max() and np.median(err) < 2e-5
     coarse = W.WarpGrid([-0.1] * 3, [0.1] * 3, controls, disp, radii, cells=8)
-    assert np.linalg.norm(coarse(pts) - W.warp_displacement(pts, controls, disp, radii), axis=1).max() > err.max()
+    assert (
+        np.linalg.norm(coarse(pts) - W.warp_displacement(pts, controls, disp, radii), axis=1).max()
+        > err.max()
+    )
     outside = np.array([[0.3, 0.0, 0.0]])
     assert np.allclose(grid(outside), W.warp_displacement(outside, controls, disp, radii))

@@ -6,6 +6,7 @@ Fetches the wheels the manifest lists into ./wheels (pip download, exact version
 builds the warp's node groups into assets/warp_nodes.blend, validates the source tree, builds
 dist/headtake-<version>.zip and prints its path.
 """
+
 from __future__ import annotations
 
 import argparse
@@ -37,9 +38,24 @@ def fetch_wheels(manifest: dict) -> None:
         dist, version = wheel.name.split("-")[:2]
         wheel.parent.mkdir(parents=True, exist_ok=True)
         print(f"build_extension: fetching {wheel.name}", flush=True)
-        subprocess.run([sys.executable, "-m", "pip", "download", "--quiet", "--disable-pip-version-check",
-                        "--no-deps", "--only-binary=:all:", *PLATFORM, "-d", str(wheel.parent),
-                        f"{dist}=={version}"], check=True, stderr=subprocess.DEVNULL)
+        subprocess.run(
+            [
+                sys.executable,
+                "-m",
+                "pip",
+                "download",
+                "--quiet",
+                "--disable-pip-version-check",
+                "--no-deps",
+                "--only-binary=:all:",
+                *PLATFORM,
+                "-d",
+                str(wheel.parent),
+                f"{dist}=={version}",
+            ],
+            check=True,
+            stderr=subprocess.DEVNULL,
+        )
         if not wheel.is_file():
             sys.exit(f"build_extension: pip did not produce {wheel.name}")
 
@@ -47,13 +63,20 @@ def fetch_wheels(manifest: dict) -> None:
 def build(output_dir: Path) -> Path:
     manifest = tomllib.loads((ROOT / "blender_manifest.toml").read_text())
     fetch_wheels(manifest)
-    subprocess.run([sys.executable, str(ROOT / "tools" / "build_node_assets.py")], check=True,
-                   stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    subprocess.run(
+        [sys.executable, str(ROOT / "tools" / "build_node_assets.py")],
+        check=True,
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+    )
     tool = blender_ext_tool()
     subprocess.run([sys.executable, str(tool), "validate", str(ROOT)], check=True)
     output_dir.mkdir(parents=True, exist_ok=True)
-    subprocess.run([sys.executable, str(tool), "build", "--source-dir", str(ROOT),
-                    "--output-dir", str(output_dir)], check=True, stdout=subprocess.DEVNULL)
+    subprocess.run(
+        [sys.executable, str(tool), "build", "--source-dir", str(ROOT), "--output-dir", str(output_dir)],
+        check=True,
+        stdout=subprocess.DEVNULL,
+    )
     zips = sorted(output_dir.glob(f"{manifest['id']}-{manifest['version']}*.zip"))
     if not zips:
         sys.exit(f"build_extension: no zip in {output_dir}")
@@ -69,10 +92,12 @@ def build_and_install(work: Path):
     import importlib
 
     import bpy
+
     zip_path = build(work / "dist")
     bpy.ops.wm.read_factory_settings(use_empty=True)
-    result = bpy.ops.extensions.package_install_files(filepath=str(zip_path), repo="user_default",
-                                                      enable_on_install=True)
+    result = bpy.ops.extensions.package_install_files(
+        filepath=str(zip_path), repo="user_default", enable_on_install=True
+    )
     if result != {"FINISHED"}:
         sys.exit(f"build_extension: installing {zip_path} failed: {result}")
     return importlib.import_module(MODULE)

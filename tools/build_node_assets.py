@@ -6,6 +6,7 @@ The extension appends them from there when a take is imported (building ~350 nod
 Python API takes about a second; appending takes milliseconds). The version each group carries is
 checked on append, and the code builds the group itself when the asset is missing or older.
 """
+
 from __future__ import annotations
 
 import sys
@@ -17,12 +18,16 @@ sys.path.insert(0, str(ROOT / "tools"))
 
 def main() -> Path:
     import package
+
     package.load()
     import bpy
+
     from headtake.addon import warp_nodes
+
     bpy.ops.wm.read_factory_settings(use_empty=True)
-    groups = {warp_nodes.core_group(fresh=True)} | {warp_nodes.live_targets_group(k, fresh=True)
-                                                    for k in warp_nodes.PREBUILT_LIVE_COUNTS}
+    groups = {warp_nodes.core_group(fresh=True)} | {
+        warp_nodes.live_targets_group(k, fresh=True) for k in warp_nodes.PREBUILT_LIVE_COUNTS
+    }
     out = ROOT / warp_nodes.ASSET_FILE
     out.parent.mkdir(parents=True, exist_ok=True)
     bpy.data.libraries.write(str(out), groups, fake_user=True, compress=True)

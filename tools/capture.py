@@ -10,6 +10,7 @@ take is opened instead. The rig is a rig.json, an OpenCV calibration (cameras.ya
 transforms.json; by default NeP's 12-camera preset. Run it again to resume a killed capture; run
 shards 0/N .. N-1/N in parallel (processes or machines) to split the work.
 """
+
 from __future__ import annotations
 
 import argparse
@@ -41,18 +42,21 @@ def main(argv=None) -> int:
     args = parser.parse_args(argv)
 
     import package
+
     headtake = package.load()
     import bpy
+
     if args.blend:
         bpy.ops.wm.open_mainfile(filepath=str(args.blend))
     else:
         bpy.ops.wm.read_factory_settings(use_empty=True)
     headtake.register()
     try:
-        from headtake.core import capture, cameras
+        from headtake.addon import capture_scene
+        from headtake.core import cameras, capture
         from headtake.core.errors import TakeError
         from headtake.operators.capture_ops import load_rig_file
-        from headtake.addon import capture_scene
+
         if not args.blend:
             bpy.ops.headtake.import_take(filepath=str(args.take / "take.json"))
         coll = next((c for c in bpy.data.collections if c.headtake.is_take), None)
@@ -61,24 +65,39 @@ def main(argv=None) -> int:
             return 2
         s = coll.headtake
         rig = load_rig_file(args.rig) if args.rig else cameras.PRESETS[args.preset]()
-        cs = capture.CaptureSettings(frames=capture.frame_list(args.frames, s.frame_count), samples=args.samples,
-                                     denoise=args.denoise, seed=args.seed, lighting=args.lighting,
-                                     colour_bits=args.colour_bits, colour_exr=args.colour_exr,
-                                     use_edits=not args.original, deterministic=args.deterministic)
+        cs = capture.CaptureSettings(
+            frames=capture.frame_list(args.frames, s.frame_count),
+            samples=args.samples,
+            denoise=args.denoise,
+            seed=args.seed,
+            lighting=args.lighting,
+            colour_bits=args.colour_bits,
+            colour_exr=args.colour_exr,
+            use_edits=not args.original,
+            deterministic=args.deterministic,
+        )
         shard = capture.parse_shard(args.shard)
         started = time.perf_counter()
 
         def progress(done, total, frame, camera):
             rate = done / max(time.perf_counter() - started, 1e-9) * 60
-            print(f"capture: {done}/{total} frame {frame:05d} camera {camera} ({rate:.1f} images/min)", flush=True)
-        summary = capture_scene.run_capture(bpy.context, s, rig, args.out.resolve(), cs, shard, progress=progress)
+            print(
+                f"capture: {done}/{total} frame {frame:05d} camera {camera} ({rate:.1f} images/min)",
+                flush=True,
+            )
+
+        summary = capture_scene.run_capture(
+            bpy.context, s, rig, args.out.resolve(), cs, shard, progress=progress
+        )
     except (TakeError, ValueError, OSError) as exc:
         print(f"capture: {exc}", file=sys.stderr)
         return 1
     finally:
         headtake.unregister()
-    print(f"capture: {summary['rendered']} rendered, {summary['skipped']} already there, "
-          f"{'complete' if summary['complete'] else 'incomplete'}, {summary['seconds']:.1f} s -> {args.out}")
+    print(
+        f"capture: {summary['rendered']} rendered, {summary['skipped']} already there, "
+        f"{'complete' if summary['complete'] else 'incomplete'}, {summary['seconds']:.1f} s -> {args.out}"
+    )
     return 0
 
 

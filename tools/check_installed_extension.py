@@ -5,6 +5,7 @@
 Meant for a Python holding bpy alone (an artist's Blender): the extension's bundled wheels are what
 it imports. Prints one JSON object of findings; exits non-zero on the first failed check.
 """
+
 from __future__ import annotations
 
 import json
@@ -27,40 +28,55 @@ def check(condition, what):
 
 
 def handler_counts():
-    return {name: len(getattr(bpy.app.handlers, name)) for name in dir(bpy.app.handlers)
-            if isinstance(getattr(bpy.app.handlers, name), list)}
+    return {
+        name: len(getattr(bpy.app.handlers, name))
+        for name in dir(bpy.app.handlers)
+        if isinstance(getattr(bpy.app.handlers, name), list)
+    }
 
 
 bpy.ops.wm.read_factory_settings(use_empty=True)
 handlers_before = handler_counts()
 import_menu_before = len(bpy.types.TOPBAR_MT_file_import._dyn_ui_initialize())
 
-result = bpy.ops.extensions.package_install_files(filepath=str(zip_path), repo="user_default",
-                                                  enable_on_install=True)
+result = bpy.ops.extensions.package_install_files(
+    filepath=str(zip_path), repo="user_default", enable_on_install=True
+)
 check(result == {"FINISHED"}, "install")
 check(MODULE in bpy.context.preferences.addons, "enabled after install")
 check(hasattr(bpy.types, "HEADTAKE_PT_take"), "panel registered")
 check(hasattr(bpy.types, "HEADTAKE_OT_import_take"), "import operator registered")
-check(len(bpy.types.TOPBAR_MT_file_import._dyn_ui_initialize()) == import_menu_before + 1, "import menu entry")
+check(
+    len(bpy.types.TOPBAR_MT_file_import._dyn_ui_initialize()) == import_menu_before + 1, "import menu entry"
+)
 
 heavy = [m for m in ("cv2", "trimesh", "xatlas", "OpenImageIO") if m in sys.modules]
 check(not heavy, f"enabling imports nothing heavy (imported: {heavy})")
 from bl_ext.user_default.headtake.addon import deps  # noqa: E402
+
 findings["versions"] = deps.check_dependencies()
-import cv2, trimesh, xatlas  # noqa: E402,E401
+import cv2  # noqa: E402,E401
+import trimesh
+import xatlas
+
 site = Path(bpy.utils.user_resource("EXTENSIONS")) / ".local"
 for mod in (cv2, trimesh, xatlas):
     findings[f"{mod.__name__}_from"] = mod.__file__
-    check(Path(mod.__file__).resolve().is_relative_to(site.resolve()),
-          f"{mod.__name__} comes from the extension's bundled wheels")
+    check(
+        Path(mod.__file__).resolve().is_relative_to(site.resolve()),
+        f"{mod.__name__} comes from the extension's bundled wheels",
+    )
 
 # Use it as an artist would: a small sample take, imported through the operator.
 from bl_ext.user_default.headtake.core.take import write_take  # noqa: E402
 from bl_ext.user_default.headtake.sample_scenes.sample_take import build_sample_take  # noqa: E402
+
 take, texture, _ = build_sample_take(vertex_count=3000, frame_count=4, texture_size=64)
 write_take(take, work / "tiny_take")
-check(bpy.ops.headtake.import_take(filepath=str(work / "tiny_take" / "take.json")) == {"FINISHED"},
-      "import a take")
+check(
+    bpy.ops.headtake.import_take(filepath=str(work / "tiny_take" / "take.json")) == {"FINISHED"},
+    "import a take",
+)
 findings["imported_objects"] = len(bpy.data.objects)
 check(len(bpy.data.objects) == 3 + len(take.control_points), "head, tracks, pose and control points")
 # The bundled wheels and Blender's own OpenImageIO at work: unwrap (xatlas), quality (NumPy),
@@ -69,16 +85,21 @@ check(bpy.ops.headtake.unwrap(resolution=256) == {"FINISHED"}, "unwrap with the 
 check(bpy.ops.headtake.uv_quality() == {"FINISHED"}, "UV quality")
 check(bpy.ops.headtake.new_texture(size=32) == {"FINISHED"}, "new texture")
 for name in ("t.png", "t.exr"):
-    check(bpy.ops.headtake.save_texture(filepath=str(work / name), bits="16") == {"FINISHED"}
-          and (work / name).is_file(), f"save {name} through Blender's OpenImageIO")
+    check(
+        bpy.ops.headtake.save_texture(filepath=str(work / name), bits="16") == {"FINISHED"}
+        and (work / name).is_file(),
+        f"save {name} through Blender's OpenImageIO",
+    )
 tip = bpy.data.objects["CP nose_tip"]
 tip.location = (0.0, -0.004, 0.0)
 check(bpy.ops.headtake.propagate_edit(name="artist") == {"FINISHED"}, "propagate an edit")
 
 bpy.ops.preferences.addon_disable(module=MODULE)
 check(MODULE not in bpy.context.preferences.addons, "disabled")
-check(not hasattr(bpy.types, "HEADTAKE_PT_take") and not hasattr(bpy.types, "HEADTAKE_OT_import_take"),
-      "classes unregistered on disable")
+check(
+    not hasattr(bpy.types, "HEADTAKE_PT_take") and not hasattr(bpy.types, "HEADTAKE_OT_import_take"),
+    "classes unregistered on disable",
+)
 check(len(bpy.types.TOPBAR_MT_file_import._dyn_ui_initialize()) == import_menu_before, "menu entry removed")
 check(handler_counts() == handlers_before, "no handler left behind")
 

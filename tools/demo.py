@@ -9,6 +9,7 @@ camera beside Cycles into out/demo/radiance.png.
 
     .venv/bin/python tools/demo.py [--vertices 10000] [--frames 90] [--out out/demo]
 """
+
 from __future__ import annotations
 
 import argparse
@@ -37,8 +38,11 @@ def add_stage(bpy, name: str = "Demo Stage"):
     cam.rotation_euler = (math.radians(90), 0.0, 0.0)
     stage.objects.link(cam)
     bpy.context.scene.camera = cam
-    for label, loc, energy, size in (("Key", (0.5, -0.9, 0.5), 60.0, 0.4), ("Fill", (-0.9, -0.6, 0.1), 20.0, 0.6),
-                                     ("Rim", (0.0, 0.9, 0.7), 40.0, 0.3)):
+    for label, loc, energy, size in (
+        ("Key", (0.5, -0.9, 0.5), 60.0, 0.4),
+        ("Fill", (-0.9, -0.6, 0.1), 20.0, 0.6),
+        ("Rim", (0.0, 0.9, 0.7), 40.0, 0.3),
+    ):
         light = bpy.data.lights.new(label, "AREA")
         light.energy, light.size = energy, size
         obj = bpy.data.objects.new(label, light)
@@ -55,15 +59,20 @@ def add_stage(bpy, name: str = "Demo Stage"):
 def sample_edit(bpy, settings):
     """Larger eyes and a narrower nose on the take's first frame, mirrored left to right, propagated."""
     import numpy as np
+
     scene = bpy.context.scene
     scene.frame_set(settings.first_frame)
     rotation = np.array(settings.head_pose.matrix_world)[:3, :3]  # head space -> this frame
     points = {o.name.removeprefix("CP "): o for o in settings.control_tracks.children}
     moves = {  # head space, metres: +X the subject's left, +Z up
-        "left_upper_lid_inner": (0.0, -0.0005, 0.0022), "left_upper_lid_outer": (0.0005, -0.0005, 0.0022),
-        "left_lower_lid_inner": (0.0, 0.0, -0.0014), "left_lower_lid_outer": (0.0005, 0.0, -0.0014),
-        "left_eye_outer_corner": (0.0018, 0.0, 0.0003), "left_eye_inner_corner": (-0.0006, 0.0, 0.0),
-        "nose_left_ala": (-0.0035, 0.0, 0.0), "nose_left_nostril": (-0.002, 0.0, 0.0),
+        "left_upper_lid_inner": (0.0, -0.0005, 0.0022),
+        "left_upper_lid_outer": (0.0005, -0.0005, 0.0022),
+        "left_lower_lid_inner": (0.0, 0.0, -0.0014),
+        "left_lower_lid_outer": (0.0005, 0.0, -0.0014),
+        "left_eye_outer_corner": (0.0018, 0.0, 0.0003),
+        "left_eye_inner_corner": (-0.0006, 0.0, 0.0),
+        "nose_left_ala": (-0.0035, 0.0, 0.0),
+        "nose_left_nostril": (-0.002, 0.0, 0.0),
     }
     for obj in bpy.context.view_layer.objects.selected:
         obj.select_set(False)
@@ -78,6 +87,7 @@ def sample_edit(bpy, settings):
 def render_contact_sheet(bpy, frames, labels, path: Path, size=(320, 400), samples=16, rows=None):
     import cv2
     import numpy as np
+
     scene = bpy.context.scene
     scene.render.engine = "CYCLES"
     scene.cycles.samples = samples
@@ -105,12 +115,16 @@ def render_contact_sheet(bpy, frames, labels, path: Path, size=(320, 400), sampl
     shutil.rmtree(tmp)
 
 
-def capture_preview(folder: Path, frame: int, path: Path, cameras=("cam00", "cam04", "cam08", "cam11")) -> None:
+def capture_preview(
+    folder: Path, frame: int, path: Path, cameras=("cam00", "cam04", "cam08", "cam11")
+) -> None:
     """One row per camera: colour, matte, depth (near bright) and normals of one captured frame."""
     import cv2
     import numpy as np
+
     sys.path.insert(0, str(ROOT / "tools"))
     from headtake.core.texture_io import read_texture
+
     rows = []
     for cam in cameras:
         rgb = read_texture(folder / "images" / cam / f"{frame:05d}.png")[..., :3]
@@ -132,10 +146,13 @@ def radiance_side_by_side(bpy, settings, frame: int, path: Path) -> None:
     """Radiance core | flat Cycles | difference x 4, for NeP's held-out camera (index 4)."""
     import importlib
     import tempfile
+
     import cv2
     import numpy as np
+
     from headtake.core import cameras as rigs
     from headtake.core.texture_io import read_texture
+
     rig_objects = importlib.import_module("bl_ext.user_default.headtake.addon.rig_objects")
     engine = importlib.import_module("bl_ext.user_default.headtake.addon.radiance_engine")
     scene = bpy.context.scene
@@ -147,8 +164,9 @@ def radiance_side_by_side(bpy, settings, frame: int, path: Path) -> None:
     tmp = Path(tempfile.mkdtemp())
     rig_objects.render_flat_views(scene, settings.head, cams, tmp)
     ref = read_texture(tmp / f"{cams[0].name}.png")[..., :3]
-    rgba, _ = engine.render_camera(bpy.context.evaluated_depsgraph_get(), scene, cams[0], settings,
-                                   cam["width"], cam["height"])
+    rgba, _ = engine.render_camera(
+        bpy.context.evaluated_depsgraph_get(), scene, cams[0], settings, cam["width"], cam["height"]
+    )
     core = rgba[..., :3]
     sheet = np.hstack([core, ref, np.clip(np.abs(core - ref) * 4, 0, 1)])
     cv2.imwrite(str(path), (sheet * 255 + 0.5).astype(np.uint8)[..., ::-1])
@@ -171,6 +189,7 @@ def main() -> None:
 
     import cv2
     import package
+
     package.load()
     from headtake.core.take import write_take
     from headtake.sample_scenes.sample_take import build_sample_take
@@ -181,13 +200,17 @@ def main() -> None:
     if take_dir.exists():
         shutil.rmtree(take_dir)
     write_take(take, take_dir, texture_bytes=cv2.imencode(".png", texture[..., ::-1])[1].tobytes())
-    log(f"sample take: {take.frame_count} frames x {take.vertex_count} vertices -> {take_dir} "
-        f"({time.perf_counter() - started:.1f} s)")
+    log(
+        f"sample take: {take.frame_count} frames x {take.vertex_count} vertices -> {take_dir} "
+        f"({time.perf_counter() - started:.1f} s)"
+    )
 
     import build_extension
+
     ext = build_extension.build_and_install(ROOT)
     log(f"extension: installed {ext.__name__} from {ROOT / 'dist'}")
     import bpy
+
     bpy.ops.headtake.import_take(filepath=str(take_dir / "take.json"))
     add_stage(bpy)
     settings = next(c for c in bpy.data.collections if c.headtake.is_take).headtake
@@ -207,13 +230,20 @@ def main() -> None:
     middle = (first + last) // 2
     sheet = out / "contact_sheet.png"
     t0 = time.perf_counter()
+
     def original():
         edit.muted = True
 
     def edited():
         edit.muted = False
-    render_contact_sheet(bpy, [first, middle, last], [f"frame {f - first}" for f in (first, middle, last)],
-                         sheet, rows=[("original", original), ("edited", edited)])
+
+    render_contact_sheet(
+        bpy,
+        [first, middle, last],
+        [f"frame {f - first}" for f in (first, middle, last)],
+        sheet,
+        rows=[("original", original), ("edited", edited)],
+    )
     log(f"contact sheet: {sheet} ({time.perf_counter() - t0:.1f} s)")
 
     # One UV layout for the whole take: unwrap frame 0 with xatlas, show the checker on three frames.
@@ -223,18 +253,27 @@ def main() -> None:
     bpy.ops.headtake.uv_quality()
     bpy.ops.headtake.uv_checker(show=True)
     checker = out / "uv_checker.png"
-    render_contact_sheet(bpy, [first, middle, last], [f"frame {f - first}" for f in (first, middle, last)],
-                         checker, rows=[("UV checker", None)])
+    render_contact_sheet(
+        bpy,
+        [first, middle, last],
+        [f"frame {f - first}" for f in (first, middle, last)],
+        checker,
+        rows=[("UV checker", None)],
+    )
     bpy.ops.headtake.uv_checker(show=False)
     bpy.ops.wm.save_as_mainfile(filepath=str(blend))
-    log(f"uv checker: {checker} ({settings.uv_charts} charts, angle {settings.uv_angle:.4f}, "
-        f"texel use {settings.uv_texel_use:.0%}; {time.perf_counter() - t0:.1f} s)")
+    log(
+        f"uv checker: {checker} ({settings.uv_charts} charts, angle {settings.uv_angle:.4f}, "
+        f"texel use {settings.uv_texel_use:.0%}; {time.perf_counter() - t0:.1f} s)"
+    )
 
     # Multi-view capture of the edited take: NeP's 12-camera rig, first, middle and last frames.
     t0 = time.perf_counter()
     import importlib
+
     capture_scene = importlib.import_module("bl_ext.user_default.headtake.addon.capture_scene")
     from headtake.core import cameras as rigs
+
     cap_dir = out / "capture"
     if cap_dir.exists():  # the demo starts over; a real capture would resume instead
         shutil.rmtree(cap_dir)
@@ -244,8 +283,10 @@ def main() -> None:
     summary = capture_scene.run_capture(bpy.context, settings, rigs.PRESETS["NEP"](), cap_dir, cs)
     preview = out / "capture_preview.png"
     capture_preview(cap_dir, frames[1], preview)
-    log(f"capture: {summary['rendered']} views x outputs -> {cap_dir} ({time.perf_counter() - t0:.1f} s; "
-        f"overview {preview.name})")
+    log(
+        f"capture: {summary['rendered']} views x outputs -> {cap_dir} ({time.perf_counter() - t0:.1f} s; "
+        f"overview {preview.name})"
+    )
 
     # The radiance core on the edited take, from NeP's held-out camera, beside Cycles.
     t0 = time.perf_counter()

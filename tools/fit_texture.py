@@ -9,6 +9,7 @@ Writes the texture (default CAPTURE_DIR/fitted_texture.png) and fit.json next to
 held-out PSNR and SSIM per view (and, when the take has a texture, the same views rendered with it:
 the most the core can match this capture), and ends with one JSON line. No Blender needed.
 """
+
 from __future__ import annotations
 
 import argparse
@@ -32,18 +33,26 @@ def main(argv=None) -> int:
     parser.add_argument("--out", type=Path)
     args = parser.parse_args(argv)
     import package
+
     package.load()
     from headtake.core import fit
     from headtake.core.errors import TakeError
     from headtake.core.take import load_take
     from headtake.core.texture_io import read_texture, write_texture
+
     try:
         take = load_take(args.take)
         reference = read_texture(take.texture)[..., :3] if take.texture is not None else None
         start = time.perf_counter()
         result, report = fit.fit_from_capture(
-            args.capture, take, args.size, args.smoothness, args.iterations,
-            test_cameras=args.test_cameras.split(",") if args.test_cameras else None, reference=reference)
+            args.capture,
+            take,
+            args.size,
+            args.smoothness,
+            args.iterations,
+            test_cameras=args.test_cameras.split(",") if args.test_cameras else None,
+            reference=reference,
+        )
     except (TakeError, ValueError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 1
@@ -51,11 +60,15 @@ def main(argv=None) -> int:
     out = args.out or args.capture / "fitted_texture.png"
     write_texture(out, result.texture, bits=8)
     (out.parent / "fit.json").write_text(json.dumps(report, indent=2) + "\n")
-    print(f"fitted {args.size}^2 from {report['training_views']} views ({report['equations']} pixels) "
-          f"in {report['seconds']} s -> {out}")
+    print(
+        f"fitted {args.size}^2 from {report['training_views']} views ({report['equations']} pixels) "
+        f"in {report['seconds']} s -> {out}"
+    )
     print(f"{'frame':>6} {'camera':>8} {'PSNR dB':>9} {'SSIM':>8} {'take texture: PSNR':>20} {'SSIM':>8}")
     for s in report["per_view"]:
-        ref = (f"{s['reference_psnr_db']:>20.2f} {s['reference_ssim']:>8.4f}" if "reference_psnr_db" in s else "")
+        ref = (
+            f"{s['reference_psnr_db']:>20.2f} {s['reference_ssim']:>8.4f}" if "reference_psnr_db" in s else ""
+        )
         print(f"{s['frame']:>6} {s['camera']:>8} {s['psnr_db']:>9.2f} {s['ssim']:>8.4f} {ref}")
     print(json.dumps({k: v for k, v in report.items() if k != "per_view"}))
     return 0

@@ -9,6 +9,7 @@ the core's alpha. The texture is the take's own unless --texture (for example a 
 warp: the edits exported from Blender) is given. The geometry is the take's tracked frames, edited
 by the field's warp. Each image is written under a temporary name and renamed.
 """
+
 from __future__ import annotations
 
 import argparse
@@ -32,8 +33,10 @@ def main(argv=None) -> int:
     parser.add_argument("--field", type=Path)
     args = parser.parse_args(argv)
     import package
+
     package.load()
     import numpy as np
+
     from headtake.core import head_field
     from headtake.core.cameras import PRESETS
     from headtake.core.capture import frame_list
@@ -41,6 +44,7 @@ def main(argv=None) -> int:
     from headtake.core.rig import load_rig
     from headtake.core.take import load_take
     from headtake.core.texture_io import read_texture, write_texture
+
     try:
         take = load_take(args.take)
         rig = load_rig(args.rig) if args.rig else PRESETS[args.preset]()
@@ -55,10 +59,14 @@ def main(argv=None) -> int:
         if args.field:
             field = head_field.load(args.field)
             if field.faces.shape != take.faces.shape:
-                raise TakeError(f"the field has {len(field.faces)} faces, the take {len(take.faces)}", args.field)
+                raise TakeError(
+                    f"the field has {len(field.faces)} faces, the take {len(take.faces)}", args.field
+                )
             if field.warp is not None and len(field.warp.controls) != take.frame_count:
-                raise TakeError(f"the field's warp has {len(field.warp.controls)} frames, the take "
-                                f"{take.frame_count}", args.field)
+                raise TakeError(
+                    f"the field's warp has {len(field.warp.controls)} frames, the take {take.frame_count}",
+                    args.field,
+                )
         else:
             source = args.texture or take.texture
             if source is None:
@@ -75,16 +83,20 @@ def main(argv=None) -> int:
         return 1
     total, start = len(frames) * len(cams), time.perf_counter()
     for n, (frame, cam) in enumerate(((f, c) for f in frames for c in cams), 1):
-        vertices = field.vertices(take.vertices[frame], frame)         # edited when the field has a warp
-        colour, alpha, _ = head_field.render_view_fast(field, vertices, cam["K"], cam["camera_to_world"],
-                                                       cam["width"], cam["height"])
+        vertices = field.vertices(take.vertices[frame], frame)  # edited when the field has a warp
+        colour, alpha, _ = head_field.render_view_fast(
+            field, vertices, cam["K"], cam["camera_to_world"], cam["width"], cam["height"]
+        )
         path = args.out / cam["name"] / f"{frame:05d}.png"
         path.parent.mkdir(parents=True, exist_ok=True)
         tmp = path.with_name(path.stem + ".partial.png")
         write_texture(tmp, np.concatenate([colour, alpha[..., None]], -1).astype(np.float32), bits=8)
         tmp.replace(path)
-        print(f"radiance: {n}/{total} frame {frame:05d} camera {cam['name']} "
-              f"({(time.perf_counter() - start) / n:.2f} s per image)", flush=True)
+        print(
+            f"radiance: {n}/{total} frame {frame:05d} camera {cam['name']} "
+            f"({(time.perf_counter() - start) / n:.2f} s per image)",
+            flush=True,
+        )
     print(f"radiance: {total} images in {time.perf_counter() - start:.1f} s -> {args.out}")
     return 0
 
