@@ -8,6 +8,7 @@ removed).
 
 from __future__ import annotations
 
+import contextlib
 import math
 import time
 from pathlib import Path
@@ -148,10 +149,8 @@ class _SceneState:
 
     def restore(self):
         for p in ("render.image_settings.media_type", *self.PATHS):
-            try:
+            with contextlib.suppress(TypeError, AttributeError, ValueError):
                 self._set(p, self.values[p])
-            except (TypeError, AttributeError, ValueError):
-                pass
         vl = self.scene.view_layers[0]
         vl.use_pass_z, vl.use_pass_normal, vl.use_pass_uv = self.passes
 
@@ -391,10 +390,8 @@ _COLLECTION_OF = {
 def _remove(blocks: list) -> None:
     """Remove datablocks made for the capture (objects before their data)."""
     for block in sorted(blocks, key=lambda b: not isinstance(b, bpy.types.Object)):
-        try:
+        with contextlib.suppress(KeyError, ReferenceError):
             getattr(bpy.data, _COLLECTION_OF[block.__class__.__name__]).remove(block)
-        except (KeyError, ReferenceError):
-            pass
     blocks.clear()
 
 

@@ -11,6 +11,7 @@ Take frame t is scene frame first_frame + t.
 
 from __future__ import annotations
 
+import contextlib
 import os
 from pathlib import Path
 
@@ -66,10 +67,8 @@ class _Created:
     def undo(self):
         for datablock in reversed(self.ids):
             collection = getattr(bpy.data, _DATA_COLLECTIONS[type(datablock).__name__])
-            try:
+            with contextlib.suppress(ReferenceError):
                 collection.remove(datablock)
-            except ReferenceError:
-                pass
         for path in self.files:
             path.unlink(missing_ok=True)
 
@@ -114,7 +113,7 @@ def import_take(
         collection.objects.link(tracks)
         points = created.add(bpy.data.collections.new(f"{take.name} Control Points"))
         collection.children.link(points)
-        for k, cp in enumerate(take.control_points):
+        for k in range(len(take.control_points)):
             points.objects.link(_control_point_object(take, k, tracks, created))
         pose_obj = _head_pose_object(take, rotations, translations, first_frame, created)
         collection.objects.link(pose_obj)

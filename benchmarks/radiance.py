@@ -199,11 +199,11 @@ def main() -> None:
     print(f"{'path':<46} {'seconds per frame':>18} {'samples/s':>12}")
     print(f"{'core (empty space skipped)':<46} {core_s:>18.3f} {samples / core_s:>12.3g}")
     print(
-        f"{'dense reference, NumPy (grids built in %.2f s)' % build_s:<46} {dense_s:>18.1f} {samples / dense_s:>12.3g}"
+        f"{f'dense reference, NumPy (grids built in {build_s:.2f} s)':<46} {dense_s:>18.1f} {samples / dense_s:>12.3g}"
     )
     if torch_s is not None:
         print(
-            f"{'dense reference, torch %s CPU' % torch.__version__:<46} {torch_s:>18.1f} {samples / torch_s:>12.3g}"
+            f"{f'dense reference, torch {torch.__version__} CPU':<46} {torch_s:>18.1f} {samples / torch_s:>12.3g}"
         )
     else:
         print(f"{'dense reference, torch':<46} {'(torch not installed)':>18}")

@@ -88,9 +88,9 @@ def main() -> None:
     for n in (10000, 36942):
         head = build_head(n)
         tag = "10k" if n == 10000 else str(n)
-        seconds, (uvs, info) = timed(lambda: uv.unwrap(head.vertices, head.faces), args.runs)
+        seconds, (uvs, info) = timed(lambda head=head: uv.unwrap(head.vertices, head.faces), args.runs)
         q = uv.uv_quality(head.vertices, head.faces, uvs)
-        smart_s, smart_uvs = timed(lambda: smart_project(bpy, head.vertices, head.faces), args.runs)
+        smart_s, smart_uvs = timed(lambda head=head: smart_project(bpy, head.vertices, head.faces), args.runs)
         sq = uv.uv_quality(head.vertices, head.faces, smart_uvs)
         figures[f"unwrap_{tag}_s"] = round(seconds, 3)
         figures[f"smart_project_{tag}_s"] = round(smart_s, 3)

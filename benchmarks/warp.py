@@ -155,7 +155,8 @@ def main() -> None:
         )
         v = take.vertices[frame].astype(np.float64)
         numpy_ms = median_ms(
-            lambda: W.warp_displacement(v, controls[frame], disp[frame], radii), max(5, args.runs // 3)
+            lambda v=v, c=controls[frame], d=disp[frame], r=radii: W.warp_displacement(v, c, d, r),
+            max(5, args.runs // 3),
         )
         rows.append((n, "NumPy core/warp.py", numpy_ms))
 

@@ -130,7 +130,10 @@ def cameras_from_transforms(doc: dict) -> dict:
     """The rig (OpenCV conventions) of a transforms.json document, one camera per distinct name."""
     cams, seen = [], set()
     for f in doc["frames"]:
-        get = lambda k: f.get(k, doc.get(k))  # noqa: E731
+
+        def get(k, f=f):
+            return f.get(k, doc.get(k))
+
         name = f.get("camera", Path(f["file_path"]).parent.name)
         if name in seen:
             continue

@@ -65,13 +65,13 @@ def matrix_to_quaternion(rotations: np.ndarray) -> np.ndarray:
             )
         else:
             i = k - 1
-            j, l = (i + 1) % 3, (i + 2) % 3
-            s = np.sqrt(1.0 + r[:, i, i] - r[:, j, j] - r[:, l, l]) * 2
+            j, n = (i + 1) % 3, (i + 2) % 3
+            s = np.sqrt(1.0 + r[:, i, i] - r[:, j, j] - r[:, n, n]) * 2
             out = np.empty((sel.sum(), 4))
-            out[:, 0] = (r[:, l, j] - r[:, j, l]) / s
+            out[:, 0] = (r[:, n, j] - r[:, j, n]) / s
             out[:, 1 + i] = 0.25 * s
             out[:, 1 + j] = (r[:, j, i] + r[:, i, j]) / s
-            out[:, 1 + l] = (r[:, l, i] + r[:, i, l]) / s
+            out[:, 1 + n] = (r[:, n, i] + r[:, i, n]) / s
             q[sel] = out
     q /= np.linalg.norm(q, axis=1, keepdims=True)
     for i in range(1, t):

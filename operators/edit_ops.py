@@ -90,7 +90,7 @@ class HEADTAKE_OT_propagate_edit(_TakeOperator, bpy.types.Operator):
         self.report(
             {"INFO"},
             f"Propagated edit '{s.edits[-1].name}': {moved} control points, "
-            f"{'frames %d-%d' % (self.start, self.end) if self.use_range else 'every frame'}",
+            f"{f'frames {self.start}-{self.end}' if self.use_range else 'every frame'}",
         )
         return {"FINISHED"}
 

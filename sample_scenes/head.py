@@ -186,8 +186,13 @@ def _uv_sphere(centre, radius, rings, segs, axis_front=True):
     verts = np.concatenate([[[0, -1, 0]], local, [[0, 1, 0]]]) * radius + centre
     faces, uvs = [], []
     n_ring = rings - 1
-    vid = lambda r, s: 1 + r * segs + (s % segs)
-    uv_of = lambda r, s: (s / segs, (r + 1) / rings)
+
+    def vid(r, s):
+        return 1 + r * segs + (s % segs)
+
+    def uv_of(r, s):
+        return (s / segs, (r + 1) / rings)
+
     last = 1 + n_ring * segs
     for s in range(segs):
         faces.append((0, vid(0, s + 1), vid(0, s)))
@@ -264,7 +269,9 @@ def build_head(vertex_count: int = 10000) -> Head:
     crown = cast(CRANIUM_CENTRE[None], np.array([[0.0, 0.0, 1.0]]))[0]
     verts = [grid.reshape(-1, 3), crown[None]]
     n = rows * cols + 1
-    gid = lambda r, c: r * cols + (c % cols)
+
+    def gid(r, c):
+        return r * cols + (c % cols)
 
     # Slits: the row's vertices strictly between the end columns get a twin for the lower side.
     slits = {}

@@ -187,9 +187,10 @@ def test_killed_capture_resumes_byte_identical_and_shards_split_the_work(capture
     assert a["rendered"] + b["rendered"] == 6 and a["rendered"] == 3
     ma = json.loads((shards / "manifest-0-of-2.json").read_text())["files"]
     mb = json.loads((shards / "manifest-1-of-2.json").read_text())["files"]
-    images = lambda m: {
-        k for k in m if k.startswith(("images/", "masks/", "depth/", "normals/", "uv/", "parts/"))
-    }  # noqa: E731
+
+    def images(m):
+        return {k for k in m if k.startswith(("images/", "masks/", "depth/", "normals/", "uv/", "parts/"))}
+
     assert not images(ma) & images(mb)
     assert digests(shards) == digests(full)
 

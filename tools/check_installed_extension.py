@@ -55,9 +55,9 @@ check(not heavy, f"enabling imports nothing heavy (imported: {heavy})")
 from bl_ext.user_default.headtake.addon import deps  # noqa: E402
 
 findings["versions"] = deps.check_dependencies()
-import cv2  # noqa: E402,E401
-import trimesh
-import xatlas
+import cv2  # noqa: E402
+import trimesh  # noqa: E402
+import xatlas  # noqa: E402
 
 site = Path(bpy.utils.user_resource("EXTENSIONS")) / ".local"
 for mod in (cv2, trimesh, xatlas):
