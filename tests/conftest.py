@@ -25,10 +25,20 @@ EXTENSION_MODULE = "bl_ext.user_default.headtake"
 
 
 @pytest.fixture(scope="session")
-def extension_zip(tmp_path_factory) -> Path:
+def extension_zips(tmp_path_factory) -> dict[str, Path]:
+    """Every platform's zip, {platform: path}, built once, in a folder that is also the extension
+    repository (index.json beside the zips)."""
     import build_extension
 
-    return build_extension.build(tmp_path_factory.mktemp("dist"))
+    return build_extension.build_all(tmp_path_factory.mktemp("dist"))
+
+
+@pytest.fixture(scope="session")
+def extension_zip(extension_zips) -> Path:
+    """The zip for this machine (linux-x64), the one the Blender tests install."""
+    import build_extension
+
+    return extension_zips[build_extension.HOST_PLATFORM]
 
 
 @pytest.fixture(scope="session")

@@ -45,8 +45,12 @@ def test_validate_passes():
 
 def test_zip_holds_the_code_and_wheels_and_nothing_else(extension_zip):
     names = zipfile.ZipFile(extension_zip).namelist()
-    for wheel in manifest()["wheels"]:
-        assert wheel.removeprefix("./") in names
+    wheels = [n for n in names if n.endswith(".whl")]
+    # This machine's zip: the pure-Python wheel and the manylinux ones (tests/test_packaging.py checks tags).
+    linux = [
+        w.removeprefix("./") for w in manifest()["wheels"] if w.endswith(("-any.whl", "linux2014_x86_64.whl"))
+    ]
+    assert sorted(wheels) == sorted(linux) and len(linux) == 3
     assert "__init__.py" in names and "core/take.py" in names and "addon/registry.py" in names
     assert "assets/warp_nodes.blend" in names  # the prebuilt node groups
     for unwanted in ("tests/", "benchmarks/", "tools/", ".venv", ".git/", "out/", "__pycache__"):
