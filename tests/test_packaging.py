@@ -178,8 +178,9 @@ def test_every_listed_wheel_goes_into_some_zip(extension_zips):
 def test_the_oldest_systems_the_readme_names_are_what_the_wheels_need(extension_zips):
     needs = {}
     for platform, zip_path in extension_zips.items():
-        wheels = effective_manifest(zip_path)["wheels"]
-        needs[platform] = max(wheel_needs(platform, Path(w).name) for w in wheels)
+        each = [wheel_needs(platform, Path(w).name) for w in effective_manifest(zip_path)["wheels"]]
+        assert None not in each, f"{zip_path.name} holds a wheel that does not run on {platform}"
+        needs[platform] = max(each)
     assert needs["linux-x64"] == GLIBC_FLOOR
     assert needs["macos-arm64"] == MACOS_FLOOR  # OpenCV's wheel needs exactly Blender 5's floor
     readme = (ROOT / "README.md").read_text()
