@@ -26,12 +26,13 @@ EXTENSION_MODULE = "bl_ext.user_default.headtake"
 # Markers are applied here, not by hand, so `-m "not blender"` and `-m "not slow"` stay true as tests
 # are added. A test runs Blender if it asks (perhaps through another fixture) for the built extension,
 # or lives in a Blender test module.
-BLENDER_FIXTURES = {"extension_zip", "installed_extension"}
+BLENDER_FIXTURES = {"extension_zips", "extension_zip", "installed_extension"}
 BLENDER_MODULES = {"test_extension"}
 # Slow: Cycles captures and renders, the second Blender, full fits (each a few seconds or more).
 SLOW_MODULES = {"test_blender_capture", "test_blender_fit", "test_blender_radiance", "test_fit"}
 SLOW_TESTS = {
     "test_install_enable_use_disable_uninstall_in_an_artists_blender",
+    "test_install_and_update_from_the_repository_in_an_artists_blender",
     "test_texture_projected_from_twelve_cycles_views",
     "test_the_triangle_grid_finds_the_exact_closest_point_and_its_proposal_is_conservative",
     "test_modifier_equals_core_on_every_frame",

@@ -166,6 +166,7 @@ def test_each_zip_holds_exactly_its_platforms_wheels(extension_zips, platform):
     assert "LICENSE" in names and "__init__.py" in names and "assets/warp_nodes.blend" in names
     for unwanted in ("tests/", "benchmarks/", "tools/", "dist/", "wheels/.", ".git", "out/", "__pycache__"):
         assert not any(n.startswith(unwanted) or f"/{unwanted}" in n for n in names), unwanted
+    assert not {"pyproject.toml", "pytest.ini", "requirements.txt"} & set(names)  # developer settings
 
 
 def test_every_listed_wheel_goes_into_some_zip(extension_zips):
