@@ -40,7 +40,7 @@ def head_texture(settings) -> np.ndarray:
 def field_of(settings, mesh=None):
     """The radiance field of the head as shown: its triangles, the UV layer its texture uses (the
     active one otherwise) and that texture."""
-    from ..core import head_field
+    from ..core.field import shell as head_field
     from . import texture_objects
 
     mesh = mesh or settings.head.data
@@ -61,7 +61,7 @@ def field_of(settings, mesh=None):
 def export_field(settings, path) -> dict:
     """Write the take's radiance field with its edits as per-frame warp parameters (.npz, see
     core/head_field.save): what tools/render_radiance.py renders headless."""
-    from ..core import head_field
+    from ..core.field import shell as head_field
     from ..core.take import load_take
     from . import take_edits, take_objects
 
@@ -93,7 +93,7 @@ def export_field(settings, path) -> dict:
 
 def render_camera(depsgraph, scene, camera, settings, width: int, height: int, progress=None, cancelled=None):
     """RGBA (H, W, 4) float, premultiplied, of the take seen by `camera`, and depth (H, W)."""
-    from ..core import head_field
+    from ..core.field import shell as head_field
     from . import rig_objects
 
     head = settings.head.evaluated_get(depsgraph)

@@ -99,7 +99,7 @@ def fit_from_capture(settings, folder: Path, size: int, smoothness: float, progr
     import json
     from types import SimpleNamespace
 
-    from ..core import fit
+    from ..core.field import fit
 
     mesh = settings.head.data
     if not mesh.uv_layers:

@@ -55,9 +55,9 @@ def main() -> None:
     import cv2
     from import_take import machine
 
-    from headtake.core import head_field as HF
-    from headtake.core import radiance as R
     from headtake.core.cameras import PRESETS
+    from headtake.core.field import shell as HF
+    from headtake.core.field import volume as R
     from headtake.core.project import psnr
     from headtake.core.take import write_take
     from headtake.core.texture_io import read_texture

@@ -130,7 +130,7 @@ def render(
     frame_field, origins: np.ndarray, dirs: np.ndarray, coarse: int = 64, fine: int = 64, chunk: int = 2048
 ):
     """Colour (R, 3), alpha (R,) of the dense reference, with torch."""
-    from headtake.core import radiance
+    from headtake.core.field import volume as radiance
 
     head = frame_field.head
     w = head.width

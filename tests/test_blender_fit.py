@@ -14,9 +14,9 @@ from test_blender_warp import take_settings
 
 def test_a_texture_fitted_from_a_capture_renders_the_held_out_camera(blender, ext, sample_take_dir, tmp_path):
     bpy = blender
-    from headtake.core import fit
     from headtake.core.cameras import arc_rig
     from headtake.core.errors import TakeError
+    from headtake.core.field import fit
     from headtake.core.take import load_take
     from headtake.core.texture_io import read_texture
 

@@ -14,8 +14,8 @@ def test_fast_path_matches_cycles_on_a_closed_and_an_open_mouth_frame(
     blender, ext, sample_take_dir, tmp_path
 ):
     bpy = blender
-    from headtake.core import head_field as HF
     from headtake.core.cameras import arc_rig
+    from headtake.core.field import shell as HF
     from headtake.core.project import psnr
     from headtake.core.texture_io import read_texture
 
@@ -124,8 +124,8 @@ def test_the_exported_field_carries_the_edits_as_the_modifier_warps_them(
     bpy = blender
     from test_blender_warp import cp_object
 
-    from headtake.core import head_field as HF
     from headtake.core.errors import TakeError
+    from headtake.core.field import shell as HF
 
     folder, take, _ = sample_take_dir
     import_take(bpy, folder)

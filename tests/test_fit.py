@@ -5,9 +5,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from headtake.core import fit as F
-from headtake.core import head_field as HF
 from headtake.core.cameras import arc_rig
+from headtake.core.field import fit as F
+from headtake.core.field import shell as HF
 
 
 @pytest.fixture(scope="module")

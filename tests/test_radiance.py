@@ -5,9 +5,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from headtake.core import radiance as R
-from headtake.core import triangle_grid
 from headtake.core.cameras import arc_rig, project
+from headtake.core.field import closest as triangle_grid
+from headtake.core.field import volume as R
 
 
 def test_camera_rays_go_through_their_pixels():
@@ -79,8 +79,8 @@ def test_a_ray_that_misses_the_box_has_no_alpha_and_a_sphere_renders_its_disk():
 def test_a_take_field_renders_its_mesh():
     """A closed box mesh as a head field: its silhouette matches the rasterized mesh, its colour
     is the texture (premultiplied)."""
-    from headtake.core import head_field as HF
     from headtake.core import raster
+    from headtake.core.field import shell as HF
 
     v = np.array([[x, y, z] for x in (-0.1, 0.1) for y in (-0.1, 0.1) for z in (-0.1, 0.1)])
     f = np.array(
@@ -124,8 +124,8 @@ def test_a_take_field_renders_its_mesh():
 
 
 def test_field_files_round_trip_and_refuse_bad_ones(tmp_path):
-    from headtake.core import head_field as HF
     from headtake.core.errors import TakeError
+    from headtake.core.field import shell as HF
 
     f = np.array([[0, 1, 2]])
     field = HF.from_take(
@@ -181,7 +181,7 @@ def test_closest_points_on_triangles_match_a_brute_force_search():
 
 
 def _sample_frame(vertex_count=2500):
-    from headtake.core import head_field as HF
+    from headtake.core.field import shell as HF
     from headtake.sample_scenes.sample_take import build_sample_take
 
     take, texture, _ = build_sample_take(vertex_count=vertex_count, frame_count=2, texture_size=256)
@@ -259,7 +259,7 @@ def brute_distance(points, tri):
 def test_the_fast_path_matches_the_dense_reference():
     """Empty-space skipping changes nothing: the rasterization-guided image agrees with the dense
     one (64 + 64 samples over the whole box, the field evaluated at every sample) to >= 40 dB."""
-    from headtake.core import head_field as HF
+    from headtake.core.field import shell as HF
     from headtake.core.project import psnr
 
     take, field = _sample_frame(10000)
@@ -274,7 +274,7 @@ def test_the_fast_path_matches_the_dense_reference():
 
 
 def test_the_fast_path_reports_progress_and_cancels_to_a_partial_image():
-    from headtake.core import head_field as HF
+    from headtake.core.field import shell as HF
 
     take, field = _sample_frame()
     cam = arc_rig(count=12, arc_degrees=120, distance=1.0, width=96, height=70, fov_degrees=26)["cameras"][4]
@@ -349,7 +349,7 @@ def test_a_field_with_a_warp_renders_the_edited_take(small_take, tmp_path):
     import render_radiance
 
     from headtake.core import edits as E
-    from headtake.core import head_field as HF
+    from headtake.core.field import shell as HF
     from headtake.core.pose import rigid_fit
     from headtake.core.rig import write_rig
     from headtake.core.texture_io import read_texture

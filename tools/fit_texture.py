@@ -35,8 +35,8 @@ def main(argv=None) -> int:
     import package
 
     package.load()
-    from headtake.core import fit
     from headtake.core.errors import TakeError
+    from headtake.core.field import fit
     from headtake.core.take import load_take
     from headtake.core.texture_io import read_texture, write_texture
 

@@ -37,10 +37,10 @@ def main(argv=None) -> int:
     package.load()
     import numpy as np
 
-    from headtake.core import head_field
     from headtake.core.cameras import PRESETS
     from headtake.core.capture import frame_list
     from headtake.core.errors import TakeError
+    from headtake.core.field import shell as head_field
     from headtake.core.rig import load_rig
     from headtake.core.take import load_take
     from headtake.core.texture_io import read_texture, write_texture

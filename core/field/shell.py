@@ -36,9 +36,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from . import radiance
-from .project import bilinear
-from .triangle_grid import (
+from ..project import bilinear
+from . import volume
+from .closest import (
     TriangleGrid,
     _dot,
     barycentric,
@@ -62,7 +62,7 @@ class FrameWarp:
 
     def apply(self, vertices: np.ndarray, frame: int) -> np.ndarray:
         """Frame `frame`'s tracked vertices (N, 3), edited: + the warp's displacement."""
-        from . import warp as warp_math
+        from .. import warp as warp_math
 
         v = np.asarray(vertices, np.float64)
         if not np.any(self.displacements[frame]):
@@ -83,7 +83,7 @@ def warp_from_edits(
 ) -> FrameWarp:
     """The per-frame warp of a take's edits (core/edits.py): controls (T, K, 3), radii (K,), head
     pose rotations (T, 3, 3) and translations (T, 3); muted edits left out."""
-    from . import edits as core_edits
+    from .. import edits as core_edits
 
     frames = len(controls)
     for e in edits:
@@ -218,12 +218,12 @@ class FrameField:
         return sigma, colour
 
     def proposal(self, o, d, near, far, t, w, entry=None):
-        """Where the dense path draws its fine samples (radiance.render's proposal). Coarse samples
+        """Where the dense path draws its fine samples (volume.render's proposal). Coarse samples
         fall between the two faces of a shell thinner than a bin, so each ray is sphere-traced to the
         shell's entry on a conservative distance bound (Hart 1996); the fine samples then span the
         shell there, 2.2 w / cos long for a ray at cos to the face. Rays that meet no shell keep the
         coarse bins and weights."""
-        bin_edges, pdf = radiance.edges(t, near, far), w.copy()
+        bin_edges, pdf = volume.edges(t, near, far), w.copy()
         entry = self.trace(o, d, near, far) if entry is None else entry
         found = np.flatnonzero(np.isfinite(entry))
         if len(found):
@@ -242,7 +242,7 @@ class FrameField:
         """Where to start tracing each ray (R,): the start of the first of its `coarse` equal bins
         whose centre's distance bound is within the bin's half-length plus w (no shell lies before),
         or far when none is."""
-        t = radiance.stratified(near, far, coarse)
+        t = volume.stratified(near, far, coarse)
         half = ((far - near) / (2 * coarse))[:, None]
         lb = (
             self.bounds()
@@ -332,7 +332,7 @@ def _dense_rays(field: FrameField, o, d, coarse, fine, workers, chunk=2048, prog
     are skipped (left empty)."""
     out = (np.zeros((len(o), 3)), np.zeros(len(o)), np.zeros(len(o)))
     starts = list(range(0, len(o), chunk))
-    near, far, hit = radiance.ray_box(o, d, field.box_min, field.box_max)
+    near, far, hit = volume.ray_box(o, d, field.box_min, field.box_max)
     far = np.where(hit, far, near)
     n_workers = _workers(workers)
     halves = np.array_split(np.arange(len(o)), n_workers)
@@ -351,7 +351,7 @@ def _dense_rays(field: FrameField, o, d, coarse, fine, workers, chunk=2048, prog
         if cancelled is not None and cancelled():
             return s, None
         sl = slice(s, s + chunk)
-        return s, radiance.render(
+        return s, volume.render(
             field,
             o[sl],
             d[sl],
@@ -395,7 +395,7 @@ def render_view(
     cancelled=None,
 ):
     """The dense reference: premultiplied colour (H, W, 3), alpha (H, W) and depth (H, W)."""
-    o, d = radiance.camera_rays(K, camera_to_world, width, height)
+    o, d = volume.camera_rays(K, camera_to_world, width, height)
     colour, alpha, depth = _dense_rays(
         field, o, d, coarse, fine, workers, progress=progress, cancelled=cancelled
     )
@@ -423,12 +423,12 @@ class _Pixels:
 
 
 def _classify(head: HeadField, v: np.ndarray, K, camera_to_world, width: int, height: int) -> _Pixels:
-    from . import cameras as cam_math
-    from . import raster
+    from .. import cameras as cam_math
+    from .. import raster
 
     vp, vz = cam_math.project(v, K, camera_to_world)
     face = raster.rasterize(vp, head.faces, height, width, depth=vz)[0]
-    o, d = radiance.camera_rays(K, camera_to_world, width, height)
+    o, d = volume.camera_rays(K, camera_to_world, width, height)
     hit = (face >= 0).ravel()
     f = face.ravel()[hit]
     n = face_normals(v, head.faces)[f]
@@ -622,14 +622,14 @@ def _shell_table(width: float, optical_depth: float, coarse: int, fine: int):
     cos = np.linspace(GRAZING_COS * 0.9, 1.0, 256)
     half = 1.5 * width / cos
     near, far = -half, half
-    t = radiance.stratified(near, far, coarse)
+    t = volume.stratified(near, far, coarse)
     sigma = shell_density(np.abs(t) * cos[:, None], width, optical_depth)
-    w = radiance.weights(sigma, radiance.deltas(t, near, far))
+    w = volume.weights(sigma, volume.deltas(t, near, far))
     if fine > 0:
-        t2 = radiance.importance(radiance.edges(t, near, far), w, fine)
+        t2 = volume.importance(volume.edges(t, near, far), w, fine)
         t = np.sort(np.concatenate([t, t2], axis=1), axis=1)
         sigma = shell_density(np.abs(t) * cos[:, None], width, optical_depth)
-        w = radiance.weights(sigma, radiance.deltas(t, near, far))
+        w = volume.weights(sigma, volume.deltas(t, near, far))
     alpha = w.sum(1)
     depth = (w * t).sum(1) / np.maximum(alpha, 1e-30)
     out = (cos, alpha, depth * cos / width)
@@ -688,8 +688,8 @@ def load(path) -> HeadField:
     """Read a field written by save(); errors name the file."""
     from pathlib import Path
 
-    from .errors import TakeError
-    from .warp import MODES
+    from ..errors import TakeError
+    from ..warp import MODES
 
     path = Path(path)
     try:

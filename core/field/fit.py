@@ -1,7 +1,7 @@
 """Fit the explicit texture T_E to captured images, in NumPy (NeP eq. 7 with T_I = 0).
 
 Away from silhouettes the core's colour at a pixel is alpha * T_E(uv), with uv one surface point
-(head_field.surface_pixels; pixels at grazing angles and depth steps by the same plane model, an
+(shell.surface_pixels; pixels at grazing angles and depth steps by the same plane model, an
 approximation there), and T_E is sampled bilinearly: each such pixel of each training view is one
 linear equation in four texels. The texture is the least-squares solution of all of them
 plus a small smoothness term (the squared differences of neighbouring texels), which fills texels
@@ -19,8 +19,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from . import head_field
-from .project import psnr  # noqa: F401  (the held-out score, with ssim below)
+from ..project import psnr  # noqa: F401  (the held-out score, with ssim below)
+from . import shell
 
 
 @dataclass
@@ -41,12 +41,12 @@ class FitResult:
     iterations: int
 
 
-def _equations(head: head_field.HeadField, views, size: int, min_alpha: float):
+def _equations(head: shell.HeadField, views, size: int, min_alpha: float):
     """Rows of the bilinear system: texel ids (n, 4), weights (n, 4) (alpha folded in), targets (n, 3)."""
     ids, wts, rhs = [], [], []
     for view in views:
         h, w = view.image.shape[:2]
-        pix, face, bary, alpha = head_field.surface_pixels(
+        pix, face, bary, alpha = shell.surface_pixels(
             head, view.vertices, view.K, view.camera_to_world, w, h, doubtful=True
         )
         keep = alpha > min_alpha
@@ -64,7 +64,7 @@ def _equations(head: head_field.HeadField, views, size: int, min_alpha: float):
 def bilinear_taps(uv: np.ndarray, size: int):
     """The four texels (n, 4) (flat index y * size + x, row 0 = v 1) and weights (n, 4) that
     project.bilinear blends at uv (n, 2) on a size x size texture."""
-    from .project import uv_pixels
+    from ..project import uv_pixels
 
     px = np.clip(uv_pixels(uv, size), 0, size - 1)
     x, y = px[:, 0], px[:, 1]
@@ -77,7 +77,7 @@ def bilinear_taps(uv: np.ndarray, size: int):
 
 
 def fit_texture(
-    head: head_field.HeadField,
+    head: shell.HeadField,
     views,
     size: int = 512,
     smoothness: float = 0.02,
@@ -180,10 +180,10 @@ def fit_from_capture(
     import json
     from pathlib import Path
 
-    from .capture import CaptureSettings, output_paths
-    from .errors import TakeError
-    from .rig import load_rig
-    from .texture_io import read_texture
+    from ..capture import CaptureSettings, output_paths
+    from ..errors import TakeError
+    from ..rig import load_rig
+    from ..texture_io import read_texture
 
     root = Path(capture)
     manifest_path = root / "manifest.json"
@@ -226,16 +226,14 @@ def fit_from_capture(
                 )
             view = View(vertices, cam["K"], cam["camera_to_world"], image, mask)
             (test if cam["name"] in held else train).append((frame, cam["name"], view))
-    blank = head_field.from_take(take.faces, take.uvs, np.zeros((2, 2, 3), np.float32))
+    blank = shell.from_take(take.faces, take.uvs, np.zeros((2, 2, 3), np.float32))
     result = fit_texture(blank, [v for _f, _c, v in train], size, smoothness, iterations, progress=progress)
-    fitted = head_field.from_take(take.faces, take.uvs, result.texture)
-    truth = None if reference is None else head_field.from_take(take.faces, take.uvs, reference)
+    fitted = shell.from_take(take.faces, take.uvs, result.texture)
+    truth = None if reference is None else shell.from_take(take.faces, take.uvs, reference)
     scores = []
     for frame, name, view in test:
         h, w = view.image.shape[:2]
-        colour, alpha, _ = head_field.render_view_fast(
-            fitted, view.vertices, view.K, view.camera_to_world, w, h
-        )
+        colour, alpha, _ = shell.render_view_fast(fitted, view.vertices, view.K, view.camera_to_world, w, h)
         head = (alpha > 0.01) | (view.mask > 0.01)
         score = {
             "frame": frame,
@@ -244,7 +242,7 @@ def fit_from_capture(
             "ssim": round(ssim(colour, view.image, head), 5),
         }
         if truth is not None:
-            colour, alpha, _ = head_field.render_view_fast(
+            colour, alpha, _ = shell.render_view_fast(
                 truth, view.vertices, view.K, view.camera_to_world, w, h
             )
             head = (alpha > 0.01) | (view.mask > 0.01)
