@@ -40,7 +40,7 @@ def head_texture(settings) -> np.ndarray:
 def field_of(settings, mesh=None):
     """The radiance field of the head as shown: its triangles, the UV layer its texture uses (the
     active one otherwise) and that texture."""
-    from ..core.field import shell as head_field
+    from ..core.field.shell import from_take
     from . import texture_objects
 
     mesh = mesh or settings.head.data
@@ -55,13 +55,14 @@ def field_of(settings, mesh=None):
         if mesh.uv_layers
         else np.zeros((len(faces), 3, 2), np.float32)
     )
-    return head_field.from_take(faces, uvs, np.asarray(texture, np.float32))
+    return from_take(faces, uvs, np.asarray(texture, np.float32))
 
 
 def export_field(settings, path) -> dict:
     """Write the take's radiance field with its edits as per-frame warp parameters (.npz, see
-    core/head_field.save): what tools/render_radiance.py renders headless."""
-    from ..core.field import shell as head_field
+    core/field/file.save): what tools/render_radiance.py renders headless."""
+    from ..core.field import file as field_file
+    from ..core.field.shell import warp_from_edits
     from ..core.take import load_take
     from . import take_edits, take_objects
 
@@ -71,7 +72,7 @@ def export_field(settings, path) -> dict:
         raise ValueError("the head's triangles are no longer the take's: re-import the take")
     rotations, translations = take_objects.head_poses(take)
     edits = take_edits.core_edit_list(settings)
-    field.warp = head_field.warp_from_edits(
+    field.warp = warp_from_edits(
         take.control_point_positions(),
         take_edits.radii(settings),
         rotations,
@@ -82,7 +83,7 @@ def export_field(settings, path) -> dict:
     )
     verts = np.asarray(take.vertices)
     field.box = np.stack([verts.min(axis=(0, 1)), verts.max(axis=(0, 1))]).astype(np.float64)
-    head_field.save(field, path)
+    field_file.save(field, path)
     return {
         "frames": take.frame_count,
         "edits": sum(not e.muted for e in edits),
@@ -93,7 +94,7 @@ def export_field(settings, path) -> dict:
 
 def render_camera(depsgraph, scene, camera, settings, width: int, height: int, progress=None, cancelled=None):
     """RGBA (H, W, 4) float, premultiplied, of the take seen by `camera`, and depth (H, W)."""
-    from ..core.field import shell as head_field
+    from ..core.field.render_fast import render_view_fast
     from . import rig_objects
 
     head = settings.head.evaluated_get(depsgraph)
@@ -109,7 +110,7 @@ def render_camera(depsgraph, scene, camera, settings, width: int, height: int, p
     K[1] *= height / scene_h
     K[0, 2] = (rig["K"][0, 2] + 0.5) * width / scene_w - 0.5
     K[1, 2] = (rig["K"][1, 2] + 0.5) * height / scene_h - 0.5
-    colour, alpha, depth = head_field.render_view_fast(
+    colour, alpha, depth = render_view_fast(
         field, verts, K, rig["camera_to_world"], width, height, progress=progress, cancelled=cancelled
     )
     if progress is not None:

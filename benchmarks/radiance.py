@@ -3,9 +3,9 @@
     .venv/bin/python benchmarks/radiance.py [--runs 3] [--dense-runs 3]
 
 On the 10,000-vertex sample take, from NeP's held-out camera (index 4 of 12 over 120 degrees):
-- core: core/head_field.render_view_fast (empty space skipped by rasterizing the frame's mesh),
+- core: core/field/render_fast.render_view_fast (empty space skipped by rasterizing the frame's mesh),
   median of --runs on each of two frames;
-- dense: core/head_field.render_view, the reference: 64 + 64 samples over the whole box, the field
+- dense: core/field/render_dense.render_view, the reference: 64 + 64 samples over the whole box, the field
   evaluated exactly at every one (the frame's triangle grids built first, counted), median of
   --dense-runs, each followed by two core runs on the same frame: the speedup is the ratio of
   those two medians;
@@ -56,8 +56,10 @@ def main() -> None:
     from import_take import machine
 
     from headtake.core.cameras import PRESETS
-    from headtake.core.field import shell as HF
-    from headtake.core.field import volume as R
+    from headtake.core.field.render_dense import render_view
+    from headtake.core.field.render_fast import render_view_fast
+    from headtake.core.field.shell import from_take
+    from headtake.core.field.volume import camera_rays
     from headtake.core.project import psnr
     from headtake.core.take import write_take
     from headtake.core.texture_io import read_texture
@@ -75,7 +77,7 @@ def main() -> None:
     bpy.context.scene.collection.children.link(coll)
     cams = rig_objects.create_rig({"cameras": [cam]}, coll, bpy.context.scene)
     tex = texture.astype(np.float32) / 255.0
-    field = HF.from_take(take.faces, take.uvs, tex)
+    field = from_take(take.faces, take.uvs, tex)
 
     names = [cp.name for cp in take.control_points]
     gap = np.linalg.norm(
@@ -92,7 +94,7 @@ def main() -> None:
         v = take.vertices[frame]
         for _ in range(args.runs):
             t0 = time.perf_counter()
-            colour, alpha, _d = HF.render_view_fast(
+            colour, alpha, _d = render_view_fast(
                 field, np.asarray(v, np.float64), cam["K"], cam["camera_to_world"], W, H
             )
             core_times.append((frame, time.perf_counter() - t0))
@@ -110,11 +112,11 @@ def main() -> None:
         frame_field = field.frame(v0)
         frame_field.bounds()
         build_times.append(time.perf_counter() - t0)
-        dense, dense_alpha, _ = HF.render_view(frame_field, cam["K"], cam["camera_to_world"], W, H)
+        dense, dense_alpha, _ = render_view(frame_field, cam["K"], cam["camera_to_world"], W, H)
         dense_times.append(time.perf_counter() - t0)
         for _ in range(2):
             t0 = time.perf_counter()
-            fast0, _, _ = HF.render_view_fast(field, v0, cam["K"], cam["camera_to_world"], W, H)
+            fast0, _, _ = render_view_fast(field, v0, cam["K"], cam["camera_to_world"], W, H)
             side_core.append(time.perf_counter() - t0)
     dense_s, build_s = statistics.median(dense_times), statistics.median(build_times)
     core_s_same_frame = statistics.median(side_core)
@@ -124,7 +126,7 @@ def main() -> None:
     import tracemalloc
 
     tracemalloc.start()
-    HF.render_view_fast(field, v0, cam["K"], cam["camera_to_world"], W, H)
+    render_view_fast(field, v0, cam["K"], cam["camera_to_world"], W, H)
     core_alloc_mb = tracemalloc.get_traced_memory()[1] / 2**20
     tracemalloc.stop()
 
@@ -137,7 +139,7 @@ def main() -> None:
         import torch_dense
 
         torch.set_num_threads(os.cpu_count() or 1)
-        o, d = R.camera_rays(cam["K"], cam["camera_to_world"], W, H)
+        o, d = camera_rays(cam["K"], cam["camera_to_world"], W, H)
         t0 = time.perf_counter()
         torch_colour, _torch_alpha = torch_dense.render(frame_field, o, d)
         torch_s = build_s + time.perf_counter() - t0
@@ -191,7 +193,7 @@ def main() -> None:
     warped = warped @ rot.T + trans
     ref = read_texture(work / f"cycles{open_frame}" / f"{cams[0].name}.png")[..., :3]
     seen = ref.sum(-1) > 0
-    colour_w, alpha_w, _ = HF.render_view_fast(field, warped, cam["K"], cam["camera_to_world"], W, H)
+    colour_w, alpha_w, _ = render_view_fast(field, warped, cam["K"], cam["camera_to_world"], W, H)
     warp_only_psnr = psnr(colour_w, ref, seen | (alpha_w > 0.01))
     warp_only_iou = float(((alpha_w > 0.5) & seen).sum() / ((alpha_w > 0.5) | seen).sum())
 

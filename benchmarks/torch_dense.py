@@ -1,4 +1,4 @@
-"""The dense reference of core/head_field.py written with torch on the CPU, for benchmarks/radiance.py.
+"""The dense reference of core/field/render_dense.py written with torch on the CPU, for benchmarks/radiance.py.
 
 Not part of the extension (torch is never one of its dependencies). Same algorithm, step for step:
 the frame's triangle grids (built once by the NumPy core and shared, as tensors), sphere tracing to
@@ -130,7 +130,7 @@ def render(
     frame_field, origins: np.ndarray, dirs: np.ndarray, coarse: int = 64, fine: int = 64, chunk: int = 2048
 ):
     """Colour (R, 3), alpha (R,) of the dense reference, with torch."""
-    from headtake.core.field import volume as radiance
+    from headtake.core.field import volume
 
     head = frame_field.head
     w = head.width
@@ -138,7 +138,7 @@ def render(
     grid, bounds = TorchGrid(frame_field.grid), TorchGrid(frame_field.bounds())
     face_uvs = torch.as_tensor(head.face_uvs[frame_field.face_ids], dtype=torch.float64)
     texture = torch.as_tensor(head.texture, dtype=torch.float64)
-    near_np, far_np, hit = radiance.ray_box(origins, dirs, frame_field.box_min, frame_field.box_max)
+    near_np, far_np, hit = volume.ray_box(origins, dirs, frame_field.box_min, frame_field.box_max)
     far_np = np.where(hit, far_np, near_np)
     out_c, out_a = np.zeros((len(origins), 3)), np.zeros(len(origins))
 

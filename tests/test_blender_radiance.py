@@ -15,7 +15,8 @@ def test_fast_path_matches_cycles_on_a_closed_and_an_open_mouth_frame(
 ):
     bpy = blender
     from headtake.core.cameras import arc_rig
-    from headtake.core.field import shell as HF
+    from headtake.core.field.render_fast import render_view_fast
+    from headtake.core.field.shell import from_take
     from headtake.core.project import psnr
     from headtake.core.texture_io import read_texture
 
@@ -28,7 +29,7 @@ def test_fast_path_matches_cycles_on_a_closed_and_an_open_mouth_frame(
     coll = bpy.data.collections.new("rig")
     bpy.context.scene.collection.children.link(coll)
     cams = rig_objects.create_rig({"cameras": [cam]}, coll, bpy.context.scene)
-    field = HF.from_take(take.faces, take.uvs, read_texture(folder / "texture.png"))
+    field = from_take(take.faces, take.uvs, read_texture(folder / "texture.png"))
     names = [cp.name for cp in take.control_points]
     gap = np.linalg.norm(
         take.vertices[:, take.control_points[names.index("upper_lip_center")].vertex]
@@ -40,7 +41,7 @@ def test_fast_path_matches_cycles_on_a_closed_and_an_open_mouth_frame(
         bpy.context.scene.frame_set(s.first_frame + frame)
         rig_objects.render_flat_views(bpy.context.scene, s.head, cams, tmp_path / str(frame))
         ref = read_texture(tmp_path / str(frame) / f"{cams[0].name}.png")[..., :3]
-        colour, alpha, _ = HF.render_view_fast(
+        colour, alpha, _ = render_view_fast(
             field, take.vertices[frame], cam["K"], cam["camera_to_world"], W, H
         )
         head = (alpha > 0.01) | (ref.sum(-1) > 0)
@@ -125,7 +126,7 @@ def test_the_exported_field_carries_the_edits_as_the_modifier_warps_them(
     from test_blender_warp import cp_object
 
     from headtake.core.errors import TakeError
-    from headtake.core.field import shell as HF
+    from headtake.core.field import file as field_file
 
     folder, take, _ = sample_take_dir
     import_take(bpy, folder)
@@ -138,7 +139,7 @@ def test_the_exported_field_carries_the_edits_as_the_modifier_warps_them(
     }
     path = tmp_path / "field.npz"
     assert bpy.ops.headtake.export_field(filepath=str(path)) == {"FINISHED"}
-    field = HF.load(path)
+    field = field_file.load(path)
     assert field.warp is not None and field.warp.controls.shape == (90, 96, 3) and field.box.shape == (2, 3)
     for frame in (0, 7, 30, 80):
         scene.frame_set(s.first_frame + frame)
@@ -154,4 +155,4 @@ def test_the_exported_field_carries_the_edits_as_the_modifier_warps_them(
     data["warp_radii"][12, 3] = 0.0
     np.savez(tmp_path / "bad.npz", **data)
     with pytest.raises(TakeError, match=r"bad\.npz.*frame 12"):
-        HF.load(tmp_path / "bad.npz")
+        field_file.load(tmp_path / "bad.npz")

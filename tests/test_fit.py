@@ -7,7 +7,8 @@ import pytest
 
 from headtake.core.cameras import arc_rig
 from headtake.core.field import fit as F
-from headtake.core.field import shell as HF
+from headtake.core.field.render_fast import render_view_fast
+from headtake.core.field.shell import from_take
 
 
 @pytest.fixture(scope="module")
@@ -15,11 +16,11 @@ def views():
     from headtake.sample_scenes.sample_take import build_sample_take
 
     take, texture, _ = build_sample_take(vertex_count=10000, frame_count=2, texture_size=128)
-    truth = HF.from_take(take.faces, take.uvs, texture)
+    truth = from_take(take.faces, take.uvs, texture)
     rig = arc_rig(count=12, arc_degrees=120, distance=1.0, width=160, height=118, fov_degrees=26)["cameras"]
     out = []
     for cam in rig:
-        colour, alpha, _ = HF.render_view_fast(
+        colour, alpha, _ = render_view_fast(
             truth, take.vertices[1], cam["K"], cam["camera_to_world"], 160, 118
         )
         out.append(F.View(take.vertices[1], cam["K"], cam["camera_to_world"], colour, alpha))
@@ -28,19 +29,19 @@ def views():
 
 def test_the_fit_recovers_the_texture_and_renders_a_held_out_camera(views):
     take, texture, all_views = views
-    blank = HF.from_take(take.faces, take.uvs, np.zeros((2, 2, 3), np.float32))
+    blank = from_take(take.faces, take.uvs, np.zeros((2, 2, 3), np.float32))
     result = F.fit_texture(blank, [v for i, v in enumerate(all_views) if i != 4], size=128)
     seen = result.seen > 0.5
     assert seen.mean() > 0.3 and F.psnr(result.texture, texture, seen) >= 33.0
     held = all_views[4]
-    fitted = HF.from_take(take.faces, take.uvs, result.texture)
-    colour, alpha, _ = HF.render_view_fast(fitted, held.vertices, held.K, held.camera_to_world, 160, 118)
+    fitted = from_take(take.faces, take.uvs, result.texture)
+    colour, alpha, _ = render_view_fast(fitted, held.vertices, held.K, held.camera_to_world, 160, 118)
     head = (alpha > 0.01) | (held.mask > 0.01)
     assert F.psnr(colour, held.image, head) >= 30.0 and F.ssim(colour, held.image, head) >= 0.97
     # and a fit from fewer cameras is worse on the held-out one: the views are what it learns from
     few = F.fit_texture(blank, [all_views[0], all_views[11]], size=128)
-    colour_few, _a, _d = HF.render_view_fast(
-        HF.from_take(take.faces, take.uvs, few.texture), held.vertices, held.K, held.camera_to_world, 160, 118
+    colour_few, _a, _d = render_view_fast(
+        from_take(take.faces, take.uvs, few.texture), held.vertices, held.K, held.camera_to_world, 160, 118
     )
     assert F.psnr(colour_few, held.image, head) < F.psnr(colour, held.image, head) - 3.0
 
@@ -57,7 +58,7 @@ def test_ssim_is_one_for_equal_images_and_falls_with_noise():
 
 def test_nothing_seen_is_a_clear_error(views):
     take, _texture, all_views = views
-    blank = HF.from_take(take.faces, take.uvs, np.zeros((2, 2, 3), np.float32))
+    blank = from_take(take.faces, take.uvs, np.zeros((2, 2, 3), np.float32))
     away = all_views[0]
     behind = F.View(
         away.vertices + np.array([0.0, 0.0, 50.0]), away.K, away.camera_to_world, away.image, away.mask

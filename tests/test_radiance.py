@@ -6,13 +6,13 @@ import numpy as np
 import pytest
 
 from headtake.core.cameras import arc_rig, project
-from headtake.core.field import closest as triangle_grid
-from headtake.core.field import volume as R
+from headtake.core.field import volume
+from headtake.core.field.closest import closest_on_triangles
 
 
 def test_camera_rays_go_through_their_pixels():
     cam = arc_rig(count=1, width=32, height=24)["cameras"][0]
-    o, d = R.camera_rays(cam["K"], cam["camera_to_world"], 32, 24)
+    o, d = volume.camera_rays(cam["K"], cam["camera_to_world"], 32, 24)
     pts = o + 0.7 * d
     px, z = project(pts, cam["K"], cam["camera_to_world"])
     ys, xs = np.mgrid[0:24, 0:32]
@@ -23,7 +23,7 @@ def test_camera_rays_go_through_their_pixels():
 def test_ray_box_hits_misses_and_starts_inside():
     o = np.array([[-2.0, 0, 0], [-2.0, 5, 0], [0.0, 0, 0], [-2.0, 0.5, 0.5]])
     d = np.array([[1.0, 0, 0], [1.0, 0, 0], [0.0, 0, 1], [1.0, 0, 0]])
-    near, far, hit = R.ray_box(o, d, [-1, -1, -1], [1, 1, 1])
+    near, far, hit = volume.ray_box(o, d, [-1, -1, -1], [1, 1, 1])
     assert hit.tolist() == [True, False, True, True]
     assert np.allclose([near[0], far[0]], [1, 3]) and np.allclose([near[2], far[2]], [0, 1])
 
@@ -31,32 +31,32 @@ def test_ray_box_hits_misses_and_starts_inside():
 def test_constant_slab_gives_the_closed_form_transmittance():
     sigma, length = 7.0, 0.3
     o, d = np.array([[0.0, 0.0, -1.0]]), np.array([[0.0, 0.0, 1.0]])
-    near, far, _ = R.ray_box(o, d, [-1, -1, 0.0], [1, 1, length])
-    t = R.stratified(near, far, 64, np.random.default_rng(0))  # anywhere in their bins
-    w = R.weights(np.full_like(t, sigma), R.deltas(t, near, far))
+    near, far, _ = volume.ray_box(o, d, [-1, -1, 0.0], [1, 1, length])
+    t = volume.stratified(near, far, 64, np.random.default_rng(0))  # anywhere in their bins
+    w = volume.weights(np.full_like(t, sigma), volume.deltas(t, near, far))
     assert w.sum() == pytest.approx(1 - np.exp(-sigma * length), rel=1e-12)
     # transmittance up to any bin edge is exp(-sigma x)
-    edge = R.edges(t, near, far)[0, 32]
+    edge = volume.edges(t, near, far)[0, 32]
     assert 1 - w[0, :32].sum() == pytest.approx(np.exp(-sigma * (edge - near[0])), rel=1e-12)
 
 
 def test_importance_samples_gather_at_a_surface():
     near, far = np.array([0.0]), np.array([1.0])
-    t = R.stratified(near, far, 10)
+    t = volume.stratified(near, far, 10)
     w = np.zeros((1, 10))
     w[0, 6] = 1.0  # all weight in [0.6, 0.7)
-    fine = R.importance(R.edges(t, near, far), w, 32, np.random.default_rng(0))
+    fine = volume.importance(volume.edges(t, near, far), w, 32, np.random.default_rng(0))
     assert ((fine >= 0.6) & (fine <= 0.7)).mean() > 0.99 and (np.diff(fine, axis=1) >= 0).all()
 
 
 def test_a_ray_that_misses_the_box_has_no_alpha_and_a_sphere_renders_its_disk():
     def field(p):
         d = np.linalg.norm(p, axis=1) - 0.5
-        return R.sdf_to_density(d, 0.001), np.ones((len(p), 3)) * 0.7
+        return volume.sdf_to_density(d, 0.001), np.ones((len(p), 3)) * 0.7
 
     cam = arc_rig(count=1, width=40, height=30, distance=2.0, fov_degrees=40, target=(0, 0, 0))["cameras"][0]
-    o, d = R.camera_rays(cam["K"], cam["camera_to_world"], 40, 30)
-    colour, alpha, depth = R.render(field, o, d, [-0.6] * 3, [0.6] * 3, rng=np.random.default_rng(1))
+    o, d = volume.camera_rays(cam["K"], cam["camera_to_world"], 40, 30)
+    colour, alpha, depth = volume.render(field, o, d, [-0.6] * 3, [0.6] * 3, rng=np.random.default_rng(1))
     # analytic silhouette: rays whose distance to the centre is under 0.5
     closest = np.linalg.norm(np.cross(o, d), axis=1)
     inside = closest < 0.5
@@ -67,8 +67,8 @@ def test_a_ray_that_misses_the_box_has_no_alpha_and_a_sphere_renders_its_disk():
         np.array([[0.0, -2.0, 0.9], [2.0, 2.0, 0.0]]),
         np.array([[0.0, 1.0, 0.0], [1.0, 0.0, 0.0]]),
     )
-    _c, miss_alpha, _d = R.render(field, miss_o, miss_d, [-0.6] * 3, [0.6] * 3)
-    assert not R.ray_box(miss_o, miss_d, [-0.6] * 3, [0.6] * 3)[2].any() and (miss_alpha == 0).all()
+    _c, miss_alpha, _d = volume.render(field, miss_o, miss_d, [-0.6] * 3, [0.6] * 3)
+    assert not volume.ray_box(miss_o, miss_d, [-0.6] * 3, [0.6] * 3)[2].any() and (miss_alpha == 0).all()
     front = inside & (closest < 0.3)
     expected = np.einsum("rc,rc->r", -o[front], d[front]) - np.sqrt(0.25 - closest[front] ** 2)
     assert np.median(np.abs(depth[front] - expected)) < 0.002
@@ -80,7 +80,8 @@ def test_a_take_field_renders_its_mesh():
     """A closed box mesh as a head field: its silhouette matches the rasterized mesh, its colour
     is the texture (premultiplied)."""
     from headtake.core import raster
-    from headtake.core.field import shell as HF
+    from headtake.core.field.render_dense import render_view
+    from headtake.core.field.shell import from_take
 
     v = np.array([[x, y, z] for x in (-0.1, 0.1) for y in (-0.1, 0.1) for z in (-0.1, 0.1)])
     f = np.array(
@@ -104,7 +105,7 @@ def test_a_take_field_renders_its_mesh():
     n = np.cross(v[f[:, 1]] - v[f[:, 0]], v[f[:, 2]] - v[f[:, 0]])
     f = np.where((np.einsum("fc,fc->f", n, centre) < 0)[:, None], f[:, ::-1], f)
     uvs = np.full((len(f), 3, 2), 0.5, np.float32)
-    field = HF.from_take(f, uvs, np.full((8, 8, 3), 0.3, np.float32), width=0.0005)
+    field = from_take(f, uvs, np.full((8, 8, 3), 0.3, np.float32), width=0.0005)
     cam = arc_rig(
         count=1,
         width=32,
@@ -115,7 +116,7 @@ def test_a_take_field_renders_its_mesh():
         elevation_degrees=25,
         facing=(0.6, -0.8, 0.0),
     )["cameras"][0]
-    colour, alpha, _ = HF.render_view(field.frame(v), cam["K"], cam["camera_to_world"], 32, 24)
+    colour, alpha, _ = render_view(field.frame(v), cam["K"], cam["camera_to_world"], 32, 24)
     px, z = project(v, cam["K"], cam["camera_to_world"])
     covered = raster.rasterize(px, f, 24, 32, depth=z)[0] >= 0
     got = alpha > 0.5
@@ -125,39 +126,40 @@ def test_a_take_field_renders_its_mesh():
 
 def test_field_files_round_trip_and_refuse_bad_ones(tmp_path):
     from headtake.core.errors import TakeError
-    from headtake.core.field import shell as HF
+    from headtake.core.field import file as field_file
+    from headtake.core.field.shell import from_take
 
     f = np.array([[0, 1, 2]])
-    field = HF.from_take(
+    field = from_take(
         f,
         np.full((1, 3, 2), 0.5, np.float32),
         np.full((4, 4, 3), 0.2, np.float32),
         width=0.001,
         optical_depth=12.0,
     )
-    HF.save(field, tmp_path / "f.npz")
-    back = HF.load(tmp_path / "f.npz")
+    field_file.save(field, tmp_path / "f.npz")
+    back = field_file.load(tmp_path / "f.npz")
     for k in ("faces", "face_uvs", "texture"):
         assert np.array_equal(getattr(back, k), getattr(field, k)), k
     assert (back.width, back.optical_depth) == (field.width, field.optical_depth)
     np.savez(tmp_path / "bad.npz", faces=np.array([{"x": 1}], dtype=object))
     with pytest.raises(TakeError, match="bad.npz"):
-        HF.load(tmp_path / "bad.npz")
+        field_file.load(tmp_path / "bad.npz")
     hostile = {k: np.asarray(getattr(field, k)) for k in ("faces", "face_uvs")}
     np.savez(
         tmp_path / "hostile.npz",
-        format=np.array(HF.FORMAT),
-        format_version=np.array(HF.FORMAT_VERSION),
+        format=np.array(field_file.FORMAT),
+        format_version=np.array(field_file.FORMAT_VERSION),
         width=np.array(0.001),
         optical_depth=np.array(20.0),
         texture=np.array([{"x": 1}], dtype=object),
         **hostile,
     )
     with pytest.raises(TakeError, match="hostile.npz"):
-        HF.load(tmp_path / "hostile.npz")
+        field_file.load(tmp_path / "hostile.npz")
     (tmp_path / "junk.npz").write_bytes(b"junk")
     with pytest.raises(TakeError, match="junk.npz"):
-        HF.load(tmp_path / "junk.npz")
+        field_file.load(tmp_path / "junk.npz")
 
 
 def test_closest_points_on_triangles_match_a_brute_force_search():
@@ -166,7 +168,7 @@ def test_closest_points_on_triangles_match_a_brute_force_search():
     tri = rng.normal(size=(400, 3, 3))
     tri[:20, 2] = tri[:20, 0] + 0.5 * (tri[:20, 1] - tri[:20, 0])  # degenerate: a segment
     p = rng.normal(size=(400, 3)) * 1.5
-    bc = triangle_grid.closest_on_triangles(p, tri[:, 0], tri[:, 1], tri[:, 2])
+    bc = closest_on_triangles(p, tri[:, 0], tri[:, 1], tri[:, 2])
     assert (bc >= -1e-9).all() and np.allclose(bc.sum(1), 1.0)
     got = np.linalg.norm(np.einsum("nk,nkc->nc", bc, tri) - p, axis=1)
     # brute force over a fine barycentric lattice of each triangle
@@ -181,11 +183,11 @@ def test_closest_points_on_triangles_match_a_brute_force_search():
 
 
 def _sample_frame(vertex_count=2500):
-    from headtake.core.field import shell as HF
+    from headtake.core.field.shell import from_take
     from headtake.sample_scenes.sample_take import build_sample_take
 
     take, texture, _ = build_sample_take(vertex_count=vertex_count, frame_count=2, texture_size=256)
-    return take, HF.from_take(take.faces, take.uvs, texture)
+    return take, from_take(take.faces, take.uvs, texture)
 
 
 def test_the_triangle_grid_finds_the_exact_closest_point_and_its_proposal_is_conservative():
@@ -203,7 +205,7 @@ def test_the_triangle_grid_finds_the_exact_closest_point_and_its_proposal_is_con
     exact = np.full(len(p), np.inf)
     for s in range(0, len(tri), 500):  # brute force: every triangle
         t = tri[s : s + 500]
-        bc = triangle_grid.closest_on_triangles(
+        bc = closest_on_triangles(
             np.repeat(p, len(t), 0),
             np.tile(t[:, 0], (len(p), 1)),
             np.tile(t[:, 1], (len(p), 1)),
@@ -249,9 +251,7 @@ def brute_distance(points, tri):
 
     best = np.full(len(points), np.inf)
     for t in tri:
-        bc = triangle_grid.closest_on_triangles(
-            points, *(np.broadcast_to(t[k], points.shape) for k in range(3))
-        )
+        bc = closest_on_triangles(points, *(np.broadcast_to(t[k], points.shape) for k in range(3)))
         best = np.minimum(best, np.linalg.norm(bc @ t - points, axis=1))
     return best
 
@@ -259,14 +259,15 @@ def brute_distance(points, tri):
 def test_the_fast_path_matches_the_dense_reference():
     """Empty-space skipping changes nothing: the rasterization-guided image agrees with the dense
     one (64 + 64 samples over the whole box, the field evaluated at every sample) to >= 40 dB."""
-    from headtake.core.field import shell as HF
+    from headtake.core.field.render_dense import render_view
+    from headtake.core.field.render_fast import render_view_fast
     from headtake.core.project import psnr
 
     take, field = _sample_frame(10000)
     cam = arc_rig(count=12, arc_degrees=120, distance=1.0, width=96, height=70, fov_degrees=26)["cameras"][4]
     v = take.vertices[1].astype(np.float64)
-    fast, fast_alpha, fast_depth = HF.render_view_fast(field, v, cam["K"], cam["camera_to_world"], 96, 70)
-    dense, dense_alpha, dense_depth = HF.render_view(field.frame(v), cam["K"], cam["camera_to_world"], 96, 70)
+    fast, fast_alpha, fast_depth = render_view_fast(field, v, cam["K"], cam["camera_to_world"], 96, 70)
+    dense, dense_alpha, dense_depth = render_view(field.frame(v), cam["K"], cam["camera_to_world"], 96, 70)
     assert (fast_alpha > 0.5).sum() > 1000
     assert psnr(fast, dense) >= 40.0 and psnr(fast_alpha[..., None], dense_alpha[..., None]) >= 40.0
     both = (fast_alpha > 0.99) & (dense_alpha > 0.99)
@@ -274,17 +275,17 @@ def test_the_fast_path_matches_the_dense_reference():
 
 
 def test_the_fast_path_reports_progress_and_cancels_to_a_partial_image():
-    from headtake.core.field import shell as HF
+    from headtake.core.field.render_fast import render_view_fast
 
     take, field = _sample_frame()
     cam = arc_rig(count=12, arc_degrees=120, distance=1.0, width=96, height=70, fov_degrees=26)["cameras"][4]
     v = take.vertices[0].astype(np.float64)
     seen = []
-    full, full_alpha, _ = HF.render_view_fast(
+    full, full_alpha, _ = render_view_fast(
         field, v, cam["K"], cam["camera_to_world"], 96, 70, progress=seen.append
     )
     assert seen and seen == sorted(seen) and seen[-1] == pytest.approx(1.0) and seen[0] >= 0.0
-    part, part_alpha, _ = HF.render_view_fast(
+    part, part_alpha, _ = render_view_fast(
         field, v, cam["K"], cam["camera_to_world"], 96, 70, cancelled=lambda: True
     )
     same = part_alpha > 0
@@ -349,7 +350,8 @@ def test_a_field_with_a_warp_renders_the_edited_take(small_take, tmp_path):
     import render_radiance
 
     from headtake.core import edits as E
-    from headtake.core.field import shell as HF
+    from headtake.core.field import file as field_file
+    from headtake.core.field.shell import from_take, warp_from_edits
     from headtake.core.pose import rigid_fit
     from headtake.core.rig import write_rig
     from headtake.core.texture_io import read_texture
@@ -362,10 +364,10 @@ def test_a_field_with_a_warp_renders_the_edited_take(small_take, tmp_path):
     deltas[[cp.name for cp in take.control_points].index("nose_tip")] = (0.0, -0.012, 0.0)
     edit = E.Edit(name="nose", deltas=deltas, start=1, end=4)
     radii = np.full(len(deltas), 0.02)
-    field = HF.from_take(take.faces, take.uvs, np.full((8, 8, 3), 0.5, np.float32))
-    field.warp = HF.warp_from_edits(controls, radii, rotations, translations, [edit])
-    HF.save(field, tmp_path / "field.npz")
-    back = HF.load(tmp_path / "field.npz")
+    field = from_take(take.faces, take.uvs, np.full((8, 8, 3), 0.5, np.float32))
+    field.warp = warp_from_edits(controls, radii, rotations, translations, [edit])
+    field_file.save(field, tmp_path / "field.npz")
+    back = field_file.load(tmp_path / "field.npz")
     expected = E.apply_edits(take.vertices, controls, radii, rotations, [edit])
     for frame in range(take.frame_count):
         assert np.abs(back.vertices(take.vertices[frame], frame) - expected[frame]).max() < 1e-6

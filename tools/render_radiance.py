@@ -40,7 +40,9 @@ def main(argv=None) -> int:
     from headtake.core.cameras import PRESETS
     from headtake.core.capture import frame_list
     from headtake.core.errors import TakeError
-    from headtake.core.field import shell as head_field
+    from headtake.core.field import file as field_file
+    from headtake.core.field.render_fast import render_view_fast
+    from headtake.core.field.shell import from_take
     from headtake.core.rig import load_rig
     from headtake.core.take import load_take
     from headtake.core.texture_io import read_texture, write_texture
@@ -57,7 +59,7 @@ def main(argv=None) -> int:
             cams = [cam for cam in cams if cam["name"] in wanted]
         frames = frame_list(args.frames, take.frame_count)
         if args.field:
-            field = head_field.load(args.field)
+            field = field_file.load(args.field)
             if field.faces.shape != take.faces.shape:
                 raise TakeError(
                     f"the field has {len(field.faces)} faces, the take {len(take.faces)}", args.field
@@ -77,14 +79,14 @@ def main(argv=None) -> int:
                 raise TakeError(f"unreadable texture: {exc}", source) from None
             if take.uvs is None:
                 raise ValueError("the take has no UVs")
-            field = head_field.from_take(take.faces, take.uvs, texture)
+            field = from_take(take.faces, take.uvs, texture)
     except (TakeError, ValueError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 1
     total, start = len(frames) * len(cams), time.perf_counter()
     for n, (frame, cam) in enumerate(((f, c) for f in frames for c in cams), 1):
         vertices = field.vertices(take.vertices[frame], frame)  # edited when the field has a warp
-        colour, alpha, _ = head_field.render_view_fast(
+        colour, alpha, _ = render_view_fast(
             field, vertices, cam["K"], cam["camera_to_world"], cam["width"], cam["height"]
         )
         path = args.out / cam["name"] / f"{frame:05d}.png"

@@ -5,7 +5,7 @@
     dist, face, bary = grid.closest(points, limit)       # exact within limit (<= radius), else inf
     bound = grid.lower_bound(points)                     # never above the true distance
 
-Used by core/head_field.py for the radiance field's density and its sphere tracing.
+Used by core/field/shell.py for the radiance field's density and its sphere tracing.
 """
 
 from __future__ import annotations
@@ -13,7 +13,8 @@ from __future__ import annotations
 import numpy as np
 
 
-def _dot(a, b):
+def row_dot(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Row-by-row dot products of (n, 3) arrays: (n,)."""
     return np.einsum("nc,nc->n", a, b)
 
 
@@ -22,9 +23,9 @@ def closest_on_triangles(p: np.ndarray, a: np.ndarray, b: np.ndarray, c: np.ndar
     (all (n, 3)). Voronoi regions of the vertices, edges and face (Ericson, Real-Time Collision
     Detection, 5.1.5); degenerate triangles fall back to a vertex or an edge."""
     ab, ac = b - a, c - a
-    d1, d2 = _dot(ab, p - a), _dot(ac, p - a)
-    d3, d4 = _dot(ab, p - b), _dot(ac, p - b)
-    d5, d6 = _dot(ab, p - c), _dot(ac, p - c)
+    d1, d2 = row_dot(ab, p - a), row_dot(ac, p - a)
+    d3, d4 = row_dot(ab, p - b), row_dot(ac, p - b)
+    d5, d6 = row_dot(ab, p - c), row_dot(ac, p - c)
     vc, vb, va = d1 * d4 - d3 * d2, d5 * d2 - d1 * d6, d3 * d6 - d5 * d4
     with np.errstate(divide="ignore", invalid="ignore"):
         s_ab = d1 / (d1 - d3)
@@ -51,8 +52,8 @@ def closest_on_triangles(p: np.ndarray, a: np.ndarray, b: np.ndarray, c: np.ndar
 def barycentric(p: np.ndarray, a: np.ndarray, b: np.ndarray, c: np.ndarray) -> np.ndarray:
     """Barycentric coordinates (n, 3) of p in the plane of (a, b, c) (outside the triangle too)."""
     v0, v1, v2 = b - a, c - a, p - a
-    d00, d01, d11 = _dot(v0, v0), _dot(v0, v1), _dot(v1, v1)
-    d20, d21 = _dot(v2, v0), _dot(v2, v1)
+    d00, d01, d11 = row_dot(v0, v0), row_dot(v0, v1), row_dot(v1, v1)
+    d20, d21 = row_dot(v2, v0), row_dot(v2, v1)
     den = np.where(np.abs(d00 * d11 - d01 * d01) > 1e-30, d00 * d11 - d01 * d01, 1e-30)
     v = (d11 * d20 - d01 * d21) / den
     w = (d00 * d21 - d01 * d20) / den
@@ -83,7 +84,7 @@ class TriangleGrid:
         lo = np.floor((tri.min(1) - reach - self.box_min) / cell).astype(np.int64).clip(0, self.dims - 1)
         hi = np.floor((tri.max(1) + reach - self.box_min) / cell).astype(np.int64).clip(0, self.dims - 1)
         normal = self.normal = face_normals_of(tri)
-        self._offset = _dot(tri[:, 0], normal)  # each plane: n . x = offset
+        self._offset = row_dot(tri[:, 0], normal)  # each plane: n . x = offset
         # Cells whose centre lies within `reach` of the triangle's plane, inside its grown box:
         # enumerate the columns along the normal's largest axis k, then the run of k in each.
         k = np.abs(normal).argmax(1)
@@ -160,7 +161,7 @@ class TriangleGrid:
         pair_tri = self.cell_tris[np.repeat(start - first, count) + np.arange(count.sum())]
         q = p[idx][pair_point]
         # the plane's distance bounds the triangle's from below: most pairs end there
-        plane = np.abs(_dot(q, self.normal[pair_tri]) - self._offset[pair_tri]) <= limit
+        plane = np.abs(row_dot(q, self.normal[pair_tri]) - self._offset[pair_tri]) <= limit
         d2 = np.full(len(q), np.inf)
         t = self.tri[pair_tri[plane]]
         bc = np.zeros((len(q), 3))
@@ -219,9 +220,9 @@ class TriangleGrid:
             pair_point = np.repeat(idx, count)
             pair_tri = self.cell_tris[np.repeat(start - first, count) + np.arange(count.sum())]
             q = p[pair_point]
-            plane2 = (_dot(q, self.normal[pair_tri]) - self._offset[pair_tri]) ** 2
+            plane2 = (row_dot(q, self.normal[pair_tri]) - self._offset[pair_tri]) ** 2
             box = np.maximum(np.maximum(self._tri_lo[pair_tri] - q, q - self._tri_hi[pair_tri]), 0.0)
-            lb2 = np.maximum(plane2, _dot(box, box))
+            lb2 = np.maximum(plane2, row_dot(box, box))
             bound[idx] = np.minimum(np.sqrt(np.minimum.reduceat(lb2, first)), self.radius)
         return bound
 

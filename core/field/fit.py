@@ -1,7 +1,7 @@
 """Fit the explicit texture T_E to captured images, in NumPy (NeP eq. 7 with T_I = 0).
 
 Away from silhouettes the core's colour at a pixel is alpha * T_E(uv), with uv one surface point
-(shell.surface_pixels; pixels at grazing angles and depth steps by the same plane model, an
+(render_fast.surface_pixels; pixels at grazing angles and depth steps by the same plane model, an
 approximation there), and T_E is sampled bilinearly: each such pixel of each training view is one
 linear equation in four texels. The texture is the least-squares solution of all of them
 plus a small smoothness term (the squared differences of neighbouring texels), which fills texels
@@ -20,7 +20,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..project import psnr  # noqa: F401  (the held-out score, with ssim below)
-from . import shell
+from .render_fast import render_view_fast, surface_pixels
+from .shell import HeadField, from_take
 
 
 @dataclass
@@ -41,12 +42,12 @@ class FitResult:
     iterations: int
 
 
-def _equations(head: shell.HeadField, views, size: int, min_alpha: float):
+def _equations(head: HeadField, views, size: int, min_alpha: float):
     """Rows of the bilinear system: texel ids (n, 4), weights (n, 4) (alpha folded in), targets (n, 3)."""
     ids, wts, rhs = [], [], []
     for view in views:
         h, w = view.image.shape[:2]
-        pix, face, bary, alpha = shell.surface_pixels(
+        pix, face, bary, alpha = surface_pixels(
             head, view.vertices, view.K, view.camera_to_world, w, h, doubtful=True
         )
         keep = alpha > min_alpha
@@ -77,7 +78,7 @@ def bilinear_taps(uv: np.ndarray, size: int):
 
 
 def fit_texture(
-    head: shell.HeadField,
+    head: HeadField,
     views,
     size: int = 512,
     smoothness: float = 0.02,
@@ -226,14 +227,14 @@ def fit_from_capture(
                 )
             view = View(vertices, cam["K"], cam["camera_to_world"], image, mask)
             (test if cam["name"] in held else train).append((frame, cam["name"], view))
-    blank = shell.from_take(take.faces, take.uvs, np.zeros((2, 2, 3), np.float32))
+    blank = from_take(take.faces, take.uvs, np.zeros((2, 2, 3), np.float32))
     result = fit_texture(blank, [v for _f, _c, v in train], size, smoothness, iterations, progress=progress)
-    fitted = shell.from_take(take.faces, take.uvs, result.texture)
-    truth = None if reference is None else shell.from_take(take.faces, take.uvs, reference)
+    fitted = from_take(take.faces, take.uvs, result.texture)
+    truth = None if reference is None else from_take(take.faces, take.uvs, reference)
     scores = []
     for frame, name, view in test:
         h, w = view.image.shape[:2]
-        colour, alpha, _ = shell.render_view_fast(fitted, view.vertices, view.K, view.camera_to_world, w, h)
+        colour, alpha, _ = render_view_fast(fitted, view.vertices, view.K, view.camera_to_world, w, h)
         head = (alpha > 0.01) | (view.mask > 0.01)
         score = {
             "frame": frame,
@@ -242,9 +243,7 @@ def fit_from_capture(
             "ssim": round(ssim(colour, view.image, head), 5),
         }
         if truth is not None:
-            colour, alpha, _ = shell.render_view_fast(
-                truth, view.vertices, view.K, view.camera_to_world, w, h
-            )
+            colour, alpha, _ = render_view_fast(truth, view.vertices, view.K, view.camera_to_world, w, h)
             head = (alpha > 0.01) | (view.mask > 0.01)
             score.update(
                 reference_psnr_db=round(psnr(colour, view.image, head), 3),
