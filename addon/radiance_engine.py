@@ -1,7 +1,7 @@
 """The "Head Take Radiance" render engine and the Preview operator: the NumPy radiance core in Blender.
 
 F12, headless renders and the Preview operator render the active camera on the current frame with
-core/head_field.py's rasterization-guided path, from the take's evaluated head (so live edits show)
+core/field/render_fast.py's rasterization-guided path, from the take's evaluated head (so live edits show)
 and its shared texture. Progress is reported as the doubtful pixels (silhouettes, depth steps) go
 through the dense path; Esc cancels them (they are left empty, and the render says so).
 """

@@ -93,7 +93,7 @@ FITTED_FILE = "fitted_texture.png"
 
 
 def fit_from_capture(settings, folder: Path, size: int, smoothness: float, progress=None) -> dict:
-    """Fit the radiance core's texture to a capture of this take (core/fit.py) on the capture's
+    """Fit the radiance core's texture to a capture of this take (core/field/fit.py) on the capture's
     training cameras; write it and fit.json into the capture folder, show it on the head, and
     return the report (held-out PSNR and SSIM)."""
     import json
