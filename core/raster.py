@@ -19,8 +19,12 @@ def rasterize(
 ):
     """Rasterize triangles.
 
-    points (N, 2) float pixel coordinates (x right, y down), faces (F, 3) int, depth (N,) optional
-    (smaller is nearer; without it the last triangle drawn wins, for non-overlapping layouts).
+    points (N, 2) float pixel coordinates (x right, y down), faces (F, 3) int, depth (N,) optional:
+    each point's depth along a perspective camera's axis (metres, > 0 in front). With depth, the
+    nearest triangle wins and depth and barycentrics are interpolated perspective-correctly (1 / z is
+    linear in screen space); a triangle with a vertex at or behind the camera plane is not drawn
+    (there is no near clipping: such a triangle's projection is mirrored). Without depth, for 2D
+    layouts, the last triangle drawn wins and barycentrics are the screen-space ones.
     Returns face (H, W) int32 (-1 where empty), bary (H, W, 3) float32, z (H, W) float32 (inf empty).
     """
     p = np.asarray(points, np.float64)
@@ -31,7 +35,8 @@ def rasterize(
     hi[:, 0] = np.minimum(hi[:, 0], width - 1)
     hi[:, 1] = np.minimum(hi[:, 1], height - 1)
     nx, ny = hi[:, 0] - lo[:, 0] + 1, hi[:, 1] - lo[:, 1] + 1
-    keep = np.flatnonzero((nx > 0) & (ny > 0))
+    in_front = np.ones(len(tri), bool) if zt is None else (zt > 0).all(axis=1)
+    keep = np.flatnonzero((nx > 0) & (ny > 0) & in_front)
     area = (tri[:, 1, 0] - tri[:, 0, 0]) * (tri[:, 2, 1] - tri[:, 0, 1]) - (tri[:, 2, 0] - tri[:, 0, 0]) * (
         tri[:, 1, 1] - tri[:, 0, 1]
     )
@@ -68,7 +73,9 @@ def rasterize(
             face_map[pix] = fid
             bary_map[pix] = bw
             continue
-        z = np.einsum("nk,nk->n", bw, zt[fid])
+        inv = bw / zt[fid]  # perspective-correct: weights over depth interpolate linearly on screen
+        z = 1.0 / inv.sum(1)
+        bw = inv * z[:, None]
         order = np.lexsort((z, pix))  # nearest first within each pixel
         pix, fid, bw, z = pix[order], fid[order], bw[order], z[order]
         first = np.ones(len(pix), bool)

@@ -56,6 +56,35 @@ def test_ssim_is_one_for_equal_images_and_falls_with_noise():
     assert 1.0 > noisy[0] > noisy[1] and noisy[1] < 0.9
 
 
+def test_ssim_counts_only_the_masks_pixels():
+    """Against SSIM written out by hand (Gaussian 11 x 11, sigma 1.5, the paper's constants),
+    averaged over a disk: black background shared by both images, inside the disk's bounding box,
+    must not raise the score."""
+    import cv2
+
+    rng = np.random.default_rng(1)
+    yy, xx = np.mgrid[:60, :80]
+    disk = (yy - 30) ** 2 + (xx - 40) ** 2 < 20**2
+    a = rng.random((60, 80, 3)) * disk[..., None]
+    b = np.clip(a + rng.normal(scale=0.1, size=a.shape), 0, 1) * disk[..., None]
+
+    def blur(x):
+        return cv2.GaussianBlur(x, (11, 11), 1.5)
+
+    c1, c2 = (0.01 * 255) ** 2, (0.03 * 255) ** 2
+    maps = []
+    for ch in range(3):
+        x, y = a[..., ch] * 255, b[..., ch] * 255
+        mx, my = blur(x), blur(y)
+        vx, vy, cxy = blur(x * x) - mx**2, blur(y * y) - my**2, blur(x * y) - mx * my
+        maps.append(((2 * mx * my + c1) * (2 * cxy + c2)) / ((mx**2 + my**2 + c1) * (vx + vy + c2)))
+    by_hand = np.stack(maps, -1)[disk].mean()
+    assert F.ssim(a, b, disk) == pytest.approx(by_hand, abs=1e-9)
+    assert F.ssim(a, b, disk) < F.ssim(a, b) - 0.02  # the background's free 1s are gone
+    with pytest.raises(ValueError, match="empty"):
+        F.ssim(a, b, np.zeros((60, 80), bool))
+
+
 def test_nothing_seen_is_a_clear_error(views):
     take, _texture, all_views = views
     blank = from_take(take.faces, take.uvs, np.zeros((2, 2, 3), np.float32))

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import cv2
 import numpy as np
 import pytest
 
@@ -52,7 +53,7 @@ def test_importance_samples_gather_at_a_surface():
 def test_a_ray_that_misses_the_box_has_no_alpha_and_a_sphere_renders_its_disk():
     def field(p):
         d = np.linalg.norm(p, axis=1) - 0.5
-        return volume.sdf_to_density(d, 0.001), np.ones((len(p), 3)) * 0.7
+        return volume.sdf_to_density(d, 0.001), (p + 0.6) / 1.2  # colour varies over space
 
     cam = arc_rig(count=1, width=40, height=30, distance=2.0, fov_degrees=40, target=(0, 0, 0))["cameras"][0]
     o, d = volume.camera_rays(cam["K"], cam["camera_to_world"], 40, 30)
@@ -73,39 +74,44 @@ def test_a_ray_that_misses_the_box_has_no_alpha_and_a_sphere_renders_its_disk():
     expected = np.einsum("rc,rc->r", -o[front], d[front]) - np.sqrt(0.25 - closest[front] ** 2)
     assert np.median(np.abs(depth[front] - expected)) < 0.002
     assert np.abs(depth[front] - expected).max() < 0.6 * 1.2 / 64  # within half a coarse bin
-    assert np.allclose(colour[front], 0.7 * alpha[front, None], atol=1e-6)
+    # premultiplied colour is the field's colour where the ray meets the sphere
+    surface = o[front] + expected[:, None] * d[front]
+    assert (alpha[front] > 0.999).all()
+    assert np.abs(colour[front] - (surface + 0.6) / 1.2 * alpha[front, None]).max() < 0.01
+
+
+BOX = np.array([[x, y, z] for x in (-0.1, 0.1) for y in (-0.1, 0.1) for z in (-0.1, 0.1)])
+
+
+def _box_field():
+    """A closed 0.2 m box (8 vertices, 12 outward faces) as a head field whose texture gives each
+    face its own colour: 16 blocks of 4 x 4 texels, each face's UVs at the centre of its block, so
+    bilinear lookups return the block's colour exactly. Returns the field and the (12, 3) colours."""
+    from headtake.core.field.shell import from_take
+
+    f = np.array(
+        [[0, 1, 3], [0, 3, 2], [4, 6, 7], [4, 7, 5], [0, 4, 5], [0, 5, 1]]
+        + [[2, 3, 7], [2, 7, 6], [0, 2, 6], [0, 6, 4], [1, 5, 7], [1, 7, 3]]
+    )
+    centre = BOX[f].mean(1)
+    n = np.cross(BOX[f[:, 1]] - BOX[f[:, 0]], BOX[f[:, 2]] - BOX[f[:, 0]])
+    f = np.where((np.einsum("fc,fc->f", n, centre) < 0)[:, None], f[:, ::-1], f)
+    colours = np.random.default_rng(3).uniform(0.1, 0.9, (16, 3)).astype(np.float32)
+    texture = np.repeat(np.repeat(colours.reshape(4, 4, 3), 4, 0), 4, 1)
+    block = np.arange(len(f))
+    uv_centre = np.stack([(block % 4 + 0.5) / 4, (block // 4 + 0.5) / 4], 1)
+    uvs = np.repeat(uv_centre[:, None], 3, 1).astype(np.float32)
+    return from_take(f, uvs, texture, width=0.0005), f
 
 
 def test_a_take_field_renders_its_mesh():
-    """A closed box mesh as a head field: its silhouette matches the rasterized mesh, its colour
-    is the texture (premultiplied)."""
+    """A closed box mesh as a head field: its silhouette matches the rasterized mesh, and each
+    pixel's colour is the colour of the face the rasterizer sees there (premultiplied)."""
     from headtake.core import raster
     from headtake.core.field.render_dense import render_view
-    from headtake.core.field.shell import from_take
 
-    v = np.array([[x, y, z] for x in (-0.1, 0.1) for y in (-0.1, 0.1) for z in (-0.1, 0.1)])
-    f = np.array(
-        [
-            [0, 1, 3],
-            [0, 3, 2],
-            [4, 6, 7],
-            [4, 7, 5],
-            [0, 4, 5],
-            [0, 5, 1],
-            [2, 3, 7],
-            [2, 7, 6],
-            [0, 2, 6],
-            [0, 6, 4],
-            [1, 5, 7],
-            [1, 7, 3],
-        ]
-    )
-    # outward winding for every face
-    centre = v[f].mean(1)
-    n = np.cross(v[f[:, 1]] - v[f[:, 0]], v[f[:, 2]] - v[f[:, 0]])
-    f = np.where((np.einsum("fc,fc->f", n, centre) < 0)[:, None], f[:, ::-1], f)
-    uvs = np.full((len(f), 3, 2), 0.5, np.float32)
-    field = from_take(f, uvs, np.full((8, 8, 3), 0.3, np.float32), width=0.0005)
+    field, f = _box_field()
+    v = BOX
     cam = arc_rig(
         count=1,
         width=32,
@@ -118,10 +124,38 @@ def test_a_take_field_renders_its_mesh():
     )["cameras"][0]
     colour, alpha, _ = render_view(field.frame(v), cam["K"], cam["camera_to_world"], 32, 24)
     px, z = project(v, cam["K"], cam["camera_to_world"])
-    covered = raster.rasterize(px, f, 24, 32, depth=z)[0] >= 0
+    seen = raster.rasterize(px, f, 24, 32, depth=z)[0]
+    covered = seen >= 0
     got = alpha > 0.5
     assert (got & covered).sum() / (got | covered).sum() > 0.9
-    assert np.allclose(colour[got], 0.3 * alpha[got, None], atol=1e-4)
+    # away from edges, where a pixel's samples may fall on two faces
+    ring = np.ones((3, 3), np.uint8)
+    faces = seen.astype(np.float32)
+    same = (cv2.dilate(faces, ring) == faces) & (cv2.erode(faces, ring) == faces)
+    inner = same & (alpha > 0.99) & (seen >= 0)
+    assert inner.sum() > 40
+    want = field.colour_at(seen[inner], np.full((inner.sum(), 3), 1 / 3)) * alpha[inner, None]
+    assert np.abs(colour[inner] - want).max() < 1e-3
+    assert len(np.unique(seen[inner])) >= 3  # several faces, several colours
+
+
+def test_a_camera_facing_away_renders_nothing():
+    """The box is 1 m behind the camera: both renderers leave every pixel empty (the fast path
+    once drew the box mirrored, its projection taken through the camera)."""
+    from headtake.core.cameras import look_at
+    from headtake.core.field.render_dense import render_view
+    from headtake.core.field.render_fast import render_view_fast
+
+    field, _f = _box_field()
+    K = np.array([[40.0, 0, 15.5], [0, 40.0, 11.5], [0, 0, 1]])
+    away = look_at((0.0, -1.0, 0.0), (0.0, -2.0, 0.0))
+    toward = look_at((0.0, -1.0, 0.0), (0.0, 0.0, 0.0))
+    for render in (render_view_fast, render_view):
+        args = (field, BOX) if render is render_view_fast else (field.frame(BOX),)
+        _c, alpha_away, _d = render(*args, K, away, 32, 24)
+        _c, alpha_toward, _d = render(*args, K, toward, 32, 24)
+        assert (alpha_away == 0).all(), render.__name__
+        assert (alpha_toward > 0.5).sum() > 50, render.__name__  # the same box, faced, is seen
 
 
 def test_field_files_round_trip_and_refuse_bad_ones(tmp_path):

@@ -20,6 +20,39 @@ def test_rasterizer_covers_a_triangle_and_keeps_the_nearest():
     assert np.allclose(bary[3, 2], [1 - 5 / 9, 2 / 9, 3 / 9])
 
 
+def test_raster_depth_and_barycentrics_are_perspective_correct():
+    """A steeply tilted triangle seen in perspective: each covered pixel's depth and barycentric
+    point equal the exact intersection of that pixel's ray with the triangle's plane."""
+    from headtake.core.cameras import look_at
+
+    K = np.array([[60.0, 0, 31.5], [0, 60.0, 23.5], [0, 0, 1]])
+    c2w = look_at((0.0, -1.0, 0.0), (0.0, 0.0, 0.0))
+    tri = np.array([[-0.3, -0.6, -0.3], [0.3, -0.6, -0.3], [0.0, 3.0, 0.4]])  # 0.4 m to 4 m away
+    px, z = project(tri, K, c2w)
+    face, bary, zmap = raster.rasterize(px, np.array([[0, 1, 2]]), 48, 64, depth=z)
+    ys, xs = np.nonzero(face == 0)
+    assert len(ys) > 200
+    rays = np.stack([(xs - K[0, 2]) / K[0, 0], (ys - K[1, 2]) / K[1, 1], np.ones(len(xs))], 1)
+    rays_w = rays @ c2w[:3, :3].T  # camera z = 1 along each ray
+    n = np.cross(tri[1] - tri[0], tri[2] - tri[0])
+    t = ((tri[0] - c2w[:3, 3]) @ n) / (rays_w @ n)  # the plane's depth along each pixel's ray
+    assert np.allclose(zmap[ys, xs], t, rtol=1e-5)
+    points = bary[ys, xs].astype(np.float64) @ tri
+    assert np.allclose(points, c2w[:3, 3] + t[:, None] * rays_w, atol=1e-5)
+
+
+def test_a_triangle_behind_the_camera_is_not_drawn():
+    K = np.array([[40.0, 0, 15.5], [0, 40.0, 11.5], [0, 0, 1]])
+    from headtake.core.cameras import look_at
+
+    c2w = look_at((0.0, -1.0, 0.0), (0.0, -2.0, 0.0))  # facing away
+    tri = np.array([[-0.2, 0.0, -0.2], [0.2, 0.0, -0.2], [0.0, 0.0, 0.2]])  # 1 m behind it
+    px, z = project(tri, K, c2w)
+    assert (z < 0).all() and ((px >= 0) & (px < [32, 24])).all()  # it would project on screen
+    face, _bary, zmap = raster.rasterize(px, np.array([[0, 1, 2]]), 24, 32, depth=z)
+    assert (face == -1).all() and np.isinf(zmap).all()
+
+
 def test_quality_of_a_perfect_layout_is_perfect():
     v = np.array([[0, 0, 0], [1, 0, 0], [1, 1, 0], [0, 1, 0.0]])
     f = np.array([[0, 1, 2], [0, 2, 3]])

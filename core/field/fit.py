@@ -148,19 +148,23 @@ def _laplacian(x: np.ndarray, size: int) -> np.ndarray:
 
 
 def ssim(a: np.ndarray, b: np.ndarray, mask: np.ndarray | None = None) -> float:
-    """Mean SSIM (Wang et al. 2004, OpenCV's quality module: 11 x 11 Gaussian window) over the
-    channels, on the bounding box of mask (the whole image without one)."""
+    """Mean SSIM (Wang et al. 2004, OpenCV's quality module: 11 x 11 Gaussian window, sigma 1.5)
+    over the channels and over the pixels of mask (H, W) (every pixel without one). The SSIM map is
+    computed on the whole image; only the mean is restricted, so background a mask leaves out never
+    counts, however much of the mask's bounding box it fills."""
     import cv2
 
     a, b = np.asarray(a, np.float64), np.asarray(b, np.float64)
-    if mask is not None and mask.any():
-        ys, xs = np.nonzero(mask)
-        a = a[ys.min() : ys.max() + 1, xs.min() : xs.max() + 1]
-        b = b[ys.min() : ys.max() + 1, xs.min() : xs.max() + 1]
-    score, _map = cv2.quality.QualitySSIM_compute(
+    _score, ssim_map = cv2.quality.QualitySSIM_compute(
         np.ascontiguousarray(a * 255.0), np.ascontiguousarray(b * 255.0)
     )
-    return float(np.mean(score[: a.shape[2] if a.ndim == 3 else 1]))
+    ssim_map = ssim_map.reshape(*a.shape[:2], -1)[..., : a.shape[2] if a.ndim == 3 else 1]
+    if mask is None:
+        return float(ssim_map.mean())
+    inside = np.asarray(mask) > 0
+    if not inside.any():
+        raise ValueError("ssim: the mask is empty")
+    return float(ssim_map[inside].mean())
 
 
 def fit_from_capture(

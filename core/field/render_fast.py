@@ -47,14 +47,19 @@ def _classify(head: HeadField, v: np.ndarray, K, camera_to_world, width: int, he
     vp, vz = cam_math.project(v, K, camera_to_world)
     face = raster.rasterize(vp, head.faces, height, width, depth=vz)[0]
     o, d = volume.camera_rays(K, camera_to_world, width, height)
-    hit = (face >= 0).ravel()
-    f = face.ravel()[hit]
+    face = face.ravel()
+    hit = face >= 0
+    f = face[hit]
     n = face_normals(v, head.faces)[f]
-    a = v[head.faces[f, 0]]
     dn = row_dot(d[hit], n)
     t_hit = np.full(height * width, np.inf)
     with np.errstate(divide="ignore", invalid="ignore"):
-        t_hit[hit] = row_dot(a - o[hit], n) / dn  # the exact ray-plane crossing
+        t_hit[hit] = row_dot(v[head.faces[f, 0]] - o[hit], n) / dn  # the exact ray-plane crossing
+    ahead = t_hit[hit] > 0  # a crossing behind the camera is not a hit
+    if not ahead.all():
+        gone = np.flatnonzero(hit)[~ahead]
+        face[gone], hit[gone], t_hit[gone] = -1, False, np.inf
+        f, n, dn = f[ahead], n[ahead], dn[ahead]
     cos = np.zeros(height * width)
     cos[hit] = np.abs(dn)
 
@@ -91,7 +96,7 @@ def _classify(head: HeadField, v: np.ndarray, K, camera_to_world, width: int, he
     # a surface within w (under a pixel) of a ray shows in that pixel's or a neighbour's rasterization
     dense = (doubt_img & H_) | (near_hit & ~H_)
     plane = H_ & ~dense
-    return _Pixels(face.ravel(), o, d, t_hit, cos, normal, plane, dense, vp, vz)
+    return _Pixels(face, o, d, t_hit, cos, normal, plane, dense, vp, vz)
 
 
 def render_view_fast(
