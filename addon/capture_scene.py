@@ -16,7 +16,7 @@ from pathlib import Path
 import bpy
 import numpy as np
 
-from ..core import calibration, capture
+from ..core import atomic, calibration, capture
 from ..core.rig import write_rig
 from . import rig_objects
 from .take_objects import PART_ATTRIBUTE
@@ -400,10 +400,8 @@ def _write_calibrations(
 ) -> None:
     write_rig(rig, out / "rig.json")
     if part_names and "parts" in cs.outputs:
-        import json
-
         names = {"0": "background", **{str(i + 1): n for i, n in enumerate(part_names.split(","))}}
-        (out / "parts.json").write_text(json.dumps(names, indent=1) + "\n")
+        atomic.write_json(out / "parts.json", names)
     calibration.write_opencv(rig, out / "cameras.yaml")
     span = max(frame_count - 1, 1)
     by_split = {"train": [], "test": []}

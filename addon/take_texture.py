@@ -7,7 +7,7 @@ from pathlib import Path
 import bpy
 import numpy as np
 
-from ..core import pc2, texture_io
+from ..core import atomic, pc2, texture_io
 from ..core import project as proj
 from ..core.errors import TakeError
 from ..core.rig import load_rig
@@ -96,7 +96,6 @@ def fit_from_capture(settings, folder: Path, size: int, smoothness: float, progr
     """Fit the radiance core's texture to a capture of this take (core/fit.py) on the capture's
     training cameras; write it and fit.json into the capture folder, show it on the head, and
     return the report (held-out PSNR and SSIM)."""
-    import json
     from types import SimpleNamespace
 
     from ..core import fit
@@ -107,9 +106,7 @@ def fit_from_capture(settings, folder: Path, size: int, smoothness: float, progr
     take = SimpleNamespace(vertices=_TakeFrames(settings), faces=tex.mesh_faces(mesh), uvs=tex.get_uvs(mesh))
     result, report = fit.fit_from_capture(folder, take, size, smoothness, progress=progress)
     out = texture_io.write_texture(folder / FITTED_FILE, result.texture, 8)
-    tmp = folder / "fit.json.partial"
-    tmp.write_text(json.dumps(report, indent=2) + "\n")
-    tmp.replace(folder / "fit.json")
+    atomic.write_json(folder / "fit.json", report, indent=2)
     image = tex.image_from_pixels(f"{settings.take_name} fitted", result.texture)
     tex.use_material(
         settings, tex.textured_material(f"{settings.take_name} fitted", image, mesh.uv_layers.active.name)

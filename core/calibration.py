@@ -12,12 +12,11 @@ use the continuous convention (the image centre is w / 2), that is OpenCV's cx +
 
 from __future__ import annotations
 
-import json
-import os
 from pathlib import Path
 
 import numpy as np
 
+from . import atomic
 from .errors import TakeError
 
 FLIP = np.diag([1.0, -1.0, -1.0, 1.0])
@@ -27,22 +26,26 @@ def write_opencv(rig: dict, path: str | Path) -> Path:
     import cv2
 
     path = Path(path)
-    tmp = path.with_name(path.stem + ".partial" + path.suffix)
-    fs = cv2.FileStorage(str(tmp), cv2.FILE_STORAGE_WRITE)
     cams = rig["cameras"]
-    fs.write("camera_count", len(cams))
-    fs.write("camera_names", "\n".join(c["name"] for c in cams))
-    for i, c in enumerate(cams):
-        c2w = np.asarray(c["camera_to_world"], np.float64)
-        R = c2w[:3, :3].T
-        t = -R @ c2w[:3, 3]
-        fs.write(f"camera_{i}_K", np.asarray(c["K"], np.float64))
-        fs.write(f"camera_{i}_R", R)
-        fs.write(f"camera_{i}_t", t.reshape(3, 1))
-        fs.write(f"camera_{i}_dist", np.asarray(c.get("distortion") or [0.0] * 5, np.float64).reshape(1, -1))
-        fs.write(f"camera_{i}_size", np.array([[c["width"], c["height"]]], np.float64))
-    fs.release()
-    os.replace(tmp, path)
+    with atomic.temporary_path(path) as tmp:  # the suffix (.yaml, .json) picks FileStorage's format
+        fs = cv2.FileStorage(str(tmp), cv2.FILE_STORAGE_WRITE)
+        if not fs.isOpened():
+            raise OSError(f"{path}: cannot open for writing")
+        try:
+            fs.write("camera_count", len(cams))
+            fs.write("camera_names", "\n".join(c["name"] for c in cams))
+            for i, c in enumerate(cams):
+                c2w = np.asarray(c["camera_to_world"], np.float64)
+                R = c2w[:3, :3].T
+                t = -R @ c2w[:3, 3]
+                dist = np.asarray(c.get("distortion") or [0.0] * 5, np.float64).reshape(1, -1)
+                fs.write(f"camera_{i}_K", np.asarray(c["K"], np.float64))
+                fs.write(f"camera_{i}_R", R)
+                fs.write(f"camera_{i}_t", t.reshape(3, 1))
+                fs.write(f"camera_{i}_dist", dist)
+                fs.write(f"camera_{i}_size", np.array([[c["width"], c["height"]]], np.float64))
+        finally:
+            fs.release()
     return path
 
 
@@ -120,10 +123,7 @@ def write_transforms(frames: list[dict], path: str | Path, extra: dict | None = 
         doc.update({k: frames[0][k] for k in keys})
     doc.update(extra or {})
     doc["frames"] = frames
-    tmp = path.with_name(path.name + ".partial")
-    tmp.write_text(json.dumps(doc, indent=1) + "\n")
-    os.replace(tmp, path)
-    return path
+    return atomic.write_json(path, doc)
 
 
 def cameras_from_transforms(doc: dict) -> dict:

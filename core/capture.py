@@ -21,12 +21,12 @@ fixed order; shard i of N takes jobs i, i + N, i + 2N, ...
 from __future__ import annotations
 
 import hashlib
-import json
-import os
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
 import numpy as np
+
+from . import atomic
 
 OUTPUTS = ("images", "masks", "depth", "normals", "uv")
 FORMAT = "headtake.capture"
@@ -167,11 +167,7 @@ def write_manifest(
         "versions": versions,
         "files": {p.relative_to(root).as_posix(): sha256(p) for p in sorted(files)},
     }
-    path = root / name
-    tmp = path.with_name(path.name + ".partial")
-    tmp.write_text(json.dumps(doc, indent=1) + "\n")
-    os.replace(tmp, path)
-    return path
+    return atomic.write_json(root / name, doc)
 
 
 def job_seed(seed: int, frame: int, camera: str) -> int:

@@ -6,11 +6,12 @@ float32 start frame, float32 sample rate, int32 sample count, then samples x poi
 
 from __future__ import annotations
 
-import os
 import struct
 from pathlib import Path
 
 import numpy as np
+
+from . import atomic
 
 SIGNATURE = b"POINTCACHE2\0"
 _HEADER = struct.Struct("<12siiffi")
@@ -21,19 +22,12 @@ def write_pc2(path: str | Path, vertices: np.ndarray, chunk_frames: int = 64) ->
 
     Frames are written in chunks, so a memory-mapped input is streamed, never copied whole.
     """
-    path = Path(path)
     frames, points, _ = vertices.shape
-    tmp = path.with_name(path.name + ".partial")
-    try:
-        with open(tmp, "wb") as f:
-            f.write(_HEADER.pack(SIGNATURE, 1, points, 0.0, 1.0, frames))
-            for start in range(0, frames, chunk_frames):
-                block = np.ascontiguousarray(vertices[start : start + chunk_frames], dtype="<f4")
-                f.write(block.tobytes())
-        os.replace(tmp, path)
-    finally:
-        if tmp.exists():
-            tmp.unlink()
+    with atomic.open_for_write(path) as f:
+        f.write(_HEADER.pack(SIGNATURE, 1, points, 0.0, 1.0, frames))
+        for start in range(0, frames, chunk_frames):
+            block = np.ascontiguousarray(vertices[start : start + chunk_frames], dtype="<f4")
+            f.write(block.tobytes())
 
 
 def read_pc2(path: str | Path) -> np.ndarray:

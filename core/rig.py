@@ -18,6 +18,7 @@ from pathlib import Path
 
 import numpy as np
 
+from . import atomic
 from .errors import TakeError
 
 FORMAT_NAME = "headtake.rig"
@@ -94,7 +95,8 @@ def _matrix(value, shape, what, path) -> np.ndarray:
     return m
 
 
-def write_rig(rig: dict, path: str | Path) -> None:
+def rig_document(rig: dict) -> dict:
+    """The rig.json document of `rig` (as load_rig returns it): plain lists, ready for JSON."""
     cams = [
         {
             "name": c["name"],
@@ -106,7 +108,9 @@ def write_rig(rig: dict, path: str | Path) -> None:
         }
         for c in rig["cameras"]
     ]
-    Path(path).write_text(
-        json.dumps({"format": FORMAT_NAME, "format_version": 1, "cameras": cams}, indent=1) + "\n",
-        encoding="utf-8",
-    )
+    return {"format": FORMAT_NAME, "format_version": 1, "cameras": cams}
+
+
+def write_rig(rig: dict, path: str | Path) -> None:
+    """Write `rig` (as load_rig returns it) to `path` atomically."""
+    atomic.write_json(path, rig_document(rig))

@@ -29,6 +29,7 @@ from pathlib import Path
 
 import numpy as np
 
+from . import atomic
 from .errors import TakeError
 
 FORMAT_NAME = "headtake.take"
@@ -475,10 +476,10 @@ def write_take(take: Take, folder: str | Path, texture_bytes: bytes | None = Non
     """Write `take` as a take folder (vertices as .npy) and return the take.json path.
 
     The texture is copied from `take.texture` unless `texture_bytes` (an encoded image) is given.
-    take.json is written last, so a folder with a take.json is complete.
+    Every file is written atomically (core/atomic.py); take.json and rig.json are serialised before
+    any file is written, and take.json is written last, so a folder with a take.json is complete.
     """
     folder = Path(folder)
-    folder.mkdir(parents=True, exist_ok=True)
     meta = {
         "format": FORMAT_NAME,
         "format_version": FORMAT_VERSION,
@@ -490,48 +491,46 @@ def write_take(take: Take, folder: str | Path, texture_bytes: bytes | None = Non
         "vertices": "vertices.npy",
         "faces": "faces.npy",
     }
-    _save_npy(folder / "vertices.npy", np.asarray(take.vertices, dtype=np.float32))
-    _save_npy(folder / "faces.npy", np.asarray(take.faces, dtype=np.int32))
-    if take.uvs is not None:
-        _save_npy(folder / "uvs.npy", np.asarray(take.uvs, dtype=np.float32))
-        meta["uvs"] = "uvs.npy"
-    if take.stable_vertices is not None:
-        _save_npy(folder / "stable_vertices.npy", np.asarray(take.stable_vertices, dtype=np.int32))
-        meta["stable_vertices"] = "stable_vertices.npy"
-    if take.free_control_points is not None:
-        _save_npy(folder / "free_control_points.npy", np.asarray(take.free_control_points, np.float32))
-        meta["free_control_points"] = "free_control_points.npy"
+    arrays = {
+        "vertices.npy": np.asarray(take.vertices, dtype=np.float32),
+        "faces.npy": np.asarray(take.faces, dtype=np.int32),
+    }
+    for key, value, dtype in (
+        ("uvs", take.uvs, np.float32),
+        ("stable_vertices", take.stable_vertices, np.int32),
+        ("free_control_points", take.free_control_points, np.float32),
+    ):
+        if value is not None:
+            arrays[f"{key}.npy"] = np.asarray(value, dtype=dtype)
+            meta[key] = f"{key}.npy"
+    texture = None
     if texture_bytes is not None or take.texture is not None:
         suffix = ".png" if take.texture is None else Path(take.texture).suffix.lower()
-        target = folder / f"texture{suffix}"
         data = texture_bytes if texture_bytes is not None else Path(take.texture).read_bytes()
-        _atomic_write(target, data)
-        meta["texture"] = target.name
+        texture = (f"texture{suffix}", data)
+        meta["texture"] = texture[0]
     if take.parts is not None:
-        _save_npy(folder / "parts.npy", np.asarray(take.parts["labels"], np.uint8))
+        arrays["parts.npy"] = np.asarray(take.parts["labels"], np.uint8)
         meta["parts"] = {"names": list(take.parts["names"]), "labels": "parts.npy"}
+    rig_text = None
     if take.rig is not None:
-        from .rig import write_rig
+        from .rig import rig_document
 
-        write_rig(take.rig, folder / "rig.json")
+        rig_text = json.dumps(rig_document(take.rig), indent=1) + "\n"
         meta["rig"] = "rig.json"
     meta["control_points"] = [
         {"name": cp.name, "group": cp.group, "vertex": cp.vertex, "radius": cp.radius}
         for cp in take.control_points
     ]
     meta.update(take.extra)
-    _atomic_write(folder / TAKE_FILE, (json.dumps(meta, indent=1) + "\n").encode("utf-8"))
+    take_text = json.dumps(meta, indent=1) + "\n"  # a value JSON cannot hold fails here, before any file
+
+    folder.mkdir(parents=True, exist_ok=True)
+    for name, array in arrays.items():
+        atomic.write_npy(folder / name, array)
+    if texture is not None:
+        atomic.write_bytes(folder / texture[0], texture[1])
+    if rig_text is not None:
+        atomic.write_text(folder / "rig.json", rig_text)
+    atomic.write_text(folder / TAKE_FILE, take_text)
     return folder / TAKE_FILE
-
-
-def _save_npy(path: Path, array: np.ndarray) -> None:
-    tmp = path.with_name(path.name + ".partial")
-    with open(tmp, "wb") as f:
-        np.save(f, np.ascontiguousarray(array), allow_pickle=False)
-    os.replace(tmp, path)
-
-
-def _atomic_write(path: Path, data: bytes) -> None:
-    tmp = path.with_name(path.name + ".partial")
-    tmp.write_bytes(data)
-    os.replace(tmp, path)

@@ -2,15 +2,16 @@
 
 Arrays are (H, W, C) with row 0 at the top. Float arrays are linear-light or display values as
 the caller means them; integer files are written from [0, 1] floats or uint8 / uint16 as given.
-Writes go to a temporary file first, then replace the target.
+Writes go through core/atomic.py: a temporary file first, then it replaces the target.
 """
 
 from __future__ import annotations
 
-import os
 from pathlib import Path
 
 import numpy as np
+
+from . import atomic
 
 FORMATS = {(".png", 8): "uint8", (".png", 16): "uint16", (".exr", 16): "half", (".exr", 32): "float"}
 
@@ -43,16 +44,15 @@ def write_texture(path: str | Path, pixels: np.ndarray, bits: int | None = None)
     spec.attribute("DateTime", "")  # no timestamp: the same pixels give the same bytes
     if suffix == ".exr":
         spec.attribute("compression", "zip")
-    tmp = path.with_name(path.name + ".partial" + suffix)
-    out = oiio.ImageOutput.create(str(tmp))
-    if out is None or not out.open(str(tmp), spec):
-        raise OSError(f"{path}: cannot open for writing: {oiio.geterror()}")
-    try:
-        if not out.write_image(data):
-            raise OSError(f"{path}: write failed: {out.geterror()}")
-    finally:
-        out.close()
-    os.replace(tmp, path)
+    with atomic.temporary_path(path) as tmp:  # the temporary keeps the suffix OIIO picks the format by
+        out = oiio.ImageOutput.create(str(tmp))
+        if out is None or not out.open(str(tmp), spec):
+            raise OSError(f"{path}: cannot open for writing: {oiio.geterror()}")
+        try:
+            if not out.write_image(data):
+                raise OSError(f"{path}: write failed: {out.geterror()}")
+        finally:
+            out.close()
     return path
 
 

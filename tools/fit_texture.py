@@ -35,7 +35,7 @@ def main(argv=None) -> int:
     import package
 
     package.load()
-    from headtake.core import fit
+    from headtake.core import atomic, fit
     from headtake.core.errors import TakeError
     from headtake.core.take import load_take
     from headtake.core.texture_io import read_texture, write_texture
@@ -59,7 +59,7 @@ def main(argv=None) -> int:
     report["seconds"] = round(time.perf_counter() - start, 2)
     out = args.out or args.capture / "fitted_texture.png"
     write_texture(out, result.texture, bits=8)
-    (out.parent / "fit.json").write_text(json.dumps(report, indent=2) + "\n")
+    atomic.write_json(out.parent / "fit.json", report, indent=2)
     print(
         f"fitted {args.size}^2 from {report['training_views']} views ({report['equations']} pixels) "
         f"in {report['seconds']} s -> {out}"

@@ -89,9 +89,7 @@ def main(argv=None) -> int:
         )
         path = args.out / cam["name"] / f"{frame:05d}.png"
         path.parent.mkdir(parents=True, exist_ok=True)
-        tmp = path.with_name(path.stem + ".partial.png")
-        write_texture(tmp, np.concatenate([colour, alpha[..., None]], -1).astype(np.float32), bits=8)
-        tmp.replace(path)
+        write_texture(path, np.concatenate([colour, alpha[..., None]], -1).astype(np.float32), bits=8)
         print(
             f"radiance: {n}/{total} frame {frame:05d} camera {cam['name']} "
             f"({(time.perf_counter() - start) / n:.2f} s per image)",

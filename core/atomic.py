@@ -1,0 +1,93 @@
+"""Atomic file writes: every file Head Take writes goes through here.
+
+A writer writes a temporary file in the target's folder (named `<name>.<random>.partial<suffix>`,
+so `core/capture.remove_partials` finds leftovers of a killed process), flushes and fsyncs it, then
+renames it over the target with `os.replace`. A file that exists under its real name is therefore
+complete, an existing file is only ever replaced whole, and a writer that fails part-way (an
+unserialisable value, a full disk, an exception from the caller) removes its temporary and leaves
+the target as it was.
+
+    write_bytes(path, data)            encoded bytes
+    write_text(path, text)             UTF-8 text
+    write_json(path, obj, indent=1)    JSON, serialised before any file is opened
+    write_npy(path, array)             one .npy array, allow_pickle=False
+    with open_for_write(path) as f:    a binary file object, for streamed writers (PC2, .npz)
+    with temporary_path(path) as tmp:  a path, for libraries that open files by name (OIIO, cv2)
+"""
+
+from __future__ import annotations
+
+import contextlib
+import json
+import os
+import uuid
+from collections.abc import Iterator
+from pathlib import Path
+from typing import BinaryIO
+
+import numpy as np
+
+PARTIAL = ".partial"  # every temporary's name holds this, then the target's own suffix
+
+
+def _reserve_temporary(path: Path) -> tuple[Path, int]:
+    """A new temporary beside `path` (same folder, so the rename stays on one file system)."""
+    tmp = path.with_name(f"{path.name}.{uuid.uuid4().hex[:8]}{PARTIAL}{path.suffix}")
+    # 0o666 less the umask, as open() would give; O_EXCL: never share a temporary with another writer
+    fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL | getattr(os, "O_BINARY", 0), 0o666)
+    return tmp, fd
+
+
+@contextlib.contextmanager
+def open_for_write(path: str | Path) -> Iterator[BinaryIO]:
+    """A binary file that becomes `path` when the block ends without an exception."""
+    path = Path(path)
+    tmp, fd = _reserve_temporary(path)
+    try:
+        with os.fdopen(fd, "wb") as f:
+            yield f
+            f.flush()
+            os.fsync(f.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        tmp.unlink(missing_ok=True)
+        raise
+
+
+@contextlib.contextmanager
+def temporary_path(path: str | Path) -> Iterator[Path]:
+    """A temporary path (same suffix as `path`) for a library to write by name; renamed to `path`
+    when the block ends without an exception."""
+    path = Path(path)
+    tmp, fd = _reserve_temporary(path)
+    os.close(fd)
+    try:
+        yield tmp
+        with open(tmp, "r+b") as f:  # the library closed its own handle: sync through a new one
+            os.fsync(f.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        tmp.unlink(missing_ok=True)
+        raise
+
+
+def write_bytes(path: str | Path, data: bytes) -> Path:
+    with open_for_write(path) as f:
+        f.write(data)
+    return Path(path)
+
+
+def write_text(path: str | Path, text: str) -> Path:
+    return write_bytes(path, text.encode("utf-8"))
+
+
+def write_json(path: str | Path, obj, indent: int | None = 1) -> Path:
+    """`obj` as JSON with a final newline. A value JSON cannot hold raises before any file is made."""
+    return write_text(path, json.dumps(obj, indent=indent) + "\n")
+
+
+def write_npy(path: str | Path, array: np.ndarray) -> Path:
+    """One array as .npy; object arrays are refused (allow_pickle=False), leaving nothing behind."""
+    with open_for_write(path) as f:
+        np.save(f, np.ascontiguousarray(array), allow_pickle=False)
+    return Path(path)
