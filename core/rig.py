@@ -12,7 +12,6 @@ World units are metres, the take's axes (+Z up).
 
 from __future__ import annotations
 
-import json
 import math
 from pathlib import Path
 
@@ -27,11 +26,10 @@ FORMAT_NAME = "headtake.rig"
 def load_rig(path: str | Path) -> dict:
     """Read and validate a rig.json; returns {"cameras": [{name, width, height, K, camera_to_world, distortion}]}
     with K (3, 3) and camera_to_world (4, 4) as float64 arrays."""
+    from .take import read_json
+
     path = Path(path)
-    try:
-        meta = json.loads(path.read_text(encoding="utf-8"))
-    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
-        raise TakeError(f"cannot read rig: {exc}", path) from None
+    meta = read_json(path)
     if not isinstance(meta, dict) or meta.get("format") != FORMAT_NAME:
         raise TakeError(f"not a rig file: 'format' must be {FORMAT_NAME!r}", path)
     cams = meta.get("cameras")

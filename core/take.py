@@ -46,6 +46,7 @@ CONTROL_GROUPS = (
     "inner_face",
     "other",
 )
+MAX_JSON_DEPTH = 32  # take.json needs 3; deeper nesting is refused, so every writer can write it back
 _FRAME_PATTERN = re.compile(r"^[^{}]*\{frame(:0?[1-9]d)?\}[^{}]*$")
 _MESH_SUFFIXES = (".obj", ".ply")
 
@@ -112,7 +113,7 @@ def load_take(folder: str | Path, check_finite: bool = True) -> Take:
     meta_path = folder / TAKE_FILE
     if not meta_path.is_file():
         raise TakeError("no take.json here: a take folder needs one", folder)
-    meta = _read_json(meta_path)
+    meta = read_json(meta_path)
     if not isinstance(meta, dict):
         raise TakeError("top level must be a JSON object", meta_path)
 
@@ -138,18 +139,21 @@ def load_take(folder: str | Path, check_finite: bool = True) -> Take:
         raise TakeError("'name' must be a non-empty string", meta_path)
 
     faces_path = _member(folder, meta, "faces", meta_path)
-    faces = _load_array(faces_path, kind="i", ndim=2, last=3, what="faces")
-    faces = faces.astype(np.int32, copy=False)
-    if len(faces) == 0:
+    raw_faces = _load_array(faces_path, kind="i", ndim=2, last=3, what="faces")
+    if len(raw_faces) == 0:
         raise TakeError("no faces", faces_path)
-    bad = np.flatnonzero((faces < 0).any(1) | (faces >= vertex_count).any(1))
+    # Checked in the file's own dtype: a cast first would wrap uint64 or large int64 indices.
+    outside = _outside(raw_faces, vertex_count)
+    bad = np.flatnonzero(outside.any(1))
     if len(bad):
         f = int(bad[0])
+        index = int(raw_faces[f][outside[f]][0])
         raise TakeError(
-            f"face {f} has vertex index {faces[f].tolist()} outside 0..{vertex_count - 1} "
+            f"face {f} {raw_faces[f].tolist()} has vertex index {index} outside 0..{vertex_count - 1} "
             f"({len(bad)} faces out of range)",
             faces_path,
         )
+    faces = raw_faces.astype(np.int32, copy=False)
     degenerate = np.flatnonzero(
         (faces[:, 0] == faces[:, 1]) | (faces[:, 1] == faces[:, 2]) | (faces[:, 0] == faces[:, 2])
     )
@@ -174,12 +178,13 @@ def load_take(folder: str | Path, check_finite: bool = True) -> Take:
     stable = None
     if meta.get("stable_vertices") is not None:
         sp = _member(folder, meta, "stable_vertices", meta_path)
-        stable = _load_array(sp, kind="i", ndim=1, what="stable vertex indices").astype(np.int32)
+        stable = _load_array(sp, kind="i", ndim=1, what="stable vertex indices")
         if len(stable) < 3:
             raise TakeError("at least 3 stable vertices are needed for a head pose", sp)
-        out = stable[(stable < 0) | (stable >= vertex_count)]
+        out = stable[_outside(stable, vertex_count)]
         if len(out):
             raise TakeError(f"vertex index {int(out[0])} outside 0..{vertex_count - 1}", sp)
+        stable = stable.astype(np.int32)
 
     control_points = _parse_control_points(meta, meta_path, vertex_count)
     n_free = sum(cp.vertex is None for cp in control_points)
@@ -220,7 +225,7 @@ def load_take(folder: str | Path, check_finite: bool = True) -> Take:
         labels = _load_array(lp, kind="i", ndim=1, what="part labels")
         if labels.shape != (vertex_count,):
             raise TakeError(f"shape {labels.shape}, expected ({vertex_count},): one part per vertex", lp)
-        bad = labels[(labels < 0) | (labels >= len(names))]
+        bad = labels[_outside(labels, len(names))]
         if len(bad):
             raise TakeError(
                 f"part label {int(bad[0])} is not an index into parts.names (0..{len(names) - 1})", lp
@@ -269,15 +274,34 @@ def load_take(folder: str | Path, check_finite: bool = True) -> Take:
     )
 
 
-def _read_json(path: Path):
+def read_json(path: Path):
+    """A JSON file's value; TakeError naming the file when it is unreadable, invalid, holds NaN or
+    Infinity, or nests deeper than MAX_JSON_DEPTH."""
     try:
         text = path.read_text(encoding="utf-8")
     except (OSError, UnicodeDecodeError) as exc:
         raise TakeError(f"cannot read: {exc}", path) from None
+    too_deep = TakeError(f"JSON nested more than {MAX_JSON_DEPTH} levels deep", path)
     try:
-        return json.loads(text, parse_constant=_reject_constant)
+        value = json.loads(text, parse_constant=_reject_constant)
+    except RecursionError:
+        raise too_deep from None
     except (json.JSONDecodeError, ValueError) as exc:
         raise TakeError(f"not valid JSON: {exc}", path) from None
+    if _json_depth(value) > MAX_JSON_DEPTH:
+        raise too_deep
+    return value
+
+
+def _json_depth(value) -> int:
+    """How deeply lists and objects nest in a parsed JSON value (a scalar is 0); no recursion."""
+    deepest, stack = 0, [(value, 0)]
+    while stack:
+        item, depth = stack.pop()
+        if isinstance(item, (list, dict)):
+            deepest = max(deepest, depth + 1)
+            stack.extend((child, depth + 1) for child in (item.values() if isinstance(item, dict) else item))
+    return deepest
 
 
 def _reject_constant(name):
@@ -343,6 +367,12 @@ def _load_array(
         want = "(" + ", ".join(["n"] * (ndim - 1) + [str(last) if last else "n"]) + ")"
         raise TakeError(f"{what} have shape {array.shape}, expected {want}", path)
     return array
+
+
+def _outside(indices: np.ndarray, count: int) -> np.ndarray:
+    """Which integer indices (any integer dtype, uncast) fall outside 0..count - 1."""
+    low = indices < 0 if indices.dtype.kind == "i" else np.zeros(indices.shape, bool)
+    return low | (indices >= count)
 
 
 def _load_vertices(folder, meta, meta_path, frame_count, vertex_count, faces, check_finite):

@@ -65,6 +65,24 @@ def _escape_symlink(folder: Path) -> None:
     os.symlink(outside, folder / "faces.npy")
 
 
+def _faces_as(folder: Path, dtype, face: int, index: int) -> None:
+    """Save faces.npy in `dtype` with one corner of `face` set to `index` (exact, no wrapping)."""
+    faces = np.load(folder / "faces.npy").astype(dtype)
+    faces[face, 2] = index
+    np.save(folder / "faces.npy", faces)
+
+
+def _stable_as(folder: Path, dtype, index: int) -> None:
+    stable = np.load(folder / "stable_vertices.npy").astype(dtype)
+    stable[1] = index
+    np.save(folder / "stable_vertices.npy", stable)
+
+
+def _deep_json(folder: Path) -> None:
+    meta = (folder / "take.json").read_text()
+    (folder / "take.json").write_text(meta[:-2] + ', "deep": ' + "[" * 100000 + "]" * 100000 + "}\n")
+
+
 # name -> (break(folder), fragments the message must contain: file name first, frame if any)
 CASES = {
     "no_take_json": (lambda d: os.remove(d / "take.json"), ["no take.json"]),
@@ -98,6 +116,24 @@ CASES = {
         ),
         ["faces.npy", "outside"],
     ),
+    # 2**63 + 1 wraps to 1 in int32 (the face then "repeats a vertex"); 2**32 + 7 wraps to 7 silently
+    "uint64_face_overflows": (
+        lambda d: _faces_as(d, np.uint64, 11, 2**63 + 1),
+        ["faces.npy", "face 11", str(2**63 + 1), "outside 0..2499"],
+    ),
+    "int64_face_wraps": (
+        lambda d: _faces_as(d, np.int64, 12, 2**32 + 7),
+        ["faces.npy", "face 12", str(2**32 + 7), "outside"],
+    ),
+    "uint32_face_large": (
+        lambda d: _faces_as(d, np.uint32, 13, 2**32 - 1),
+        ["faces.npy", "face 13", str(2**32 - 1), "outside"],
+    ),
+    "stable_vertex_wraps": (
+        lambda d: _stable_as(d, np.int64, 2**32 + 5),
+        ["stable_vertices.npy", f"vertex index {2**32 + 5}", "outside"],
+    ),
+    "deeply_nested_json": (_deep_json, ["take.json", "nested more than 32 levels"]),
     "float_faces": (
         lambda d: np.save(d / "faces.npy", np.load(d / "faces.npy").astype(np.float32)),
         ["faces.npy", "dtype"],
