@@ -8,6 +8,7 @@ on the modifier, and puts the empties back on their tracks. Edits stack, mute an
 
 from __future__ import annotations
 
+import dataclasses
 from pathlib import Path
 
 import bpy
@@ -236,7 +237,8 @@ def bind(settings, take, frame: int) -> None:
 
 
 def bake(settings, take, folder: Path, progress=None) -> Path:
-    """Write the edited take (every frame warped as the modifier does) to `folder` as a take."""
+    """Write the edited take (every frame warped as the modifier does) to `folder` as a take: the
+    same take with the edited vertices and the name `<name>_edited`, every other field kept."""
     from ..core import take as core_take
     from . import take_objects
 
@@ -251,19 +253,8 @@ def bake(settings, take, folder: Path, progress=None) -> Path:
         settings.warp_mode,
         settings.background_weight,
     )
-    out = core_take.Take(
-        name=f"{take.name}_edited",
-        fps=take.fps,
-        vertices=edited,
-        faces=take.faces,
-        control_points=take.control_points,
-        uvs=take.uvs,
-        free_control_points=take.free_control_points,
-        stable_vertices=take.stable_vertices,
-        texture=take.texture,
-        rig=take.rig,
-        extra=dict(take.extra),
-    )
+    # Every other field is carried as read, so one added to Take later survives a bake too.
+    out = dataclasses.replace(take, name=f"{take.name}_edited", vertices=edited, folder=None)
     return core_take.write_take(out, folder)
 
 

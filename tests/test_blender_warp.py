@@ -219,6 +219,38 @@ def test_bake_writes_the_edited_take(edited, ext, tmp_path):
     assert np.array_equal(baked.faces, take.faces) and baked.control_points == take.control_points
 
 
+def test_bake_keeps_every_field_of_the_take(blender, ext, tmp_path):
+    """A take with every field set (parts, rig, texture, free points, extras...) baked after an
+    edit: the baked take is the source take with the edited vertices and its new name."""
+    import cv2
+    from take_fields import assert_same_take, with_every_field
+
+    from headtake.core.take import load_take, write_take
+    from headtake.sample_scenes.sample_take import build_sample_take
+
+    bpy = blender
+    take, texture, _ = build_sample_take(vertex_count=2500, frame_count=6, texture_size=32)
+    png = cv2.imencode(".png", texture[..., ::-1])[1].tobytes()
+    full = with_every_field(take, tmp_path / "made", png)
+    write_take(full, tmp_path / "source")
+    source = load_take(tmp_path / "source")
+    import_take(bpy, tmp_path / "source")
+    s = take_settings(bpy)
+    bpy.context.scene.frame_set(s.first_frame + 2)
+    cp_object(s, "nose_tip").location = (0.0, -0.006, 0.002)
+    assert bpy.ops.headtake.propagate_edit(name="nose") == {"FINISHED"}
+    assert bpy.ops.headtake.bake_edit(directory=str(tmp_path / "baked")) == {"FINISHED"}
+    baked = load_take(tmp_path / "baked")
+    reference = core_reference(ext, source, s, s.warp_mode, s.background_weight)
+    assert np.abs(np.asarray(baked.vertices) - reference).max() < 1e-6
+    assert np.abs(reference - source.vertices).max() > 1e-3, "the edit moved the head"
+    assert_same_take(
+        baked,
+        source,
+        changed={"name": f"{source.name}_edited", "vertices": baked.vertices, "folder": tmp_path / "baked"},
+    )
+
+
 def test_radius_edit_shows_and_reaches_the_modifier(blender, sample_take_dir):
     bpy = blender
     folder, _, _ = sample_take_dir
