@@ -42,14 +42,60 @@ def digests(folder):
     }
 
 
+def _rna_values(struct, prefix: str) -> dict:
+    """Every plain (not pointer, not collection) property of an RNA struct, as comparable values."""
+    out = {}
+    for prop in struct.bl_rna.properties:
+        if prop.identifier == "rna_type" or prop.type in ("POINTER", "COLLECTION"):
+            continue
+        value = getattr(struct, prop.identifier)
+        out[f"{prefix}.{prop.identifier}"] = (
+            tuple(value) if hasattr(value, "__len__") and not isinstance(value, str) else value
+        )
+    return out
+
+
+def render_settings(scene) -> dict:
+    """What a capture changes and must put back: the render, image, Cycles and colour settings, the
+    first view layer's passes and AOVs, the scene's camera, world and frame, the head's materials."""
+    values = {}
+    for name, struct in (
+        ("render", scene.render),
+        ("render.image_settings", scene.render.image_settings),
+        ("cycles", scene.cycles),
+        ("view_settings", scene.view_settings),
+        ("display_settings", scene.display_settings),
+        ("view_layer", scene.view_layers[0]),
+    ):
+        values.update(_rna_values(struct, name))
+    values["view_layer.aovs"] = [(a.name, a.type) for a in scene.view_layers[0].aovs]
+    values["camera"] = scene.camera and scene.camera.name
+    values["world"] = scene.world and scene.world.name
+    values["frame_current"] = scene.frame_current
+    heads = [c.headtake.head for c in scene.collection.children_recursive if c.headtake.is_take]
+    values["head materials"] = [
+        (m.name, len(m.node_tree.nodes) if m and m.node_tree else None)
+        for h in heads
+        for m in h.data.materials
+    ]
+    return values
+
+
 @pytest.fixture
 def captured(blender, ext, small_take, tmp_path):
     bpy = blender
     folder, take = small_take
     import_take(bpy, folder)
     s = take_settings(bpy)
+    scene = bpy.context.scene
+    scene.frame_set(s.first_frame + 4)
+    scene.render.engine = "BLENDER_EEVEE"  # not what a capture uses, so a missed restore shows
+    scene.render.resolution_x, scene.render.resolution_y = 320, 240
+    scene.cycles.samples = 3
     rig = tiny_rig()
+    before = render_settings(scene)
     summary = capture(bpy, ext, s, tmp_path / "full", rig)
+    summary["settings before"] = before
     return bpy, s, take, rig, tmp_path / "full", summary
 
 
@@ -92,7 +138,10 @@ def test_capture_writes_every_output_and_leaves_the_scene(captured):
     assert {f["time"] for f in doc["frames"]} == {0.0, 3 / (take.frame_count - 1)}
     assert all("mask_path" in f and "depth_file_path" in f for f in doc["frames"])
     assert not any(o.type in ("CAMERA", "LIGHT") for o in bpy.data.objects), "capture rig and lights removed"
-    assert bpy.context.scene.render.engine != "CYCLES" or True
+    before, after = summary["settings before"], render_settings(bpy.context.scene)
+    assert before["render.engine"] == "BLENDER_EEVEE" and before["render.resolution_x"] == 320
+    changed = {k: (before[k], after.get(k)) for k in before if after.get(k) != before[k]}
+    assert changed == {}, f"the capture left these changed (before, after): {changed}"
 
 
 def test_control_points_project_onto_blenders_camera_in_every_format(captured, ext):
