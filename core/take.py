@@ -5,7 +5,7 @@ A take folder holds `take.json` and the files it names (all paths relative, insi
     take.json            format name and version, fps, frame and vertex counts, units, file names
     vertices.npy         (T, N, 3) float32, metres, +Z up, the face looking down -Y
       or frames/*.obj    one OBJ or PLY per frame (`"vertices": {"frames": "frames/{frame:04d}.ply"}`)
-    faces.npy            (F, 3) int32 triangles, the same on every frame
+    faces.npy            (F, 3) integer triangles (read as int32), the same on every frame
     uvs.npy              optional (F, 3, 2) float32 per-corner UVs, shared by every frame
     texture.png          optional albedo for those UVs
     stable_vertices.npy  optional (S,) int32: vertices that move rigidly with the skull (head pose fit)
