@@ -12,12 +12,12 @@ World units are metres, the take's axes (+Z up).
 
 from __future__ import annotations
 
-import json
 import math
 from pathlib import Path
 
 import numpy as np
 
+from . import atomic
 from .errors import TakeError
 
 FORMAT_NAME = "headtake.rig"
@@ -26,11 +26,10 @@ FORMAT_NAME = "headtake.rig"
 def load_rig(path: str | Path) -> dict:
     """Read and validate a rig.json; returns {"cameras": [{name, width, height, K, camera_to_world, distortion}]}
     with K (3, 3) and camera_to_world (4, 4) as float64 arrays."""
+    from .take import read_json
+
     path = Path(path)
-    try:
-        meta = json.loads(path.read_text(encoding="utf-8"))
-    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
-        raise TakeError(f"cannot read rig: {exc}", path) from None
+    meta = read_json(path)
     if not isinstance(meta, dict) or meta.get("format") != FORMAT_NAME:
         raise TakeError(f"not a rig file: 'format' must be {FORMAT_NAME!r}", path)
     cams = meta.get("cameras")
@@ -94,7 +93,8 @@ def _matrix(value, shape, what, path) -> np.ndarray:
     return m
 
 
-def write_rig(rig: dict, path: str | Path) -> None:
+def rig_document(rig: dict) -> dict:
+    """The rig.json document of `rig` (as load_rig returns it): plain lists, ready for JSON."""
     cams = [
         {
             "name": c["name"],
@@ -106,7 +106,9 @@ def write_rig(rig: dict, path: str | Path) -> None:
         }
         for c in rig["cameras"]
     ]
-    Path(path).write_text(
-        json.dumps({"format": FORMAT_NAME, "format_version": 1, "cameras": cams}, indent=1) + "\n",
-        encoding="utf-8",
-    )
+    return {"format": FORMAT_NAME, "format_version": 1, "cameras": cams}
+
+
+def write_rig(rig: dict, path: str | Path) -> None:
+    """Write `rig` (as load_rig returns it) to `path` atomically."""
+    atomic.write_json(path, rig_document(rig))

@@ -5,7 +5,7 @@ A take folder holds `take.json` and the files it names (all paths relative, insi
     take.json            format name and version, fps, frame and vertex counts, units, file names
     vertices.npy         (T, N, 3) float32, metres, +Z up, the face looking down -Y
       or frames/*.obj    one OBJ or PLY per frame (`"vertices": {"frames": "frames/{frame:04d}.ply"}`)
-    faces.npy            (F, 3) int32 triangles, the same on every frame
+    faces.npy            (F, 3) integer triangles (read as int32), the same on every frame
     uvs.npy              optional (F, 3, 2) float32 per-corner UVs, shared by every frame
     texture.png          optional albedo for those UVs
     stable_vertices.npy  optional (S,) int32: vertices that move rigidly with the skull (head pose fit)
@@ -29,6 +29,7 @@ from pathlib import Path
 
 import numpy as np
 
+from . import atomic
 from .errors import TakeError
 
 FORMAT_NAME = "headtake.take"
@@ -45,6 +46,7 @@ CONTROL_GROUPS = (
     "inner_face",
     "other",
 )
+MAX_JSON_DEPTH = 32  # take.json needs 3; deeper nesting is refused, so every writer can write it back
 _FRAME_PATTERN = re.compile(r"^[^{}]*\{frame(:0?[1-9]d)?\}[^{}]*$")
 _MESH_SUFFIXES = (".obj", ".ply")
 
@@ -111,7 +113,7 @@ def load_take(folder: str | Path, check_finite: bool = True) -> Take:
     meta_path = folder / TAKE_FILE
     if not meta_path.is_file():
         raise TakeError("no take.json here: a take folder needs one", folder)
-    meta = _read_json(meta_path)
+    meta = read_json(meta_path)
     if not isinstance(meta, dict):
         raise TakeError("top level must be a JSON object", meta_path)
 
@@ -137,18 +139,21 @@ def load_take(folder: str | Path, check_finite: bool = True) -> Take:
         raise TakeError("'name' must be a non-empty string", meta_path)
 
     faces_path = _member(folder, meta, "faces", meta_path)
-    faces = _load_array(faces_path, kind="i", ndim=2, last=3, what="faces")
-    faces = faces.astype(np.int32, copy=False)
-    if len(faces) == 0:
+    raw_faces = _load_array(faces_path, kind="i", ndim=2, last=3, what="faces")
+    if len(raw_faces) == 0:
         raise TakeError("no faces", faces_path)
-    bad = np.flatnonzero((faces < 0).any(1) | (faces >= vertex_count).any(1))
+    # Checked in the file's own dtype: a cast first would wrap uint64 or large int64 indices.
+    outside = _outside(raw_faces, vertex_count)
+    bad = np.flatnonzero(outside.any(1))
     if len(bad):
         f = int(bad[0])
+        index = int(raw_faces[f][outside[f]][0])
         raise TakeError(
-            f"face {f} has vertex index {faces[f].tolist()} outside 0..{vertex_count - 1} "
+            f"face {f} {raw_faces[f].tolist()} has vertex index {index} outside 0..{vertex_count - 1} "
             f"({len(bad)} faces out of range)",
             faces_path,
         )
+    faces = raw_faces.astype(np.int32, copy=False)
     degenerate = np.flatnonzero(
         (faces[:, 0] == faces[:, 1]) | (faces[:, 1] == faces[:, 2]) | (faces[:, 0] == faces[:, 2])
     )
@@ -173,12 +178,13 @@ def load_take(folder: str | Path, check_finite: bool = True) -> Take:
     stable = None
     if meta.get("stable_vertices") is not None:
         sp = _member(folder, meta, "stable_vertices", meta_path)
-        stable = _load_array(sp, kind="i", ndim=1, what="stable vertex indices").astype(np.int32)
+        stable = _load_array(sp, kind="i", ndim=1, what="stable vertex indices")
         if len(stable) < 3:
             raise TakeError("at least 3 stable vertices are needed for a head pose", sp)
-        out = stable[(stable < 0) | (stable >= vertex_count)]
+        out = stable[_outside(stable, vertex_count)]
         if len(out):
             raise TakeError(f"vertex index {int(out[0])} outside 0..{vertex_count - 1}", sp)
+        stable = stable.astype(np.int32)
 
     control_points = _parse_control_points(meta, meta_path, vertex_count)
     n_free = sum(cp.vertex is None for cp in control_points)
@@ -219,7 +225,7 @@ def load_take(folder: str | Path, check_finite: bool = True) -> Take:
         labels = _load_array(lp, kind="i", ndim=1, what="part labels")
         if labels.shape != (vertex_count,):
             raise TakeError(f"shape {labels.shape}, expected ({vertex_count},): one part per vertex", lp)
-        bad = labels[(labels < 0) | (labels >= len(names))]
+        bad = labels[_outside(labels, len(names))]
         if len(bad):
             raise TakeError(
                 f"part label {int(bad[0])} is not an index into parts.names (0..{len(names) - 1})", lp
@@ -268,15 +274,34 @@ def load_take(folder: str | Path, check_finite: bool = True) -> Take:
     )
 
 
-def _read_json(path: Path):
+def read_json(path: Path):
+    """A JSON file's value; TakeError naming the file when it is unreadable, invalid, holds NaN or
+    Infinity, or nests deeper than MAX_JSON_DEPTH."""
     try:
         text = path.read_text(encoding="utf-8")
     except (OSError, UnicodeDecodeError) as exc:
         raise TakeError(f"cannot read: {exc}", path) from None
+    too_deep = TakeError(f"JSON nested more than {MAX_JSON_DEPTH} levels deep", path)
     try:
-        return json.loads(text, parse_constant=_reject_constant)
+        value = json.loads(text, parse_constant=_reject_constant)
+    except RecursionError:
+        raise too_deep from None
     except (json.JSONDecodeError, ValueError) as exc:
         raise TakeError(f"not valid JSON: {exc}", path) from None
+    if _json_depth(value) > MAX_JSON_DEPTH:
+        raise too_deep
+    return value
+
+
+def _json_depth(value) -> int:
+    """How deeply lists and objects nest in a parsed JSON value (a scalar is 0); no recursion."""
+    deepest, stack = 0, [(value, 0)]
+    while stack:
+        item, depth = stack.pop()
+        if isinstance(item, (list, dict)):
+            deepest = max(deepest, depth + 1)
+            stack.extend((child, depth + 1) for child in (item.values() if isinstance(item, dict) else item))
+    return deepest
 
 
 def _reject_constant(name):
@@ -342,6 +367,12 @@ def _load_array(
         want = "(" + ", ".join(["n"] * (ndim - 1) + [str(last) if last else "n"]) + ")"
         raise TakeError(f"{what} have shape {array.shape}, expected {want}", path)
     return array
+
+
+def _outside(indices: np.ndarray, count: int) -> np.ndarray:
+    """Which integer indices (any integer dtype, uncast) fall outside 0..count - 1."""
+    low = indices < 0 if indices.dtype.kind == "i" else np.zeros(indices.shape, bool)
+    return low | (indices >= count)
 
 
 def _load_vertices(folder, meta, meta_path, frame_count, vertex_count, faces, check_finite):
@@ -475,10 +506,10 @@ def write_take(take: Take, folder: str | Path, texture_bytes: bytes | None = Non
     """Write `take` as a take folder (vertices as .npy) and return the take.json path.
 
     The texture is copied from `take.texture` unless `texture_bytes` (an encoded image) is given.
-    take.json is written last, so a folder with a take.json is complete.
+    Every file is written atomically (core/atomic.py); take.json and rig.json are serialised before
+    any file is written, and take.json is written last, so a folder with a take.json is complete.
     """
     folder = Path(folder)
-    folder.mkdir(parents=True, exist_ok=True)
     meta = {
         "format": FORMAT_NAME,
         "format_version": FORMAT_VERSION,
@@ -490,48 +521,46 @@ def write_take(take: Take, folder: str | Path, texture_bytes: bytes | None = Non
         "vertices": "vertices.npy",
         "faces": "faces.npy",
     }
-    _save_npy(folder / "vertices.npy", np.asarray(take.vertices, dtype=np.float32))
-    _save_npy(folder / "faces.npy", np.asarray(take.faces, dtype=np.int32))
-    if take.uvs is not None:
-        _save_npy(folder / "uvs.npy", np.asarray(take.uvs, dtype=np.float32))
-        meta["uvs"] = "uvs.npy"
-    if take.stable_vertices is not None:
-        _save_npy(folder / "stable_vertices.npy", np.asarray(take.stable_vertices, dtype=np.int32))
-        meta["stable_vertices"] = "stable_vertices.npy"
-    if take.free_control_points is not None:
-        _save_npy(folder / "free_control_points.npy", np.asarray(take.free_control_points, np.float32))
-        meta["free_control_points"] = "free_control_points.npy"
+    arrays = {
+        "vertices.npy": np.asarray(take.vertices, dtype=np.float32),
+        "faces.npy": np.asarray(take.faces, dtype=np.int32),
+    }
+    for key, value, dtype in (
+        ("uvs", take.uvs, np.float32),
+        ("stable_vertices", take.stable_vertices, np.int32),
+        ("free_control_points", take.free_control_points, np.float32),
+    ):
+        if value is not None:
+            arrays[f"{key}.npy"] = np.asarray(value, dtype=dtype)
+            meta[key] = f"{key}.npy"
+    texture = None
     if texture_bytes is not None or take.texture is not None:
         suffix = ".png" if take.texture is None else Path(take.texture).suffix.lower()
-        target = folder / f"texture{suffix}"
         data = texture_bytes if texture_bytes is not None else Path(take.texture).read_bytes()
-        _atomic_write(target, data)
-        meta["texture"] = target.name
+        texture = (f"texture{suffix}", data)
+        meta["texture"] = texture[0]
     if take.parts is not None:
-        _save_npy(folder / "parts.npy", np.asarray(take.parts["labels"], np.uint8))
+        arrays["parts.npy"] = np.asarray(take.parts["labels"], np.uint8)
         meta["parts"] = {"names": list(take.parts["names"]), "labels": "parts.npy"}
+    rig_text = None
     if take.rig is not None:
-        from .rig import write_rig
+        from .rig import rig_document
 
-        write_rig(take.rig, folder / "rig.json")
+        rig_text = json.dumps(rig_document(take.rig), indent=1) + "\n"
         meta["rig"] = "rig.json"
     meta["control_points"] = [
         {"name": cp.name, "group": cp.group, "vertex": cp.vertex, "radius": cp.radius}
         for cp in take.control_points
     ]
     meta.update(take.extra)
-    _atomic_write(folder / TAKE_FILE, (json.dumps(meta, indent=1) + "\n").encode("utf-8"))
+    take_text = json.dumps(meta, indent=1) + "\n"  # a value JSON cannot hold fails here, before any file
+
+    folder.mkdir(parents=True, exist_ok=True)
+    for name, array in arrays.items():
+        atomic.write_npy(folder / name, array)
+    if texture is not None:
+        atomic.write_bytes(folder / texture[0], texture[1])
+    if rig_text is not None:
+        atomic.write_text(folder / "rig.json", rig_text)
+    atomic.write_text(folder / TAKE_FILE, take_text)
     return folder / TAKE_FILE
-
-
-def _save_npy(path: Path, array: np.ndarray) -> None:
-    tmp = path.with_name(path.name + ".partial")
-    with open(tmp, "wb") as f:
-        np.save(f, np.ascontiguousarray(array), allow_pickle=False)
-    os.replace(tmp, path)
-
-
-def _atomic_write(path: Path, data: bytes) -> None:
-    tmp = path.with_name(path.name + ".partial")
-    tmp.write_bytes(data)
-    os.replace(tmp, path)

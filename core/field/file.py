@@ -2,10 +2,9 @@
 
 from __future__ import annotations
 
-import os
-
 import numpy as np
 
+from .. import atomic
 from .shell import FrameWarp, HeadField
 
 FORMAT = "headtake.field"
@@ -23,7 +22,6 @@ def save(field: HeadField, path) -> None:
     from pathlib import Path
 
     path = Path(path)
-    tmp = path.with_name(path.name + ".partial.npz")
     extra = {}
     if field.box is not None:
         extra["box"] = np.asarray(field.box, np.float64)
@@ -38,8 +36,7 @@ def save(field: HeadField, path) -> None:
             warp_mode=np.array(w.mode),
             warp_background=np.array(w.background),
         )
-    np.savez_compressed(
-        tmp,
+    arrays = dict(
         format=np.array(FORMAT),
         format_version=np.array(FORMAT_VERSION),
         width=np.array(field.width),
@@ -49,7 +46,11 @@ def save(field: HeadField, path) -> None:
         texture=np.asarray(field.texture, np.float32),
         **extra,
     )
-    os.replace(tmp, path)
+    pickled = [k for k, a in arrays.items() if np.asarray(a).dtype == object]
+    if pickled:  # load() reads with allow_pickle=False: such a file could never be read back
+        raise TypeError(f"{path}: cannot store {', '.join(pickled)} without pickling")
+    with atomic.open_for_write(path) as f:  # a file object: savez adds no ".npz"
+        np.savez_compressed(f, **arrays)
 
 
 def load(path) -> HeadField:
