@@ -157,80 +157,6 @@ class HeadTakeRadianceEngine(bpy.types.RenderEngine):
             self.report({"WARNING"}, "Head Take Radiance: cancelled; silhouette pixels left empty")
 
 
-class HEADTAKE_OT_preview(bpy.types.Operator):
-    """Render the active camera with the radiance core into the image "Head Take Preview" (Image Editor)"""
-
-    bl_idname = "headtake.preview"
-    bl_label = "Radiance Preview"
-    bl_options = {"REGISTER"}
-
-    scale: bpy.props.FloatProperty(
-        name="Scale", default=0.5, min=0.05, max=2.0, description="Of the scene's render resolution"
-    )
-
-    @classmethod
-    def poll(cls, context):
-        return context.scene.camera is not None and take_settings(context.scene) is not None
-
-    def execute(self, context):
-        from . import texture_objects
-
-        scene = context.scene
-        w = max(8, int(scene.render.resolution_x * self.scale))
-        h = max(8, int(scene.render.resolution_y * self.scale))
-        rgba, _ = render_camera(
-            context.evaluated_depsgraph_get(), scene, scene.camera, take_settings(scene), w, h
-        )
-        texture_objects.image_from_pixels("Head Take Preview", rgba)
-        self.report({"INFO"}, f"Radiance preview {w} x {h} in the image 'Head Take Preview'")
-        return {"FINISHED"}
-
-
-class HEADTAKE_OT_export_field(bpy.types.Operator):
-    """Write the take's radiance field (topology, UVs, texture, and its edits as per-frame warp parameters) for headless rendering"""
-
-    bl_idname = "headtake.export_field"
-    bl_label = "Export Radiance Field"
-    bl_options = {"REGISTER"}
-
-    filepath: bpy.props.StringProperty(subtype="FILE_PATH")
-    filename_ext = ".npz"
-    filter_glob: bpy.props.StringProperty(default="*.npz", options={"HIDDEN"})
-
-    @classmethod
-    def poll(cls, context):
-        return take_settings(context.scene) is not None
-
-    def invoke(self, context, event):
-        if not self.filepath:
-            self.filepath = f"{take_settings(context.scene).take_name}_field.npz"
-        context.window_manager.fileselect_add(self)
-        return {"RUNNING_MODAL"}
-
-    def execute(self, context):
-        from pathlib import Path
-
-        from ..core.errors import TakeError
-
-        if not self.filepath:
-            self.report({"ERROR"}, "Head Take: choose a file to write")
-            return {"CANCELLED"}
-        path = Path(bpy.path.abspath(self.filepath))
-        if path.suffix != ".npz":
-            path = path.with_suffix(".npz")
-        try:
-            info = export_field(take_settings(context.scene), path)
-        except (TakeError, ValueError, OSError) as exc:
-            self.report({"ERROR"}, f"Head Take: {exc}")
-            return {"CANCELLED"}
-        self.report(
-            {"INFO"},
-            f"Radiance field of {info['frames']} frames, {info['edits']} edits, "
-            f"texture {info['texture']}^2 -> {path}",
-        )
-        return {"FINISHED"}
-
-
 def panels():
     """Panels that show in the Head Take Radiance engine (the output and dimensions ones)."""
     return [
@@ -253,4 +179,4 @@ def unregister_engine():
         p.COMPAT_ENGINES.discard(ENGINE_ID)
 
 
-classes = (HeadTakeRadianceEngine, HEADTAKE_OT_preview, HEADTAKE_OT_export_field)
+classes = (HeadTakeRadianceEngine,)

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import bpy
 
-from ..operators import capture_ops, edit_ops, import_take, texture_ops
+from ..operators import capture_ops, edit_ops, import_take, radiance_ops, texture_ops
 from ..panels import sidebar
 from . import properties, radiance_engine
 
@@ -14,6 +14,7 @@ classes = (
     *edit_ops.classes,
     *texture_ops.classes,
     *capture_ops.classes,
+    *radiance_ops.classes,
     *sidebar.classes,
     *radiance_engine.classes,
 )

@@ -14,7 +14,7 @@ import bpy
 import numpy as np
 
 from ..core import edits as core_edits
-from ..core import symmetry
+from ..core import pose, symmetry
 from ..core import warp as core_warp
 from . import animation, warp_nodes
 
@@ -238,9 +238,8 @@ def bind(settings, take, frame: int) -> None:
 def bake(settings, take, folder: Path, progress=None) -> Path:
     """Write the edited take (every frame warped as the modifier does) to `folder` as a take."""
     from ..core import take as core_take
-    from . import take_objects
 
-    rotations, _ = take_objects.head_poses(take)
+    rotations, _ = pose.head_poses(take)
     controls = take.control_point_positions()
     edited = core_edits.apply_edits(
         take.vertices,

@@ -19,6 +19,7 @@ import bpy
 import numpy as np
 
 from ..core import pc2, pose
+from ..core.pose import head_poses
 from ..core.take import Take
 from . import animation
 
@@ -35,13 +36,6 @@ GROUP_COLOURS = {
     "inner_face": (0.9, 0.9, 0.2),
     "other": (0.8, 0.8, 0.8),
 }
-
-
-def head_poses(take: Take, rest_frame: int = 0):
-    """Rotations (T, 3, 3) and translations (T, 3) of the head relative to `rest_frame`."""
-    idx = take.stable_vertices if take.stable_vertices is not None else slice(None)
-    frames = np.asarray(take.vertices[:, idx], dtype=np.float64)
-    return pose.rigid_fit(frames[rest_frame], frames)
 
 
 def default_cache_folder(take: Take) -> Path:

@@ -199,3 +199,39 @@ PRESETS = {
         fov_degrees=26.0,
     ),
 }
+
+# The rigs an artist picks from: (kind, label, description), Blender's enum items as they are.
+RIG_KINDS = (
+    ("NEP", "NeP", "12 cameras over 120 degrees, 512 x 374"),
+    ("TOFU", "ToFu", "15 views of the front: three rows of five"),
+    ("ARC", "Arc", "A horizontal arc"),
+    ("RINGS", "Rings", "Rings above and below the eyes"),
+    ("SPHERE", "Sphere", "Spread over the sphere"),
+)
+
+
+def make_rig(
+    kind: str,
+    count: int = 12,
+    distance: float = 0.8,
+    fov_degrees: float = 26.0,
+    width: int = 512,
+    height: int = 374,
+    arc_degrees: float = 120.0,
+) -> dict:
+    """The rig of one of RIG_KINDS: a preset (NEP, TOFU: the other options are ignored), or `count`
+    cameras at `distance` metres on an arc of `arc_degrees`, three rings (-20, 0, +20 degrees of
+    elevation) or a sphere, each `width` x `height` pixels with a horizontal field of view."""
+    if kind in PRESETS:
+        return PRESETS[kind]()
+    size = {"distance": distance, "width": width, "height": height, "fov_degrees": fov_degrees}
+    if kind == "ARC":
+        return arc_rig(count=count, arc_degrees=arc_degrees, **size)
+    if kind == "RINGS":
+        per = max(1, count // 3)
+        return ring_rig(
+            rings=((-20.0, per), (0.0, count - 2 * per), (20.0, per)), span_degrees=arc_degrees, **size
+        )
+    if kind == "SPHERE":
+        return sphere_rig(count=count, **size)
+    raise ValueError(f"rig kind {kind!r} is not one of {', '.join(k for k, _l, _d in RIG_KINDS)}")

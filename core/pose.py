@@ -34,6 +34,14 @@ def rigid_fit(rest: np.ndarray, frames: np.ndarray, weights: np.ndarray | None =
     return rotations, translations
 
 
+def head_poses(take, rest_frame: int = 0):
+    """Rotations (T, 3, 3) and translations (T, 3) of a take's head (core/take.py's Take) relative to
+    `rest_frame`: the rigid fit of its stable vertices (all vertices when it names none)."""
+    idx = take.stable_vertices if take.stable_vertices is not None else slice(None)
+    frames = np.asarray(take.vertices[:, idx], dtype=np.float64)
+    return rigid_fit(frames[rest_frame], frames)
+
+
 def matrix_to_quaternion(rotations: np.ndarray) -> np.ndarray:
     """Rotation matrices (T, 3, 3) to unit quaternions (T, 4) as (w, x, y, z).
 

@@ -18,6 +18,7 @@ from pathlib import Path
 
 import numpy as np
 
+from . import calibration
 from .errors import TakeError
 
 FORMAT_NAME = "headtake.rig"
@@ -82,6 +83,24 @@ def load_rig(path: str | Path) -> dict:
             }
         )
     return {"cameras": out}
+
+
+def load_rig_file(path: str | Path) -> dict:
+    """A rig from any of the calibrations we read, told apart by extension and content: rig.json
+    ("format": "headtake.rig"), a transforms.json (a "frames" list) or an OpenCV FileStorage file
+    (.yaml, .yml, .xml, or any other JSON). Returns load_rig's dict."""
+    path = Path(path)
+    if path.suffix.lower() in (".yaml", ".yml", ".xml"):
+        return calibration.read_opencv(path)
+    try:
+        doc = json.loads(path.read_text(encoding="utf-8"))
+    except (OSError, ValueError) as exc:
+        raise TakeError(f"cannot read: {exc}", path) from None
+    if isinstance(doc, dict) and doc.get("format") == FORMAT_NAME:
+        return load_rig(path)
+    if isinstance(doc, dict) and "frames" in doc:
+        return calibration.cameras_from_transforms(doc)
+    return calibration.read_opencv(path)
 
 
 def _matrix(value, shape, what, path) -> np.ndarray:

@@ -7,43 +7,15 @@ from pathlib import Path
 import bpy
 from bpy.props import BoolProperty, EnumProperty, FloatProperty, IntProperty, StringProperty
 
+from ..core.cameras import RIG_KINDS
 from .edit_ops import _take, _TakeOperator
 
-RIG_KINDS = (
-    ("NEP", "NeP", "12 cameras over 120 degrees, 512 x 374"),
-    ("TOFU", "ToFu", "15 views of the front: three rows of five"),
-    ("ARC", "Arc", "A horizontal arc"),
-    ("RINGS", "Rings", "Rings above and below the eyes"),
-    ("SPHERE", "Sphere", "Spread over the sphere"),
-)
 LIGHTING = (
     ("STUDIO", "Studio", "Key, fill and rim lights"),
     ("ENVIRONMENT", "Environment", "A procedural sky-to-ground environment"),
     ("RANDOM", "Random", "One light per frame, placed by the seed"),
     ("ALBEDO", "Albedo", "The texture itself as emission: images equal the albedo"),
 )
-
-
-def make_rig(kind, count, distance, fov, width, height, arc):
-    from ..core import cameras
-
-    if kind in cameras.PRESETS:
-        return cameras.PRESETS[kind]()
-    if kind == "ARC":
-        return cameras.arc_rig(
-            count=count, arc_degrees=arc, distance=distance, width=width, height=height, fov_degrees=fov
-        )
-    if kind == "RINGS":
-        per = max(1, count // 3)
-        return cameras.ring_rig(
-            rings=((-20.0, per), (0.0, count - 2 * per), (20.0, per)),
-            span_degrees=arc,
-            distance=distance,
-            width=width,
-            height=height,
-            fov_degrees=fov,
-        )
-    return cameras.sphere_rig(count=count, distance=distance, width=width, height=height, fov_degrees=fov)
 
 
 class _RigOptions:
@@ -56,6 +28,11 @@ class _RigOptions:
     width: IntProperty(name="Width", default=512, min=8, max=16384)
     height: IntProperty(name="Height", default=374, min=8, max=16384)
     arc: FloatProperty(name="Arc", default=120.0, min=1.0, max=360.0, description="Degrees of azimuth")
+
+    def rig(self) -> dict:
+        from ..core.cameras import make_rig
+
+        return make_rig(self.rig_kind, self.count, self.distance, self.fov, self.width, self.height, self.arc)
 
 
 class HEADTAKE_OT_add_rig(_RigOptions, _TakeOperator, bpy.types.Operator):
@@ -70,7 +47,7 @@ class HEADTAKE_OT_add_rig(_RigOptions, _TakeOperator, bpy.types.Operator):
 
         coll = bpy.data.collections.new("Head Take Rig")
         context.scene.collection.children.link(coll)
-        rig = make_rig(self.rig_kind, self.count, self.distance, self.fov, self.width, self.height, self.arc)
+        rig = self.rig()
         rig_objects.create_rig(rig, coll, context.scene)
         self.report({"INFO"}, f"Added {len(rig['cameras'])} cameras")
         return {"FINISHED"}
@@ -108,15 +85,10 @@ class HEADTAKE_OT_capture(_RigOptions, _TakeOperator, bpy.types.Operator):
 
     def _prepare(self, context):
         from ..core import capture
+        from ..core.rig import load_rig_file
 
         s = _take(context).headtake
-        rig = (
-            load_rig_file(Path(bpy.path.abspath(self.rig_file)))
-            if self.rig_file
-            else make_rig(
-                self.rig_kind, self.count, self.distance, self.fov, self.width, self.height, self.arc
-            )
-        )
+        rig = load_rig_file(Path(bpy.path.abspath(self.rig_file))) if self.rig_file else self.rig()
         cs = capture.CaptureSettings(
             frames=capture.frame_list(self.frames, s.frame_count),
             samples=self.samples,
@@ -238,6 +210,7 @@ class HEADTAKE_OT_import_rig(bpy.types.Operator):
     def execute(self, context):
         from ..addon import rig_objects
         from ..core.errors import TakeError
+        from ..core.rig import load_rig_file
 
         path = Path(bpy.path.abspath(self.filepath))
         try:
@@ -289,27 +262,6 @@ class HEADTAKE_OT_export_rig(bpy.types.Operator):
         calibration.write_transforms(frames, folder / "transforms.json")
         self.report({"INFO"}, f"Wrote {len(cams)} cameras to {folder}")
         return {"FINISHED"}
-
-
-def load_rig_file(path: Path) -> dict:
-    """A rig from rig.json, an OpenCV calibration (.yaml/.yml/.json from cv2.FileStorage) or transforms.json."""
-    import json
-
-    from ..core import calibration
-    from ..core.errors import TakeError
-    from ..core.rig import load_rig
-
-    if path.suffix.lower() in (".yaml", ".yml", ".xml"):
-        return calibration.read_opencv(path)
-    try:
-        doc = json.loads(path.read_text())
-    except (OSError, ValueError) as exc:
-        raise TakeError(f"cannot read: {exc}", path) from None
-    if isinstance(doc, dict) and doc.get("format") == "headtake.rig":
-        return load_rig(path)
-    if isinstance(doc, dict) and "frames" in doc:
-        return calibration.cameras_from_transforms(doc)
-    return calibration.read_opencv(path)
 
 
 classes = (HEADTAKE_OT_add_rig, HEADTAKE_OT_import_rig, HEADTAKE_OT_export_rig, HEADTAKE_OT_capture)

@@ -6,7 +6,7 @@ import numpy as np
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from headtake.core.pose import matrix_to_quaternion, rigid_fit, rotation_angle_deg
+from headtake.core.pose import head_poses, matrix_to_quaternion, rigid_fit, rotation_angle_deg
 
 
 def random_rotations(rng, n):
@@ -41,10 +41,12 @@ def test_sample_take_head_rotation_within_a_hundredth_of_a_degree():
     from headtake.sample_scenes.sample_take import build_sample_take
 
     take, _tex, truth = build_sample_take(vertex_count=4000, frame_count=30, texture_size=16)
-    idx = take.stable_vertices
-    r, t = rigid_fit(take.vertices[0, idx], take.vertices[:, idx])
+    r, t = head_poses(take)  # what the head-pose empty is keyed with, and bake and export warp by
     expected = truth["rotations"] @ truth["rotations"][0].T
     assert rotation_angle_deg(r, expected).max() < 0.01
+    # relative to another rest frame: R_t R_5^T of the same motion
+    r5, _t5 = head_poses(take, rest_frame=5)
+    assert rotation_angle_deg(r5, expected @ expected[5].T).max() < 0.01
 
 
 def test_quaternions_match_matrices_and_stay_continuous():

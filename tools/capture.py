@@ -55,7 +55,7 @@ def main(argv=None) -> int:
         from headtake.addon import capture_scene
         from headtake.core import cameras, capture
         from headtake.core.errors import TakeError
-        from headtake.operators.capture_ops import load_rig_file
+        from headtake.core.rig import load_rig_file
 
         if not args.blend:
             bpy.ops.headtake.import_take(filepath=str(args.take / "take.json"))
