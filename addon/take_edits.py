@@ -16,6 +16,8 @@ import numpy as np
 from ..core import edits as core_edits
 from ..core import pose, symmetry
 from ..core import warp as core_warp
+from ..core.steps import part
+from ..core.steps import run as run_steps
 from . import animation, warp_nodes
 
 
@@ -237,11 +239,17 @@ def bind(settings, take, frame: int) -> None:
 
 def bake(settings, take, folder: Path, progress=None) -> Path:
     """Write the edited take (every frame warped as the modifier does) to `folder` as a take."""
+    return run_steps(bake_steps(settings, take, folder), progress)
+
+
+def bake_steps(settings, take, folder: Path):
+    """bake as steps (core/steps.py): a frame a step, then the take written in the last one, so
+    closing it early writes nothing. The edits are read from Blender in the first step."""
     from ..core import take as core_take
 
     rotations, _ = pose.head_poses(take)
     controls = take.control_point_positions()
-    edited = core_edits.apply_edits(
+    warp_frames = core_edits.apply_edits_steps(
         take.vertices,
         controls,
         radii(settings),
@@ -250,6 +258,7 @@ def bake(settings, take, folder: Path, progress=None) -> Path:
         settings.warp_mode,
         settings.background_weight,
     )
+    edited = yield from part(warp_frames, 0.0, 0.95)
     out = core_take.Take(
         name=f"{take.name}_edited",
         fps=take.fps,

@@ -11,6 +11,8 @@ from ..core import pc2, texture_io
 from ..core import project as proj
 from ..core.errors import TakeError
 from ..core.rig import load_rig
+from ..core.steps import part
+from ..core.steps import run as run_steps
 from ..core.symmetry import symmetry_plane
 from ..core.take import resolve_member
 from . import texture_objects as tex
@@ -22,19 +24,27 @@ CONFIDENCE_FILE = "texture_confidence.png"
 
 def project_and_fill(settings, views, images, frame: int, size: int):
     """Texture (S, S, 3), confidence (S, S) and fill shares for the head on take `frame`."""
+    return run_steps(project_and_fill_steps(settings, views, images, frame, size))
+
+
+def project_and_fill_steps(settings, views, images, frame: int, size: int):
+    """project_and_fill as steps (core/steps.py): the head read from Blender in the first, a view a
+    step, then the two fills."""
     mesh = settings.head.data
     faces = tex.mesh_faces(mesh)
     verts = tex.take_vertices(settings, frame)
     uvs = tex.get_uvs(mesh)
-    texture, weight, surface = proj.project_views(verts, faces, uvs, views, images, size)
-    seen = weight > 0
     names = [o.name.removeprefix("CP ") for o in control_points(settings)]
     cps = np.array(pc2.read_pc2(bpy.path.abspath(settings.control_cache))[frame], np.float64)
+    projecting = proj.project_views_steps(verts, faces, uvs, views, images, size)
+    texture, weight, surface = yield from part(projecting, 0.0, 0.8)
+    seen = weight > 0
     try:
         normal, offset = symmetry_plane(names, cps)
         filled_texture, mirrored = proj.symmetric_fill(texture, seen, surface, normal, offset)
     except ValueError:
         filled_texture, mirrored = texture, np.zeros_like(seen)
+    yield 0.9
     final = proj.inpaint_fill(filled_texture, seen | mirrored, region=surface.inside)
     inside = surface.inside
     return (
@@ -47,6 +57,12 @@ def project_and_fill(settings, views, images, frame: int, size: int):
 def texture_from_folder(settings, folder: Path, frame: int, size: int) -> dict:
     """Project `folder`'s rig.json cameras and their <camera>.png images; write the texture and its
     confidence next to them and show the texture on the head."""
+    return run_steps(texture_from_folder_steps(settings, folder, frame, size))
+
+
+def texture_from_folder_steps(settings, folder: Path, frame: int, size: int):
+    """texture_from_folder as steps (core/steps.py): an image read a step, the projection's steps,
+    then the files written and the texture shown in the last, so closing it early changes nothing."""
     if not 0 <= frame < settings.frame_count:
         raise ValueError(f"take frame {frame} is outside the take (0-{settings.frame_count - 1})")
     rig = load_rig(folder / "rig.json")
@@ -63,7 +79,9 @@ def texture_from_folder(settings, folder: Path, frame: int, size: int) -> dict:
                 path,
             )
         images.append(img[..., :3])
-    texture, confidence, info = project_and_fill(settings, rig["cameras"], images, frame, size)
+        yield 0.2 * len(images) / len(rig["cameras"])
+    filling = project_and_fill_steps(settings, rig["cameras"], images, frame, size)
+    texture, confidence, info = yield from part(filling, 0.2, 1.0)
     out = texture_io.write_texture(folder / TEXTURE_FILE, texture, 8)
     texture_io.write_texture(folder / CONFIDENCE_FILE, confidence, 8)
     image = tex.image_from_pixels(f"{settings.take_name} projected", texture)
@@ -96,6 +114,12 @@ def fit_from_capture(settings, folder: Path, size: int, smoothness: float, progr
     """Fit the radiance core's texture to a capture of this take (core/fit.py) on the capture's
     training cameras; write it and fit.json into the capture folder, show it on the head, and
     return the report (held-out PSNR and SSIM)."""
+    return run_steps(fit_from_capture_steps(settings, folder, size, smoothness), progress)
+
+
+def fit_from_capture_steps(settings, folder: Path, size: int, smoothness: float):
+    """fit_from_capture as steps (core/steps.py): core/fit.py's steps, then the files written and
+    the texture shown in the last, so closing it early changes nothing."""
     import json
     from types import SimpleNamespace
 
@@ -105,7 +129,7 @@ def fit_from_capture(settings, folder: Path, size: int, smoothness: float, progr
     if not mesh.uv_layers:
         raise ValueError("the head has no UV layout: unwrap it first")
     take = SimpleNamespace(vertices=_TakeFrames(settings), faces=tex.mesh_faces(mesh), uvs=tex.get_uvs(mesh))
-    result, report = fit.fit_from_capture(folder, take, size, smoothness, progress=progress)
+    result, report = yield from fit.fit_from_capture_steps(folder, take, size, smoothness)
     out = texture_io.write_texture(folder / FITTED_FILE, result.texture, 8)
     tmp = folder / "fit.json.partial"
     tmp.write_text(json.dumps(report, indent=2) + "\n")

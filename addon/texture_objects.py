@@ -144,3 +144,28 @@ def save_image(image: bpy.types.Image, path: Path, bits: int) -> Path:
 
     pixels = image_pixels(image)[..., :3]
     return texture_io.write_texture(path, pixels, bits)
+
+
+def unwrap_steps(settings, rest_frame: int, options):
+    """Unwrap the head on take frame `rest_frame` into the atlas layer (core/uv.py; options a
+    uv.UnwrapOptions), as steps (core/steps.py): the frame read, xatlas (one step: it cannot be
+    stopped inside), then the UVs set in the last step, so closing it early changes nothing.
+    Returns xatlas's info."""
+    from ..core import uv
+
+    if not 0 <= rest_frame < settings.frame_count:
+        raise ValueError(f"rest frame {rest_frame} is outside the take (0-{settings.frame_count - 1})")
+    mesh = settings.head.data
+    faces = mesh_faces(mesh)
+    verts = take_vertices(settings, rest_frame)
+    yield 0.05
+    try:
+        uvs, info = uv.unwrap(verts, faces, options)
+    except RuntimeError as exc:  # xatlas's own failures, as bad input
+        raise ValueError(f"unwrap failed: {exc}") from None
+    yield 0.95
+    set_uvs(mesh, uvs)
+    settings.uv_charts = info["charts"]
+    if settings.checker:
+        show_checker(settings, True)
+    return info

@@ -16,6 +16,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from . import warp as warp_math
+from .steps import run as run_steps
 
 
 @dataclass
@@ -122,12 +123,30 @@ def apply_edits(
     background: float = warp_math.DEFAULT_BACKGROUND,
     frames=None,
     bound=None,
+    progress=None,
 ) -> np.ndarray:
     """Edited vertices (len(frames), N, 3) float32 of a take.
 
     vertices (T, N, 3), controls (T, K, 3) tracked control points, radii (K,), rotations (T, 3, 3).
     bound: optional (indices, weights) from warp.bind_weights, for the bound evaluation.
+    progress(fraction) is called after each frame.
     """
+    steps = apply_edits_steps(vertices, controls, radii, rotations, edits, mode, background, frames, bound)
+    return run_steps(steps, progress)
+
+
+def apply_edits_steps(
+    vertices: np.ndarray,
+    controls: np.ndarray,
+    radii: np.ndarray,
+    rotations: np.ndarray,
+    edits: list[Edit],
+    mode: str = warp_math.DEFAULT_MODE,
+    background: float = warp_math.DEFAULT_BACKGROUND,
+    frames=None,
+    bound=None,
+):
+    """apply_edits as steps (core/steps.py): one frame a step; returns the edited vertices."""
     frame_count = len(vertices)
     for e in edits:
         validate_edit(e, controls.shape[1])
@@ -140,11 +159,11 @@ def apply_edits(
         v = np.asarray(vertices[t], np.float64)
         if not live or not disp[t].any():
             out[i] = v
-            continue
-        if bound is not None:
+        elif bound is not None:
             out[i] = v + warp_math.bound_displacement(bound[0], bound[1], disp[t])
         else:
             out[i] = v + warp_math.warp_displacement(v, controls[t], disp[t], rad[t], mode, background)
+        yield (i + 1) / len(frames)
     return out
 
 

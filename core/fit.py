@@ -21,6 +21,8 @@ import numpy as np
 
 from . import head_field
 from .project import psnr  # noqa: F401  (the held-out score, with ssim below)
+from .steps import part
+from .steps import run as run_steps
 
 
 @dataclass
@@ -42,9 +44,10 @@ class FitResult:
 
 
 def _equations(head: head_field.HeadField, views, size: int, min_alpha: float):
-    """Rows of the bilinear system: texel ids (n, 4), weights (n, 4) (alpha folded in), targets (n, 3)."""
+    """Rows of the bilinear system, a view a step: texel ids (n, 4), weights (n, 4) (alpha folded
+    in), targets (n, 3)."""
     ids, wts, rhs = [], [], []
-    for view in views:
+    for n, view in enumerate(views):
         h, w = view.image.shape[:2]
         pix, face, bary, alpha = head_field.surface_pixels(
             head, view.vertices, view.K, view.camera_to_world, w, h, doubtful=True
@@ -58,6 +61,9 @@ def _equations(head: head_field.HeadField, views, size: int, min_alpha: float):
         ids.append(i)
         wts.append(wt * alpha[:, None])
         rhs.append(view.image.reshape(-1, view.image.shape[2])[pix, :3].astype(np.float64))
+        yield (n + 1) / len(views)
+    if not ids:
+        return np.zeros((0, 4), np.int64), np.zeros((0, 4)), np.zeros((0, 3))
     return np.concatenate(ids), np.concatenate(wts), np.concatenate(rhs)
 
 
@@ -85,10 +91,24 @@ def fit_texture(
     min_alpha: float = 0.99,
     progress=None,
 ) -> FitResult:
-    """Solve for T_E (size x size x 3) so that the core's renders match the views' images."""
+    """Solve for T_E (size x size x 3) so that the core's renders match the views' images.
+    progress(fraction) is called after each view's equations and each iteration."""
+    return run_steps(fit_texture_steps(head, views, size, smoothness, iterations, min_alpha), progress)
+
+
+def fit_texture_steps(
+    head: head_field.HeadField,
+    views,
+    size: int = 512,
+    smoothness: float = 0.02,
+    iterations: int = 60,
+    min_alpha: float = 0.99,
+):
+    """fit_texture as steps (core/steps.py): a view's equations a step (the first fifth), then a
+    conjugate-gradient iteration a step; returns the FitResult."""
     if size < 2:
         raise ValueError("texture size must be at least 2")
-    ids, wts, rhs = _equations(head, views, size, min_alpha)
+    ids, wts, rhs = yield from part(_equations(head, views, size, min_alpha), 0.0, 0.2)
     if not len(ids):
         raise ValueError("no camera sees the head: nothing to fit")
     n = size * size
@@ -116,8 +136,7 @@ def fit_texture(
         x += step * p
         r -= step * ap
         rs_new = (r * r).sum(0)
-        if progress is not None:
-            progress(done / iterations)
+        yield 0.2 + 0.8 * done / iterations
         if (rs_new <= 1e-12 * max(float((atb * atb).sum()), 1e-30)).all():
             break
         p = r + (rs_new / np.maximum(rs, 1e-30)) * p
@@ -176,7 +195,22 @@ def fit_from_capture(
     geometry) on its training cameras, and score it on the held-out ones (the manifest's
     test_cameras unless given). With a reference texture (the take's own), the same views are also
     scored rendered with it: how far the capture is from what the core can render at all.
-    Returns (FitResult, report dict)."""
+    Returns (FitResult, report dict); progress(fraction) is called after each step."""
+    steps = fit_from_capture_steps(capture, take, size, smoothness, iterations, test_cameras, reference)
+    return run_steps(steps, progress)
+
+
+def fit_from_capture_steps(
+    capture: str,
+    take,
+    size: int = 512,
+    smoothness: float = 0.02,
+    iterations: int = 60,
+    test_cameras: list[str] | None = None,
+    reference: np.ndarray | None = None,
+):
+    """fit_from_capture as steps (core/steps.py): a frame's images, fit_texture's steps, a held-out
+    view's scores; reads files only, writes none."""
     import json
     from pathlib import Path
 
@@ -200,7 +234,7 @@ def fit_from_capture(
     frame_count = len(take.vertices)
     layout = CaptureSettings(frames=frames, outputs=("images", "masks"))  # where core/capture.py writes them
     train, test = [], []
-    for frame in frames:
+    for n, frame in enumerate(frames):
         if not 0 <= frame < frame_count:
             raise TakeError(f"frame {frame} is not in the take ({frame_count} frames)", manifest_path)
         vertices = np.asarray(take.vertices[frame], np.float64)  # once per frame, for every camera
@@ -226,12 +260,14 @@ def fit_from_capture(
                 )
             view = View(vertices, cam["K"], cam["camera_to_world"], image, mask)
             (test if cam["name"] in held else train).append((frame, cam["name"], view))
+        yield 0.1 * (n + 1) / len(frames)
     blank = head_field.from_take(take.faces, take.uvs, np.zeros((2, 2, 3), np.float32))
-    result = fit_texture(blank, [v for _f, _c, v in train], size, smoothness, iterations, progress=progress)
+    fitting = fit_texture_steps(blank, [v for _f, _c, v in train], size, smoothness, iterations)
+    result = yield from part(fitting, 0.1, 0.9)
     fitted = head_field.from_take(take.faces, take.uvs, result.texture)
     truth = None if reference is None else head_field.from_take(take.faces, take.uvs, reference)
     scores = []
-    for frame, name, view in test:
+    for n, (frame, name, view) in enumerate(test):
         h, w = view.image.shape[:2]
         colour, alpha, _ = head_field.render_view_fast(
             fitted, view.vertices, view.K, view.camera_to_world, w, h
@@ -253,6 +289,7 @@ def fit_from_capture(
                 reference_ssim=round(ssim(colour, view.image, head), 5),
             )
         scores.append(score)
+        yield 0.9 + 0.1 * (n + 1) / len(test)
     report = {
         "training_views": len(train),
         "held_out_views": len(test),

@@ -16,6 +16,7 @@ import numpy as np
 
 from . import cameras as cam_math
 from . import raster
+from .steps import run as run_steps
 
 
 @dataclass
@@ -71,21 +72,40 @@ def project_views(
     surface: SurfaceMap | None = None,
     depth_tolerance: float = 0.002,
     power: float = 4.0,
+    progress=None,
 ):
     """Blend the views into a texture.
 
     views: cameras as in rig.json (K, camera_to_world (OpenCV), width, height); images: (H, W, 3)
     float arrays, one per view. Returns texture (S, S, 3) float32, weight (S, S) float32 (the sum of
-    view weights; 0 where no view saw the texel) and the surface map used.
+    view weights; 0 where no view saw the texel) and the surface map used. progress(fraction) is
+    called after each view.
     """
+    steps = project_views_steps(vertices, faces, uvs, views, images, size, surface, depth_tolerance, power)
+    return run_steps(steps, progress)
+
+
+def project_views_steps(
+    vertices: np.ndarray,
+    faces: np.ndarray,
+    uvs: np.ndarray,
+    views: list[dict],
+    images: list[np.ndarray],
+    size: int,
+    surface: SurfaceMap | None = None,
+    depth_tolerance: float = 0.002,
+    power: float = 4.0,
+):
+    """project_views as steps (core/steps.py): the surface map, then one view a step."""
     surface = surface or surface_map(vertices, faces, uvs, size)
+    yield 1 / (len(views) + 1)
     inside = surface.inside
     pts = surface.position[inside].astype(np.float64)
     nor = surface.normal[inside].astype(np.float64)
     acc = np.zeros((len(pts), 3))
     wsum = np.zeros(len(pts))
     v = np.asarray(vertices, np.float64)
-    for view, image in zip(views, images):
+    for n, (view, image) in enumerate(zip(views, images)):
         K, c2w, w, h = (
             np.asarray(view["K"]),
             np.asarray(view["camera_to_world"]),
@@ -103,11 +123,11 @@ def project_views(
         to_cam /= np.linalg.norm(to_cam, axis=1, keepdims=True)
         cos = np.einsum("nc,nc->n", nor, to_cam)
         weight = np.where(seen & (cos > 0.1), cos, 0.0) ** power
-        if not weight.any():
-            continue
-        colour = bilinear(np.asarray(image, np.float32)[..., :3], tp[:, 0], tp[:, 1])
-        acc += weight[:, None] * colour
-        wsum += weight
+        if weight.any():
+            colour = bilinear(np.asarray(image, np.float32)[..., :3], tp[:, 0], tp[:, 1])
+            acc += weight[:, None] * colour
+            wsum += weight
+        yield (n + 2) / (len(views) + 1)
     texture = np.zeros((size, size, 3), np.float32)
     weights = np.zeros((size, size), np.float32)
     ok = wsum > 0

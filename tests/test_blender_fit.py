@@ -54,7 +54,12 @@ def test_the_fit_operator_shows_the_fitted_texture_and_refuses_a_broken_capture(
     blender, ext, small_take, tmp_path
 ):
     bpy = blender
+    from test_blender_texture import files_of, scene_snapshot
+
+    from headtake.core import fit
     from headtake.core.cameras import arc_rig
+    from headtake.core.take import load_take
+    from headtake.core.texture_io import read_texture
 
     folder, _take = small_take
     import_take(bpy, folder)
@@ -64,12 +69,32 @@ def test_the_fit_operator_shows_the_fitted_texture_and_refuses_a_broken_capture(
     rig = arc_rig(count=5, arc_degrees=90, distance=0.6, width=64, height=48, fov_degrees=30)
     cs = core_capture.CaptureSettings(frames=[0, 3], samples=2, seed=1, lighting="ALBEDO", use_edits=False)
     capture_scene.run_capture(bpy.context, s, rig, tmp_path / "cap", cs, (0, 1))
+    # the operator's steps, cancelled (Esc) in the middle of the conjugate gradients
+    take_texture = importlib.import_module(f"{ext.__name__}.addon.take_texture")
+    before, files = scene_snapshot(bpy), files_of(tmp_path / "cap")
+    steps = take_texture.fit_from_capture_steps(s, tmp_path / "cap", 64, 0.02)
+    fractions = []
+    while not fractions or fractions[-1] < 0.5:
+        fractions.append(next(steps))
+    assert fractions == sorted(fractions) and len(fractions) > 10
+    steps.close()
+    assert scene_snapshot(bpy) == before and files_of(tmp_path / "cap") == files
     assert bpy.ops.headtake.fit_texture(directory=str(tmp_path / "cap"), size=64) == {"FINISHED"}
     mat = s.head.active_material
     node = next(n for n in mat.node_tree.nodes if n.bl_idname == "ShaderNodeTexImage")
     assert node.image.name.endswith("fitted") and tuple(node.image.size) == (64, 64)
     report = json.loads((tmp_path / "cap" / "fit.json").read_text())
     assert report["training_views"] == 8 and report["held_out_views"] == 2 and report["held_out_psnr_db"] > 15
+    # the texture the operator wrote is core/fit.py's, fitted in one call from the take's own files
+    result, expected = fit.fit_from_capture(tmp_path / "cap", load_take(folder), size=64)
+    assert (
+        np.abs(read_texture(tmp_path / "cap" / "fitted_texture.png") - result.texture).max()
+        <= 0.5 / 255 + 1e-6
+    )
+    assert (
+        report["held_out_psnr_db"] == expected["held_out_psnr_db"]
+        and report["per_view"] == expected["per_view"]
+    )
     # a capture whose manifest is gone: refused, the head keeps its texture, nothing written
     (tmp_path / "cap" / "manifest.json").unlink()
     (tmp_path / "cap" / "fit.json").unlink()

@@ -68,7 +68,7 @@ def test_texture_projected_from_twelve_cycles_views(blender, ext, sample_take_di
     """Render the known albedo (emission) from NeP's 12-camera rig, project back: >= 30 dB."""
     bpy = blender
     from headtake.core.cameras import arc_rig
-    from headtake.core.project import psnr
+    from headtake.core.project import project_views, psnr
     from headtake.core.rig import write_rig
     from headtake.core.texture_io import read_texture
 
@@ -100,6 +100,14 @@ def test_texture_projected_from_twelve_cycles_views(blender, ext, sample_take_di
     rig_objects.render_flat_views(scene, s.head, cams, capture, samples=1)
     write_rig(rig, capture / "rig.json")
     s.head.data.uv_layers.active = s.head.data.uv_layers["UVMap"]
+    # the operator's steps, cancelled (Esc) after the images and part of the projection
+    take_texture = importlib.import_module(f"{ext.__name__}.addon.take_texture")
+    before, files = scene_snapshot(bpy), files_of(capture)
+    steps = take_texture.texture_from_folder_steps(s, capture, frame, 256)
+    fractions = [next(steps) for _ in range(len(cams) + 5)]
+    assert fractions == sorted(fractions) and fractions[-1] < 0.8
+    steps.close()
+    assert scene_snapshot(bpy) == before and files_of(capture) == files
     assert bpy.ops.headtake.texture_from_images(directory=str(capture), size=256, frame=frame) == {"FINISHED"}
     got = read_texture(capture / "texture_projected.png")
     seen = read_texture(capture / "texture_confidence.png")[..., 0] > 0
@@ -109,3 +117,72 @@ def test_texture_projected_from_twelve_cycles_views(blender, ext, sample_take_di
     print(f"projection PSNR on seen texels: {value:.2f} dB")
     assert value >= 30.0, value
     assert s.head.data.materials[0].name.endswith("projected")
+    # seen texels are the views' blend, as core/project.py computes it in one call
+    images = [read_texture(capture / f"{c['name']}.png")[..., :3] for c in rig["cameras"]]
+    expected, weight, _ = project_views(
+        take.vertices[frame], take.faces, take.uvs, rig["cameras"], images, 256
+    )
+    blended = weight > 0
+    assert not (seen & ~blended).any() and blended.sum() >= seen.sum()
+    assert np.abs(got[blended] - expected[blended]).max() <= 0.5 / 255 + 1e-6
+
+
+def files_of(folder):
+    """Every file under `folder` with its SHA-256: what is on disk, byte for byte."""
+    import hashlib
+
+    return {
+        p.relative_to(folder).as_posix(): hashlib.sha256(p.read_bytes()).hexdigest()
+        for p in sorted(folder.rglob("*"))
+        if p.is_file()
+    }
+
+
+def scene_snapshot(bpy):
+    """The scene as an operator could change it: datablocks by name, the head's UV layers (with
+    their data) and materials, the take's settings."""
+    s = take_settings(bpy)
+    kinds = ("objects", "meshes", "materials", "images", "collections", "node_groups", "cameras", "actions")
+    mesh = s.head.data
+    layers = {}
+    for layer in mesh.uv_layers:
+        uv = np.empty(len(mesh.loops) * 2, np.float32)
+        layer.data.foreach_get("uv", uv)
+        layers[layer.name] = uv.tobytes()
+    return {
+        "data": {k: sorted(b.name for b in getattr(bpy.data, k)) for k in kinds},
+        "uv layers": layers,
+        "active uv": mesh.uv_layers.active.name if mesh.uv_layers.active else None,
+        "materials": [m.name if m else None for m in mesh.materials],
+        "settings": (s.uv_charts, s.checker, s.surface_material, s.evaluation, len(s.edits)),
+    }
+
+
+def test_unwrap_steps_cancelled_change_nothing_and_run_to_the_end_equal_the_core_unwrap(
+    blender, ext, small_take
+):
+    bpy = blender
+    import importlib
+
+    from headtake.core import steps as core_steps
+    from headtake.core import uv
+
+    folder, take = small_take
+    import_take(bpy, folder)
+    s = take_settings(bpy)
+    tex = importlib.import_module(f"{ext.__name__}.addon.texture_objects")
+    options = uv.UnwrapOptions(resolution=256)
+    before = scene_snapshot(bpy)
+    steps = tex.unwrap_steps(s, 2, options)
+    assert next(steps) < next(steps) < 1.0  # the frame read, then xatlas: the UVs not yet set
+    steps.close()
+    assert scene_snapshot(bpy) == before
+    info = core_steps.run(tex.unwrap_steps(s, 2, options))
+    expected, expected_info = uv.unwrap(take.vertices[2], take.faces, options)
+    assert info == expected_info and s.uv_charts == info["charts"]
+    got = np.empty(len(s.head.data.loops) * 2, np.float32)
+    s.head.data.uv_layers["Head Take Atlas"].data.foreach_get("uv", got)
+    assert np.array_equal(got, expected.ravel())
+    assert s.head.data.uv_layers.active.name == "Head Take Atlas"
+    with pytest.raises(ValueError, match="rest frame 6"):
+        core_steps.run(tex.unwrap_steps(s, 6, options))

@@ -210,8 +210,19 @@ def test_nothing_moved_is_refused(blender, sample_take_dir):
 
 def test_bake_writes_the_edited_take(edited, ext, tmp_path):
     bpy, s, take = edited
+    from test_blender_texture import files_of, scene_snapshot
+
     from headtake.core.take import load_take
 
+    # the bake's steps, as Bake Edit runs them from the interface; cancelled (Esc) half-way through
+    (tmp_path / "baked").mkdir()
+    (tmp_path / "baked" / "notes.txt").write_text("already here")
+    before, files = scene_snapshot(bpy), files_of(tmp_path)
+    steps = ext.addon.take_edits.bake_steps(s, load_take(s.source), tmp_path / "baked")
+    fractions = [next(steps) for _ in range(take.frame_count // 2)]
+    assert fractions == sorted(fractions) and 0.3 < fractions[-1] < 0.6
+    steps.close()
+    assert scene_snapshot(bpy) == before and files_of(tmp_path) == files
     assert bpy.ops.headtake.bake_edit(directory=str(tmp_path / "baked")) == {"FINISHED"}
     baked = load_take(tmp_path / "baked")
     reference = core_reference(ext, take, s, s.warp_mode, s.background_weight)
