@@ -259,6 +259,7 @@ def capture_steps(
     scene.collection.children.link(coll)
     files, rendered, skipped, render_seconds = [], 0, 0, 0.0
     started = time.perf_counter()
+    tmp, exr = out / TMP, None
     try:
         cams = rig_objects.create_rig(rig, coll, scene)
         created += [c.data for c in cams] + cams
@@ -293,7 +294,6 @@ def capture_steps(
         if "parts" in cs.outputs:
             part_undo = add_part_output(scene, head)
         lit_frame = None
-        tmp = out / TMP
         tmp.mkdir(exist_ok=True)
         for n, (frame, cam_name) in enumerate(todo):
             paths = capture.output_paths(out, frame, cam_name, cs)
@@ -335,8 +335,6 @@ def capture_steps(
         for f in writing:
             f.result()
         writing.clear()
-        if tmp.exists() and not any(tmp.iterdir()):
-            tmp.rmdir()
         complete = all(capture.job_done(capture.output_paths(out, f, c, cs)) for f, c in todo)
         if complete:
             _write_calibrations(out, rig, cs, settings.frame_count, head.data.get("headtake_parts"))
@@ -352,6 +350,10 @@ def capture_steps(
             capture.write_manifest(out, cs, shard, files, versions())
     finally:
         writer.shutdown(wait=True)  # a stopped capture still finishes the files it started
+        if exr is not None:
+            exr.unlink(missing_ok=True)  # stopped or failed between the render and its read
+        with contextlib.suppress(OSError):
+            tmp.rmdir()  # only when empty: a shard beside this one may still be rendering into it
         if part_undo is not None:
             remove_part_output(scene, part_undo, head)
         if warp is not None and warp_state is not None:

@@ -8,6 +8,7 @@ import bpy
 from bpy.props import BoolProperty, EnumProperty, FloatProperty, IntProperty, StringProperty
 
 from ..core.cameras import RIG_KINDS
+from ._run import Work
 from .edit_ops import _take, _TakeOperator
 
 LIGHTING = (
@@ -53,7 +54,7 @@ class HEADTAKE_OT_add_rig(_RigOptions, _TakeOperator, bpy.types.Operator):
         return {"FINISHED"}
 
 
-class HEADTAKE_OT_capture(_RigOptions, _TakeOperator, bpy.types.Operator):
+class HEADTAKE_OT_capture(_RigOptions, _TakeOperator, Work, bpy.types.Operator):
     """Render the take from a camera rig with Cycles: colour, mattes, depth, normals, UV, cameras (Esc cancels; run again to resume)"""
 
     bl_idname = "headtake.capture"
@@ -80,8 +81,8 @@ class HEADTAKE_OT_capture(_RigOptions, _TakeOperator, bpy.types.Operator):
     )
     shard: StringProperty(name="Shard", default="0/1", description="i/N: this process's share of the jobs")
 
-    _steps = None
-    _timer = None
+    stepped = True
+    cancelled_report = "Capture cancelled: run it again to resume"
 
     def _prepare(self, context):
         from ..core import capture
@@ -101,96 +102,34 @@ class HEADTAKE_OT_capture(_RigOptions, _TakeOperator, bpy.types.Operator):
         )
         return s, rig, cs, capture.parse_shard(self.shard)
 
-    def execute(self, context):
-        from ..addon import capture_scene
-        from ..core.errors import TakeError
-
-        if not self.directory:
-            self.report({"ERROR"}, "Head Take: choose a folder to capture into")
-            return {"CANCELLED"}
-        try:
-            s, rig, cs, shard = self._prepare(context)
-        except (ValueError, TakeError) as exc:
-            self.report({"ERROR"}, f"Head Take: {exc}")
-            return {"CANCELLED"}
-        wm = context.window_manager
-        wm.progress_begin(0, 1)
-
-        def progress(done, total, frame, camera):
-            wm.progress_update(done / total)
-            print(f"capture: {done}/{total} frame {frame:05d} camera {camera}", flush=True)
-
-        try:
-            summary = capture_scene.run_capture(
-                context, s, rig, Path(bpy.path.abspath(self.directory)), cs, shard, progress=progress
-            )
-        except (OSError, ValueError) as exc:
-            self.report({"ERROR"}, f"Head Take: capture failed: {exc}")
-            return {"CANCELLED"}
-        finally:
-            wm.progress_end()
-        self.report(
-            {"INFO"},
-            f"Captured {summary['rendered']} images, skipped {summary['skipped']} already done, "
-            f"in {summary['seconds']:.1f} s",
-        )
-        return {"FINISHED"}
-
     def invoke(self, context, event):
-        if not self.directory:
-            context.window_manager.fileselect_add(self)
-            return {"RUNNING_MODAL"}
-        return self._start_modal(context)
+        self.browse = not self.directory  # a folder already chosen (a preset, a script): straight on
+        return super().invoke(context, event)
 
-    def _start_modal(self, context):
+    def work(self, context):
         from ..addon import capture_scene
 
-        try:
-            s, rig, cs, shard = self._prepare(context)
-        except ValueError as exc:
-            self.report({"ERROR"}, f"Head Take: {exc}")
-            return {"CANCELLED"}
-        self._steps = capture_scene.capture_steps(
+        if not self.directory:
+            raise ValueError("choose a folder to capture into")
+        s, rig, cs, shard = self._prepare(context)
+        steps = capture_scene.capture_steps(
             context, s, rig, Path(bpy.path.abspath(self.directory)), cs, shard
         )
-        wm = context.window_manager
-        self._timer = wm.event_timer_add(0.05, window=context.window)
-        wm.progress_begin(0, 1)
-        wm.modal_handler_add(self)
-        return {"RUNNING_MODAL"}
-
-    def modal(self, context, event):
-        wm = context.window_manager
-        if event.type == "ESC":
-            self._finish(context)
-            self.report({"WARNING"}, "Capture cancelled: run it again to resume")
-            return {"CANCELLED"}
-        if event.type != "TIMER":
-            return {"PASS_THROUGH"}
         try:
-            step = next(self._steps)
-        except StopIteration:
-            self._finish(context)
-            return {"FINISHED"}
-        wm.progress_update(step["done"] / max(step["jobs"], 1))
-        context.workspace.status_text_set(f"Head Take capture: {step['done']}/{step['jobs']} (Esc to cancel)")
-        if step.get("job") is None:
-            self._finish(context)
-            self.report({"INFO"}, f"Captured {step['rendered']} images in {step['seconds']:.1f} s")
-            return {"FINISHED"}
-        return {"RUNNING_MODAL"}
-
-    def _finish(self, context):
-        wm = context.window_manager
-        if self._steps is not None:
-            self._steps.close()
-        if self._timer is not None:
-            wm.event_timer_remove(self._timer)
-        wm.progress_end()
-        context.workspace.status_text_set(None)
+            for summary in steps:
+                if summary["job"] is not None:
+                    frame, camera = summary["job"]
+                    done, jobs = summary["done"], summary["jobs"]
+                    yield done / max(jobs, 1), f"capture {done}/{jobs}, frame {frame:05d}, camera {camera}"
+        finally:
+            steps.close()  # Esc, or a failure here: the scene is put back now
+        return (
+            f"Captured {summary['rendered']} images, skipped {summary['skipped']} already done, "
+            f"in {summary['seconds']:.1f} s"
+        )
 
 
-class HEADTAKE_OT_import_rig(bpy.types.Operator):
+class HEADTAKE_OT_import_rig(Work, bpy.types.Operator):
     """Create cameras from a calibration: rig.json, an OpenCV FileStorage file (cameras.yaml) or transforms.json"""
 
     bl_idname = "headtake.import_rig"
@@ -199,33 +138,25 @@ class HEADTAKE_OT_import_rig(bpy.types.Operator):
 
     filepath: StringProperty(name="File", subtype="FILE_PATH")
 
+    browse = True
+
     @classmethod
     def poll(cls, context):
         return context.scene is not None
 
-    def invoke(self, context, event):
-        context.window_manager.fileselect_add(self)
-        return {"RUNNING_MODAL"}
-
-    def execute(self, context):
+    def work(self, context):
         from ..addon import rig_objects
-        from ..core.errors import TakeError
         from ..core.rig import load_rig_file
 
         path = Path(bpy.path.abspath(self.filepath))
-        try:
-            rig = load_rig_file(path)
-        except (TakeError, ValueError, OSError) as exc:
-            self.report({"ERROR"}, f"Head Take: {exc}")
-            return {"CANCELLED"}
+        rig = load_rig_file(path)
         coll = bpy.data.collections.new(path.stem)
         context.scene.collection.children.link(coll)
         rig_objects.create_rig(rig, coll, context.scene)
-        self.report({"INFO"}, f"Imported {len(rig['cameras'])} cameras from {path.name}")
-        return {"FINISHED"}
+        return f"Imported {len(rig['cameras'])} cameras from {path.name}"
 
 
-class HEADTAKE_OT_export_rig(bpy.types.Operator):
+class HEADTAKE_OT_export_rig(Work, bpy.types.Operator):
     """Write the selected cameras (or all) as rig.json, cameras.yaml (OpenCV) and transforms.json"""
 
     bl_idname = "headtake.export_rig"
@@ -234,15 +165,13 @@ class HEADTAKE_OT_export_rig(bpy.types.Operator):
 
     directory: StringProperty(name="Folder", subtype="DIR_PATH")
 
+    browse = True
+
     @classmethod
     def poll(cls, context):
         return any(o.type == "CAMERA" for o in context.scene.objects)
 
-    def invoke(self, context, event):
-        context.window_manager.fileselect_add(self)
-        return {"RUNNING_MODAL"}
-
-    def execute(self, context):
+    def work(self, context):
         from ..addon import rig_objects
         from ..core import calibration
         from ..core.rig import write_rig
@@ -260,8 +189,7 @@ class HEADTAKE_OT_export_rig(bpy.types.Operator):
             calibration.transforms_frame(c, f"images/{c['name']}/00000.png", 0.0) for c in rig["cameras"]
         ]
         calibration.write_transforms(frames, folder / "transforms.json")
-        self.report({"INFO"}, f"Wrote {len(cams)} cameras to {folder}")
-        return {"FINISHED"}
+        return f"Wrote {len(cams)} cameras to {folder}"
 
 
 classes = (HEADTAKE_OT_add_rig, HEADTAKE_OT_import_rig, HEADTAKE_OT_export_rig, HEADTAKE_OT_capture)

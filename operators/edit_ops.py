@@ -8,6 +8,8 @@ from pathlib import Path
 import bpy
 from bpy.props import BoolProperty, FloatProperty, IntProperty, StringProperty
 
+from ._run import Work
+
 
 def _take(context):
     from ..addon.properties import take_collection_of
@@ -49,7 +51,7 @@ def check_control_points(settings) -> str | None:
     return None
 
 
-class HEADTAKE_OT_propagate_edit(_TakeOperator, bpy.types.Operator):
+class HEADTAKE_OT_propagate_edit(_TakeOperator, Work, bpy.types.Operator):
     """Turn the control points moved on this frame into an edit of the whole take (or a frame range), in the head's own frame"""
 
     bl_idname = "headtake.propagate_edit"
@@ -70,29 +72,22 @@ class HEADTAKE_OT_propagate_edit(_TakeOperator, bpy.types.Operator):
         self.start, self.end = s.first_frame, s.first_frame + s.frame_count - 1
         return context.window_manager.invoke_props_dialog(self)
 
-    def execute(self, context):
+    def work(self, context):
         from ..addon import take_edits
 
         s = _take(context).headtake
         problem = check_control_points(s)
         if problem:
-            self.report({"ERROR"}, f"Head Take: {problem}")
-            return {"CANCELLED"}
+            raise ValueError(problem)
         first = s.first_frame
         start = self.start - first if self.use_range else None
         end = self.end - first if self.use_range else None
-        try:
-            edit = take_edits.propagate(context, s, self.name, start, end, self.ease_in, self.ease_out)
-        except ValueError as exc:
-            self.report({"ERROR"}, f"Head Take: {exc}")
-            return {"CANCELLED"}
+        edit = take_edits.propagate(context, s, self.name, start, end, self.ease_in, self.ease_out)
         moved = int((abs(edit.deltas).max(axis=1) > 0).sum())
-        self.report(
-            {"INFO"},
+        return (
             f"Propagated edit '{s.edits[-1].name}': {moved} control points, "
-            f"{f'frames {self.start}-{self.end}' if self.use_range else 'every frame'}",
+            f"{f'frames {self.start}-{self.end}' if self.use_range else 'every frame'}"
         )
-        return {"FINISHED"}
 
 
 class HEADTAKE_OT_reset_edit(_TakeOperator, bpy.types.Operator):
@@ -137,7 +132,7 @@ class HEADTAKE_OT_mirror_edit(_TakeOperator, bpy.types.Operator):
         return {"FINISHED"}
 
 
-class HEADTAKE_OT_remove_edit(_TakeOperator, bpy.types.Operator):
+class HEADTAKE_OT_remove_edit(_TakeOperator, Work, bpy.types.Operator):
     """Remove a propagated edit from the take"""
 
     bl_idname = "headtake.remove_edit"
@@ -146,52 +141,41 @@ class HEADTAKE_OT_remove_edit(_TakeOperator, bpy.types.Operator):
 
     index: IntProperty(name="Index", default=-1, description="Edit to remove (-1: the active one)")
 
-    def execute(self, context):
+    def work(self, context):
         from ..addon import take_edits
 
         s = _take(context).headtake
         i = s.active_edit if self.index < 0 else self.index
         if not 0 <= i < len(s.edits):
-            self.report({"ERROR"}, f"Head Take: no edit {i}")
-            return {"CANCELLED"}
+            raise ValueError(f"no edit {i}")
         name = s.edits[i].name
         take_edits.remove_edit(s, i)
         s.active_edit = min(s.active_edit, max(0, len(s.edits) - 1))
-        self.report({"INFO"}, f"Removed edit '{name}'")
-        return {"FINISHED"}
+        return f"Removed edit '{name}'"
 
 
-class HEADTAKE_OT_bind_weights(_TakeOperator, bpy.types.Operator):
+class HEADTAKE_OT_bind_weights(_TakeOperator, Work, bpy.types.Operator):
     """Bind each vertex to its strongest control points on this frame: fast playback (Bound evaluation)"""
 
     bl_idname = "headtake.bind_weights"
     bl_label = "Bind Weights"
     bl_options = {"REGISTER", "UNDO"}
 
-    def execute(self, context):
+    def work(self, context):
         from ..addon import take_edits
-        from ..core.errors import TakeError
         from ..core.take import load_take
 
         s = _take(context).headtake
         frame = take_edits.take_frame(s, context.scene)
         if not 0 <= frame < s.frame_count:
-            self.report(
-                {"ERROR"}, f"Head Take: scene frame {context.scene.frame_current} is outside the take"
-            )
-            return {"CANCELLED"}
-        try:
-            take = load_take(s.source, check_finite=False)
-            take_edits.bind(s, take, frame)
-        except (TakeError, ValueError) as exc:
-            self.report({"ERROR"}, f"Head Take: {exc}")
-            return {"CANCELLED"}
+            raise ValueError(f"scene frame {context.scene.frame_current} is outside the take")
+        take = load_take(s.source, check_finite=False)
+        take_edits.bind(s, take, frame)
         s.evaluation = "BOUND"
-        self.report({"INFO"}, f"Bound {s.vertex_count} vertices on take frame {frame}")
-        return {"FINISHED"}
+        return f"Bound {s.vertex_count} vertices on take frame {frame}"
 
 
-class HEADTAKE_OT_bake_edit(_TakeOperator, bpy.types.Operator):
+class HEADTAKE_OT_bake_edit(_TakeOperator, Work, bpy.types.Operator):
     """Write the edited take, every frame warped, as a new take folder"""
 
     bl_idname = "headtake.bake_edit"
@@ -200,39 +184,24 @@ class HEADTAKE_OT_bake_edit(_TakeOperator, bpy.types.Operator):
 
     directory: StringProperty(name="Folder", subtype="DIR_PATH")
 
-    def invoke(self, context, event):
-        context.window_manager.fileselect_add(self)
-        return {"RUNNING_MODAL"}
+    stepped = browse = True
+    cancelled_report = "Bake cancelled: nothing was written"
 
-    def execute(self, context):
+    def work(self, context):
         from ..addon import take_edits
-        from ..core.errors import TakeError
         from ..core.take import load_take
 
         s = _take(context).headtake
         if not self.directory:
-            self.report({"ERROR"}, "Head Take: choose a folder to bake into")
-            return {"CANCELLED"}
+            raise ValueError("choose a folder to bake into")
         folder = Path(bpy.path.abspath(self.directory))
         if folder.resolve() == Path(s.source).resolve():
-            self.report({"ERROR"}, "Head Take: bake into a new folder, not over the source take")
-            return {"CANCELLED"}
+            raise ValueError("bake into a new folder, not over the source take")
         started = time.perf_counter()
-        wm = context.window_manager
-        wm.progress_begin(0, 1)
-        try:
-            take = load_take(s.source)
-            take_edits.bake(s, take, folder)
-        except (TakeError, ValueError, OSError) as exc:
-            self.report({"ERROR"}, f"Head Take: {exc}")
-            return {"CANCELLED"}
-        finally:
-            wm.progress_end()
-        self.report(
-            {"INFO"},
-            f"Baked {s.frame_count} edited frames to {folder} in {time.perf_counter() - started:.1f} s",
-        )
-        return {"FINISHED"}
+        yield 0.0, "reading the take"
+        take = load_take(s.source)
+        yield from take_edits.bake_steps(s, take, folder)
+        return f"Baked {s.frame_count} edited frames to {folder} in {time.perf_counter() - started:.1f} s"
 
 
 classes = (

@@ -9,8 +9,10 @@ import bpy
 from bpy.props import IntProperty, StringProperty
 from bpy_extras.io_utils import ImportHelper
 
+from ._run import Work
 
-class HEADTAKE_OT_import_take(bpy.types.Operator, ImportHelper):
+
+class HEADTAKE_OT_import_take(bpy.types.Operator, ImportHelper, Work):
     """Import a Head Take folder (its take.json) as an animated head with control points"""
 
     bl_idname = "headtake.import_take"
@@ -33,44 +35,33 @@ class HEADTAKE_OT_import_take(bpy.types.Operator, ImportHelper):
     def poll(cls, context):
         return context.scene is not None
 
-    def execute(self, context):
+    def work(self, context):
         from ..addon import take_objects
-        from ..core.errors import TakeError
         from ..core.take import load_take
 
         path = Path(bpy.path.abspath(self.filepath))
         started = time.perf_counter()
-        wm = context.window_manager
-        wm.progress_begin(0.0, 1.0)
+        take = load_take(path if path.name else path.parent)
         try:
-            take = load_take(path if path.name else path.parent)
             collection = take_objects.import_take(
                 context,
                 take,
                 cache_folder=Path(bpy.path.abspath(self.cache_folder)) if self.cache_folder else None,
                 first_frame=self.first_frame,
-                progress=wm.progress_update,
+                progress=context.window_manager.progress_update,
             )
-        except TakeError as exc:
-            self.report({"ERROR"}, f"Head Take: {exc}")
-            return {"CANCELLED"}
         except OSError as exc:
-            self.report({"ERROR"}, f"Head Take: cannot write the frame cache: {exc}")
-            return {"CANCELLED"}
-        finally:
-            wm.progress_end()
+            raise OSError(f"cannot write the frame cache: {exc}") from None
         for obj in context.view_layer.objects.selected:
             obj.select_set(False)
         head = collection.headtake.head
         head.select_set(True)
         context.view_layer.objects.active = head
-        self.report(
-            {"INFO"},
+        return (
             f"Imported take '{take.name}': {take.frame_count} frames, "
             f"{take.vertex_count} vertices, {len(take.control_points)} control points "
-            f"in {time.perf_counter() - started:.2f} s",
+            f"in {time.perf_counter() - started:.2f} s"
         )
-        return {"FINISHED"}
 
 
 def menu_import(self, context):

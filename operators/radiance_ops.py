@@ -8,6 +8,8 @@ from pathlib import Path
 import bpy
 from bpy.props import FloatProperty, StringProperty
 
+from ._run import Work
+
 
 def _take_settings(scene):
     from ..addon.radiance_engine import take_settings
@@ -15,7 +17,7 @@ def _take_settings(scene):
     return take_settings(scene)
 
 
-class HEADTAKE_OT_preview(bpy.types.Operator):
+class HEADTAKE_OT_preview(Work, bpy.types.Operator):
     """Render the active camera with the radiance core into the image "Head Take Preview" (Image Editor)"""
 
     bl_idname = "headtake.preview"
@@ -30,7 +32,7 @@ class HEADTAKE_OT_preview(bpy.types.Operator):
     def poll(cls, context):
         return context.scene.camera is not None and _take_settings(context.scene) is not None
 
-    def execute(self, context):
+    def work(self, context):
         from ..addon import texture_objects
         from ..addon.radiance_engine import render_camera
 
@@ -38,14 +40,19 @@ class HEADTAKE_OT_preview(bpy.types.Operator):
         w = max(8, int(scene.render.resolution_x * self.scale))
         h = max(8, int(scene.render.resolution_y * self.scale))
         rgba, _ = render_camera(
-            context.evaluated_depsgraph_get(), scene, scene.camera, _take_settings(scene), w, h
+            context.evaluated_depsgraph_get(),
+            scene,
+            scene.camera,
+            _take_settings(scene),
+            w,
+            h,
+            progress=context.window_manager.progress_update,
         )
         texture_objects.image_from_pixels("Head Take Preview", rgba)
-        self.report({"INFO"}, f"Radiance preview {w} x {h} in the image 'Head Take Preview'")
-        return {"FINISHED"}
+        return f"Radiance preview {w} x {h} in the image 'Head Take Preview'"
 
 
-class HEADTAKE_OT_export_field(bpy.types.Operator):
+class HEADTAKE_OT_export_field(Work, bpy.types.Operator):
     """Write the take's radiance field (topology, UVs, texture, and its edits as per-frame warp parameters) for headless rendering"""
 
     bl_idname = "headtake.export_field"
@@ -60,33 +67,26 @@ class HEADTAKE_OT_export_field(bpy.types.Operator):
     def poll(cls, context):
         return _take_settings(context.scene) is not None
 
+    browse = True
+
     def invoke(self, context, event):
         if not self.filepath:
             self.filepath = f"{_take_settings(context.scene).take_name}_field.npz"
-        context.window_manager.fileselect_add(self)
-        return {"RUNNING_MODAL"}
+        return super().invoke(context, event)
 
-    def execute(self, context):
+    def work(self, context):
         from ..addon.radiance_engine import export_field
-        from ..core.errors import TakeError
 
         if not self.filepath:
-            self.report({"ERROR"}, "Head Take: choose a file to write")
-            return {"CANCELLED"}
+            raise ValueError("choose a file to write")
         path = Path(bpy.path.abspath(self.filepath))
         if path.suffix != ".npz":
             path = path.with_suffix(".npz")
-        try:
-            info = export_field(_take_settings(context.scene), path)
-        except (TakeError, ValueError, OSError) as exc:
-            self.report({"ERROR"}, f"Head Take: {exc}")
-            return {"CANCELLED"}
-        self.report(
-            {"INFO"},
+        info = export_field(_take_settings(context.scene), path)
+        return (
             f"Radiance field of {info['frames']} frames, {info['edits']} edits, "
-            f"texture {info['texture']}^2 -> {path}",
+            f"texture {info['texture']}^2 -> {path}"
         )
-        return {"FINISHED"}
 
 
 classes = (HEADTAKE_OT_preview, HEADTAKE_OT_export_field)

@@ -9,10 +9,11 @@ from pathlib import Path
 import bpy
 from bpy.props import BoolProperty, EnumProperty, FloatProperty, IntProperty, StringProperty
 
+from ._run import Work
 from .edit_ops import _take, _TakeOperator
 
 
-class HEADTAKE_OT_unwrap(_TakeOperator, bpy.types.Operator):
+class HEADTAKE_OT_unwrap(_TakeOperator, Work, bpy.types.Operator):
     """Unwrap the head with xatlas on one frame into one UV layout shared by every frame"""
 
     bl_idname = "headtake.unwrap"
@@ -41,7 +42,10 @@ class HEADTAKE_OT_unwrap(_TakeOperator, bpy.types.Operator):
         description="Use the UVs the take came with instead of unwrapping",
     )
 
-    def execute(self, context):
+    stepped = True
+    cancelled_report = "Unwrap cancelled: the UVs are as they were"
+
+    def work(self, context):
         from ..addon import texture_objects as tex
         from ..core import uv
 
@@ -49,47 +53,20 @@ class HEADTAKE_OT_unwrap(_TakeOperator, bpy.types.Operator):
         mesh = s.head.data
         if self.use_take_uvs:
             if tex.TAKE_LAYER not in mesh.uv_layers:
-                self.report({"ERROR"}, "Head Take: this take came without UVs; unwrap it instead")
-                return {"CANCELLED"}
+                raise ValueError("this take came without UVs; unwrap it instead")
             mesh.uv_layers.active = mesh.uv_layers[tex.TAKE_LAYER]
             mesh.uv_layers[tex.TAKE_LAYER].active_render = True
-            self.report({"INFO"}, "Using the take's own UVs")
-            return {"FINISHED"}
-        if not 0 <= self.rest_frame < s.frame_count:
-            self.report(
-                {"ERROR"},
-                f"Head Take: rest frame {self.rest_frame} is outside the take (0-{s.frame_count - 1})",
-            )
-            return {"CANCELLED"}
-        faces = tex.mesh_faces(mesh)
+            return "Using the take's own UVs"
         started = time.perf_counter()
-        wm = context.window_manager
-        wm.progress_begin(0, 1)
-        try:
-            verts = tex.take_vertices(s, self.rest_frame)
-            uvs, info = uv.unwrap(
-                verts,
-                faces,
-                uv.UnwrapOptions(resolution=self.resolution, padding=self.padding, max_cost=self.max_cost),
-            )
-        except (OSError, ValueError, RuntimeError) as exc:
-            self.report({"ERROR"}, f"Head Take: unwrap failed: {exc}")
-            return {"CANCELLED"}
-        finally:
-            wm.progress_end()
-        tex.set_uvs(mesh, uvs)
-        s.uv_charts = info["charts"]
-        if s.checker:
-            tex.show_checker(s, True)
-        self.report(
-            {"INFO"},
+        options = uv.UnwrapOptions(resolution=self.resolution, padding=self.padding, max_cost=self.max_cost)
+        info = yield from tex.unwrap_steps(s, self.rest_frame, options)
+        return (
             f"Unwrapped take frame {self.rest_frame}: {info['charts']} charts, "
-            f"{info['utilization']:.0%} used, in {time.perf_counter() - started:.1f} s",
+            f"{info['utilization']:.0%} used, in {time.perf_counter() - started:.1f} s"
         )
-        return {"FINISHED"}
 
 
-class HEADTAKE_OT_uv_quality(_TakeOperator, bpy.types.Operator):
+class HEADTAKE_OT_uv_quality(_TakeOperator, Work, bpy.types.Operator):
     """Measure the active UV layout: angle and area distortion, texel use, overlaps; colour the faces"""
 
     bl_idname = "headtake.uv_quality"
@@ -98,15 +75,14 @@ class HEADTAKE_OT_uv_quality(_TakeOperator, bpy.types.Operator):
 
     resolution: IntProperty(name="Resolution", default=1024, min=64, max=8192)
 
-    def execute(self, context):
+    def work(self, context):
         from ..addon import texture_objects as tex
         from ..core import uv
 
         s = _take(context).headtake
         mesh = s.head.data
         if not mesh.uv_layers:
-            self.report({"ERROR"}, "Head Take: the head has no UVs; unwrap it first")
-            return {"CANCELLED"}
+            raise ValueError("the head has no UVs; unwrap it first")
         q = uv.uv_quality(tex.take_vertices(s, 0), tex.mesh_faces(mesh), tex.get_uvs(mesh), self.resolution)
         tex.store_distortion(mesh, uv.distortion_colours(q["angle"], q["area"]))
         s.uv_angle, s.uv_area = q["angle_mean"], q["area_distortion_mean"]
@@ -117,8 +93,7 @@ class HEADTAKE_OT_uv_quality(_TakeOperator, bpy.types.Operator):
             f"{q['overlap_texels']} overlapping texels"
         )
         print(f"Head Take: {summary}")
-        self.report({"INFO"}, summary)
-        return {"FINISHED"}
+        return summary
 
 
 class HEADTAKE_OT_uv_checker(_TakeOperator, bpy.types.Operator):
@@ -138,7 +113,7 @@ class HEADTAKE_OT_uv_checker(_TakeOperator, bpy.types.Operator):
         return {"FINISHED"}
 
 
-class HEADTAKE_OT_new_texture(_TakeOperator, bpy.types.Operator):
+class HEADTAKE_OT_new_texture(_TakeOperator, Work, bpy.types.Operator):
     """Create the take's shared texture on the active UV layout and a material to paint it with"""
 
     bl_idname = "headtake.new_texture"
@@ -148,7 +123,7 @@ class HEADTAKE_OT_new_texture(_TakeOperator, bpy.types.Operator):
     size: IntProperty(name="Size", default=1024, min=16, max=16384)
     name: StringProperty(name="Name", default="")
 
-    def execute(self, context):
+    def work(self, context):
         import numpy as np
 
         from ..addon import texture_objects as tex
@@ -156,18 +131,16 @@ class HEADTAKE_OT_new_texture(_TakeOperator, bpy.types.Operator):
         s = _take(context).headtake
         mesh = s.head.data
         if not mesh.uv_layers:
-            self.report({"ERROR"}, "Head Take: unwrap the head before making its texture")
-            return {"CANCELLED"}
+            raise ValueError("unwrap the head before making its texture")
         name = self.name or f"{s.take_name} texture"
         image = tex.image_from_pixels(name, np.full((self.size, self.size, 3), 0.8, np.float32))
         tex.use_material(
             s, tex.textured_material(f"{s.take_name} painted", image, mesh.uv_layers.active.name)
         )
-        self.report({"INFO"}, f"Texture '{image.name}' ({self.size} x {self.size}) ready to paint")
-        return {"FINISHED"}
+        return f"Texture '{image.name}' ({self.size} x {self.size}) ready to paint"
 
 
-class HEADTAKE_OT_save_texture(_TakeOperator, bpy.types.Operator):
+class HEADTAKE_OT_save_texture(_TakeOperator, Work, bpy.types.Operator):
     """Save the head's texture through OpenImageIO (PNG 8/16-bit, OpenEXR 16/32-bit)"""
 
     bl_idname = "headtake.save_texture"
@@ -177,11 +150,9 @@ class HEADTAKE_OT_save_texture(_TakeOperator, bpy.types.Operator):
     filepath: StringProperty(name="File", subtype="FILE_PATH")
     bits: EnumProperty(name="Bits", items=(("8", "8", ""), ("16", "16", ""), ("32", "32", "")), default="8")
 
-    def invoke(self, context, event):
-        context.window_manager.fileselect_add(self)
-        return {"RUNNING_MODAL"}
+    browse = True
 
-    def execute(self, context):
+    def work(self, context):
         from ..addon import texture_objects as tex
 
         s = _take(context).headtake
@@ -192,18 +163,12 @@ class HEADTAKE_OT_save_texture(_TakeOperator, bpy.types.Operator):
             else None
         )
         if node is None:
-            self.report({"ERROR"}, "Head Take: the head's material has no texture to save")
-            return {"CANCELLED"}
-        try:
-            path = tex.save_image(node.image, Path(bpy.path.abspath(self.filepath)), int(self.bits))
-        except (ValueError, OSError) as exc:
-            self.report({"ERROR"}, f"Head Take: {exc}")
-            return {"CANCELLED"}
-        self.report({"INFO"}, f"Saved {path}")
-        return {"FINISHED"}
+            raise ValueError("the head's material has no texture to save")
+        path = tex.save_image(node.image, Path(bpy.path.abspath(self.filepath)), int(self.bits))
+        return f"Saved {path}"
 
 
-class HEADTAKE_OT_texture_from_images(_TakeOperator, bpy.types.Operator):
+class HEADTAKE_OT_texture_from_images(_TakeOperator, Work, bpy.types.Operator):
     """Project calibrated photos of one frame into the take's texture, filling unseen texels by symmetry and inpainting"""
 
     bl_idname = "headtake.texture_from_images"
@@ -220,40 +185,26 @@ class HEADTAKE_OT_texture_from_images(_TakeOperator, bpy.types.Operator):
         name="Take Frame", default=-1, description="Frame the images show (-1: the current one)"
     )
 
-    def invoke(self, context, event):
-        context.window_manager.fileselect_add(self)
-        return {"RUNNING_MODAL"}
+    stepped = browse = True
+    cancelled_report = "Texture from Images cancelled: nothing was written or changed"
 
-    def execute(self, context):
+    def work(self, context):
         from ..addon import take_texture
-        from ..core.errors import TakeError
-
-        s = _take(context).headtake
         from ..addon.take_edits import take_frame
 
+        s = _take(context).headtake
         frame = take_frame(s, context.scene) if self.frame < 0 else self.frame
         started = time.perf_counter()
-        wm = context.window_manager
-        wm.progress_begin(0, 1)
-        try:
-            result = take_texture.texture_from_folder(
-                s, Path(bpy.path.abspath(self.directory)), frame, self.size
-            )
-        except (TakeError, ValueError, OSError) as exc:
-            self.report({"ERROR"}, f"Head Take: {exc}")
-            return {"CANCELLED"}
-        finally:
-            wm.progress_end()
-        self.report(
-            {"INFO"},
+        folder = Path(bpy.path.abspath(self.directory))
+        result = yield from take_texture.texture_from_folder_steps(s, folder, frame, self.size)
+        return (
             f"Texture from {result['views']} views: {result['seen']:.0%} of texels seen, "
             f"{result['mirrored']:.0%} filled by symmetry, the rest inpainted; wrote "
-            f"{result['texture']} ({time.perf_counter() - started:.1f} s)",
+            f"{result['texture']} ({time.perf_counter() - started:.1f} s)"
         )
-        return {"FINISHED"}
 
 
-class HEADTAKE_OT_fit_texture(_TakeOperator, bpy.types.Operator):
+class HEADTAKE_OT_fit_texture(_TakeOperator, Work, bpy.types.Operator):
     """Fit the radiance core's texture to a capture of this take (its training cameras), and score it on the held-out ones"""
 
     bl_idname = "headtake.fit_texture"
@@ -274,39 +225,22 @@ class HEADTAKE_OT_fit_texture(_TakeOperator, bpy.types.Operator):
         description="Weight of the texel-to-neighbour term that fills texels no camera saw",
     )
 
-    def invoke(self, context, event):
-        context.window_manager.fileselect_add(self)
-        return {"RUNNING_MODAL"}
+    stepped = browse = True
+    cancelled_report = "Fit cancelled: nothing was written or changed"
 
-    def execute(self, context):
+    def work(self, context):
         from ..addon import take_texture
-        from ..core.errors import TakeError
 
         s = _take(context).headtake
         started = time.perf_counter()
-        wm = context.window_manager
-        wm.progress_begin(0, 100)
-        try:
-            report = take_texture.fit_from_capture(
-                s,
-                Path(bpy.path.abspath(self.directory)),
-                self.size,
-                self.smoothness,
-                progress=lambda f: wm.progress_update(int(100 * f)),
-            )
-        except (TakeError, ValueError, OSError) as exc:
-            self.report({"ERROR"}, f"Head Take: {exc}")
-            return {"CANCELLED"}
-        finally:
-            wm.progress_end()
-        self.report(
-            {"INFO"},
+        folder = Path(bpy.path.abspath(self.directory))
+        report = yield from take_texture.fit_from_capture_steps(s, folder, self.size, self.smoothness)
+        return (
             f"Fitted {self.size}^2 from {report['training_views']} views; held out "
             f"{', '.join(report['held_out_cameras'])}: {report['held_out_psnr_db']:.2f} dB PSNR, "
             f"SSIM {report['held_out_ssim']:.3f}; wrote {report['texture']} "
-            f"({time.perf_counter() - started:.1f} s)",
+            f"({time.perf_counter() - started:.1f} s)"
         )
-        return {"FINISHED"}
 
 
 classes = (

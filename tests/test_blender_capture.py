@@ -243,3 +243,58 @@ def test_capture_operator_with_a_custom_rig(blender, small_take, tmp_path):
     )
     with pytest.raises(RuntimeError, match="frames"):
         bpy.ops.headtake.capture(directory=str(out), frames="2,7")
+
+
+def scene_state(bpy):
+    """What a capture may touch: datablocks by kind, the render settings it changes, the view layer."""
+    scene = bpy.context.scene
+    r, vl = scene.render, scene.view_layers[0]
+    kinds = ("objects", "cameras", "lights", "worlds", "materials", "images", "collections", "node_groups")
+    head = next(c for c in bpy.data.collections if c.headtake.is_take).headtake.head
+    return {
+        # every render replaces Blender's "Render Result" image: not the capture's to keep or remove
+        "data": {k: sorted(b.name for b in getattr(bpy.data, k) if b.name != "Render Result") for k in kinds},
+        "render": (
+            r.engine,
+            r.film_transparent,
+            r.filepath,
+            r.resolution_x,
+            r.resolution_y,
+            r.use_persistent_data,
+            r.threads_mode,
+            r.image_settings.file_format,
+            r.image_settings.color_depth,
+            scene.cycles.samples,
+            scene.cycles.seed,
+        ),
+        "scene": (scene.camera, scene.world, scene.frame_current, len(scene.collection.children)),
+        "view layer": (vl.use_pass_z, vl.use_pass_normal, vl.use_pass_uv, len(vl.aovs)),
+        "head": (
+            [m.name if m else None for m in head.data.materials],
+            [m.show_render for m in head.modifiers],
+        ),
+    }
+
+
+def test_a_capture_whose_writer_fails_reports_it_and_leaves_the_scene_as_it_was(
+    blender, small_take, tmp_path
+):
+    bpy = blender
+    folder, _take = small_take
+    import_take(bpy, folder)
+    bpy.context.scene.render.filepath = "//before/"
+    before = scene_state(bpy)
+    out = tmp_path / "out"
+    (out / "images").mkdir(parents=True)
+    (out / "images" / "cam01").write_text("a file where the second camera's folder goes")  # mkdir fails
+    options = dict(rig_kind="ARC", count=3, width=W, height=H, frames="0", samples=4, lighting="STUDIO")
+    with pytest.raises(RuntimeError, match="cam01"):
+        bpy.ops.headtake.capture(directory=str(out), **options)
+    after = scene_state(bpy)
+    for kind, names in before.pop("data").items():
+        assert set(after["data"][kind]) ^ set(names) == set(), kind
+    assert {k: after[k] for k in before} == before
+    assert not list(out.rglob("*.partial*")) and not (out / ".capture_tmp").exists()
+    assert (out / "images" / "cam00" / "00000.png").is_file(), (
+        "the job before the failure is kept, for a resume"
+    )
