@@ -15,8 +15,10 @@ import bpy
 import numpy as np
 
 from ..core import edits as core_edits
-from ..core import symmetry
+from ..core import pose, symmetry
 from ..core import warp as core_warp
+from ..core.steps import part
+from ..core.steps import run as run_steps
 from . import animation, warp_nodes
 
 
@@ -239,12 +241,17 @@ def bind(settings, take, frame: int) -> None:
 def bake(settings, take, folder: Path, progress=None) -> Path:
     """Write the edited take (every frame warped as the modifier does) to `folder` as a take: the
     same take with the edited vertices and the name `<name>_edited`, every other field kept."""
-    from ..core import take as core_take
-    from . import take_objects
+    return run_steps(bake_steps(settings, take, folder), progress)
 
-    rotations, _ = take_objects.head_poses(take)
+
+def bake_steps(settings, take, folder: Path):
+    """bake as steps (core/steps.py): a frame a step, then the take written in the last one, so
+    closing it early writes nothing. The edits are read from Blender in the first step."""
+    from ..core import take as core_take
+
+    rotations, _ = pose.head_poses(take)
     controls = take.control_point_positions()
-    edited = core_edits.apply_edits(
+    warp_frames = core_edits.apply_edits_steps(
         take.vertices,
         controls,
         radii(settings),
@@ -253,6 +260,7 @@ def bake(settings, take, folder: Path, progress=None) -> Path:
         settings.warp_mode,
         settings.background_weight,
     )
+    edited = yield from part(warp_frames, 0.0, 0.95)
     # Every other field is carried as read, so one added to Take later survives a bake too.
     out = dataclasses.replace(take, name=f"{take.name}_edited", vertices=edited, folder=None)
     return core_take.write_take(out, folder)

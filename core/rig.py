@@ -17,7 +17,7 @@ from pathlib import Path
 
 import numpy as np
 
-from . import atomic
+from . import atomic, calibration
 from .errors import TakeError
 
 FORMAT_NAME = "headtake.rig"
@@ -81,6 +81,23 @@ def load_rig(path: str | Path) -> dict:
             }
         )
     return {"cameras": out}
+
+
+def load_rig_file(path: str | Path) -> dict:
+    """A rig from any of the calibrations we read, told apart by extension and content: rig.json
+    ("format": "headtake.rig"), a transforms.json (a "frames" list) or an OpenCV FileStorage file
+    (.yaml, .yml, .xml, or any other JSON). Returns load_rig's dict."""
+    path = Path(path)
+    if path.suffix.lower() in (".yaml", ".yml", ".xml"):
+        return calibration.read_opencv(path)
+    from .take import read_json
+
+    doc = read_json(path)  # a TakeError naming the file: unreadable, invalid or nested too deep
+    if isinstance(doc, dict) and doc.get("format") == FORMAT_NAME:
+        return load_rig(path)
+    if isinstance(doc, dict) and "frames" in doc:
+        return calibration.cameras_from_transforms(doc)
+    return calibration.read_opencv(path)
 
 
 def _matrix(value, shape, what, path) -> np.ndarray:

@@ -7,43 +7,16 @@ from pathlib import Path
 import bpy
 from bpy.props import BoolProperty, EnumProperty, FloatProperty, IntProperty, StringProperty
 
+from ..core.cameras import RIG_KINDS
+from ._run import Work
 from .edit_ops import _take, _TakeOperator
 
-RIG_KINDS = (
-    ("NEP", "NeP", "12 cameras over 120 degrees, 512 x 374"),
-    ("TOFU", "ToFu", "15 views of the front: three rows of five"),
-    ("ARC", "Arc", "A horizontal arc"),
-    ("RINGS", "Rings", "Rings above and below the eyes"),
-    ("SPHERE", "Sphere", "Spread over the sphere"),
-)
 LIGHTING = (
     ("STUDIO", "Studio", "Key, fill and rim lights"),
     ("ENVIRONMENT", "Environment", "A procedural sky-to-ground environment"),
     ("RANDOM", "Random", "One light per frame, placed by the seed"),
     ("ALBEDO", "Albedo", "The texture itself as emission: images equal the albedo"),
 )
-
-
-def make_rig(kind, count, distance, fov, width, height, arc):
-    from ..core import cameras
-
-    if kind in cameras.PRESETS:
-        return cameras.PRESETS[kind]()
-    if kind == "ARC":
-        return cameras.arc_rig(
-            count=count, arc_degrees=arc, distance=distance, width=width, height=height, fov_degrees=fov
-        )
-    if kind == "RINGS":
-        per = max(1, count // 3)
-        return cameras.ring_rig(
-            rings=((-20.0, per), (0.0, count - 2 * per), (20.0, per)),
-            span_degrees=arc,
-            distance=distance,
-            width=width,
-            height=height,
-            fov_degrees=fov,
-        )
-    return cameras.sphere_rig(count=count, distance=distance, width=width, height=height, fov_degrees=fov)
 
 
 class _RigOptions:
@@ -56,6 +29,11 @@ class _RigOptions:
     width: IntProperty(name="Width", default=512, min=8, max=16384)
     height: IntProperty(name="Height", default=374, min=8, max=16384)
     arc: FloatProperty(name="Arc", default=120.0, min=1.0, max=360.0, description="Degrees of azimuth")
+
+    def rig(self) -> dict:
+        from ..core.cameras import make_rig
+
+        return make_rig(self.rig_kind, self.count, self.distance, self.fov, self.width, self.height, self.arc)
 
 
 class HEADTAKE_OT_add_rig(_RigOptions, _TakeOperator, bpy.types.Operator):
@@ -70,13 +48,13 @@ class HEADTAKE_OT_add_rig(_RigOptions, _TakeOperator, bpy.types.Operator):
 
         coll = bpy.data.collections.new("Head Take Rig")
         context.scene.collection.children.link(coll)
-        rig = make_rig(self.rig_kind, self.count, self.distance, self.fov, self.width, self.height, self.arc)
+        rig = self.rig()
         rig_objects.create_rig(rig, coll, context.scene)
         self.report({"INFO"}, f"Added {len(rig['cameras'])} cameras")
         return {"FINISHED"}
 
 
-class HEADTAKE_OT_capture(_RigOptions, _TakeOperator, bpy.types.Operator):
+class HEADTAKE_OT_capture(_RigOptions, _TakeOperator, Work, bpy.types.Operator):
     """Render the take from a camera rig with Cycles: colour, mattes, depth, normals, UV, cameras (Esc cancels; run again to resume)"""
 
     bl_idname = "headtake.capture"
@@ -103,20 +81,15 @@ class HEADTAKE_OT_capture(_RigOptions, _TakeOperator, bpy.types.Operator):
     )
     shard: StringProperty(name="Shard", default="0/1", description="i/N: this process's share of the jobs")
 
-    _steps = None
-    _timer = None
+    stepped = True
+    cancelled_report = "Capture cancelled: run it again to resume"
 
     def _prepare(self, context):
         from ..core import capture
+        from ..core.rig import load_rig_file
 
         s = _take(context).headtake
-        rig = (
-            load_rig_file(Path(bpy.path.abspath(self.rig_file)))
-            if self.rig_file
-            else make_rig(
-                self.rig_kind, self.count, self.distance, self.fov, self.width, self.height, self.arc
-            )
-        )
+        rig = load_rig_file(Path(bpy.path.abspath(self.rig_file))) if self.rig_file else self.rig()
         cs = capture.CaptureSettings(
             frames=capture.frame_list(self.frames, s.frame_count),
             samples=self.samples,
@@ -129,96 +102,34 @@ class HEADTAKE_OT_capture(_RigOptions, _TakeOperator, bpy.types.Operator):
         )
         return s, rig, cs, capture.parse_shard(self.shard)
 
-    def execute(self, context):
-        from ..addon import capture_scene
-        from ..core.errors import TakeError
-
-        if not self.directory:
-            self.report({"ERROR"}, "Head Take: choose a folder to capture into")
-            return {"CANCELLED"}
-        try:
-            s, rig, cs, shard = self._prepare(context)
-        except (ValueError, TakeError) as exc:
-            self.report({"ERROR"}, f"Head Take: {exc}")
-            return {"CANCELLED"}
-        wm = context.window_manager
-        wm.progress_begin(0, 1)
-
-        def progress(done, total, frame, camera):
-            wm.progress_update(done / total)
-            print(f"capture: {done}/{total} frame {frame:05d} camera {camera}", flush=True)
-
-        try:
-            summary = capture_scene.run_capture(
-                context, s, rig, Path(bpy.path.abspath(self.directory)), cs, shard, progress=progress
-            )
-        except (OSError, ValueError) as exc:
-            self.report({"ERROR"}, f"Head Take: capture failed: {exc}")
-            return {"CANCELLED"}
-        finally:
-            wm.progress_end()
-        self.report(
-            {"INFO"},
-            f"Captured {summary['rendered']} images, skipped {summary['skipped']} already done, "
-            f"in {summary['seconds']:.1f} s",
-        )
-        return {"FINISHED"}
-
     def invoke(self, context, event):
-        if not self.directory:
-            context.window_manager.fileselect_add(self)
-            return {"RUNNING_MODAL"}
-        return self._start_modal(context)
+        self.browse = not self.directory  # a folder already chosen (a preset, a script): straight on
+        return super().invoke(context, event)
 
-    def _start_modal(self, context):
+    def work(self, context):
         from ..addon import capture_scene
 
-        try:
-            s, rig, cs, shard = self._prepare(context)
-        except ValueError as exc:
-            self.report({"ERROR"}, f"Head Take: {exc}")
-            return {"CANCELLED"}
-        self._steps = capture_scene.capture_steps(
+        if not self.directory:
+            raise ValueError("choose a folder to capture into")
+        s, rig, cs, shard = self._prepare(context)
+        steps = capture_scene.capture_steps(
             context, s, rig, Path(bpy.path.abspath(self.directory)), cs, shard
         )
-        wm = context.window_manager
-        self._timer = wm.event_timer_add(0.05, window=context.window)
-        wm.progress_begin(0, 1)
-        wm.modal_handler_add(self)
-        return {"RUNNING_MODAL"}
-
-    def modal(self, context, event):
-        wm = context.window_manager
-        if event.type == "ESC":
-            self._finish(context)
-            self.report({"WARNING"}, "Capture cancelled: run it again to resume")
-            return {"CANCELLED"}
-        if event.type != "TIMER":
-            return {"PASS_THROUGH"}
         try:
-            step = next(self._steps)
-        except StopIteration:
-            self._finish(context)
-            return {"FINISHED"}
-        wm.progress_update(step["done"] / max(step["jobs"], 1))
-        context.workspace.status_text_set(f"Head Take capture: {step['done']}/{step['jobs']} (Esc to cancel)")
-        if step.get("job") is None:
-            self._finish(context)
-            self.report({"INFO"}, f"Captured {step['rendered']} images in {step['seconds']:.1f} s")
-            return {"FINISHED"}
-        return {"RUNNING_MODAL"}
-
-    def _finish(self, context):
-        wm = context.window_manager
-        if self._steps is not None:
-            self._steps.close()
-        if self._timer is not None:
-            wm.event_timer_remove(self._timer)
-        wm.progress_end()
-        context.workspace.status_text_set(None)
+            for summary in steps:
+                if summary["job"] is not None:
+                    frame, camera = summary["job"]
+                    done, jobs = summary["done"], summary["jobs"]
+                    yield done / max(jobs, 1), f"capture {done}/{jobs}, frame {frame:05d}, camera {camera}"
+        finally:
+            steps.close()  # Esc, or a failure here: the scene is put back now
+        return (
+            f"Captured {summary['rendered']} images, skipped {summary['skipped']} already done, "
+            f"in {summary['seconds']:.1f} s"
+        )
 
 
-class HEADTAKE_OT_import_rig(bpy.types.Operator):
+class HEADTAKE_OT_import_rig(Work, bpy.types.Operator):
     """Create cameras from a calibration: rig.json, an OpenCV FileStorage file (cameras.yaml) or transforms.json"""
 
     bl_idname = "headtake.import_rig"
@@ -227,32 +138,25 @@ class HEADTAKE_OT_import_rig(bpy.types.Operator):
 
     filepath: StringProperty(name="File", subtype="FILE_PATH")
 
+    browse = True
+
     @classmethod
     def poll(cls, context):
         return context.scene is not None
 
-    def invoke(self, context, event):
-        context.window_manager.fileselect_add(self)
-        return {"RUNNING_MODAL"}
-
-    def execute(self, context):
+    def work(self, context):
         from ..addon import rig_objects
-        from ..core.errors import TakeError
+        from ..core.rig import load_rig_file
 
         path = Path(bpy.path.abspath(self.filepath))
-        try:
-            rig = load_rig_file(path)
-        except (TakeError, ValueError, OSError) as exc:
-            self.report({"ERROR"}, f"Head Take: {exc}")
-            return {"CANCELLED"}
+        rig = load_rig_file(path)
         coll = bpy.data.collections.new(path.stem)
         context.scene.collection.children.link(coll)
         rig_objects.create_rig(rig, coll, context.scene)
-        self.report({"INFO"}, f"Imported {len(rig['cameras'])} cameras from {path.name}")
-        return {"FINISHED"}
+        return f"Imported {len(rig['cameras'])} cameras from {path.name}"
 
 
-class HEADTAKE_OT_export_rig(bpy.types.Operator):
+class HEADTAKE_OT_export_rig(Work, bpy.types.Operator):
     """Write the selected cameras (or all) as rig.json, cameras.yaml (OpenCV) and transforms.json"""
 
     bl_idname = "headtake.export_rig"
@@ -261,15 +165,13 @@ class HEADTAKE_OT_export_rig(bpy.types.Operator):
 
     directory: StringProperty(name="Folder", subtype="DIR_PATH")
 
+    browse = True
+
     @classmethod
     def poll(cls, context):
         return any(o.type == "CAMERA" for o in context.scene.objects)
 
-    def invoke(self, context, event):
-        context.window_manager.fileselect_add(self)
-        return {"RUNNING_MODAL"}
-
-    def execute(self, context):
+    def work(self, context):
         from ..addon import rig_objects
         from ..core import calibration
         from ..core.rig import write_rig
@@ -287,29 +189,7 @@ class HEADTAKE_OT_export_rig(bpy.types.Operator):
             calibration.transforms_frame(c, f"images/{c['name']}/00000.png", 0.0) for c in rig["cameras"]
         ]
         calibration.write_transforms(frames, folder / "transforms.json")
-        self.report({"INFO"}, f"Wrote {len(cams)} cameras to {folder}")
-        return {"FINISHED"}
-
-
-def load_rig_file(path: Path) -> dict:
-    """A rig from rig.json, an OpenCV calibration (.yaml/.yml/.json from cv2.FileStorage) or transforms.json."""
-    import json
-
-    from ..core import calibration
-    from ..core.errors import TakeError
-    from ..core.rig import load_rig
-
-    if path.suffix.lower() in (".yaml", ".yml", ".xml"):
-        return calibration.read_opencv(path)
-    try:
-        doc = json.loads(path.read_text())
-    except (OSError, ValueError) as exc:
-        raise TakeError(f"cannot read: {exc}", path) from None
-    if isinstance(doc, dict) and doc.get("format") == "headtake.rig":
-        return load_rig(path)
-    if isinstance(doc, dict) and "frames" in doc:
-        return calibration.cameras_from_transforms(doc)
-    return calibration.read_opencv(path)
+        return f"Wrote {len(cams)} cameras to {folder}"
 
 
 classes = (HEADTAKE_OT_add_rig, HEADTAKE_OT_import_rig, HEADTAKE_OT_export_rig, HEADTAKE_OT_capture)
