@@ -26,7 +26,7 @@ FORMAT_NAME = "headtake.rig"
 def load_rig(path: str | Path) -> dict:
     """Read and validate a rig.json; returns {"cameras": [{name, width, height, K, camera_to_world, distortion}]}
     with K (3, 3) and camera_to_world (4, 4) as float64 arrays."""
-    from .take import read_json
+    from .json_file import read_json
 
     path = Path(path)
     meta = read_json(path)
@@ -90,7 +90,7 @@ def load_rig_file(path: str | Path) -> dict:
     path = Path(path)
     if path.suffix.lower() in (".yaml", ".yml", ".xml"):
         return calibration.read_opencv(path)
-    from .take import read_json
+    from .json_file import read_json
 
     doc = read_json(path)  # a TakeError naming the file: unreadable, invalid or nested too deep
     if isinstance(doc, dict) and doc.get("format") == FORMAT_NAME:

@@ -31,6 +31,7 @@ import numpy as np
 
 from . import atomic
 from .errors import TakeError
+from .json_file import read_json
 
 FORMAT_NAME = "headtake.take"
 FORMAT_VERSION = 1
@@ -46,7 +47,6 @@ CONTROL_GROUPS = (
     "inner_face",
     "other",
 )
-MAX_JSON_DEPTH = 32  # take.json needs 3; deeper nesting is refused, so every writer can write it back
 _FRAME_PATTERN = re.compile(r"^[^{}]*\{frame(:0?[1-9]d)?\}[^{}]*$")
 _MESH_SUFFIXES = (".obj", ".ply")
 
@@ -272,40 +272,6 @@ def load_take(folder: str | Path, check_finite: bool = True) -> Take:
         folder=folder,
         extra=extra,
     )
-
-
-def read_json(path: Path):
-    """A JSON file's value; TakeError naming the file when it is unreadable, invalid, holds NaN or
-    Infinity, or nests deeper than MAX_JSON_DEPTH."""
-    try:
-        text = path.read_text(encoding="utf-8")
-    except (OSError, UnicodeDecodeError) as exc:
-        raise TakeError(f"cannot read: {exc}", path) from None
-    too_deep = TakeError(f"JSON nested more than {MAX_JSON_DEPTH} levels deep", path)
-    try:
-        value = json.loads(text, parse_constant=_reject_constant)
-    except RecursionError:
-        raise too_deep from None
-    except (json.JSONDecodeError, ValueError) as exc:
-        raise TakeError(f"not valid JSON: {exc}", path) from None
-    if _json_depth(value) > MAX_JSON_DEPTH:
-        raise too_deep
-    return value
-
-
-def _json_depth(value) -> int:
-    """How deeply lists and objects nest in a parsed JSON value (a scalar is 0); no recursion."""
-    deepest, stack = 0, [(value, 0)]
-    while stack:
-        item, depth = stack.pop()
-        if isinstance(item, (list, dict)):
-            deepest = max(deepest, depth + 1)
-            stack.extend((child, depth + 1) for child in (item.values() if isinstance(item, dict) else item))
-    return deepest
-
-
-def _reject_constant(name):
-    raise ValueError(f"{name} is not a number JSON allows")
 
 
 def _number(meta: dict, key: str, path: Path) -> float:

@@ -56,8 +56,8 @@ def test_the_fit_operator_shows_the_fitted_texture_and_refuses_a_broken_capture(
     bpy = blender
     from test_blender_texture import files_of, scene_snapshot
 
-    from headtake.core import fit
     from headtake.core.cameras import arc_rig
+    from headtake.core.field import fit
     from headtake.core.take import load_take
     from headtake.core.texture_io import read_texture
 

@@ -220,8 +220,8 @@ def fit_from_capture_steps(
 
     from ..capture import CaptureSettings, output_paths
     from ..errors import TakeError
+    from ..json_file import read_json
     from ..rig import load_rig
-    from ..take import read_json
     from ..texture_io import read_texture
 
     root = Path(capture)
