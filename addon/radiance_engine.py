@@ -69,6 +69,7 @@ def export_field(settings, path) -> dict:
     field = field_of(settings)
     if field.faces.shape != take.faces.shape or not np.array_equal(field.faces, take.faces):
         raise ValueError("the head's triangles are no longer the take's: re-import the take")
+    take.stable_vertices = take_objects.stable_group(settings.head)  # the artist's set, as keyed
     rotations, translations = take_objects.head_poses(take)
     edits = take_edits.core_edit_list(settings)
     field.warp = head_field.warp_from_edits(

@@ -240,6 +240,7 @@ def bake(settings, take, folder: Path, progress=None) -> Path:
     from ..core import take as core_take
     from . import take_objects
 
+    take.stable_vertices = take_objects.stable_group(settings.head)  # the artist's set, as keyed
     rotations, _ = take_objects.head_poses(take)
     controls = take.control_point_positions()
     edited = core_edits.apply_edits(

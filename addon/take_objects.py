@@ -5,7 +5,9 @@ One collection per take holds:
   (nothing per-frame is stored in the .blend);
 - a "control tracks" mesh with one vertex per control point, streamed the same way, and one empty
   per control point, vertex-parented to it, so each rides on its vertex at every frame;
-- a head-pose empty keyed on every frame with the rigid fit of the take's stable vertices.
+- a head-pose empty keyed on every frame with the rigid fit of the take's stable vertices (or,
+  when the take lists none, of the rigid part found by core/pose.py), those vertices held in the
+  head's vertex group "Head Take Stable" for the artist to edit and refit.
 Take frame t is scene frame first_frame + t.
 """
 
@@ -39,9 +41,44 @@ GROUP_COLOURS = {
 
 def head_poses(take: Take, rest_frame: int = 0):
     """Rotations (T, 3, 3) and translations (T, 3) of the head relative to `rest_frame`."""
-    idx = take.stable_vertices if take.stable_vertices is not None else slice(None)
-    frames = np.asarray(take.vertices[:, idx], dtype=np.float64)
-    return pose.rigid_fit(frames[rest_frame], frames)
+    rotations, translations, _kept = pose.fit_head_pose(take.vertices, take.stable_vertices, rest_frame)
+    return rotations, translations
+
+
+def set_stable_group(head: bpy.types.Object, vertices) -> bpy.types.VertexGroup:
+    """Make the head's "Head Take Stable" vertex group hold exactly `vertices` (S,) int."""
+    group = head.vertex_groups.get(pose.STABLE_GROUP)
+    if group is not None:
+        head.vertex_groups.remove(group)
+    group = head.vertex_groups.new(name=pose.STABLE_GROUP)
+    group.add([int(i) for i in vertices], 1.0, "REPLACE")
+    return group
+
+
+def stable_group(head: bpy.types.Object) -> np.ndarray | None:
+    """The vertices (S,) int32 in the head's "Head Take Stable" group with weight > 0, or None
+    when the group is missing or empty (the pose is then fitted to the rigid part found anew)."""
+    group = head.vertex_groups.get(pose.STABLE_GROUP)
+    if group is None:
+        return None
+    gi = group.index
+    kept = [v.index for v in head.data.vertices if any(g.group == gi and g.weight > 0 for g in v.groups)]
+    return np.array(kept, np.int32) if kept else None
+
+
+def refit_head_pose(settings, take: Take) -> tuple[int, bool]:
+    """Key the take's head-pose empty again from the head's stable group (read back, so the
+    artist's edits of it count). Returns the vertex count fitted to and whether the rigid part
+    was found anew (then written into the group). Raises ValueError naming bad vertices."""
+    stable = stable_group(settings.head)
+    try:
+        rotations, translations, kept = pose.fit_head_pose(take.vertices, stable)
+    except ValueError as exc:
+        raise ValueError(f"vertex group '{pose.STABLE_GROUP}': {exc}") from None
+    if stable is None:
+        set_stable_group(settings.head, kept)
+    key_head_pose(settings.head_pose, take.name, rotations, translations, settings.first_frame)
+    return len(kept), stable is None
 
 
 def default_cache_folder(take: Take) -> Path:
@@ -94,7 +131,7 @@ def import_take(
     try:
         cache_folder = Path(cache_folder) if cache_folder else default_cache_folder(take)
         cache_folder.mkdir(parents=True, exist_ok=True)
-        rotations, translations = head_poses(take)
+        rotations, translations, stable = pose.fit_head_pose(take.vertices, take.stable_vertices)
         step(0.1)
         vertex_cache = cache_folder / "vertices.pc2"
         control_cache = cache_folder / "control_points.pc2"
@@ -107,6 +144,7 @@ def import_take(
 
         collection = created.add(bpy.data.collections.new(take.name))
         head = _head_object(take, vertex_cache, first_frame, created)
+        set_stable_group(head, stable)
         collection.objects.link(head)
         step(0.8)
         tracks = _tracks_object(take, controls[0], control_cache, first_frame, created)
@@ -252,12 +290,17 @@ def _head_pose_object(
     obj.empty_display_size = 0.05
     obj.rotation_mode = "QUATERNION"
     obj.headtake.role = "HEAD_POSE"
-    frames = first_frame + np.arange(take.frame_count, dtype=np.float64)
-    quats = pose.matrix_to_quaternion(rotations)
-    bag = animation.channelbag_for(obj, f"{take.name} head pose")
+    key_head_pose(obj, take.name, rotations, translations, first_frame)
     created.add(obj.animation_data.action)
+    return obj
+
+
+def key_head_pose(obj, take_name: str, rotations, translations, first_frame: int) -> None:
+    """Key the head-pose empty on every frame: rotations (T, 3, 3), translations (T, 3) metres."""
+    frames = first_frame + np.arange(len(rotations), dtype=np.float64)
+    quats = pose.matrix_to_quaternion(rotations)
+    bag = animation.channelbag_for(obj, f"{take_name} head pose")
     for i in range(3):
         animation.set_keyframes(bag, "location", i, frames, translations[:, i], group="Head Pose")
     for i in range(4):
         animation.set_keyframes(bag, "rotation_quaternion", i, frames, quats[:, i], group="Head Pose")
-    return obj

@@ -94,3 +94,128 @@ def rotation_angle_deg(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     )
     sin = 0.5 * np.linalg.norm(axis, axis=-1)
     return np.degrees(np.arctan2(sin, cos))
+
+
+# ----------------------------------------------------------------------------- the rigid part
+
+STABLE_GROUP = "Head Take Stable"  # the head's vertex group holding the vertices the pose is fitted to
+
+
+def stable_vertices_problem(rest: np.ndarray, stable: np.ndarray) -> str | None:
+    """Why `stable` (S,) int vertex indices cannot carry a head pose on `rest` (N, 3), or None.
+
+    Refused: fewer than 3, an index out of range or listed twice, and vertices on one line (or one point), about
+    which the rotation is undetermined.
+    """
+    stable = np.asarray(stable).ravel()
+    if len(stable) < 3:
+        return f"{len(stable)} stable vertices: at least 3 are needed for a head pose"
+    outside = stable[(stable < 0) | (stable >= len(rest))]
+    if len(outside):
+        return f"stable vertices outside 0..{len(rest) - 1}: {_names(outside)}"
+    values, counts = np.unique(stable, return_counts=True)
+    twice = values[counts > 1]
+    if len(twice):
+        return f"stable vertices listed more than once: {_names(twice)}"
+    points = np.asarray(rest, dtype=np.float64)[stable]
+    s = np.linalg.svd(points - points.mean(axis=0), compute_uv=False)  # (3,) spread, metres
+    if not s[0] > 1e-9:
+        return f"stable vertices {_names(stable)} all lie at one point"
+    if s[1] < 1e-3 * s[0]:
+        return f"stable vertices {_names(stable)} lie on one line: the head's turn about it is unknown"
+    return None
+
+
+def _names(indices, most: int = 10) -> str:
+    shown = ", ".join(str(int(i)) for i in indices[:most])
+    return shown + (f" and {len(indices) - most} more" if len(indices) > most else "")
+
+
+def rigid_residuals(rest: np.ndarray, frames: np.ndarray, rotations, translations, chunk: int = 64):
+    """Worst distance (N,) float64, metres, over all frames between each vertex and where the rigid
+    motion carries its rest position. rest (N, 3), frames (T, N, 3)."""
+    rest32 = np.asarray(rest, np.float32)
+    worst = np.zeros(len(rest32), np.float32)
+    for s in range(0, len(frames), chunk):
+        r = np.asarray(rotations[s : s + chunk], np.float32)
+        t = np.asarray(translations[s : s + chunk], np.float32)
+        moved = rest32 @ r.transpose(0, 2, 1) + t[:, None]  # (t, N, 3)
+        off = moved - frames[s : s + chunk]
+        d = np.sqrt(np.einsum("tnc,tnc->tn", off, off))
+        np.maximum(worst, d.max(axis=0), out=worst)
+    return worst.astype(np.float64)
+
+
+def find_rigid_vertices(
+    frames: np.ndarray,
+    rest_frame: int = 0,
+    core_fraction: float = 0.25,
+    tolerance: float | None = None,
+    floor: float = 2e-5,
+    max_rounds: int = 40,
+):
+    """The vertices that move rigidly together (the skull), found without a list, and their pose.
+
+    frames: (T, N, 3) float, metres. A trimmed Kabsch: starting from every vertex, keep shrinking
+    to the best-fitting share (down to `core_fraction`, which must lie inside the rigid part) and
+    refit until the share stops changing; then grow back every vertex whose worst residual over
+    the take is within `tolerance` metres (default: three times the worst residual of that core,
+    and at least `floor`) and refit until the set stops changing.
+    Returns kept (S,) int32, rotations (T, 3, 3), translations (T, 3), residuals (N,) metres.
+    """
+    frames = np.asarray(frames)
+    if frames.dtype != np.float32:
+        frames = frames.astype(np.float32)
+    rest = np.asarray(frames[rest_frame], np.float64)
+    n = len(rest)
+    kept = np.arange(n)
+    share = 1.0
+    rotations, translations = rigid_fit(rest, frames)
+    for _ in range(max_rounds):
+        residuals = rigid_residuals(rest, frames, rotations, translations)
+        next_share = max(core_fraction, share * 0.8)
+        count = max(3, int(round(next_share * n)))
+        share, kept = next_share, np.sort(np.argpartition(residuals, count - 1)[:count])
+        moved = (rotations, translations)
+        rotations, translations = rigid_fit(rest[kept], frames[:, kept])
+        if share == core_fraction and _settled(moved, (rotations, translations), rest):
+            break
+    residuals = rigid_residuals(rest, frames, rotations, translations)
+    if tolerance is None:
+        tolerance = max(floor, 3.0 * float(residuals[kept].max()))
+    for _ in range(max_rounds):
+        new = np.flatnonzero(residuals <= tolerance)
+        if len(new) < 3 or np.array_equal(new, kept):
+            break  # too few to grow from: the core fit stands
+        kept = new
+        rotations, translations = rigid_fit(rest[kept], frames[:, kept])
+        residuals = rigid_residuals(rest, frames, rotations, translations)
+    return kept.astype(np.int32), rotations, translations, residuals
+
+
+def _settled(before, after, rest, eps: float = 1e-7) -> bool:
+    """True when two poses move every rest vertex within `eps` metres of each other (ties among
+    equally rigid vertices swap in and out forever: the pose, not the set, is what settles)."""
+    radius = float(np.linalg.norm(rest - rest.mean(axis=0), axis=1).max())
+    turn = np.abs(before[0] - after[0]).max() * radius
+    return bool(turn + np.abs(before[1] - after[1]).max() <= eps)
+
+
+def fit_head_pose(vertices: np.ndarray, stable: np.ndarray | None = None, rest_frame: int = 0):
+    """Head pose of every frame relative to `rest_frame`, from the stable vertices when listed,
+    otherwise from the rigid part found by find_rigid_vertices.
+
+    vertices: (T, N, 3) float, metres; stable: optional (S,) int.
+    Returns rotations (T, 3, 3), translations (T, 3) and the vertices used (S,) int32.
+    Raises ValueError naming the vertices when the list cannot carry a pose.
+    """
+    if stable is None:
+        kept, rotations, translations, _ = find_rigid_vertices(vertices, rest_frame)
+        return rotations, translations, kept
+    stable = np.asarray(stable, np.int64).ravel()
+    problem = stable_vertices_problem(vertices[rest_frame], stable)
+    if problem:
+        raise ValueError(problem)
+    frames = np.asarray(vertices[:, stable], dtype=np.float64)
+    rotations, translations = rigid_fit(frames[rest_frame], frames)
+    return rotations, translations, stable.astype(np.int32)

@@ -29,6 +29,7 @@ from pathlib import Path
 
 import numpy as np
 
+from . import pose
 from .errors import TakeError
 
 FORMAT_NAME = "headtake.take"
@@ -179,6 +180,9 @@ def load_take(folder: str | Path, check_finite: bool = True) -> Take:
         out = stable[(stable < 0) | (stable >= vertex_count)]
         if len(out):
             raise TakeError(f"vertex index {int(out[0])} outside 0..{vertex_count - 1}", sp)
+        problem = pose.stable_vertices_problem(vertices[0], stable)
+        if problem:
+            raise TakeError(problem, sp)
 
     control_points = _parse_control_points(meta, meta_path, vertex_count)
     n_free = sum(cp.vertex is None for cp in control_points)

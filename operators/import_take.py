@@ -64,11 +64,13 @@ class HEADTAKE_OT_import_take(bpy.types.Operator, ImportHelper):
         head = collection.headtake.head
         head.select_set(True)
         context.view_layer.objects.active = head
+        kept = len(take_objects.stable_group(head))
+        how = "listed stable" if take.stable_vertices is not None else "rigid (found)"
         self.report(
             {"INFO"},
             f"Imported take '{take.name}': {take.frame_count} frames, "
-            f"{take.vertex_count} vertices, {len(take.control_points)} control points "
-            f"in {time.perf_counter() - started:.2f} s",
+            f"{take.vertex_count} vertices, {len(take.control_points)} control points, "
+            f"head pose fitted to {kept} {how} vertices, in {time.perf_counter() - started:.2f} s",
         )
         return {"FINISHED"}
 
