@@ -4,13 +4,14 @@ from __future__ import annotations
 
 import bpy
 
-from ..operators import capture_ops, edit_ops, import_take, pose_ops, texture_ops
+from ..operators import capture_ops, edit_ops, import_multiface, import_take, pose_ops, texture_ops
 from ..panels import sidebar
 from . import properties, radiance_engine
 
 classes = (
     *properties.classes,
     *import_take.classes,
+    *import_multiface.classes,
     *edit_ops.classes,
     *pose_ops.classes,
     *texture_ops.classes,
@@ -26,9 +27,11 @@ def register():
     properties.register_properties()
     radiance_engine.register_engine()
     bpy.types.TOPBAR_MT_file_import.append(import_take.menu_import)
+    bpy.types.TOPBAR_MT_file_import.append(import_multiface.menu_import)
 
 
 def unregister():
+    bpy.types.TOPBAR_MT_file_import.remove(import_multiface.menu_import)
     bpy.types.TOPBAR_MT_file_import.remove(import_take.menu_import)
     radiance_engine.unregister_engine()
     properties.unregister_properties()

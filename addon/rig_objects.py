@@ -39,7 +39,10 @@ def create_rig(rig: dict, collection: bpy.types.Collection, scene) -> list[bpy.t
     aspect = cam_math.to_blender(np.asarray(first["K"]), np.eye(4), first["width"], first["height"])[
         "pixel_aspect"
     ]
-    scene.render.pixel_aspect_x, scene.render.pixel_aspect_y = 1.0, aspect
+    # Blender keeps both pixel aspects >= 1: only their ratio y / x counts.
+    scene.render.pixel_aspect_x, scene.render.pixel_aspect_y = (
+        (1.0, aspect) if aspect >= 1 else (1 / aspect, 1.0)
+    )
     return objs
 
 

@@ -29,16 +29,18 @@ def project(points: np.ndarray, K: np.ndarray, camera_to_world: np.ndarray):
 
 def to_blender(K: np.ndarray, camera_to_world: np.ndarray, width: int, height: int) -> dict:
     """Blender camera settings for an OpenCV camera: lens (mm), sensor width, shifts, world matrix
-    (4, 4) of the Blender camera object, and the pixel aspect (fy / fx) for the render settings."""
+    (4, 4) of the Blender camera object, and the pixel aspect (y / x, = fx / fy) for the render
+    settings (one per scene: cameras of other fx / fy cannot all be exact)."""
     fx, fy, cx, cy = K[0, 0], K[1, 1], K[0, 2], K[1, 2]
+    aspect = fx / fy  # Blender's pixel_aspect_y / pixel_aspect_x: its rows see fy = fx / aspect
     return {
         "lens": fx * SENSOR_WIDTH / width,
         "sensor_width": SENSOR_WIDTH,
         "sensor_fit": "HORIZONTAL",
         "shift_x": (width / 2.0 - 0.5 - cx) / width,
-        "shift_y": (cy - (height / 2.0 - 0.5)) / width,
+        "shift_y": (cy - (height / 2.0 - 0.5)) * aspect / width,  # shifts are in frame widths
         "matrix_world": np.asarray(camera_to_world, np.float64) @ FLIP,
-        "pixel_aspect": fy / fx,
+        "pixel_aspect": aspect,
     }
 
 
@@ -52,12 +54,13 @@ def from_blender(
     height: int,
     pixel_aspect: float = 1.0,
 ):
-    """K (3, 3) and camera_to_world (4, 4) in OpenCV conventions of a Blender camera (fit HORIZONTAL)."""
+    """K (3, 3) and camera_to_world (4, 4) in OpenCV conventions of a Blender camera (fit HORIZONTAL)
+    under the scene's pixel aspect (y / x)."""
     fx = lens * width / sensor_width
     K = np.array(
         [
             [fx, 0.0, width / 2.0 - 0.5 - shift_x * width],
-            [0.0, fx * pixel_aspect, height / 2.0 - 0.5 + shift_y * width],
+            [0.0, fx / pixel_aspect, height / 2.0 - 0.5 + shift_y * width / pixel_aspect],
             [0.0, 0.0, 1.0],
         ]
     )

@@ -1,0 +1,109 @@
+"""File > Import > Multiface: one expression of a Multiface subject folder as a take, its cameras as
+the take's rig, its photos as a capture folder, the head pose keyed from its transform files."""
+
+from __future__ import annotations
+
+import os
+import shutil
+import time
+from pathlib import Path
+
+import bpy
+from bpy.props import BoolProperty, FloatProperty, IntProperty, StringProperty
+
+
+class HEADTAKE_OT_import_multiface(bpy.types.Operator):
+    """Import one expression of a Multiface subject folder (KRT, tracked_mesh, images): the tracked head as a take, the cameras as its rig, the photos as a capture folder"""
+
+    bl_idname = "headtake.import_multiface"
+    bl_label = "Import Multiface"
+    bl_options = {"REGISTER", "UNDO"}
+
+    directory: StringProperty(name="Subject Folder", subtype="DIR_PATH")
+    filter_folder: BoolProperty(default=True, options={"HIDDEN"})
+    expression: StringProperty(
+        name="Expression", description="Folder of tracked_mesh/ to import; empty: the first one"
+    )
+    use_bin: BoolProperty(
+        name="Vertices from .bin",
+        description="Read each frame's vertices from its .bin (faster) instead of its .obj",
+    )
+    output: StringProperty(
+        name="Output Folder",
+        subtype="DIR_PATH",
+        description="Where the take and capture folders are written (must be new or empty). "
+        "Empty: headtake/<expression> in the subject folder, or the extension's user folder",
+    )
+    fps: FloatProperty(name="FPS", default=30.0, min=1.0, description="Multiface captures at 30 fps")
+    first_frame: IntProperty(name="First Frame", default=1, min=0)
+
+    @classmethod
+    def poll(cls, context):
+        return context.scene is not None
+
+    def invoke(self, context, event):
+        context.window_manager.fileselect_add(self)
+        return {"RUNNING_MODAL"}
+
+    def execute(self, context):
+        from ..addon import take_objects
+        from ..core import multiface
+        from ..core.errors import TakeError
+        from ..core.take import load_take
+
+        root = Path(bpy.path.abspath(self.directory))
+        started = time.perf_counter()
+        wm = context.window_manager
+        wm.progress_begin(0.0, 1.0)
+        out, written, existed = None, False, False
+        try:
+            mf = multiface.load_multiface(
+                root, self.expression or None, self.use_bin, self.fps, lambda f: wm.progress_update(0.4 * f)
+            )
+            out = self._output(root, mf)
+            existed = out.is_dir()
+            take_json, capture = multiface.write_multiface(
+                mf, out, progress=lambda f: wm.progress_update(0.4 + 0.3 * f)
+            )
+            written = True
+            take = load_take(take_json)
+            collection = take_objects.import_take(context, take, first_frame=self.first_frame)
+            rotations, translations = mf.relative_pose()
+            settings = collection.headtake
+            take_objects.key_head_pose(
+                settings.head_pose, take.name, rotations, translations, self.first_frame
+            )
+            context.scene.frame_set(self.first_frame)
+        except (TakeError, OSError, ValueError) as exc:
+            if written:  # the files are undone too (import_take removed what it made in the scene)
+                shutil.rmtree(out, ignore_errors=True)
+                if existed:
+                    out.mkdir()
+            self.report({"ERROR"}, f"Head Take: {exc}")
+            return {"CANCELLED"}
+        finally:
+            wm.progress_end()
+        where = f"; capture folder {capture}" if capture else "; no photos, no capture folder"
+        self.report(
+            {"INFO"},
+            f"Imported Multiface '{mf.take.extra['multiface']['expression']}': {take.frame_count} frames, "
+            f"{take.vertex_count} vertices, {len(take.rig['cameras'])} cameras{where} "
+            f"in {time.perf_counter() - started:.1f} s",
+        )
+        return {"FINISHED"}
+
+    def _output(self, root: Path, mf) -> Path:
+        if self.output:
+            return Path(bpy.path.abspath(self.output))
+        expression = mf.take.extra["multiface"]["expression"]
+        if os.access(root, os.W_OK):
+            return root / "headtake" / expression
+        user = bpy.utils.extension_path_user(__package__.rpartition(".")[0], path="multiface", create=True)
+        return Path(user) / mf.take.name
+
+
+def menu_import(self, context):
+    self.layout.operator(HEADTAKE_OT_import_multiface.bl_idname, text="Multiface (subject folder)")
+
+
+classes = (HEADTAKE_OT_import_multiface,)
