@@ -1,4 +1,5 @@
-"""Rigid head pose per frame: a least-squares rotation and translation (Kabsch) from a rest frame.
+"""Rigid head pose per frame: a least-squares rotation and translation (Kabsch) from a rest frame,
+fitted to the take's stable vertices, or to the rigid part found when it lists none.
 
 Convention: x_frame = R[t] @ x_rest + translation[t], with x in metres.
 """
@@ -153,6 +154,7 @@ def find_rigid_vertices(
     tolerance: float | None = None,
     floor: float = 2e-5,
     max_rounds: int = 40,
+    search_frames: int = 240,
 ):
     """The vertices that move rigidly together (the skull), found without a list, and their pose.
 
@@ -160,9 +162,26 @@ def find_rigid_vertices(
     to the best-fitting share (down to `core_fraction`, which must lie inside the rigid part) and
     refit until the share stops changing; then grow back every vertex whose worst residual over
     the take is within `tolerance` metres (default: three times the worst residual of that core,
-    and at least `floor`) and refit until the set stops changing.
-    Returns kept (S,) int32, rotations (T, 3, 3), translations (T, 3), residuals (N,) metres.
+    and at least `floor`) and refit until the set stops changing. Longer takes are searched on
+    `search_frames` frames spread evenly over the take (and the rest frame), then fitted on all.
+    Returns kept (S,) int32, rotations (T, 3, 3), translations (T, 3), residuals (N,) metres (worst
+    over the searched frames).
     """
+    if len(frames) > search_frames:
+        spread = np.unique(
+            np.r_[np.linspace(0, len(frames) - 1, search_frames).round().astype(int), rest_frame]
+        )
+        kept, _r, _t, residuals = find_rigid_vertices(
+            frames[spread],
+            int(np.searchsorted(spread, rest_frame)),
+            core_fraction,
+            tolerance,
+            floor,
+            max_rounds,
+        )
+        rest = np.asarray(frames[rest_frame], np.float64)
+        rotations, translations = rigid_fit(rest[kept], np.asarray(frames[:, kept], np.float32))
+        return kept, rotations, translations, residuals
     frames = np.asarray(frames)
     if frames.dtype != np.float32:
         frames = frames.astype(np.float32)

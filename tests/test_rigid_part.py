@@ -132,3 +132,12 @@ def test_load_take_refuses_bad_stable_vertices(small_take, kind):
     with pytest.raises(TakeError, match=want) as info:
         load_take(folder)
     assert "stable_vertices.npy" in str(info.value)
+
+
+def test_a_long_take_is_searched_on_spread_frames_and_fitted_on_all(jaw):
+    take, truth = jaw
+    kept, rotations, _t, _res = pose.find_rigid_vertices(take.vertices, search_frames=12)
+    assert len(rotations) == take.frame_count
+    assert pose.rotation_angle_deg(rotations, truth["rotations"]).max() < 0.1
+    whole, *_ = pose.find_rigid_vertices(take.vertices)
+    assert np.isin(kept, whole).mean() > 0.99
