@@ -66,12 +66,13 @@ def export_field(settings, path) -> dict:
     from ..core.pose import head_poses
     from ..core.take import load_take
     from . import take_edits
+    from .stable_vertices import stable_group
 
     take = load_take(settings.source)
     field = field_of(settings)
     if field.faces.shape != take.faces.shape or not np.array_equal(field.faces, take.faces):
         raise ValueError("the head's triangles are no longer the take's: re-import the take")
-    rotations, translations = head_poses(take)
+    rotations, translations = head_poses(take, stable=stable_group(settings.head))  # as keyed
     edits = take_edits.core_edit_list(settings)
     field.warp = warp_from_edits(
         take.control_point_positions(),

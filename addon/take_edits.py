@@ -248,8 +248,9 @@ def bake_steps(settings, take, folder: Path):
     """bake as steps (core/steps.py): a frame a step, then the take written in the last one, so
     closing it early writes nothing. The edits are read from Blender in the first step."""
     from ..core import take as core_take
+    from .stable_vertices import stable_group
 
-    rotations, _ = pose.head_poses(take)
+    rotations, _ = pose.head_poses(take, stable=stable_group(settings.head))  # as keyed
     controls = take.control_point_positions()
     warp_frames = core_edits.apply_edits_steps(
         take.vertices,

@@ -29,7 +29,7 @@ from pathlib import Path
 
 import numpy as np
 
-from . import atomic
+from . import atomic, pose
 from .errors import TakeError
 from .json_file import read_json
 
@@ -184,6 +184,9 @@ def load_take(folder: str | Path, check_finite: bool = True) -> Take:
         out = stable[_outside(stable, vertex_count)]
         if len(out):
             raise TakeError(f"vertex index {int(out[0])} outside 0..{vertex_count - 1}", sp)
+        problem = pose.stable_vertices_problem(vertices[0], stable)
+        if problem:
+            raise TakeError(problem, sp)
         stable = stable.astype(np.int32)
 
     control_points = _parse_control_points(meta, meta_path, vertex_count)
