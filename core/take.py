@@ -417,6 +417,11 @@ def _load_frame_files(folder, spec, meta_path, frame_count, vertex_count, faces,
 
 def read_mesh_file(path: Path, frame: int | None = None):
     """Vertices (N, 3) float32 and triangle faces (F, 3) int32 (or None) of an OBJ or PLY, in file order."""
+    if Path(path).suffix.lower() == ".obj":  # NumPy reader: several times faster than trimesh's
+        from .obj_frames import read_obj
+
+        mesh = read_obj(path, frame)
+        return mesh.vertices, mesh.triangles()
     import trimesh
 
     try:
