@@ -4,13 +4,14 @@ from __future__ import annotations
 
 import bpy
 
-from ..operators import capture_ops, edit_ops, import_take, texture_ops
+from ..operators import capture_ops, edit_ops, import_take, make_take_ops, texture_ops
 from ..panels import sidebar
 from . import properties, radiance_engine
 
 classes = (
     *properties.classes,
     *import_take.classes,
+    *make_take_ops.classes,
     *edit_ops.classes,
     *texture_ops.classes,
     *capture_ops.classes,
@@ -25,9 +26,13 @@ def register():
     properties.register_properties()
     radiance_engine.register_engine()
     bpy.types.TOPBAR_MT_file_import.append(import_take.menu_import)
+    bpy.types.TOPBAR_MT_file_import.append(make_take_ops.menu_import)
+    bpy.types.VIEW3D_MT_object.append(make_take_ops.menu_object)
 
 
 def unregister():
+    bpy.types.VIEW3D_MT_object.remove(make_take_ops.menu_object)
+    bpy.types.TOPBAR_MT_file_import.remove(make_take_ops.menu_import)
     bpy.types.TOPBAR_MT_file_import.remove(import_take.menu_import)
     radiance_engine.unregister_engine()
     properties.unregister_properties()

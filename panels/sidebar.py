@@ -17,6 +17,7 @@ class HEADTAKE_PT_take(bpy.types.Panel):
 
         layout = self.layout
         layout.operator("headtake.import_take", icon="IMPORT")
+        layout.operator("headtake.make_take", icon="FILE_FOLDER")
         coll = take_collection_of(context.active_object)
         if coll is None:
             layout.label(text="Select a take's head or control point", icon="INFO")

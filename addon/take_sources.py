@@ -1,0 +1,258 @@
+"""Takes made from what Blender animates: any mesh object evaluated frame by frame, and Alembic files.
+
+`make_take_steps` evaluates the object on every frame of a range (Alembic Mesh Sequence Cache,
+Mesh Cache, shape keys, armatures, any modifier stack: whatever the depsgraph does), reads the
+evaluated vertices with `foreach_get` straight into a preallocated (T, N, 3) float32 array, puts
+them in world space, and writes a take folder all or nothing (core/new_take.py). Every frame must
+keep the first frame's vertices and polygons; one that does not is refused naming the frame.
+`import_alembic_steps` brings an Alembic file in through Blender's own importer, makes its mesh a
+take and removes what the importer made. Both are generators of (done, total) steps, so an
+operator can run them with progress and Esc, and a script can run them to the end.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import tempfile
+from pathlib import Path
+
+import bpy
+import numpy as np
+
+from ..core.errors import TakeError
+
+# bpy.data collections an Alembic import can add to; all of them are removed again afterwards
+_IMPORTED_DATA = ("objects", "meshes", "materials", "cache_files", "cameras", "curves", "collections")
+
+
+def mesh_triangles(mesh) -> tuple[np.ndarray, np.ndarray]:
+    """The take format's triangles of a Blender mesh: vertex indices (F, 3) int32 and the loops
+    (F, 3) int32 of their corners; Blender's own triangulation (`loop_triangles`)."""
+    tris = mesh.loop_triangles
+    vertices = np.empty(len(tris) * 3, np.int32)
+    loops = np.empty(len(tris) * 3, np.int32)
+    tris.foreach_get("vertices", vertices)
+    tris.foreach_get("loops", loops)
+    return vertices.reshape(-1, 3), loops.reshape(-1, 3)
+
+
+def _evaluated_mesh(obj, depsgraph):
+    evaluated = obj.evaluated_get(depsgraph)
+    return evaluated, evaluated.data  # for a mesh object: the mesh after its modifiers
+
+
+def _topology(mesh) -> tuple[np.ndarray, np.ndarray]:
+    """Vertex index of each loop (L,) and loops of each polygon (P,): equal on every frame of a take."""
+    corners = np.empty(len(mesh.loops), np.int32)
+    sizes = np.empty(len(mesh.polygons), np.int32)
+    mesh.loops.foreach_get("vertex_index", corners)
+    mesh.polygons.foreach_get("loop_total", sizes)
+    return corners, sizes
+
+
+def _corner_uvs(mesh, tri_loops: np.ndarray) -> np.ndarray | None:
+    """(F, 3, 2) float32 UVs of the active UV map at the triangles' corners, or None."""
+    layer = mesh.uv_layers.active
+    if layer is None:
+        return None
+    uv = np.empty(len(mesh.loops) * 2, np.float32)
+    layer.data.foreach_get("uv", uv)
+    return uv.reshape(-1, 2)[tri_loops]
+
+
+def base_color_image(obj) -> bpy.types.Image | None:
+    """The image of an Image Texture node that drives a Principled BSDF's Base Color, if any."""
+    for slot in obj.material_slots:
+        mat = slot.material
+        if mat is None or mat.node_tree is None:
+            continue
+        for node in mat.node_tree.nodes:
+            if node.type != "BSDF_PRINCIPLED":
+                continue
+            for link in node.inputs["Base Color"].links:
+                source = link.from_node
+                if source.type == "TEX_IMAGE" and source.image is not None:
+                    return source.image
+    return None
+
+
+def image_for_take(image: bpy.types.Image) -> tuple[Path | None, bytes | None]:
+    """The image as a take's texture: its file (copied as is) when it has one on disk and no unsaved
+    paint, else its pixels encoded as PNG."""
+    if image.source == "FILE" and image.packed_file is None and not image.is_dirty:
+        path = Path(bpy.path.abspath(image.filepath, library=image.library))
+        if path.is_file():
+            return path, None
+    from ..core import texture_io
+    from .texture_objects import image_pixels
+
+    pixels = image_pixels(image)
+    if not pixels.size:
+        return None, None
+    with tempfile.TemporaryDirectory() as tmp:
+        png = texture_io.write_texture(Path(tmp) / "texture.png", pixels[..., :3], 8)
+        return None, png.read_bytes()
+
+
+def _carried_from_take(obj, vertex_count: int) -> dict:
+    """For a Head Take head: its take's control points (those on vertices), stable vertices and parts."""
+    from ..core.take import load_take
+    from .properties import take_collection_of
+
+    coll = take_collection_of(obj)
+    if coll is None or obj.headtake.role != "HEAD" or not coll.headtake.source:
+        return {}
+    try:
+        take = load_take(coll.headtake.source, check_finite=False)
+    except (TakeError, OSError):
+        return {}  # the source folder moved or broke: the new take simply has none of these
+    if take.vertex_count != vertex_count:
+        return {}
+    return {
+        "control_points": [cp for cp in take.control_points if cp.vertex is not None],
+        "stable_vertices": take.stable_vertices,
+        "parts": take.parts,
+        "rig": take.rig,
+    }
+
+
+def make_take_steps(
+    context,
+    obj,
+    folder: str | Path,
+    frame_start: int | None = None,
+    frame_end: int | None = None,
+    name: str | None = None,
+    overwrite: bool = False,
+):
+    """Evaluate `obj` on scene frames frame_start..frame_end (inclusive; default the scene's range)
+    and write the take folder `folder`. Yields (done, total) per frame; returns the take.json path.
+
+    The scene's current frame is restored however the steps end (finished, refused, closed).
+    """
+    from ..core.new_take import check_destination, write_new_take
+    from ..core.take import Take
+
+    scene = context.scene
+    if obj is None or obj.type != "MESH":
+        raise TakeError(f"'{getattr(obj, 'name', obj)}' is not a mesh object: choose the head mesh")
+    start = scene.frame_start if frame_start is None else int(frame_start)
+    end = scene.frame_end if frame_end is None else int(frame_end)
+    if end < start:
+        raise TakeError(f"frame range {start} to {end} holds no frame")
+    folder = check_destination(folder, overwrite)
+    where = f"object '{obj.name}'"
+    saved = (scene.frame_current, scene.frame_subframe)
+    total = end - start + 1
+    try:
+        scene.frame_set(start)
+        depsgraph = context.evaluated_depsgraph_get()
+        evaluated, mesh = _evaluated_mesh(obj, depsgraph)
+        n = len(mesh.vertices)
+        if n == 0:
+            raise TakeError(f"{where}: frame {start}: the mesh has no vertices")
+        if len(mesh.polygons) == 0:
+            raise TakeError(f"{where}: frame {start}: the mesh has no faces: a take needs a surface")
+        corners, sizes = _topology(mesh)
+        faces, tri_loops = mesh_triangles(mesh)
+        uvs = _corner_uvs(mesh, tri_loops)
+        vertices = np.empty((total, n, 3), np.float32)
+        for t in range(total):
+            frame = start + t
+            if t:
+                scene.frame_set(frame)
+                evaluated, mesh = _evaluated_mesh(obj, depsgraph)
+                if len(mesh.vertices) != n:
+                    raise TakeError(
+                        f"{where}: frame {frame}: has {len(mesh.vertices)} vertices, frame {start} has "
+                        f"{n}: every frame needs the same topology"
+                    )
+                if len(mesh.loops) != len(corners) or len(mesh.polygons) != len(sizes):
+                    raise TakeError(
+                        f"{where}: frame {frame}: has {len(mesh.polygons)} faces, frame {start} has "
+                        f"{len(sizes)}: every frame needs the same topology"
+                    )
+                now_corners, now_sizes = _topology(mesh)
+                if not (np.array_equal(now_corners, corners) and np.array_equal(now_sizes, sizes)):
+                    raise TakeError(
+                        f"{where}: frame {frame}: faces differ from frame {start}'s: every frame "
+                        f"needs the same topology"
+                    )
+            mesh.vertices.foreach_get("co", vertices[t].reshape(-1))
+            matrix = np.array(evaluated.matrix_world, dtype=np.float64)
+            if not np.array_equal(matrix, np.eye(4)):
+                vertices[t] = vertices[t] @ matrix[:3, :3].T + matrix[:3, 3]
+            yield t + 1, total
+        finite = np.isfinite(vertices).all(axis=2)
+        if not finite.all():
+            t, v = np.argwhere(~finite)[0]
+            raise TakeError(f"{where}: frame {start + int(t)}: vertex {int(v)} is NaN or Inf")
+        image = base_color_image(obj)
+        texture, texture_bytes = image_for_take(image) if image is not None else (None, None)
+        carried = _carried_from_take(obj, n)
+        take = Take(
+            name=name or obj.name,
+            fps=scene.render.fps / scene.render.fps_base,
+            vertices=vertices,
+            faces=faces,
+            control_points=carried.get("control_points", []),
+            uvs=uvs,
+            stable_vertices=carried.get("stable_vertices"),
+            texture=texture,
+            rig=carried.get("rig"),
+            parts=carried.get("parts"),
+        )
+        return write_new_take(take, folder, texture_bytes=texture_bytes, overwrite=overwrite)
+    finally:
+        scene.frame_set(saved[0], subframe=saved[1])
+
+
+def _snapshot() -> dict[str, set]:
+    return {kind: set(getattr(bpy.data, kind)) for kind in _IMPORTED_DATA}
+
+
+def _remove_new(before: dict[str, set]) -> None:
+    new = [d for kind in _IMPORTED_DATA for d in getattr(bpy.data, kind) if d not in before[kind]]
+    with contextlib.suppress(ReferenceError):
+        bpy.data.batch_remove(new)
+
+
+def import_alembic_steps(context, filepath: str | Path, folder: str | Path, fps: float, overwrite=False):
+    """Import the Alembic file through Blender's importer, make its mesh the take folder `folder`,
+    and remove everything the importer made. Yields (done, total); returns the take.json path.
+
+    Alembic stores time in seconds: `fps` says how many frames it holds per second. With several
+    meshes in the file, the one with the most vertices is the head.
+    """
+    filepath = Path(filepath)
+    if not filepath.is_file():
+        raise TakeError("no such Alembic file", filepath)
+    scene = context.scene
+    render = scene.render
+    saved = (scene.frame_start, scene.frame_end, scene.frame_current, render.fps, render.fps_base)
+    before = _snapshot()
+    try:
+        render.fps, render.fps_base = max(1, round(fps)), max(1, round(fps)) / fps
+        try:
+            result = bpy.ops.wm.alembic_import(filepath=str(filepath), set_frame_range=True)
+        except RuntimeError as exc:
+            raise TakeError(f"Blender's Alembic importer failed: {exc}", filepath) from None
+        if result != {"FINISHED"}:
+            raise TakeError("Blender's Alembic importer could not read it", filepath)
+        meshes = [o for o in bpy.data.objects if o not in before["objects"] and o.type == "MESH"]
+        if not meshes:
+            raise TakeError("holds no mesh", filepath)
+        depsgraph = context.evaluated_depsgraph_get()
+        head = max(meshes, key=lambda o: len(o.evaluated_get(depsgraph).data.vertices))
+        steps = make_take_steps(
+            context, head, folder, scene.frame_start, scene.frame_end, name=filepath.stem, overwrite=overwrite
+        )
+        try:
+            return (yield from steps)
+        except TakeError as exc:
+            raise TakeError(f"{filepath.name}: {exc}", None, None) from None
+    finally:
+        _remove_new(before)
+        scene.frame_start, scene.frame_end = saved[0], saved[1]
+        render.fps, render.fps_base = saved[3], saved[4]
+        scene.frame_set(saved[2])
