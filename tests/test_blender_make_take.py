@@ -291,3 +291,43 @@ def test_stopping_part_way_restores_the_frame_and_writes_nothing(blender, ext, s
     steps.close()
     assert (datablock_counts(bpy), len(bpy.data.cache_files), (scene.render.fps, scene.frame_end)) == before
     assert not (tmp_path / "abc_take").exists()
+
+
+def test_headless_tool_makes_a_take_from_a_saved_blend(blender, tmp_path):
+    import subprocess
+    import sys
+
+    from conftest import ROOT
+
+    bpy = blender
+    scene = bpy.context.scene
+    scene.frame_start, scene.frame_end = 1, 10
+    obj, rest = grid_object(bpy, "head")
+    obj.shape_key_add(name="Basis")
+    key = obj.shape_key_add(name="open")
+    key.data.foreach_set("co", (rest + [0.0, 0.0, 0.03]).astype(np.float32).ravel())
+    for frame, value in ((1, 0.0), (10, 1.0)):
+        key.value = value
+        key.keyframe_insert("value", frame=frame)
+    blend = tmp_path / "scene.blend"
+    bpy.ops.wm.save_as_mainfile(filepath=str(blend))
+    expected = []
+    for frame in range(2, 6):
+        scene.frame_set(frame)
+        expected.append(evaluated_vertices(bpy, obj))
+
+    def tool(*args):
+        return subprocess.run(
+            [sys.executable, str(ROOT / "tools" / "make_take.py"), *map(str, args)],
+            capture_output=True,
+            text=True,
+            timeout=300,
+        )
+
+    done = tool(blend, "head", tmp_path / "take", "--frames", "2:5")
+    assert done.returncode == 0, done.stderr
+    made = load_take(tmp_path / "take")
+    assert np.array_equal(np.asarray(made.vertices), np.array(expected))
+    missing = tool(blend, "nose", tmp_path / "other")
+    assert missing.returncode == 2 and "no object 'nose' (meshes: head)" in missing.stderr
+    assert not (tmp_path / "other").exists()
