@@ -41,13 +41,56 @@ def _evaluated_mesh(obj, depsgraph):
     return evaluated, evaluated.data  # for a mesh object: the mesh after its modifiers
 
 
-def _topology(mesh) -> tuple[np.ndarray, np.ndarray]:
-    """Vertex index of each loop (L,) and loops of each polygon (P,): equal on every frame of a take."""
-    corners = np.empty(len(mesh.loops), np.int32)
-    sizes = np.empty(len(mesh.polygons), np.int32)
-    mesh.loops.foreach_get("vertex_index", corners)
-    mesh.polygons.foreach_get("loop_total", sizes)
-    return corners, sizes
+def _read_attribute(mesh, name: str, domain: str, count: int, fallback) -> np.ndarray:
+    """A built-in attribute as a flat array, through its contiguous storage (a hundred times
+    faster than the per-item `mesh.loops` / `mesh.vertices` route, which is the fallback)."""
+    attr = mesh.attributes.get(name)
+    if attr is not None and attr.domain == domain and attr.data_type in _ATTRIBUTE_KINDS:
+        kind, key = _ATTRIBUTE_KINDS[attr.data_type]
+        out = np.empty(len(attr.data) * count, kind)
+        attr.data.foreach_get(key, out)
+        return out
+    return fallback()
+
+
+_ATTRIBUTE_KINDS = {
+    "INT": (np.int32, "value"),
+    "INT32_2D": (np.int32, "value"),
+    "FLOAT2": (np.float32, "vector"),
+    "FLOAT_VECTOR": (np.float32, "vector"),
+}
+
+
+def _loops_get(mesh, key: str) -> np.ndarray:
+    out = np.empty(len(mesh.loops), np.int32)
+    mesh.loops.foreach_get(key, out)
+    return out
+
+
+def _edges_get(mesh) -> np.ndarray:
+    out = np.empty(len(mesh.edges) * 2, np.int32)
+    mesh.edges.foreach_get("vertices", out)
+    return out
+
+
+def _topology(mesh) -> list[np.ndarray]:
+    """What must stay the same on every frame: the counts, each corner's vertex and edge, each
+    edge's vertices (a polygon regrouped over the same corners changes its closing edges)."""
+    return [
+        np.array([len(mesh.vertices), len(mesh.edges), len(mesh.loops), len(mesh.polygons)]),
+        _read_attribute(mesh, ".corner_vert", "CORNER", 1, lambda: _loops_get(mesh, "vertex_index")),
+        _read_attribute(mesh, ".corner_edge", "CORNER", 1, lambda: _loops_get(mesh, "edge_index")),
+        _read_attribute(mesh, ".edge_verts", "EDGE", 2, lambda: _edges_get(mesh)),
+    ]
+
+
+def _read_positions(mesh, out: np.ndarray) -> None:
+    """The evaluated vertex positions into `out`, a (N * 3,) float32 view of the take's frame."""
+    attr = mesh.attributes.get("position")
+    if attr is not None and attr.domain == "POINT" and attr.data_type == "FLOAT_VECTOR":
+        attr.data.foreach_get("vector", out)
+    else:
+        mesh.vertices.foreach_get("co", out)
 
 
 def _corner_uvs(mesh, tri_loops: np.ndarray) -> np.ndarray | None:
@@ -55,9 +98,13 @@ def _corner_uvs(mesh, tri_loops: np.ndarray) -> np.ndarray | None:
     layer = mesh.uv_layers.active
     if layer is None:
         return None
-    uv = np.empty(len(mesh.loops) * 2, np.float32)
-    layer.data.foreach_get("uv", uv)
-    return uv.reshape(-1, 2)[tri_loops]
+
+    def per_loop():
+        uv = np.empty(len(mesh.loops) * 2, np.float32)
+        layer.data.foreach_get("uv", uv)
+        return uv
+
+    return _read_attribute(mesh, layer.name, "CORNER", 2, per_loop).reshape(-1, 2)[tri_loops]
 
 
 def base_color_image(obj) -> bpy.types.Image | None:
@@ -153,34 +200,20 @@ def make_take_steps(
             raise TakeError(f"{where}: frame {start}: the mesh has no vertices")
         if len(mesh.polygons) == 0:
             raise TakeError(f"{where}: frame {start}: the mesh has no faces: a take needs a surface")
-        corners, sizes = _topology(mesh)
+        topology = _topology(mesh)
         faces, tri_loops = mesh_triangles(mesh)
         uvs = _corner_uvs(mesh, tri_loops)
         vertices = np.empty((total, n, 3), np.float32)
+        identity = np.eye(4)
         for t in range(total):
             frame = start + t
             if t:
                 scene.frame_set(frame)
                 evaluated, mesh = _evaluated_mesh(obj, depsgraph)
-                if len(mesh.vertices) != n:
-                    raise TakeError(
-                        f"{where}: frame {frame}: has {len(mesh.vertices)} vertices, frame {start} has "
-                        f"{n}: every frame needs the same topology"
-                    )
-                if len(mesh.loops) != len(corners) or len(mesh.polygons) != len(sizes):
-                    raise TakeError(
-                        f"{where}: frame {frame}: has {len(mesh.polygons)} faces, frame {start} has "
-                        f"{len(sizes)}: every frame needs the same topology"
-                    )
-                now_corners, now_sizes = _topology(mesh)
-                if not (np.array_equal(now_corners, corners) and np.array_equal(now_sizes, sizes)):
-                    raise TakeError(
-                        f"{where}: frame {frame}: faces differ from frame {start}'s: every frame "
-                        f"needs the same topology"
-                    )
-            mesh.vertices.foreach_get("co", vertices[t].reshape(-1))
+                _check_topology(mesh, topology, where, frame, start)
+            _read_positions(mesh, vertices[t].reshape(-1))
             matrix = np.array(evaluated.matrix_world, dtype=np.float64)
-            if not np.array_equal(matrix, np.eye(4)):
+            if not np.array_equal(matrix, identity):
                 vertices[t] = vertices[t] @ matrix[:3, :3].T + matrix[:3, 3]
             yield t + 1, total
         finite = np.isfinite(vertices).all(axis=2)
@@ -205,6 +238,25 @@ def make_take_steps(
         return write_new_take(take, folder, texture_bytes=texture_bytes, overwrite=overwrite)
     finally:
         scene.frame_set(saved[0], subframe=saved[1])
+
+
+def _check_topology(mesh, first: list[np.ndarray], where: str, frame: int, start: int) -> None:
+    counts = first[0]
+    if len(mesh.vertices) != counts[0]:
+        raise TakeError(
+            f"{where}: frame {frame}: has {len(mesh.vertices)} vertices, frame {start} has "
+            f"{counts[0]}: every frame needs the same topology"
+        )
+    if len(mesh.polygons) != counts[3]:
+        raise TakeError(
+            f"{where}: frame {frame}: has {len(mesh.polygons)} faces, frame {start} has "
+            f"{counts[3]}: every frame needs the same topology"
+        )
+    now = _topology(mesh)
+    if not all(np.array_equal(a, b) for a, b in zip(now, first)):
+        raise TakeError(
+            f"{where}: frame {frame}: faces differ from frame {start}'s: every frame needs the same topology"
+        )
 
 
 def _snapshot() -> dict[str, set]:

@@ -187,6 +187,27 @@ def test_topology_changing_mid_sequence_is_refused_and_nothing_is_written(blende
     with pytest.raises(RuntimeError, match="frame 5: has 288 faces, frame 1 has 144"):
         bpy.ops.headtake.make_take(directory=str(tmp_path / "made"))
     assert folder_names(tmp_path) == []
+    obj.modifiers.remove(tri)
+    flip = obj.modifiers.new("flip", "NODES")  # same counts, every face's corners reversed
+    flip.node_group = flip_faces_group(bpy)
+    for frame, on in ((1, False), (5, False), (6, True)):
+        flip.show_viewport = on
+        flip.keyframe_insert("show_viewport", frame=frame)
+    with pytest.raises(RuntimeError, match="object 'grid': frame 6: faces differ from frame 1's"):
+        bpy.ops.headtake.make_take(directory=str(tmp_path / "made"))
+    assert folder_names(tmp_path) == []
+
+
+def flip_faces_group(bpy):
+    group = bpy.data.node_groups.new("flip", "GeometryNodeTree")
+    group.interface.new_socket("Geometry", in_out="INPUT", socket_type="NodeSocketGeometry")
+    group.interface.new_socket("Geometry", in_out="OUTPUT", socket_type="NodeSocketGeometry")
+    source, flip, sink = (
+        group.nodes.new(t) for t in ("NodeGroupInput", "GeometryNodeFlipFaces", "NodeGroupOutput")
+    )
+    group.links.new(source.outputs[0], flip.inputs["Mesh"])
+    group.links.new(flip.outputs["Mesh"], sink.inputs[0])
+    return group
 
 
 def test_an_empty_mesh_and_a_non_mesh_are_refused(blender, tmp_path):

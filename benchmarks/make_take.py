@@ -1,0 +1,219 @@
+"""Benchmark: takes from Blender animations, Alembic files and OBJ frame folders.
+
+    .venv/bin/python benchmarks/make_take.py [--runs 3] [--obj-frames 30]
+
+In one process (bpy as a module, the extension registered from this tree), median of `runs`:
+
+- Make Take from Object on the imported sample take, 1,000 frames x 10,000 vertices: the whole
+  operator (every frame evaluated, checked and read, the folder written and validated), and the
+  plain loop it is measured against (`frame_set`, `evaluated_get`, `foreach_get` into a fresh
+  array, nothing checked or written), both as frames read per second.
+- Import Alembic as Head Take, 150 frames x 36,942 vertices (NeP's mesh size): Blender's Alembic
+  importer, the take made from its mesh, and the Head Take import, end to end.
+- OBJ frames of 36,942 vertices: trimesh's reader (the take format's before), our NumPy reader
+  parsing every frame whole, and a folder read (`read_frame_folder`: faces parsed once).
+
+Prints a table, then one JSON line of the figures.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import shutil
+import statistics
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT / "tools"))
+sys.path.insert(0, str(ROOT / "benchmarks"))
+
+
+def median_time(fn, runs: int) -> tuple[float, object]:
+    times, result = [], None
+    for _ in range(runs):
+        t = time.perf_counter()
+        result = fn()
+        times.append(time.perf_counter() - t)
+    return statistics.median(times), result
+
+
+def fresh_scene(bpy):
+    bpy.ops.wm.read_factory_settings(use_empty=True)
+
+
+def write_obj(path: Path, verts: np.ndarray, faces: np.ndarray, uvs: bool) -> None:
+    lines = [f"v {x:.6f} {y:.6f} {z:.6f}" for x, y, z in verts]
+    if uvs:  # one UV per vertex, as tracking tools write them
+        lines += [f"vt {u:.6f} {w:.6f}" for u, w in (verts[:, :2] - verts[:, :2].min(0))]
+        lines += [f"f {a}/{a} {b}/{b} {c}/{c}" for a, b, c in faces + 1]
+    else:
+        lines += [f"f {a} {b} {c}" for a, b, c in faces + 1]
+    path.write_text("\n".join(lines) + "\n")
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--runs", type=int, default=3)
+    parser.add_argument("--obj-frames", type=int, default=30)
+    args = parser.parse_args()
+
+    import package
+
+    headtake = package.load()
+    import bpy
+    from import_take import machine
+
+    from headtake.core import obj_frames
+    from headtake.core.new_take import run_to_end
+    from headtake.core.take import read_mesh_file, write_take
+    from headtake.sample_scenes.sample_take import build_sample_take
+
+    fresh_scene(bpy)
+    headtake.register()
+    from headtake.addon import take_sources
+
+    work = Path(tempfile.mkdtemp(prefix="headtake-bench-make-"))
+    rows, figures = [], {}
+
+    # ---------------------------------------------------------------- 1,000 x 10,000 from an object
+    print("building 1,000 x 10,000 ...", file=sys.stderr, flush=True)
+    take, _tex, _ = build_sample_take(vertex_count=10000, frame_count=1000, texture_size=16)
+    write_take(take, work / "t10k")
+    bpy.ops.headtake.import_take(filepath=str(work / "t10k" / "take.json"))
+    head = next(c for c in bpy.data.collections if c.headtake.is_take).headtake.head
+    scene = bpy.context.scene
+    frames = take.frame_count
+
+    def plain_loop():
+        out = []
+        buf = np.empty(take.vertex_count * 3, np.float32)
+        for f in range(scene.frame_start, scene.frame_end + 1):
+            scene.frame_set(f)
+            head.evaluated_get(bpy.context.evaluated_depsgraph_get()).data.vertices.foreach_get("co", buf)
+            out.append(buf.copy())
+        return out
+
+    read_times = []
+
+    def ours():
+        shutil.rmtree(work / "made10k", ignore_errors=True)
+        t = time.perf_counter()
+        steps = take_sources.make_take_steps(bpy.context, head, work / "made10k")
+        for done, total in steps:
+            if done == total:
+                read_times.append(time.perf_counter() - t)  # every frame read; the writing follows
+        return None
+
+    plain_s, plain = median_time(plain_loop, args.runs)
+    ours_s, _ = median_time(ours, args.runs)
+    from headtake.core.take import load_take
+
+    made = load_take(work / "made10k")
+    assert np.abs(np.asarray(made.vertices) - take.vertices).max() <= 1e-6
+    assert np.abs(np.array(plain) - take.vertices.reshape(frames, -1)).max() <= 1e-6
+    read_s = statistics.median(read_times)
+    figures["make_take_1000x10k_s"] = round(ours_s, 3)
+    figures["make_take_frames_per_s_10k"] = round(frames / read_s, 1)
+    figures["plain_loop_frames_per_s_10k"] = round(frames / plain_s, 1)
+    rows += [
+        ("1,000 x 10,000", "plain frame_set + foreach_get loop", plain_s, f"{frames / plain_s:.0f} frames/s"),
+        ("1,000 x 10,000", "Make Take: frames read and checked", read_s, f"{frames / read_s:.0f} frames/s"),
+        ("1,000 x 10,000", "Make Take: whole (read, write, validate)", ours_s, "target 5 s"),
+    ]
+    del take, made, plain
+    shutil.rmtree(work / "t10k")
+    shutil.rmtree(work / "made10k")
+
+    # ---------------------------------------------------------------- Alembic 150 x 36,942
+    print("building 150 x 36,942 ...", file=sys.stderr, flush=True)
+    fresh_scene(bpy)
+    take, _tex, _ = build_sample_take(vertex_count=36942, frame_count=150, texture_size=16)
+    write_take(take, work / "t37k")
+    bpy.ops.headtake.import_take(filepath=str(work / "t37k" / "take.json"))
+    head = next(c for c in bpy.data.collections if c.headtake.is_take).headtake.head
+    for obj in bpy.context.view_layer.objects:
+        obj.select_set(obj == head)
+    abc = work / "performance.abc"
+    bpy.ops.wm.alembic_export(filepath=str(abc), start=1, end=take.frame_count, selected=True)
+
+    def abc_import():
+        fresh_scene(bpy)
+        shutil.rmtree(work / "performance_take", ignore_errors=True)
+        t = time.perf_counter()
+        assert bpy.ops.headtake.import_alembic(filepath=str(abc), fps=take.fps) == {"FINISHED"}
+        return time.perf_counter() - t
+
+    abc_s, _ = median_time(abc_import, args.runs)
+    made = load_take(work / "performance_take")
+    assert np.abs(np.asarray(made.vertices) - take.vertices).max() <= 1e-6
+    figures["abc_import_150x36942_s"] = round(abc_s, 3)
+    figures["abc_frames_per_s_36942"] = round(take.frame_count / abc_s, 1)
+    rows.append(("150 x 36,942", "Import Alembic as Head Take, end to end", abc_s, "target 5 s"))
+
+    # ---------------------------------------------------------------- OBJ frames of 36,942
+    print("writing OBJ frames ...", file=sys.stderr, flush=True)
+    n_obj = min(args.obj_frames, take.frame_count)
+    plain_dir, uv_dir = work / "obj" / "frames", work / "obj_uv" / "frames"
+    plain_dir.mkdir(parents=True)
+    uv_dir.mkdir(parents=True)
+    for t in range(n_obj):
+        write_obj(plain_dir / f"{t:04d}.obj", take.vertices[t], take.faces, uvs=False)
+        write_obj(uv_dir / f"{t:04d}.obj", take.vertices[t], take.faces, uvs=True)
+    files = sorted(plain_dir.iterdir())
+    size_mb = files[0].stat().st_size / 1e6
+
+    def old_reader():
+        import trimesh
+
+        for p in files:
+            mesh = trimesh.load(p, process=False, maintain_order=True, force="mesh")
+            np.asarray(mesh.vertices, np.float32)
+
+    def new_whole():
+        for p in files:
+            read_mesh_file(p)
+
+    old_s, _ = median_time(old_reader, args.runs)
+    whole_s, _ = median_time(new_whole, args.runs)
+    folder_s, folder_take = median_time(
+        lambda: run_to_end(obj_frames.read_frame_folder(plain_dir, 30.0)), args.runs
+    )
+    uv_s, uv_take = median_time(lambda: run_to_end(obj_frames.read_frame_folder(uv_dir, 30.0)), args.runs)
+    ref_v, ref_f = read_mesh_file(files[0])
+    assert np.array_equal(folder_take.faces, take.faces) and uv_take.uvs is not None
+    assert np.abs(folder_take.vertices - take.vertices[:n_obj]).max() <= 1e-6  # written with 6 decimals
+    import trimesh
+
+    old_mesh = trimesh.load(files[0], process=False, maintain_order=True, force="mesh")
+    assert np.array_equal(np.asarray(old_mesh.vertices, np.float32), ref_v)
+    assert np.array_equal(np.asarray(old_mesh.faces, np.int32), ref_f)
+    figures["obj_frames_per_s_36942"] = round(n_obj / folder_s, 1)
+    figures["obj_frames_per_s_36942_uvs"] = round(n_obj / uv_s, 1)
+    figures["obj_parse_s_36942_new"] = round(whole_s / n_obj, 4)
+    figures["obj_parse_s_36942_trimesh"] = round(old_s / n_obj, 4)
+    rows += [
+        (f"OBJ 36,942 ({size_mb:.1f} MB)", "trimesh (the old reader), per frame", old_s / n_obj, f"{n_obj / old_s:.1f} frames/s"),
+        (f"OBJ 36,942 ({size_mb:.1f} MB)", "NumPy reader, whole frame", whole_s / n_obj, f"{n_obj / whole_s:.1f} frames/s"),
+        (f"OBJ 36,942 ({size_mb:.1f} MB)", "folder read, faces parsed once", folder_s / n_obj, f"{n_obj / folder_s:.1f} frames/s"),
+        ("OBJ 36,942 with vt", "folder read, faces parsed once", uv_s / n_obj, f"{n_obj / uv_s:.1f} frames/s"),
+    ]  # fmt: skip
+    figures["place_control_points_s"] = None  # issue 10 item 5's benchmark fills this in
+    headtake.unregister()
+    shutil.rmtree(work, ignore_errors=True)
+
+    print(f"\nmachine: {machine()}; bpy {bpy.app.version_string}; median of {args.runs}")
+    print(f"{'case':<22} {'what':<42} {'seconds':>9}  rate / target")
+    for case, what, sec, note in rows:
+        print(f"{case:<22} {what:<42} {sec:>9.4f}  {note}")
+    figures["machine"] = machine()
+    print(json.dumps(figures))
+
+
+if __name__ == "__main__":
+    main()
