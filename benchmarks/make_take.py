@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import shutil
 import statistics
 import sys
@@ -34,12 +35,18 @@ sys.path.insert(0, str(ROOT / "tools"))
 sys.path.insert(0, str(ROOT / "benchmarks"))
 
 
+CPU = {}  # median process CPU seconds of each median_time call, by its function's name
+
+
 def median_time(fn, runs: int) -> tuple[float, object]:
-    times, result = [], None
+    """Median wall seconds of `runs` calls (and their median CPU seconds into CPU), the last result."""
+    times, cpu, result = [], [], None
     for _ in range(runs):
-        t = time.perf_counter()
+        t, c = time.perf_counter(), time.process_time()
         result = fn()
         times.append(time.perf_counter() - t)
+        cpu.append(time.process_time() - c)
+    CPU[getattr(fn, "__name__", "?")] = statistics.median(cpu)
     return statistics.median(times), result
 
 
@@ -99,16 +106,16 @@ def main() -> None:
             out.append(buf.copy())
         return out
 
-    read_times = []
+    read_times, read_cpu = [], []
 
     def ours():
         shutil.rmtree(work / "made10k", ignore_errors=True)
-        t = time.perf_counter()
+        t, c = time.perf_counter(), time.process_time()
         steps = take_sources.make_take_steps(bpy.context, head, work / "made10k")
         for done, total in steps:
-            if done == total:
-                read_times.append(time.perf_counter() - t)  # every frame read; the writing follows
-        return None
+            if done == total:  # every frame read; the writing follows
+                read_times.append(time.perf_counter() - t)
+                read_cpu.append(time.process_time() - c)
 
     plain_s, plain = median_time(plain_loop, args.runs)
     ours_s, _ = median_time(ours, args.runs)
@@ -118,14 +125,16 @@ def main() -> None:
     assert np.abs(np.asarray(made.vertices) - take.vertices).max() <= 1e-6
     assert np.abs(np.array(plain) - take.vertices.reshape(frames, -1)).max() <= 1e-6
     read_s = statistics.median(read_times)
+    CPU["read"] = statistics.median(read_cpu)
     figures["make_take_1000x10k_s"] = round(ours_s, 3)
+    figures["make_take_1000x10k_cpu_s"] = round(CPU["ours"], 3)
     figures["make_take_frames_per_s_10k"] = round(frames / read_s, 1)
     figures["plain_loop_frames_per_s_10k"] = round(frames / plain_s, 1)
     rows += [
-        ("1,000 x 10,000", "plain frame_set + foreach_get loop", plain_s, f"{frames / plain_s:.0f} frames/s"),
-        ("1,000 x 10,000", "Make Take: frames read and checked", read_s, f"{frames / read_s:.0f} frames/s"),
-        ("1,000 x 10,000", "Make Take: whole (read, write, validate)", ours_s, "target 5 s"),
-    ]
+        ("1,000 x 10,000", "plain frame_set + foreach_get loop", plain_s, CPU["plain_loop"], f"{frames / plain_s:.0f} frames/s"),
+        ("1,000 x 10,000", "Make Take: frames read and checked", read_s, CPU["read"], f"{frames / read_s:.0f} frames/s (target 200)"),
+        ("1,000 x 10,000", "Make Take: whole (read, write, validate)", ours_s, CPU["ours"], "target 5 s"),
+    ]  # fmt: skip
     del take, made, plain
     shutil.rmtree(work / "t10k")
     shutil.rmtree(work / "made10k")
@@ -153,8 +162,10 @@ def main() -> None:
     made = load_take(work / "performance_take")
     assert np.abs(np.asarray(made.vertices) - take.vertices).max() <= 1e-6
     figures["abc_import_150x36942_s"] = round(abc_s, 3)
-    figures["abc_frames_per_s_36942"] = round(take.frame_count / abc_s, 1)
-    rows.append(("150 x 36,942", "Import Alembic as Head Take, end to end", abc_s, "target 5 s"))
+    figures["abc_import_150x36942_cpu_s"] = round(CPU["abc_import"], 3)
+    rows.append(
+        ("150 x 36,942", "Import Alembic as Head Take, end to end", abc_s, CPU["abc_import"], "target 5 s")
+    )
 
     # ---------------------------------------------------------------- OBJ frames of 36,942
     print("writing OBJ frames ...", file=sys.stderr, flush=True)
@@ -181,10 +192,15 @@ def main() -> None:
 
     old_s, _ = median_time(old_reader, args.runs)
     whole_s, _ = median_time(new_whole, args.runs)
-    folder_s, folder_take = median_time(
-        lambda: run_to_end(obj_frames.read_frame_folder(plain_dir, 30.0)), args.runs
-    )
-    uv_s, uv_take = median_time(lambda: run_to_end(obj_frames.read_frame_folder(uv_dir, 30.0)), args.runs)
+
+    def folder_read():
+        return run_to_end(obj_frames.read_frame_folder(plain_dir, 30.0))
+
+    def folder_read_uvs():
+        return run_to_end(obj_frames.read_frame_folder(uv_dir, 30.0))
+
+    folder_s, folder_take = median_time(folder_read, args.runs)
+    uv_s, uv_take = median_time(folder_read_uvs, args.runs)
     ref_v, ref_f = read_mesh_file(files[0])
     assert np.array_equal(folder_take.faces, take.faces) and uv_take.uvs is not None
     assert np.abs(folder_take.vertices - take.vertices[:n_obj]).max() <= 1e-6  # written with 6 decimals
@@ -197,20 +213,24 @@ def main() -> None:
     figures["obj_frames_per_s_36942_uvs"] = round(n_obj / uv_s, 1)
     figures["obj_parse_s_36942_new"] = round(whole_s / n_obj, 4)
     figures["obj_parse_s_36942_trimesh"] = round(old_s / n_obj, 4)
+    figures["obj_frames_per_s_36942_cpu"] = round(n_obj / CPU["folder_read"], 1)
+    obj_case = f"OBJ 36,942 ({size_mb:.1f} MB)"
     rows += [
-        (f"OBJ 36,942 ({size_mb:.1f} MB)", "trimesh (the old reader), per frame", old_s / n_obj, f"{n_obj / old_s:.1f} frames/s"),
-        (f"OBJ 36,942 ({size_mb:.1f} MB)", "NumPy reader, whole frame", whole_s / n_obj, f"{n_obj / whole_s:.1f} frames/s"),
-        (f"OBJ 36,942 ({size_mb:.1f} MB)", "folder read, faces parsed once", folder_s / n_obj, f"{n_obj / folder_s:.1f} frames/s"),
-        ("OBJ 36,942 with vt", "folder read, faces parsed once", uv_s / n_obj, f"{n_obj / uv_s:.1f} frames/s"),
+        (obj_case, "trimesh (the old reader), per frame", old_s / n_obj, CPU["old_reader"] / n_obj, f"{n_obj / old_s:.1f} frames/s"),
+        (obj_case, "NumPy reader, whole frame", whole_s / n_obj, CPU["new_whole"] / n_obj, f"{n_obj / whole_s:.1f} frames/s"),
+        (obj_case, "folder read, faces parsed once", folder_s / n_obj, CPU["folder_read"] / n_obj, f"{n_obj / folder_s:.1f} frames/s (target 30)"),
+        ("OBJ 36,942 with vt", "folder read, faces parsed once", uv_s / n_obj, CPU["folder_read_uvs"] / n_obj, f"{n_obj / uv_s:.1f} frames/s"),
     ]  # fmt: skip
     figures["place_control_points_s"] = None  # issue 10 item 5's benchmark fills this in
     headtake.unregister()
     shutil.rmtree(work, ignore_errors=True)
 
-    print(f"\nmachine: {machine()}; bpy {bpy.app.version_string}; median of {args.runs}")
-    print(f"{'case':<22} {'what':<42} {'seconds':>9}  rate / target")
-    for case, what, sec, note in rows:
-        print(f"{case:<22} {what:<42} {sec:>9.4f}  {note}")
+    load = os.getloadavg()[0]
+    print(f"\nmachine: {machine()}; bpy {bpy.app.version_string}; median of {args.runs}; load {load:.1f}")
+    print(f"{'case':<22} {'what':<42} {'wall s':>9} {'CPU s':>9}  rate (wall) / target")
+    for case, what, sec, cpu, note in rows:
+        print(f"{case:<22} {what:<42} {sec:>9.4f} {cpu:>9.4f}  {note}")
+    figures["load_average"] = round(load, 2)
     figures["machine"] = machine()
     print(json.dumps(figures))
 
