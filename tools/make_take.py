@@ -24,7 +24,9 @@ def frame_range(text: str) -> tuple[int, int]:
     try:
         a, b = (int(x) for x in text.split(":"))
     except ValueError:
-        raise argparse.ArgumentTypeError(f"frames must be a:b (scene frames, both included), got {text!r}") from None
+        raise argparse.ArgumentTypeError(
+            f"frames must be a:b (scene frames, both included), got {text!r}"
+        ) from None
     return a, b
 
 
