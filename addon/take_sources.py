@@ -276,9 +276,12 @@ def import_alembic_steps(context, filepath: str | Path, folder: str | Path, fps:
     Alembic stores time in seconds: `fps` says how many frames it holds per second. With several
     meshes in the file, the one with the most vertices is the head.
     """
+    from ..core.new_take import check_destination
+
     filepath = Path(filepath)
     if not filepath.is_file():
         raise TakeError("no such Alembic file", filepath)
+    check_destination(folder, overwrite)  # before anything is imported
     scene = context.scene
     render = scene.render
     saved = (scene.frame_start, scene.frame_end, scene.frame_current, render.fps, render.fps_base)

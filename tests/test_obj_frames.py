@@ -348,3 +348,16 @@ def test_a_take_of_obj_frames_with_uvs_loads(small_take, tmp_path):
     (made / "take.json").write_text(json.dumps(meta))
     loaded = load_take(made)
     assert np.array_equal(loaded.vertices, take.vertices)
+
+
+def test_a_folder_of_ply_frames_reads_through_trimesh(small_take, tmp_path):
+    import trimesh
+
+    _folder, take = small_take
+    frames = tmp_path / "ply"
+    frames.mkdir()
+    for t, verts in enumerate(take.vertices):
+        trimesh.Trimesh(verts, take.faces, process=False).export(frames / f"scan.{t + 10}.ply")
+    made = run_to_end(obj_frames.read_frame_folder(frames, fps=60.0))
+    assert np.array_equal(made.vertices, take.vertices)
+    assert np.array_equal(made.faces, take.faces) and made.uvs is None
