@@ -46,9 +46,8 @@ check(result == {"FINISHED"}, "install")
 check(MODULE in bpy.context.preferences.addons, "enabled after install")
 check(hasattr(bpy.types, "HEADTAKE_PT_take"), "panel registered")
 check(hasattr(bpy.types, "HEADTAKE_OT_import_take"), "import operator registered")
-check(
-    len(bpy.types.TOPBAR_MT_file_import._dyn_ui_initialize()) == import_menu_before + 1, "import menu entry"
-)
+# one entry per Head Take import menu function (take.json; Alembic and mesh frames)
+check(len(bpy.types.TOPBAR_MT_file_import._dyn_ui_initialize()) > import_menu_before, "import menu entries")
 
 heavy = [m for m in ("cv2", "trimesh", "xatlas", "OpenImageIO") if m in sys.modules]
 check(not heavy, f"enabling imports nothing heavy (imported: {heavy})")
