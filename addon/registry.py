@@ -9,6 +9,7 @@ from ..operators import (
     edit_ops,
     import_multiface,
     import_take,
+    make_take_ops,
     pose_ops,
     radiance_ops,
     texture_ops,
@@ -20,6 +21,7 @@ classes = (
     *properties.classes,
     *import_take.classes,
     *import_multiface.classes,
+    *make_take_ops.classes,
     *edit_ops.classes,
     *pose_ops.classes,
     *texture_ops.classes,
@@ -37,9 +39,13 @@ def register():
     radiance_engine.register_engine()
     bpy.types.TOPBAR_MT_file_import.append(import_take.menu_import)
     bpy.types.TOPBAR_MT_file_import.append(import_multiface.menu_import)
+    bpy.types.TOPBAR_MT_file_import.append(make_take_ops.menu_import)
+    bpy.types.VIEW3D_MT_object.append(make_take_ops.menu_object)
 
 
 def unregister():
+    bpy.types.VIEW3D_MT_object.remove(make_take_ops.menu_object)
+    bpy.types.TOPBAR_MT_file_import.remove(make_take_ops.menu_import)
     bpy.types.TOPBAR_MT_file_import.remove(import_multiface.menu_import)
     bpy.types.TOPBAR_MT_file_import.remove(import_take.menu_import)
     radiance_engine.unregister_engine()

@@ -46,8 +46,9 @@ check(result == {"FINISHED"}, "install")
 check(MODULE in bpy.context.preferences.addons, "enabled after install")
 check(hasattr(bpy.types, "HEADTAKE_PT_take"), "panel registered")
 check(hasattr(bpy.types, "HEADTAKE_OT_import_take"), "import operator registered")
+# one entry per Head Take import menu function: take.json, Multiface, Alembic and mesh frames
 check(
-    len(bpy.types.TOPBAR_MT_file_import._dyn_ui_initialize()) == import_menu_before + 2,  # take, Multiface
+    len(bpy.types.TOPBAR_MT_file_import._dyn_ui_initialize()) == import_menu_before + 3,
     "import menu entries",
 )
 
