@@ -9,11 +9,13 @@ image window is continuous, pixel i spanning [i, i + 1), so OpenCV's x equals Bl
 from __future__ import annotations
 
 import math
+from typing import NamedTuple
 
 import numpy as np
 
 FLIP = np.diag([1.0, -1.0, -1.0, 1.0])  # OpenCV camera axes <-> Blender camera axes
 SENSOR_WIDTH = 36.0  # mm; any value works with sensor fit HORIZONTAL
+HEAD_CENTRE = (0.0, 0.0, -0.02)  # metres: where the rigs here aim, the sample head's centre at rest
 
 
 def project(points: np.ndarray, K: np.ndarray, camera_to_world: np.ndarray):
@@ -86,7 +88,7 @@ def arc_rig(
     width: int = 512,
     height: int = 374,
     fov_degrees: float = 24.0,
-    target=(0.0, 0.0, -0.02),
+    target=HEAD_CENTRE,
     elevation_degrees=0.0,
     facing=(0.0, -1.0, 0.0),
     prefix: str = "cam",
@@ -123,7 +125,7 @@ def ring_rig(
     width: int = 512,
     height: int = 374,
     fov_degrees: float = 24.0,
-    target=(0.0, 0.0, -0.02),
+    target=HEAD_CENTRE,
     facing=(0.0, -1.0, 0.0),
     prefix: str = "cam",
 ) -> dict:
@@ -156,7 +158,7 @@ def sphere_rig(
     width: int = 512,
     height: int = 374,
     fov_degrees: float = 24.0,
-    target=(0.0, 0.0, -0.02),
+    target=HEAD_CENTRE,
     min_elevation_degrees: float = -30.0,
     prefix: str = "cam",
 ) -> dict:
@@ -235,3 +237,117 @@ def make_rig(
     if kind == "SPHERE":
         return sphere_rig(count=count, **size)
     raise ValueError(f"rig kind {kind!r} is not one of {', '.join(k for k, _l, _d in RIG_KINDS)}")
+
+
+# ----------------------------------------------------------------------------- rigs around the head
+#
+# Every rig above is built around the sample head at rest: aimed at HEAD_CENTRE, facing -Y, framed
+# for its size. head_frame finds where another head is, which way it faces and how big it is on one
+# frame; place_rig moves a rig onto it, so the rig frames that head as it frames the sample head.
+
+# The sample head (sample_scenes, 10,000 vertices, at rest) as head_frame measures it; a test
+# measures it again. Layout axes as face_axes finds them, (3, 3), columns left, back, up:
+SAMPLE_LAYOUT = np.array(
+    [[1.0, 0.0, 0.0], [0.0, 0.956550548919, 0.291566540197], [0.0, -0.291566540197, 0.956550548919]]
+)
+SAMPLE_WIDTH = 0.189905672801  # metres: the vertices' extent from ear to ear
+# HEAD_CENTRE minus the control points' (or, without them, the vertices') bounding-box centre, in
+# the head's axes, metres:
+SAMPLE_CONTROL_OFFSET = np.array([0.000293849944, 0.091433843683, 0.011052631579])
+SAMPLE_VERTEX_OFFSET = np.array([0.0, 0.002484974763, 0.016])
+
+LAYOUT_GROUPS = ("left_eye", "right_eye", "left_brow", "right_brow", "nose")
+
+
+class HeadFrame(NamedTuple):
+    """Where a head is on one frame: `centre` (3,) metres, the point the rigs aim at (HEAD_CENTRE on
+    the sample head); `rotation` (3, 3) whose columns are the head's left, back and up in the world
+    (the identity for a head facing -Y); `facing` and `up` (3,) unit vectors (-back, up); `width`
+    metres from ear to ear; `scale` its size relative to the sample head (1: the presets' framing)."""
+
+    centre: np.ndarray
+    rotation: np.ndarray
+    facing: np.ndarray
+    up: np.ndarray
+    width: float
+    scale: float
+
+
+def face_axes(points: np.ndarray, groups) -> np.ndarray | None:
+    """The head's axes (3, 3) from its control points' layout: columns the subject's left (from the
+    right eye and brow to the left ones), the back of the head and up (from the nose to the eyes and
+    brows, square to the left). points (P, 3) metres, groups (P,) their group names (core/take.py).
+    None when an eye and brow of either side, or the nose, is missing."""
+    points = np.asarray(points, np.float64)
+    groups = np.asarray(list(groups), dtype=object)
+
+    def mean(*names):
+        sel = np.isin(groups, names)
+        return points[sel].mean(0) if sel.any() else None
+
+    left, right, nose = mean("left_eye", "left_brow"), mean("right_eye", "right_brow"), mean("nose")
+    if left is None or right is None or nose is None:
+        return None
+    x = left - right
+    if np.linalg.norm(x) < 1e-9:
+        return None
+    x /= np.linalg.norm(x)
+    z = (left + right) / 2 - nose
+    z -= (z @ x) * x
+    if np.linalg.norm(z) < 1e-9:
+        return None
+    z /= np.linalg.norm(z)
+    return np.stack([x, np.cross(z, x), z], 1)
+
+
+def head_frame(
+    vertices: np.ndarray, control_points=None, groups=None, rotation: np.ndarray | None = None
+) -> HeadFrame:
+    """Where a head is on one frame, from its vertices (N, 3) and control points (P, 3) in metres,
+    world space, on that frame, with the control points' groups (P,).
+
+    Facing: from the control points' layout (face_axes, measured so that the sample head at rest
+    faces -Y); without eyes, brows and a nose among them, the take's rest facing (-Y, +Z up) turned
+    by `rotation` (3, 3), the frame's head pose from core/pose.py (default: none). Size: the
+    vertices' extent along the head's left. Centre: the control points' bounding box in the head's
+    axes (the vertices' without them), moved by the sample head's offset to HEAD_CENTRE, scaled."""
+    v = np.asarray(vertices, np.float64).reshape(-1, 3)
+    if len(v) == 0 or not np.isfinite(v).all():
+        raise ValueError("the head has no vertices, or some are NaN or Inf")
+    axes = None
+    cps = None if control_points is None else np.asarray(control_points, np.float64).reshape(-1, 3)
+    if cps is not None and len(cps) and groups is not None and np.isfinite(cps).all():
+        layout = face_axes(cps, groups)
+        if layout is not None:
+            axes = layout @ SAMPLE_LAYOUT.T
+    if axes is None:
+        cps = None
+        axes = np.eye(3) if rotation is None else np.asarray(rotation, np.float64)
+    local = v @ axes  # (N, 3): coordinates along left, back, up
+    width = float(np.ptp(local[:, 0]))
+    if width < 1e-6:
+        raise ValueError(f"the head is {width:.2g} m wide from ear to ear: cannot frame it")
+    scale = width / SAMPLE_WIDTH
+    if cps is not None:
+        box = cps @ axes
+        offset = SAMPLE_CONTROL_OFFSET
+    else:
+        box, offset = local, SAMPLE_VERTEX_OFFSET
+    centre_local = (box.min(0) + box.max(0)) / 2 + scale * offset
+    return HeadFrame(axes @ centre_local, axes, -axes[:, 1], axes[:, 2].copy(), width, scale)
+
+
+def place_rig(rig: dict, centre, rotation, scale: float = 1.0, origin=HEAD_CENTRE) -> dict:
+    """`rig` (built around the sample head: aimed at `origin`, facing -Y) moved onto a head at
+    `centre` (3,) metres with axes `rotation` (3, 3) and size `scale`: every camera's position p goes
+    to centre + scale * rotation (p - origin) and turns with the head; K and sizes are kept."""
+    rot = np.asarray(rotation, np.float64)
+    centre, origin = np.asarray(centre, np.float64), np.asarray(origin, np.float64)
+    cams = []
+    for cam in rig["cameras"]:
+        c2w = np.asarray(cam["camera_to_world"], np.float64)
+        moved = np.eye(4)
+        moved[:3, :3] = rot @ c2w[:3, :3]
+        moved[:3, 3] = centre + scale * rot @ (c2w[:3, 3] - origin)
+        cams.append({**cam, "K": np.array(cam["K"], np.float64), "camera_to_world": moved})
+    return {**rig, "cameras": cams}

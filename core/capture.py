@@ -11,7 +11,8 @@ Layout of a capture folder (take frame f as five digits, camera by name):
     parts/<camera>/<f>.png       when the take has parts: 0 background, 1 + part index (parts.json)
     rig.json, cameras.yaml       the cameras (core/rig.py, OpenCV FileStorage: core/calibration.py)
     transforms.json              NeRF-family, all frames; transforms_train.json, transforms_test.json
-    manifest.json                settings, seed, versions and a SHA-256 per file (one per shard)
+    manifest.json                settings, seed, versions, a SHA-256 per file (one per shard), and
+                                 empty_views: [{"frame": f, "camera": name}] whose matte is empty
 
 Every file is written to a temporary name and renamed, so a file that exists is complete: a resumed
 capture skips jobs whose files all exist and redoes the rest. Jobs are (frame, camera) pairs in a
@@ -142,6 +143,35 @@ def write_outputs(passes: dict[str, np.ndarray], paths: dict[str, Path], setting
         write_texture(paths["parts"], index[..., None], 8)
 
 
+def matte_is_empty(alpha: np.ndarray) -> bool:
+    """True when the 8-bit matte of `alpha` (H, W) in [0, 1] is 0 everywhere: the view shows
+    nothing of the head."""
+    return not (np.rint(np.clip(np.asarray(alpha, np.float64), 0.0, 1.0) * 255.0) > 0).any()
+
+
+def written_view_is_empty(paths: dict[str, Path]) -> bool | None:
+    """Whether a finished job's view is empty, from its matte (or depth) file; None without either."""
+    from .texture_io import read_texture
+
+    if "masks" in paths:
+        return matte_is_empty(read_texture(paths["masks"])[..., 0])
+    if "depth" in paths:
+        return not (read_texture(paths["depth"])[..., 0] > 0).any()
+    return None
+
+
+def empty_views_warning(empty_views: list[tuple[int, str]], views: int) -> str | None:
+    """What to tell the artist about views whose matte is empty (None when there are none)."""
+    if not empty_views:
+        return None
+    shown = ", ".join(f"frame {f} camera {c}" for f, c in empty_views[:6])
+    more = f" and {len(empty_views) - 6} more" if len(empty_views) > 6 else ""
+    return (
+        f"{len(empty_views)} of {views} views show nothing of the head (empty matte): {shown}{more}; "
+        f"is the rig around the head? (listed in the manifest's empty_views)"
+    )
+
+
 def sha256(path: Path) -> str:
     h = hashlib.sha256()
     with open(path, "rb") as f:
@@ -151,8 +181,14 @@ def sha256(path: Path) -> str:
 
 
 def write_manifest(
-    root: Path, settings: CaptureSettings, shard: tuple[int, int], files: list[Path], versions: dict
+    root: Path,
+    settings: CaptureSettings,
+    shard: tuple[int, int],
+    files: list[Path],
+    versions: dict,
+    empty_views: list[tuple[int, str]] = (),
 ) -> Path:
+    """The shard's manifest; `empty_views` are its (frame, camera) jobs whose matte is empty."""
     name = "manifest.json" if shard[1] == 1 else f"manifest-{shard[0]}-of-{shard[1]}.json"
     doc = {
         "format": FORMAT,
@@ -166,6 +202,7 @@ def write_manifest(
         "shard": list(shard),
         "versions": versions,
         "files": {p.relative_to(root).as_posix(): sha256(p) for p in sorted(files)},
+        "empty_views": [{"frame": int(f), "camera": c} for f, c in empty_views],
     }
     return atomic.write_json(root / name, doc)
 
