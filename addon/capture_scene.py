@@ -258,6 +258,7 @@ def capture_steps(
     coll = bpy.data.collections.new("Head Take Capture Rig")
     scene.collection.children.link(coll)
     files, rendered, skipped, render_seconds = [], 0, 0, 0.0
+    empty: list[tuple[int, str]] = []  # (frame, camera) jobs whose matte shows nothing of the head
     started = time.perf_counter()
     tmp, exr = out / TMP, None
     try:
@@ -300,6 +301,8 @@ def capture_steps(
             if capture.job_done(paths):
                 files += paths.values()
                 skipped += 1
+                if capture.written_view_is_empty(paths):
+                    empty.append((frame, cam_name))
                 continue
             if lit_frame is None or (cs.lighting == "RANDOM" and lit_frame != frame):
                 _remove(lighting)
@@ -315,6 +318,8 @@ def capture_steps(
             render_seconds += time.perf_counter() - t0
             passes = read_passes(exr)
             exr.unlink()
+            if capture.matte_is_empty(passes["combined"][..., 3]):
+                empty.append((frame, cam_name))
             for done in [f for f in writing if f.done()]:
                 done.result()  # raise a writer's error here, not later
                 writing.remove(done)
@@ -331,6 +336,7 @@ def capture_steps(
                 "job": (frame, cam_name),
                 "seconds": time.perf_counter() - started,
                 "render_seconds": render_seconds,
+                "empty_views": list(empty),
             }
         for f in writing:
             f.result()
@@ -347,7 +353,7 @@ def capture_steps(
             ]
             if (out / "parts.json").is_file():
                 files.append(out / "parts.json")
-            capture.write_manifest(out, cs, shard, files, versions())
+            capture.write_manifest(out, cs, shard, files, versions(), empty)
     finally:
         writer.shutdown(wait=True)  # a stopped capture still finishes the files it started
         if exr is not None:
@@ -374,6 +380,7 @@ def capture_steps(
         "seconds": time.perf_counter() - started,
         "render_seconds": render_seconds,
         "test_cameras": test,
+        "empty_views": list(empty),
     }
 
 

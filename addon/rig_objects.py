@@ -59,6 +59,53 @@ def rig_from_cameras(objects, scene) -> dict:
     return {"cameras": cams}
 
 
+def current_take_frame(scene, settings) -> int:
+    """The take frame the scene shows now, clamped to the take."""
+    return min(max(scene.frame_current - settings.first_frame, 0), settings.frame_count - 1)
+
+
+def head_frame(context, settings, frame: int) -> cam_math.HeadFrame:
+    """Where the take's head is on take `frame`, read from the evaluated scene (world space: the head
+    mesh with its edits, the control-point empties, the head-pose empty); the scene's frame is put
+    back afterwards."""
+    if not 0 <= frame < settings.frame_count:
+        raise ValueError(f"rig frame {frame} is outside the take's frames 0..{settings.frame_count - 1}")
+    scene = context.scene
+    before = (scene.frame_current, scene.frame_subframe)
+    try:
+        scene.frame_set(settings.first_frame + frame)
+        depsgraph = context.evaluated_depsgraph_get()
+        head = settings.head.evaluated_get(depsgraph)
+        mesh = head.to_mesh()
+        try:
+            local = np.empty(len(mesh.vertices) * 3, np.float32)
+            mesh.vertices.foreach_get("co", local)
+        finally:
+            head.to_mesh_clear()
+        world = np.array(head.matrix_world, np.float64)
+        vertices = local.reshape(-1, 3) @ world[:3, :3].T + world[:3, 3]
+        from .take_edits import control_points
+
+        empties = control_points(settings)
+        points = np.array(
+            [np.array(o.evaluated_get(depsgraph).matrix_world)[:3, 3] for o in empties], np.float64
+        ).reshape(-1, 3)
+        groups = [o.headtake.control_group for o in empties]
+        rotation = None
+        if settings.head_pose is not None:
+            pose = np.array(settings.head_pose.evaluated_get(depsgraph).matrix_world, np.float64)[:3, :3]
+            rotation = pose / np.linalg.norm(pose, axis=0)
+        return cam_math.head_frame(vertices, points, groups, rotation)
+    finally:
+        scene.frame_set(before[0], subframe=before[1])
+
+
+def place_around_head(context, settings, rig: dict, frame: int) -> tuple[dict, cam_math.HeadFrame]:
+    """`rig` (built around the sample head at the origin) moved onto the take's head on `frame`."""
+    where = head_frame(context, settings, frame)
+    return cam_math.place_rig(rig, where.centre, where.rotation, where.scale), where
+
+
 def flat_material(source: bpy.types.Material, name: str = "Head Take Flat") -> bpy.types.Material:
     """An emission material showing `source`'s first image texture through the same UV map."""
     tex_src = next(n for n in source.node_tree.nodes if n.bl_idname == "ShaderNodeTexImage" and n.image)

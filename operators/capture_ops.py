@@ -29,11 +29,22 @@ class _RigOptions:
     width: IntProperty(name="Width", default=512, min=8, max=16384)
     height: IntProperty(name="Height", default=374, min=8, max=16384)
     arc: FloatProperty(name="Arc", default=120.0, min=1.0, max=360.0, description="Degrees of azimuth")
+    rig_frame: IntProperty(
+        name="Rig Frame",
+        min=0,
+        description="Take frame whose head the rig is placed around (default: the current frame)",
+    )
 
-    def rig(self) -> dict:
+    def rig(self, context):
+        """The chosen rig placed around the take's head on the rig frame; and where that head is."""
+        from ..addon import rig_objects
         from ..core.cameras import make_rig
 
-        return make_rig(self.rig_kind, self.count, self.distance, self.fov, self.width, self.height, self.arc)
+        s = _take(context).headtake
+        if not self.properties.is_property_set("rig_frame"):
+            self.rig_frame = rig_objects.current_take_frame(context.scene, s)
+        rig = make_rig(self.rig_kind, self.count, self.distance, self.fov, self.width, self.height, self.arc)
+        return rig_objects.place_around_head(context, s, rig, self.rig_frame)
 
 
 class HEADTAKE_OT_add_rig(_RigOptions, _TakeOperator, bpy.types.Operator):
@@ -46,11 +57,20 @@ class HEADTAKE_OT_add_rig(_RigOptions, _TakeOperator, bpy.types.Operator):
     def execute(self, context):
         from ..addon import rig_objects
 
+        try:
+            rig, head = self.rig(context)
+        except ValueError as exc:
+            self.report({"ERROR"}, f"Head Take: {exc}")
+            return {"CANCELLED"}
         coll = bpy.data.collections.new("Head Take Rig")
         context.scene.collection.children.link(coll)
-        rig = self.rig()
         rig_objects.create_rig(rig, coll, context.scene)
-        self.report({"INFO"}, f"Added {len(rig['cameras'])} cameras")
+        x, y, z = head.centre
+        self.report(
+            {"INFO"},
+            f"Added {len(rig['cameras'])} cameras around the head on frame {self.rig_frame} "
+            f"(centre {x:.3f}, {y:.3f}, {z:.3f} m; {head.scale:.2f} times the sample head)",
+        )
         return {"FINISHED"}
 
 
@@ -89,7 +109,7 @@ class HEADTAKE_OT_capture(_RigOptions, _TakeOperator, Work, bpy.types.Operator):
         from ..core.rig import load_rig_file
 
         s = _take(context).headtake
-        rig = load_rig_file(Path(bpy.path.abspath(self.rig_file))) if self.rig_file else self.rig()
+        rig = load_rig_file(Path(bpy.path.abspath(self.rig_file))) if self.rig_file else self.rig(context)[0]
         cs = capture.CaptureSettings(
             frames=capture.frame_list(self.frames, s.frame_count),
             samples=self.samples,
@@ -123,9 +143,15 @@ class HEADTAKE_OT_capture(_RigOptions, _TakeOperator, Work, bpy.types.Operator):
                     yield done / max(jobs, 1), f"capture {done}/{jobs}, frame {frame:05d}, camera {camera}"
         finally:
             steps.close()  # Esc, or a failure here: the scene is put back now
+        from ..core.capture import empty_views_warning
+
+        warning = empty_views_warning(summary["empty_views"], summary["jobs"])
+        if warning:
+            self.report({"WARNING"}, warning)
         return (
             f"Captured {summary['rendered']} images, skipped {summary['skipped']} already done, "
             f"in {summary['seconds']:.1f} s"
+            + (f"; {len(summary['empty_views'])} views empty" if warning else "")
         )
 
 

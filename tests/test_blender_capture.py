@@ -347,3 +347,142 @@ def test_a_capture_whose_writer_fails_reports_it_and_leaves_the_scene_as_it_was(
     assert (out / "images" / "cam00" / "00000.png").is_file(), (
         "the job before the failure is kept, for a resume"
     )
+
+
+# ----------------------------------------------------------------------------- rigs follow the head
+
+
+def tiny_nep():
+    """NeP's preset (12 cameras over 120 degrees, 1 m) at 64 x 47: the same views, an eighth the pixels."""
+    from headtake.core.cameras import PRESETS
+
+    rig = PRESETS["NEP"]()
+    for cam in rig["cameras"]:
+        f = cam["K"][0, 0] * 64 / cam["width"]
+        cam["K"] = np.array([[f, 0.0, 31.5], [0.0, f, 23.0], [0.0, 0.0, 1.0]])
+        cam["width"], cam["height"] = 64, 47
+    return rig
+
+
+def lifted_and_turned(small_take, tmp_path):
+    """The small take 1.6 m above the origin and turned 90 degrees, every frame, as a take folder."""
+    from test_rig_placement import moved_take, turn
+
+    from headtake.core.take import write_take
+
+    folder = tmp_path / "lifted"
+    write_take(moved_take(small_take[1], turn(2, 90.0), np.array([0.0, 0.0, 1.6])), folder)
+    return folder
+
+
+def fresh_scene(bpy):
+    bpy.ops.wm.read_factory_settings(use_empty=True)
+    bpy.ops.preferences.addon_enable(module="bl_ext.user_default.headtake")
+
+
+def coverage(out, rig, frame=0):
+    from headtake.core.texture_io import read_texture
+
+    return np.array(
+        [read_texture(out / "masks" / c["name"] / f"{frame:05d}.png")[..., 0].mean() for c in rig["cameras"]]
+    )
+
+
+def test_a_lifted_and_turned_take_is_captured_with_the_nep_preset_around_its_head(
+    blender, ext, small_take, tmp_path
+):
+    bpy = blender
+    rig_objects = importlib.import_module(f"{ext.__name__}.addon.rig_objects")
+    lifted = lifted_and_turned(small_take, tmp_path)
+    seen = {}
+    for name, folder in (("origin", small_take[0]), ("lifted", lifted)):
+        fresh_scene(bpy)
+        import_take(bpy, folder)
+        s = take_settings(bpy)
+        rig, where = rig_objects.place_around_head(bpy.context, s, tiny_nep(), 0)
+        summary = capture(bpy, ext, s, tmp_path / name, rig, frames=(0,), lighting="ENVIRONMENT")
+        assert summary["complete"] and summary["empty_views"] == [], name
+        seen[name] = coverage(tmp_path / name, rig)
+        if name == "lifted":
+            assert where.centre[2] > 1.5 and where.facing @ (1.0, 0.0, 0.0) > 0.8  # turned to +X
+            # the preset as it was, around the world origin: 12 empty views, and the capture says so
+            unplaced = tiny_nep()
+            summary = capture(
+                bpy, ext, s, tmp_path / "unplaced", unplaced, frames=(0,), lighting="ENVIRONMENT"
+            )
+            names = [c["name"] for c in unplaced["cameras"]]
+            assert summary["empty_views"] == [(0, n) for n in names]
+            manifest = json.loads((tmp_path / "unplaced" / "manifest.json").read_text())
+            assert manifest["empty_views"] == [{"frame": 0, "camera": n} for n in names]
+    origin, moved = seen["origin"], seen["lifted"]
+    assert (origin > 0.02).all(), origin  # the head in every view at the origin, too
+    assert (np.abs(moved - origin) <= 0.2 * origin).all(), (origin, moved)
+
+
+def test_a_capture_with_a_camera_pointed_away_says_so(blender, small_take, tmp_path, capfd):
+    bpy = blender
+    from headtake.core.rig import write_rig
+
+    import_take(bpy, small_take[0])
+    rig = tiny_rig()
+    away = rig["cameras"][1]["camera_to_world"]
+    away[:3, :3] = away[:3, :3] @ np.diag([-1.0, 1.0, -1.0])  # turned round its vertical axis
+    write_rig(rig, tmp_path / "rig.json")
+    out = tmp_path / "out"
+    options = dict(directory=str(out), rig_file=str(tmp_path / "rig.json"), frames="0:4:3", samples=1)
+    capfd.readouterr()
+    assert bpy.ops.headtake.capture(**options) == {"FINISHED"}
+    report = capfd.readouterr().out
+    assert "Warning: 2 of 6 views show nothing of the head" in report, report
+    assert "frame 0 camera cam01, frame 3 camera cam01" in report
+    want = [{"frame": 0, "camera": "cam01"}, {"frame": 3, "camera": "cam01"}]
+    manifest = json.loads((out / "manifest.json").read_text())
+    assert manifest["empty_views"] == want and len(manifest["files"]) == 6 * 6 + 6
+    # a rerun finds every view done and reads the empty ones from their mattes
+    assert bpy.ops.headtake.capture(**options) == {"FINISHED"}
+    assert "Warning: 2 of 6 views" in capfd.readouterr().out
+    assert json.loads((out / "manifest.json").read_text())["empty_views"] == want
+
+
+def test_add_camera_rig_places_the_preset_around_the_head_on_the_rig_frame(
+    blender, small_take, tmp_path, capfd
+):
+    bpy = blender
+    from headtake.core.cameras import project
+    from headtake.sample_scenes.sample_take import build_sample_take
+
+    _, _, truth = build_sample_take(vertex_count=2500, frame_count=6, texture_size=8)
+    take = small_take[1]
+    import_take(bpy, lifted_and_turned(small_take, tmp_path))
+    head = take_settings(bpy).head
+    rig_objects = importlib.import_module("bl_ext.user_default.headtake.addon.rig_objects")
+    turn90 = np.array([[0.0, -1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, 1.0]])
+    for frame in (0, 5):
+        bpy.context.view_layer.objects.active = head
+        capfd.readouterr()
+        before = {o.name for o in bpy.data.objects if o.type == "CAMERA"}
+        assert bpy.ops.headtake.add_rig(rig_kind="NEP", rig_frame=frame) == {"FINISHED"}
+        assert f"Added 12 cameras around the head on frame {frame}" in capfd.readouterr().out
+        cams = sorted(
+            (o for o in bpy.data.objects if o.type == "CAMERA" and o.name not in before), key=lambda o: o.name
+        )
+        assert len(cams) == 12
+        rig = rig_objects.rig_from_cameras(cams, bpy.context.scene)
+        verts = take.vertices[frame].astype(np.float64) @ turn90.T + (0.0, 0.0, 1.6)
+        centre = verts.mean(0)
+        for cam in rig["cameras"]:
+            px, z = project(verts, cam["K"], cam["camera_to_world"])
+            inside = (px[:, 0] >= 0) & (px[:, 0] < 512) & (px[:, 1] >= 0) & (px[:, 1] < 374) & (z > 0)
+            # the head in view but for the base of the neck, as the preset frames the sample head
+            assert inside.mean() > 0.95 and inside[[cp.vertex for cp in take.control_points]].all(), cam[
+                "name"
+            ]
+            assert 0.9 < np.linalg.norm(cam["camera_to_world"][:3, 3] - centre) < 1.1  # NeP: 1 m away
+        # the middle cameras look the way the head faces on that frame (against the take's true turn)
+        facing = turn90 @ truth["rotations"][frame] @ (0.0, -1.0, 0.0)
+        middle = (
+            rig["cameras"][5]["camera_to_world"][:3, 2] + rig["cameras"][6]["camera_to_world"][:3, 2]
+        ) / 2
+        assert -middle / np.linalg.norm(middle) @ facing > np.cos(np.radians(4.0)), frame
+    with pytest.raises(RuntimeError, match="rig frame 6 is outside"):
+        bpy.ops.headtake.add_rig(rig_kind="NEP", rig_frame=6)

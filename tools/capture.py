@@ -3,11 +3,13 @@
     .venv/bin/python tools/capture.py TAKE_DIR OUT_DIR [--rig FILE | --preset NEP|TOFU]
         [--blend FILE] [--frames all|start:stop:step|a,b,c] [--samples 16] [--denoise]
         [--lighting STUDIO|ENVIRONMENT|RANDOM|ALBEDO] [--seed 0] [--colour-bits 8|16] [--colour-exr]
-        [--original] [--shard i/N] [--deterministic]
+        [--original] [--shard i/N] [--deterministic] [--rig-frame N]
 
 TAKE_DIR is a take folder (take.json); with --blend, a .blend holding an imported (and maybe edited)
 take is opened instead. The rig is a rig.json, an OpenCV calibration (cameras.yaml) or a
-transforms.json; by default NeP's 12-camera preset. Run it again to resume a killed capture; run
+transforms.json; by default NeP's 12-camera preset, placed around the take's head as it is on
+take frame --rig-frame (default: the scene's current frame; 0 for a take folder). Views whose matte
+is empty are printed and listed in the manifest. Run it again to resume a killed capture; run
 shards 0/N .. N-1/N in parallel (processes or machines) to split the work.
 """
 
@@ -39,6 +41,7 @@ def main(argv=None) -> int:
     parser.add_argument("--original", action="store_true", help="capture the take without its edits")
     parser.add_argument("--shard", default="0/1")
     parser.add_argument("--deterministic", action="store_true", help="one render thread: bit-exact passes")
+    parser.add_argument("--rig-frame", type=int, help="take frame whose head the preset is placed around")
     args = parser.parse_args(argv)
 
     import package
@@ -52,7 +55,7 @@ def main(argv=None) -> int:
         bpy.ops.wm.read_factory_settings(use_empty=True)
     headtake.register()
     try:
-        from headtake.addon import capture_scene
+        from headtake.addon import capture_scene, rig_objects
         from headtake.core import cameras, capture
         from headtake.core.errors import TakeError
         from headtake.core.rig import load_rig_file
@@ -64,7 +67,19 @@ def main(argv=None) -> int:
             print("capture: no take in the scene", file=sys.stderr)
             return 2
         s = coll.headtake
-        rig = load_rig_file(args.rig) if args.rig else cameras.PRESETS[args.preset]()
+        if args.rig:
+            rig = load_rig_file(args.rig)
+        else:
+            frame = (
+                rig_objects.current_take_frame(bpy.context.scene, s)
+                if args.rig_frame is None
+                else args.rig_frame
+            )
+            rig, head = rig_objects.place_around_head(bpy.context, s, cameras.PRESETS[args.preset](), frame)
+            print(
+                f"capture: {args.preset} rig around the head on frame {frame}: centre "
+                f"{', '.join(f'{c:.3f}' for c in head.centre)} m, {head.scale:.2f} times the sample head"
+            )
         cs = capture.CaptureSettings(
             frames=capture.frame_list(args.frames, s.frame_count),
             samples=args.samples,
@@ -94,9 +109,13 @@ def main(argv=None) -> int:
         return 1
     finally:
         headtake.unregister()
+    warning = capture.empty_views_warning(summary["empty_views"], summary["jobs"])
+    if warning:
+        print(f"capture: warning: {warning}", file=sys.stderr)
     print(
         f"capture: {summary['rendered']} rendered, {summary['skipped']} already there, "
         f"{'complete' if summary['complete'] else 'incomplete'}, {summary['seconds']:.1f} s -> {args.out}"
+        + (f" ({len(summary['empty_views'])} views empty)" if warning else "")
     )
     return 0
 
