@@ -17,6 +17,7 @@ import bpy
 import numpy as np
 
 from ..core import atomic, calibration, capture
+from ..core.cameras import HEAD_CENTRE
 from ..core.rig import write_rig
 from . import rig_objects
 from .take_objects import PART_ATTRIBUTE
@@ -155,20 +156,31 @@ class _SceneState:
         vl.use_pass_z, vl.use_pass_normal, vl.use_pass_uv = self.passes
 
 
-def add_lighting(scene, preset: str, seed: int, frame: int, created: list) -> None:
-    """Lights (and a world) for `preset`; everything made goes into `created` for removal."""
+def add_lighting(scene, preset: str, seed: int, frame: int, created: list, around=None) -> None:
+    """Lights (and a world) for `preset`; everything made goes into `created` for removal. The lights
+    stand around the sample head at the origin, or, with `around` (a core.cameras.HeadFrame), around
+    that head as a rig placed on it is (turned, moved, scaled, with the energy that lights it alike)."""
+    from mathutils import Matrix, Vector
+
+    place, gain = None, 1.0
+    if around is not None:
+        rot = np.asarray(around.rotation, np.float64)
+        m = np.eye(4)
+        m[:3, :3] = around.scale * rot
+        m[:3, 3] = np.asarray(around.centre) - around.scale * rot @ np.asarray(HEAD_CENTRE)
+        place, gain = Matrix(m.tolist()), around.scale**2  # the same irradiance from s times as far
 
     def light(name, kind, location, energy, size=0.3, colour=(1.0, 1.0, 1.0)):
         data = bpy.data.lights.new(name, kind)
-        data.energy = energy
+        data.energy = energy * gain
         data.color = colour
         if kind == "AREA":
             data.size = size
         obj = bpy.data.objects.new(name, data)
         obj.location = location
-        from mathutils import Vector
-
         obj.rotation_euler = (-Vector(location)).to_track_quat("-Z", "Y").to_euler()
+        if place is not None:
+            obj.matrix_world = place @ Matrix.LocRotScale(Vector(location), obj.rotation_euler, None)
         scene.collection.objects.link(obj)
         created.extend([obj, data])
 
@@ -212,13 +224,15 @@ def run_capture(
     shard: tuple[int, int] = (0, 1),
     progress=None,
     should_stop=None,
+    around=None,
 ) -> dict:
     """Capture the take of `settings` from `rig` into `out`; returns a summary dict.
 
     progress(done, total, frame, camera) is called after each job; should_stop() ends it early
-    (what is written stays; a later run resumes)."""
+    (what is written stays; a later run resumes). `around`: the HeadFrame the lights stand around
+    (add_lighting; default the origin's sample head)."""
     summary = {}
-    steps = capture_steps(context, settings, rig, out, cs, shard)
+    steps = capture_steps(context, settings, rig, out, cs, shard, around)
     try:
         for step in steps:
             summary = step
@@ -232,7 +246,13 @@ def run_capture(
 
 
 def capture_steps(
-    context, settings, rig: dict, out: Path, cs: capture.CaptureSettings, shard: tuple[int, int] = (0, 1)
+    context,
+    settings,
+    rig: dict,
+    out: Path,
+    cs: capture.CaptureSettings,
+    shard: tuple[int, int] = (0, 1),
+    around=None,
 ):
     """The capture as a generator: yields a summary after each job (a modal operator steps it and
     can stop between jobs); closing it early restores the scene all the same."""
@@ -306,7 +326,7 @@ def capture_steps(
                 continue
             if lit_frame is None or (cs.lighting == "RANDOM" and lit_frame != frame):
                 _remove(lighting)
-                add_lighting(scene, cs.lighting, cs.seed, frame, lighting)
+                add_lighting(scene, cs.lighting, cs.seed, frame, lighting, around)
                 lit_frame = frame
             scene.frame_set(settings.first_frame + frame)
             scene.camera = by_name[cam_name]

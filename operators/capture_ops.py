@@ -109,7 +109,11 @@ class HEADTAKE_OT_capture(_RigOptions, _TakeOperator, Work, bpy.types.Operator):
         from ..core.rig import load_rig_file
 
         s = _take(context).headtake
-        rig = load_rig_file(Path(bpy.path.abspath(self.rig_file))) if self.rig_file else self.rig(context)[0]
+        rig, head = (
+            (load_rig_file(Path(bpy.path.abspath(self.rig_file))), None)
+            if self.rig_file
+            else self.rig(context)
+        )
         cs = capture.CaptureSettings(
             frames=capture.frame_list(self.frames, s.frame_count),
             samples=self.samples,
@@ -120,7 +124,7 @@ class HEADTAKE_OT_capture(_RigOptions, _TakeOperator, Work, bpy.types.Operator):
             colour_exr=self.colour_exr,
             use_edits=self.use_edits,
         )
-        return s, rig, cs, capture.parse_shard(self.shard)
+        return s, rig, head, cs, capture.parse_shard(self.shard)
 
     def invoke(self, context, event):
         self.browse = not self.directory  # a folder already chosen (a preset, a script): straight on
@@ -131,9 +135,9 @@ class HEADTAKE_OT_capture(_RigOptions, _TakeOperator, Work, bpy.types.Operator):
 
         if not self.directory:
             raise ValueError("choose a folder to capture into")
-        s, rig, cs, shard = self._prepare(context)
+        s, rig, head, cs, shard = self._prepare(context)
         steps = capture_scene.capture_steps(
-            context, s, rig, Path(bpy.path.abspath(self.directory)), cs, shard
+            context, s, rig, Path(bpy.path.abspath(self.directory)), cs, shard, around=head
         )
         try:
             for summary in steps:

@@ -21,7 +21,9 @@ def tiny_rig():
     return arc_rig(count=3, arc_degrees=90, distance=0.55, width=W, height=H, fov_degrees=30)
 
 
-def capture(bpy, ext, s, out, rig, shard=(0, 1), stop_after=None, frames=(0, 3), lighting="STUDIO"):
+def capture(
+    bpy, ext, s, out, rig, shard=(0, 1), stop_after=None, frames=(0, 3), lighting="STUDIO", around=None
+):
     capture_scene = importlib.import_module(f"{ext.__name__}.addon.capture_scene")
     core_capture = importlib.import_module(f"{ext.__name__}.core.capture")
     cs = core_capture.CaptureSettings(frames=list(frames), samples=4, seed=7, lighting=lighting)
@@ -31,7 +33,9 @@ def capture(bpy, ext, s, out, rig, shard=(0, 1), stop_after=None, frames=(0, 3),
         count["n"] += 1
 
     stop = (lambda: count["n"] >= stop_after) if stop_after else None
-    return capture_scene.run_capture(bpy.context, s, rig, out, cs, shard, progress=progress, should_stop=stop)
+    return capture_scene.run_capture(
+        bpy.context, s, rig, out, cs, shard, progress=progress, should_stop=stop, around=around
+    )
 
 
 def digests(folder):
@@ -380,11 +384,12 @@ def fresh_scene(bpy):
     bpy.ops.preferences.addon_enable(module="bl_ext.user_default.headtake")
 
 
-def coverage(out, rig, frame=0):
+def coverage(out, rig, kind="masks", frame=0):
+    """Each camera's mean matte (or colour) over the image."""
     from headtake.core.texture_io import read_texture
 
     return np.array(
-        [read_texture(out / "masks" / c["name"] / f"{frame:05d}.png")[..., 0].mean() for c in rig["cameras"]]
+        [read_texture(out / kind / c["name"] / f"{frame:05d}.png")[..., :3].mean() for c in rig["cameras"]]
     )
 
 
@@ -400,9 +405,10 @@ def test_a_lifted_and_turned_take_is_captured_with_the_nep_preset_around_its_hea
         import_take(bpy, folder)
         s = take_settings(bpy)
         rig, where = rig_objects.place_around_head(bpy.context, s, tiny_nep(), 0)
-        summary = capture(bpy, ext, s, tmp_path / name, rig, frames=(0,), lighting="ENVIRONMENT")
+        summary = capture(bpy, ext, s, tmp_path / name, rig, frames=(0,), around=where)
         assert summary["complete"] and summary["empty_views"] == [], name
         seen[name] = coverage(tmp_path / name, rig)
+        seen[name + " colour"] = coverage(tmp_path / name, rig, "images")
         if name == "lifted":
             assert where.centre[2] > 1.5 and where.facing @ (1.0, 0.0, 0.0) > 0.8  # turned to +X
             # the preset as it was, around the world origin: 12 empty views, and the capture says so
@@ -417,6 +423,9 @@ def test_a_lifted_and_turned_take_is_captured_with_the_nep_preset_around_its_hea
     origin, moved = seen["origin"], seen["lifted"]
     assert (origin > 0.02).all(), origin  # the head in every view at the origin, too
     assert (np.abs(moved - origin) <= 0.2 * origin).all(), (origin, moved)
+    # the studio lights stand around the head as the rig does: each view as bright as at the origin
+    lit, lifted_lit = seen["origin colour"], seen["lifted colour"]
+    assert (np.abs(lifted_lit - lit) <= 0.05 * lit).all(), (lit, lifted_lit)
 
 
 def test_a_capture_with_a_camera_pointed_away_says_so(blender, small_take, tmp_path, capfd):

@@ -67,6 +67,7 @@ def main(argv=None) -> int:
             print("capture: no take in the scene", file=sys.stderr)
             return 2
         s = coll.headtake
+        head = None  # a rig file is used as it is, lit as before
         if args.rig:
             rig = load_rig_file(args.rig)
         else:
@@ -102,7 +103,7 @@ def main(argv=None) -> int:
             )
 
         summary = capture_scene.run_capture(
-            bpy.context, s, rig, args.out.resolve(), cs, shard, progress=progress
+            bpy.context, s, rig, args.out.resolve(), cs, shard, progress=progress, around=head
         )
     except (TakeError, ValueError, OSError) as exc:
         print(f"capture: {exc}", file=sys.stderr)
