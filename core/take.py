@@ -6,12 +6,23 @@ A take folder holds `take.json` and the files it names (all paths relative, insi
     vertices.npy         (T, N, 3) float32, metres, +Z up, the face looking down -Y
       or frames/*.obj    one OBJ or PLY per frame (`"vertices": {"frames": "frames/{frame:04d}.ply"}`)
     faces.npy            (F, 3) integer triangles (read as int32), the same on every frame
-    uvs.npy              optional (F, 3, 2) float32 per-corner UVs, shared by every frame
+    uvs.npy              optional (F, 3, 2) float32 per-corner UVs, shared by every frame (version 1)
     texture.png          optional albedo for those UVs
     stable_vertices.npy  optional (S,) int32: vertices that move rigidly with the skull (head pose fit)
     free_control_points.npy  optional (T, P, 3) float32: positions of control points on no vertex
     rig.json             optional camera rig (see core/rig.py)
     parts.npy            optional (N,) uint8 part label per vertex, names in take.json "parts"
+
+Version 2 keeps the artist's polygons (quads, n-gons) and names, in take.json "polygons":
+
+    polygon_corners.npy    (C,) integer vertex of each polygon corner, polygon after polygon
+    polygon_sizes.npy      (P,) integer corners per polygon, >= 3, summing to C
+    triangle_polygons.npy  (F,) integer polygon of each triangle of faces.npy
+    uv_corners.npy         optional (C, 2) float32 UV of each polygon corner (replaces uvs.npy)
+
+faces.npy is then the one stored triangulation of the polygons (Blender's loop_triangles), which
+everything that needs triangles uses; Take.uvs is the corners' UVs gathered onto it. A take with
+polygons is written as version 2, a take of triangles only as version 1.
 
 Control points are listed in take.json: name, group, vertex index (or null for a free point,
 whose positions come from free_control_points.npy in list order) and radius in metres.
@@ -33,7 +44,7 @@ from . import atomic
 from .errors import TakeError
 
 FORMAT_NAME = "headtake.take"
-FORMAT_VERSION = 1
+FORMAT_VERSION = 2  # the newest version read and written; 1 is read too, and written for triangles
 TAKE_FILE = "take.json"
 CONTROL_GROUPS = (
     "left_eye",
@@ -62,8 +73,40 @@ class ControlPoint:
 
 
 @dataclass
+class Polygons:
+    """The take's own faces (quads and n-gons, as the artist made them) and which of them each
+    triangle of Take.faces lies in. C corners, P polygons, F triangles."""
+
+    corners: np.ndarray  # (C,) int32 vertex of each corner, polygon after polygon, in winding order
+    sizes: np.ndarray  # (P,) int32 corners of each polygon, >= 3, summing to C
+    triangle_polygons: np.ndarray  # (F,) int32 the polygon holding each triangle of Take.faces
+
+    @property
+    def starts(self) -> np.ndarray:
+        """(P,) int64 first corner of each polygon (Blender's loop_start)."""
+        return np.concatenate([[0], np.cumsum(np.asarray(self.sizes[:-1], np.int64))])
+
+    @property
+    def corner_polygons(self) -> np.ndarray:
+        """(C,) int64 polygon of each corner."""
+        return np.repeat(np.arange(len(self.sizes)), self.sizes)
+
+    @staticmethod
+    def of_triangles(faces: np.ndarray) -> Polygons:
+        """Each triangle its own polygon: how a version 1 take's faces read as polygons."""
+        faces = np.asarray(faces, np.int32)
+        return Polygons(
+            corners=faces.ravel().copy(),
+            sizes=np.full(len(faces), 3, np.int32),
+            triangle_polygons=np.arange(len(faces), dtype=np.int32),
+        )
+
+
+@dataclass
 class Take:
-    """A loaded take. Arrays are in metres; T frames, N vertices, F triangles, K control points."""
+    """A loaded take. Arrays are in metres; T frames, N vertices, F triangles, K control points.
+    `faces` and `uvs` are per triangle for every version: with `polygons` set (version 2), `faces`
+    is the stored triangulation of the polygons and `uvs` their corners' UVs on it."""
 
     name: str
     fps: float
@@ -78,6 +121,7 @@ class Take:
     parts: dict | None = None  # {"names": [str], "labels": (N,) int} facial parts per vertex
     folder: Path | None = None  # where it was loaded from
     extra: dict = field(default_factory=dict)  # unknown take.json keys, kept for round trips
+    polygons: Polygons | None = None  # the artist's quads and n-gons (version 2); None: triangles only
 
     @property
     def frame_count(self) -> int:
@@ -161,10 +205,38 @@ def load_take(folder: str | Path, check_finite: bool = True) -> Take:
         f = int(degenerate[0])
         raise TakeError(f"face {f} repeats a vertex: {faces[f].tolist()}", faces_path)
 
-    vertices = _load_vertices(folder, meta, meta_path, frame_count, vertex_count, faces, check_finite)
+    polygons, triangle_corners = None, None
+    if version >= 2:
+        if meta.get("uvs") is not None:
+            raise TakeError(
+                "'uvs' is version 1's per-triangle layout; a version 2 take keeps its UVs per polygon "
+                "corner, in 'polygons.uvs'",
+                meta_path,
+            )
+        polygons, triangle_corners = _load_polygons(folder, meta, meta_path, faces, vertex_count)
+    elif meta.get("polygons") is not None:
+        raise TakeError("'polygons' needs format_version 2 (this take says 1)", meta_path)
+
+    # Version 2 frame files are not compared with faces.npy: a file's own split of a quad may differ.
+    check_faces = faces if polygons is None else None
+    vertices = _load_vertices(folder, meta, meta_path, frame_count, vertex_count, check_faces, check_finite)
 
     uvs = None
-    if meta.get("uvs") is not None:
+    if polygons is not None and meta["polygons"].get("uvs") is not None:
+        uv_path = resolve_member(folder, meta["polygons"]["uvs"], meta_path, "polygons.uvs")
+        if not uv_path.is_file():
+            raise TakeError("file named by 'polygons.uvs' is missing", uv_path)
+        corner_uv = _load_array(uv_path, kind="f", ndim=2, last=2, what="polygon corner UVs")
+        if len(corner_uv) != len(polygons.corners):
+            raise TakeError(
+                f"shape {corner_uv.shape}, expected ({len(polygons.corners)}, 2): one UV per polygon corner",
+                uv_path,
+            )
+        finite = np.isfinite(corner_uv).all(1)
+        if not finite.all():
+            raise TakeError(f"the UV of corner {int(np.argmin(finite))} is NaN or Inf", uv_path)
+        uvs = corner_uv.astype(np.float32)[triangle_corners]
+    elif meta.get("uvs") is not None:
         uv_path = _member(folder, meta, "uvs", meta_path)
         uvs = _load_array(uv_path, kind="f", ndim=3, last=2, what="per-corner UVs")
         if uvs.shape[:2] != faces.shape:
@@ -255,6 +327,7 @@ def load_take(folder: str | Path, check_finite: bool = True) -> Take:
         "free_control_points",
         "rig",
         "parts",
+        "polygons",
     }
     extra = {k: v for k, v in meta.items() if k not in known}
     return Take(
@@ -271,6 +344,7 @@ def load_take(folder: str | Path, check_finite: bool = True) -> Take:
         parts=parts,
         folder=folder,
         extra=extra,
+        polygons=polygons,
     )
 
 
@@ -437,7 +511,12 @@ def _load_frame_files(folder, spec, meta_path, frame_count, vertex_count, faces,
                 path,
                 t,
             )
-        if frame_faces is not None and len(frame_faces) and not np.array_equal(frame_faces, faces):
+        if (
+            faces is not None
+            and frame_faces is not None
+            and len(frame_faces)
+            and not np.array_equal(frame_faces, faces)
+        ):
             raise TakeError("faces differ from faces.npy: every frame needs the same topology", path, t)
         if check_finite and not np.isfinite(verts).all():
             v = int(np.argwhere(~np.isfinite(verts).all(1))[0, 0])
@@ -457,6 +536,26 @@ def read_mesh_file(path: Path, frame: int | None = None):
     verts = np.asarray(getattr(mesh, "vertices", np.empty((0, 3))), dtype=np.float32)
     faces = getattr(mesh, "faces", None)
     return verts, None if faces is None else np.asarray(faces, dtype=np.int32)
+
+
+def _load_polygons(folder: Path, meta: dict, meta_path: Path, faces: np.ndarray, vertex_count: int):
+    spec = meta.get("polygons")
+    if not isinstance(spec, dict):
+        raise TakeError(
+            'a version 2 take needs \'polygons\': {"corners", "sizes", "triangle_polygons"} files',
+            meta_path,
+        )
+    files, arrays = {}, {}
+    for kind in ("corners", "sizes", "triangle_polygons"):
+        path = resolve_member(folder, spec.get(kind), meta_path, f"polygons.{kind}")
+        if not path.is_file():
+            raise TakeError(f"file named by 'polygons.{kind}' is missing", path)
+        files[kind] = path
+        what = {"corners": "polygon corners", "sizes": "polygon sizes"}.get(kind, "triangle polygons")
+        arrays[kind] = _load_array(path, kind="i", ndim=1, what=what)
+    return validate_polygons(
+        arrays["corners"], arrays["sizes"], arrays["triangle_polygons"], faces, vertex_count, files
+    )
 
 
 def _parse_control_points(meta: dict, path: Path, vertex_count: int) -> list[ControlPoint]:
@@ -505,14 +604,16 @@ def _parse_control_points(meta: dict, path: Path, vertex_count: int) -> list[Con
 def write_take(take: Take, folder: str | Path, texture_bytes: bytes | None = None) -> Path:
     """Write `take` as a take folder (vertices as .npy) and return the take.json path.
 
-    The texture is copied from `take.texture` unless `texture_bytes` (an encoded image) is given.
+    A take with polygons is written as version 2 (its UVs per polygon corner), one of triangles only
+    as version 1. The texture is copied from `take.texture` unless `texture_bytes` (an encoded image)
+    is given.
     Every file is written atomically (core/atomic.py); take.json and rig.json are serialised before
     any file is written, and take.json is written last, so a folder with a take.json is complete.
     """
     folder = Path(folder)
     meta = {
         "format": FORMAT_NAME,
-        "format_version": FORMAT_VERSION,
+        "format_version": 1 if take.polygons is None else 2,
         "name": take.name,
         "fps": float(take.fps),
         "frame_count": take.frame_count,
@@ -525,8 +626,29 @@ def write_take(take: Take, folder: str | Path, texture_bytes: bytes | None = Non
         "vertices.npy": np.asarray(take.vertices, dtype=np.float32),
         "faces.npy": np.asarray(take.faces, dtype=np.int32),
     }
+    if take.polygons is not None:
+        # Checked as the reader checks, and the UVs gathered per corner, before any file is written.
+        poly = take.polygons
+        targets = {kind: folder / name for kind, name in POLYGON_FILES.items()}
+        checked, triangle_corners = validate_polygons(
+            np.asarray(poly.corners),
+            np.asarray(poly.sizes),
+            np.asarray(poly.triangle_polygons),
+            arrays["faces.npy"],
+            take.vertex_count,
+            targets,
+        )
+        meta["polygons"] = {kind: POLYGON_FILES[kind] for kind in ("corners", "sizes", "triangle_polygons")}
+        arrays[POLYGON_FILES["corners"]] = checked.corners
+        arrays[POLYGON_FILES["sizes"]] = checked.sizes
+        arrays[POLYGON_FILES["triangle_polygons"]] = checked.triangle_polygons
+        if take.uvs is not None:
+            arrays[POLYGON_FILES["uvs"]] = corner_uvs(
+                take.uvs, triangle_corners, len(checked.corners), targets["uvs"]
+            )
+            meta["polygons"]["uvs"] = POLYGON_FILES["uvs"]
     for key, value, dtype in (
-        ("uvs", take.uvs, np.float32),
+        ("uvs", take.uvs if take.polygons is None else None, np.float32),
         ("stable_vertices", take.stable_vertices, np.int32),
         ("free_control_points", take.free_control_points, np.float32),
     ):
@@ -564,3 +686,182 @@ def write_take(take: Take, folder: str | Path, texture_bytes: bytes | None = Non
         atomic.write_text(folder / "rig.json", rig_text)
     atomic.write_text(folder / TAKE_FILE, take_text)
     return folder / TAKE_FILE
+
+
+# ----------------------------------------------------------------------------- polygons (version 2)
+
+POLYGON_FILES = {
+    "corners": "polygon_corners.npy",
+    "sizes": "polygon_sizes.npy",
+    "triangle_polygons": "triangle_polygons.npy",
+    "uvs": "uv_corners.npy",
+}
+
+
+def polygons_of(take: Take) -> Polygons:
+    """The take's polygons; a take of triangles only reads as one polygon per triangle."""
+    return take.polygons if take.polygons is not None else Polygons.of_triangles(take.faces)
+
+
+def validate_polygons(
+    corners: np.ndarray,
+    sizes: np.ndarray,
+    triangle_polygons: np.ndarray,
+    faces: np.ndarray,
+    vertex_count: int,
+    files: dict[str, Path],
+) -> tuple[Polygons, np.ndarray]:
+    """Check polygons (arrays of any integer dtype, uncast) against the triangles `faces` (F, 3)
+    int32; return them as int32 Polygons and the corner of each triangle corner, (F, 3) int64.
+
+    The triangles must be a triangulation of the polygons: each lies in its polygon, a polygon of
+    k corners has k - 2 of them, and they run once along each of its edges in its winding and twice,
+    both ways, along each diagonal. Faults raise TakeError naming `files[kind]` and the polygon,
+    corner, triangle or vertex."""
+    f_sizes, f_corners, f_tri = files["sizes"], files["corners"], files["triangle_polygons"]
+    for array, path, what in (
+        (sizes, f_sizes, "polygon sizes"),
+        (corners, f_corners, "polygon corners"),
+        (triangle_polygons, f_tri, "triangle polygons"),
+    ):
+        if array.dtype.kind not in "iu":
+            raise TakeError(f"{what} have dtype {array.dtype}, expected integers", path)
+        if array.ndim != 1:
+            raise TakeError(f"{what} have shape {array.shape}, expected (n,)", path)
+    count = len(corners)
+    if len(sizes) == 0:
+        raise TakeError("no polygons", f_sizes)
+    few = np.flatnonzero(sizes < 3)
+    if len(few):
+        p = int(few[0])
+        raise TakeError(f"polygon {p} has {int(sizes[p])} corners; a polygon needs at least 3", f_sizes)
+    # Each size is checked against C in its own dtype first, so the sum below cannot overflow.
+    if (sizes > count).any() or int(np.sum(sizes, dtype=np.int64)) != count:
+        total = "more than" if (sizes > count).any() else int(np.sum(sizes, dtype=np.int64))
+        raise TakeError(
+            f"polygon sizes sum to {total}, but {f_corners.name} holds {count} corners: "
+            f"the sizes split the corners into polygons",
+            f_sizes,
+        )
+    polygons = Polygons(
+        corners=corners,  # replaced by the int32 copy once its indices are checked
+        sizes=sizes.astype(np.int32),
+        triangle_polygons=triangle_polygons,
+    )
+    owner = polygons.corner_polygons
+    outside = _outside(corners, vertex_count)
+    if outside.any():
+        c = int(np.argmax(outside))
+        raise TakeError(
+            f"corner {c} of polygon {int(owner[c])} has vertex index {int(corners[c])} outside "
+            f"0..{vertex_count - 1} ({int(outside.sum())} corners out of range)",
+            f_corners,
+        )
+    polygons.corners = corners.astype(np.int32)
+    # One key per (polygon, vertex): sorted, a repeat sits beside its twin.
+    keys = owner * np.int64(vertex_count) + polygons.corners
+    order = np.argsort(keys, kind="stable")
+    twin = np.flatnonzero(keys[order][1:] == keys[order][:-1])
+    if len(twin):
+        c = int(order[twin[0] + 1])
+        p = int(owner[c])
+        raise TakeError(
+            f"polygon {p} repeats vertex {int(polygons.corners[c])}: {_polygon_text(polygons, p)}", f_corners
+        )
+
+    if len(triangle_polygons) != len(faces):
+        raise TakeError(
+            f"holds {len(triangle_polygons)} entries, faces.npy holds {len(faces)} triangles: "
+            f"one polygon per triangle",
+            f_tri,
+        )
+    outside = _outside(triangle_polygons, len(sizes))
+    if outside.any():
+        f = int(np.argmax(outside))
+        raise TakeError(
+            f"triangle {f} lies in polygon {int(triangle_polygons[f])}, outside 0..{len(sizes) - 1}", f_tri
+        )
+    polygons.triangle_polygons = triangle_polygons.astype(np.int32)
+    tri_poly = polygons.triangle_polygons.astype(np.int64)
+    wanted = tri_poly[:, None] * np.int64(vertex_count) + faces
+    sorted_keys = keys[order]
+    at = np.minimum(np.searchsorted(sorted_keys, wanted), len(keys) - 1)
+    found = sorted_keys[at] == wanted
+    if not found.all():
+        f, k = (int(i) for i in np.argwhere(~found)[0])
+        p = int(tri_poly[f])
+        raise TakeError(
+            f"triangle {f} {faces[f].tolist()} has vertex {int(faces[f, k])}, which is not a corner of "
+            f"its polygon {p} {_polygon_text(polygons, p)}",
+            f_tri,
+        )
+    tri_corners = order[at]  # (F, 3) corner of each triangle corner
+
+    have = np.bincount(tri_poly, minlength=len(sizes))
+    wrong = np.flatnonzero(have != polygons.sizes - 2)
+    if len(wrong):
+        p = int(wrong[0])
+        raise TakeError(
+            f"polygon {p} has {int(sizes[p])} corners and {int(have[p])} triangles; a triangulation of "
+            f"it has {int(sizes[p]) - 2}",
+            f_tri,
+        )
+    # Directed edges as corner pairs: the polygon's own edges once, each diagonal once each way.
+    edges = np.stack([tri_corners, np.roll(tri_corners, -1, axis=1)], -1).reshape(-1, 2)
+    edge_keys = edges[:, 0] * np.int64(count) + edges[:, 1]
+    unique, times = np.unique(edge_keys, return_counts=True)
+    following = np.arange(1, count + 1)
+    following[polygons.starts + polygons.sizes - 1] = polygons.starts
+    sides = np.arange(count) * np.int64(count) + following
+    missing = ~np.isin(sides, unique)
+    if missing.any() or (times > 1).any():
+        if missing.any():
+            c = int(np.argmax(missing))
+            a, b = c, int(following[c])
+        else:
+            a, b = divmod(int(unique[np.argmax(times > 1)]), count)
+        p = int(owner[a])
+        raise TakeError(
+            f"the triangles of polygon {p} do not run once along its edge from vertex "
+            f"{int(polygons.corners[a])} to vertex {int(polygons.corners[b])} in its winding: they "
+            f"are not a triangulation of it",
+            f_tri,
+        )
+    inner = ~np.isin(unique, sides)
+    reverse = (unique[inner] % count) * count + unique[inner] // count
+    unpaired = ~np.isin(reverse, unique)
+    if unpaired.any():
+        a, b = divmod(int(unique[inner][np.argmax(unpaired)]), count)
+        raise TakeError(
+            f"the triangles of polygon {int(owner[a])} meet along the diagonal from vertex "
+            f"{int(polygons.corners[a])} to vertex {int(polygons.corners[b])} from one side only: "
+            f"they are not a triangulation of it",
+            f_tri,
+        )
+    return polygons, tri_corners
+
+
+def _polygon_text(polygons: Polygons, p: int, most: int = 12) -> str:
+    start = int(polygons.starts[p])
+    ring = polygons.corners[start : start + int(polygons.sizes[p])].tolist()
+    return str(ring) if len(ring) <= most else f"[{', '.join(map(str, ring[:most]))}, ...]"
+
+
+def corner_uvs(uvs: np.ndarray, triangle_corners: np.ndarray, corner_count: int, path: Path) -> np.ndarray:
+    """(C, 2) float32 UV of each polygon corner from per-triangle UVs (F, 3, 2); TakeError naming
+    `path` and the corner when two triangles of a polygon give one corner different UVs."""
+    uvs = np.asarray(uvs, np.float32)
+    flat, where = uvs.reshape(-1, 2), triangle_corners.ravel()
+    out = np.zeros((corner_count, 2), np.float32)
+    out[where] = flat
+    differ = np.flatnonzero((out[where] != flat).any(1))
+    if len(differ):
+        i = int(differ[0])
+        j = int(np.flatnonzero(where == where[i])[-1])  # the triangle whose UV was kept
+        raise TakeError(
+            f"triangles {i // 3} and {j // 3} give corner {int(where[i])} of their polygon different UVs, "
+            f"{flat[i].tolist()} and {flat[j].tolist()}: a polygon has one UV per corner (a UV seam "
+            f"runs along polygon edges only)",
+            path,
+        )
+    return out

@@ -169,3 +169,126 @@ CASES = {
         ["0002.obj", "frame 2", "same topology"],
     ),
 }
+
+
+# ----------------------------------------------------------------------------- version 2 (polygons)
+
+
+def _edit_npy(folder: Path, name: str, edit) -> None:
+    np.save(folder / name, edit(np.load(folder / name)))
+
+
+def _at(array: np.ndarray, index, value, dtype=None) -> np.ndarray:
+    array = array.astype(dtype or array.dtype)
+    array[index] = value
+    return array
+
+
+def _sizes_too_small(sizes: np.ndarray) -> np.ndarray:
+    """Polygon 0 (a quad) keeps 2 corners and polygon 1 takes the other 2: the sum still holds."""
+    sizes = sizes.copy()
+    sizes[0], sizes[1] = 2, sizes[1] + sizes[0] - 2
+    return sizes
+
+
+def _hexagon_crossed(folder: Path) -> None:
+    """The hexagon's four triangles as (0 1 2) (2 3 4) (4 5 0) (1 3 5): every edge once, in its
+    winding, but its diagonals each from one side only."""
+    corners = np.load(folder / "polygon_corners.npy")
+    sizes = np.load(folder / "polygon_sizes.npy")
+    owners = np.load(folder / "triangle_polygons.npy")
+    faces = np.load(folder / "faces.npy")
+    p = int(np.flatnonzero(sizes == 6)[0])
+    start = int(sizes[:p].sum())
+    ring = corners[start : start + 6]
+    faces[owners == p] = ring[[[0, 1, 2], [2, 3, 4], [4, 5, 0], [1, 3, 5]]]
+    np.save(folder / "faces.npy", faces)
+
+
+def _without(folder: Path, key: str) -> None:
+    meta = _meta(folder)
+    del meta[key]
+    (folder / "take.json").write_text(json.dumps(meta))
+
+
+def _polygons_meta(folder: Path, **changes) -> None:
+    meta = _meta(folder)
+    meta["polygons"].update(changes)
+    (folder / "take.json").write_text(json.dumps(meta))
+
+
+# Broken copies of a version 2 take (tests/quad_takes.py: 108 vertices, 89 polygons of 354 corners, 176 triangles)
+V2_CASES = {
+    "sizes_do_not_sum": (
+        lambda d: _edit_npy(d, "polygon_sizes.npy", lambda s: _at(s, 0, s[0] + 1)),
+        ["polygon_sizes.npy", "polygon sizes sum to", "holds 354 corners"],
+    ),
+    "huge_size": (
+        lambda d: _edit_npy(d, "polygon_sizes.npy", lambda s: _at(s, 3, 2**40, np.int64)),
+        ["polygon_sizes.npy", "sum to more than"],
+    ),
+    "polygon_of_two_corners": (
+        lambda d: _edit_npy(d, "polygon_sizes.npy", _sizes_too_small),
+        ["polygon_sizes.npy", "polygon 0 has 2 corners", "at least 3"],
+    ),
+    "float_sizes": (
+        lambda d: _edit_npy(d, "polygon_sizes.npy", lambda s: s.astype(np.float32)),
+        ["polygon_sizes.npy", "polygon sizes have dtype float32"],
+    ),
+    "sizes_as_a_table": (
+        lambda d: _edit_npy(d, "polygon_sizes.npy", lambda s: s[:, None]),
+        ["polygon_sizes.npy", "polygon sizes have shape"],
+    ),
+    "corner_outside": (
+        lambda d: _edit_npy(d, "polygon_corners.npy", lambda c: _at(c, 5, 10**6)),
+        ["polygon_corners.npy", "corner 5 of polygon 1 has vertex index 1000000 outside 0..107"],
+    ),
+    "corner_wraps": (
+        lambda d: _edit_npy(d, "polygon_corners.npy", lambda c: _at(c, 9, 2**32 + 3, np.uint64)),
+        ["polygon_corners.npy", f"corner 9 of polygon 2 has vertex index {2**32 + 3}"],
+    ),
+    "polygon_repeats_a_vertex": (
+        lambda d: _edit_npy(d, "polygon_corners.npy", lambda c: _at(c, 2, c[0])),
+        ["polygon_corners.npy", "polygon 0 repeats vertex 0"],
+    ),
+    "triangle_in_a_missing_polygon": (
+        lambda d: _edit_npy(d, "triangle_polygons.npy", lambda t: _at(t, 7, 500)),
+        ["triangle_polygons.npy", "triangle 7 lies in polygon 500, outside 0..88"],
+    ),
+    "triangle_in_another_polygon": (
+        lambda d: _edit_npy(d, "triangle_polygons.npy", lambda t: _at(t, 0, 40)),
+        ["triangle_polygons.npy", "triangle 0", "not a corner of its polygon 40"],
+    ),
+    "triangle_polygons_short": (
+        lambda d: _edit_npy(d, "triangle_polygons.npy", lambda t: t[:-1]),
+        ["triangle_polygons.npy", "holds 175 entries", "176 triangles"],
+    ),
+    "triangle_vertex_outside": (
+        lambda d: _edit_npy(d, "faces.npy", lambda f: _at(f, (4, 1), 999)),
+        ["faces.npy", "face 4", "vertex index 999 outside"],
+    ),
+    "quad_triangle_twice": (
+        lambda d: _edit_npy(d, "faces.npy", lambda f: _at(f, 1, f[0])),
+        ["triangle_polygons.npy", "polygon 0 do not run once along its edge"],
+    ),
+    "hexagon_crossed": (_hexagon_crossed, ["triangle_polygons.npy", "from one side only"]),
+    "corner_uvs_short": (
+        lambda d: _edit_npy(d, "uv_corners.npy", lambda u: u[:-3]),
+        ["uv_corners.npy", "expected (354, 2): one UV per polygon corner"],
+    ),
+    "corner_uv_nan": (
+        lambda d: _edit_npy(d, "uv_corners.npy", lambda u: _at(u, (11, 1), np.nan)),
+        ["uv_corners.npy", "the UV of corner 11 is NaN"],
+    ),
+    "v2_without_polygons": (lambda d: _without(d, "polygons"), ["take.json", "needs 'polygons'"]),
+    "v2_with_triangle_uvs": (lambda d: _set_meta(d, uvs="uv_corners.npy"), ["take.json", "version 1's"]),
+    "v1_with_polygons": (lambda d: _set_meta(d, format_version=1), ["take.json", "needs format_version 2"]),
+    "polygon_file_missing": (
+        lambda d: os.remove(d / "polygon_sizes.npy"),
+        ["polygon_sizes.npy", "'polygons.sizes' is missing"],
+    ),
+    "polygon_file_escapes": (
+        lambda d: _polygons_meta(d, corners="../corners.npy"),
+        ["take.json", "'polygons.corners'", "leaves the take folder"],
+    ),
+}

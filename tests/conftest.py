@@ -124,3 +124,16 @@ def small_take(tmp_path):
     folder = tmp_path / "small_take"
     write_take(take, folder)
     return folder, take
+
+
+@pytest.fixture
+def quad_take_folder(tmp_path):
+    """A version 2 take folder (tests/quad_takes.py: quads, triangles, a hexagon), and its Take."""
+    from quad_takes import quad_take
+
+    from headtake.core.take import write_take
+
+    take = quad_take()
+    folder = tmp_path / "quad_take"
+    write_take(take, folder)
+    return folder, take

@@ -9,7 +9,7 @@ from pathlib import Path
 
 import numpy as np
 
-from headtake.core.take import ControlPoint, Take
+from headtake.core.take import ControlPoint, Polygons, Take
 
 
 def rig_as_loaded() -> dict:
@@ -35,7 +35,9 @@ def rig_as_loaded() -> dict:
 def with_every_field(take: Take, folder: Path, texture_bytes: bytes) -> Take:
     """A copy of `take` with every optional field set: a free control point (and its positions),
     a rig, a texture (written into `folder`, which becomes the take's folder), parts, stable
-    vertices, UVs and unknown take.json keys. `take` needs UVs, stable vertices and parts."""
+    vertices, UVs, unknown take.json keys and polygons (each two triangles (a, b, c), (a, c, d) in a
+    row that agree on their UVs become the quad (a, b, c, d)). `take` needs UVs, stable vertices and
+    parts, and no polygons."""
     folder.mkdir(parents=True, exist_ok=True)
     texture = folder / "albedo.png"
     texture.write_bytes(texture_bytes)
@@ -50,7 +52,9 @@ def with_every_field(take: Take, folder: Path, texture_bytes: bytes) -> Take:
         rig=rig_as_loaded(),
         folder=folder.resolve(),
         extra={"session": {"actor": "A", "takes": [1, 2.5, None, True]}, "notes": "kept"},
+        polygons=quads_of_triangle_pairs(take.faces, take.uvs),
     )
+    assert (full.polygons.sizes == 4).sum() > 100, "the take should have quads"
     if full.parts is not None:
         full.parts = {
             "names": list(full.parts["names"]),
@@ -59,6 +63,27 @@ def with_every_field(take: Take, folder: Path, texture_bytes: bytes) -> Take:
     unset = [f.name for f in dataclasses.fields(Take) if _unset(getattr(full, f.name))]
     assert not unset, f"set these fields in take_fields.with_every_field too: {unset}"
     return full
+
+
+def quads_of_triangle_pairs(faces: np.ndarray, uvs: np.ndarray) -> Polygons:
+    """Polygons of triangles `faces` (F, 3) in which each pair in a row (a, b, c), (a, c, d) whose
+    UVs (F, 3, 2) agree at a and c is one quad (a, b, c, d); `faces` is then their triangulation."""
+    corners, sizes, owners = [], [], []
+    f = 0
+    while f < len(faces):
+        a, b, c = faces[f]
+        pair = f + 1 < len(faces) and faces[f + 1][0] == a and faces[f + 1][1] == c
+        if pair and np.array_equal(uvs[f][[0, 2]], uvs[f + 1][[0, 1]]) and faces[f + 1][2] != b:
+            corners += [a, b, c, faces[f + 1][2]]
+            sizes.append(4)
+            owners += [len(sizes) - 1] * 2
+            f += 2
+        else:
+            corners += [a, b, c]
+            sizes.append(3)
+            owners.append(len(sizes) - 1)
+            f += 1
+    return Polygons(np.array(corners, np.int32), np.array(sizes, np.int32), np.array(owners, np.int32))
 
 
 def _unset(value) -> bool:

@@ -9,13 +9,13 @@ import shutil
 
 import numpy as np
 import pytest
-from broken_takes import CASES
+from broken_takes import CASES, V2_CASES
 from hypothesis import given, settings
 from hypothesis import strategies as st
 from take_fields import assert_same_take, with_every_field
 
 from headtake.core.errors import TakeError
-from headtake.core.take import ControlPoint, Take, load_take, write_take
+from headtake.core.take import ControlPoint, Polygons, Take, load_take, polygons_of, write_take
 
 
 def folder_digest(folder):
@@ -256,3 +256,126 @@ def test_a_deeply_nested_rig_json_is_named(tmp_path):
     path.write_text('{"format": "headtake.rig", "cameras": ' + "[" * 100_000 + "]" * 100_000 + "}")
     with pytest.raises(TakeError, match="rig.json: JSON nested more than 32 levels deep"):
         load_rig(path)
+
+
+# ----------------------------------------------------------------------------- version 2: polygons
+
+
+def test_polygons_per_corner_uvs_and_triangulation_survive_a_round_trip(quad_take_folder):
+    folder, take = quad_take_folder
+    meta = json.loads((folder / "take.json").read_text())
+    assert meta["format_version"] == 2 and "uvs" not in meta
+    assert meta["polygons"] == {
+        "corners": "polygon_corners.npy",
+        "sizes": "polygon_sizes.npy",
+        "triangle_polygons": "triangle_polygons.npy",
+        "uvs": "uv_corners.npy",
+    }
+    assert not (folder / "uvs.npy").exists()
+    sizes = np.load(folder / "polygon_sizes.npy")
+    assert sizes.dtype == np.int32 and sorted(set(sizes.tolist())) == [3, 4, 6]
+    corners = np.load(folder / "polygon_corners.npy")
+    assert corners.dtype == np.int32 and corners.shape == (sizes.sum(),)
+    corner_uv = np.load(folder / "uv_corners.npy")
+    assert corner_uv.dtype == np.float32 and corner_uv.shape == (len(corners), 2)
+    # The seam runs along polygon edges: one vertex, several UVs on its corners in different polygons.
+    per_vertex = {}
+    for v, uv in zip(corners.tolist(), corner_uv.tolist()):
+        per_vertex.setdefault(v, set()).add(tuple(uv))
+    assert max(len(s) for s in per_vertex.values()) == 2
+
+    back = load_take(folder)
+    assert_same_take(back, take, changed={"folder": folder})
+    assert back.uvs.shape == (len(back.faces), 3, 2)
+    # Per-triangle UVs are the corners' UVs, gathered: checked against a loop over the polygons.
+    starts = np.concatenate([[0], np.cumsum(sizes)[:-1]])
+    for f, (tri, p) in enumerate(zip(back.faces, back.polygons.triangle_polygons)):
+        ring = corners[starts[p] : starts[p] + sizes[p]].tolist()
+        want = [corner_uv[starts[p] + ring.index(v)] for v in tri]
+        assert np.array_equal(back.uvs[f], want)
+
+
+def test_a_take_of_triangles_is_still_written_and_read_as_version_1(small_take, tmp_path):
+    folder, take = small_take
+    meta = json.loads((folder / "take.json").read_text())
+    assert meta["format_version"] == 1 and "polygons" not in meta
+    names = {p.name for p in folder.iterdir()}
+    assert "uvs.npy" in names and not names & {"polygon_corners.npy", "uv_corners.npy"}
+    loaded = load_take(folder)
+    assert loaded.polygons is None
+    as_polygons = polygons_of(loaded)
+    assert np.array_equal(as_polygons.corners, take.faces.ravel())
+    assert (as_polygons.sizes == 3).all()
+    assert np.array_equal(as_polygons.triangle_polygons, np.arange(len(take.faces)))
+    write_take(loaded, tmp_path / "again")
+    assert (tmp_path / "again" / "take.json").read_bytes() == (folder / "take.json").read_bytes()
+
+
+def test_version_2_of_triangles_only_reads_like_version_1(small_take, tmp_path):
+    folder, take = small_take
+    v2 = dataclasses.replace(load_take(folder), polygons=Polygons.of_triangles(take.faces))
+    write_take(v2, tmp_path / "v2")
+    back = load_take(tmp_path / "v2")
+    assert json.loads((tmp_path / "v2" / "take.json").read_text())["format_version"] == 2
+    assert np.array_equal(back.faces, take.faces) and np.array_equal(back.uvs, take.uvs)
+    assert_same_take(back, v2, changed={"folder": tmp_path / "v2"})
+
+
+@pytest.mark.parametrize("case", sorted(V2_CASES))
+def test_broken_version_2_take_gets_its_own_clear_error(quad_take_folder, tmp_path, case):
+    folder, _take = quad_take_folder
+    broken = tmp_path / "broken"
+    shutil.copytree(folder, broken)
+    breaker, fragments = V2_CASES[case]
+    breaker(broken)
+    before = folder_digest(broken)
+    with pytest.raises(TakeError) as err:
+        load_take(broken)
+    message = str(err.value)
+    for fragment in fragments:
+        assert fragment in message, f"{case}: {fragment!r} not in {message!r}"
+    assert folder_digest(broken) == before, "loading must not touch the files"
+
+
+def test_broken_version_2_takes_give_distinct_messages(quad_take_folder, tmp_path):
+    folder, _take = quad_take_folder
+    messages = {}
+    for case, (breaker, _fragments) in V2_CASES.items():
+        broken = tmp_path / case
+        shutil.copytree(folder, broken)
+        breaker(broken)
+        with pytest.raises(TakeError) as err:
+            load_take(broken)
+        messages[case] = str(err.value).replace(str(broken), "<take>")
+    assert len(set(messages.values())) == len(messages), messages
+
+
+def test_a_take_whose_polygon_holds_a_uv_seam_is_refused_before_any_file(tmp_path):
+    from quad_takes import quad_take
+
+    take = quad_take()
+    uvs = take.uvs.copy()
+    uvs[1, 0, 0] += 0.25  # triangle 1 is polygon 0's second: its first corner is the quad's first too
+    out = tmp_path / "out"
+    with pytest.raises(TakeError, match=r"triangles 0 and 1 give corner 0 .* \[0.0, 0.0\] and \[0.25, 0.0\]"):
+        write_take(dataclasses.replace(take, uvs=uvs), out)
+    assert not out.exists() or not any(out.iterdir())
+
+
+def test_a_take_whose_triangles_are_not_its_polygons_is_refused_before_any_file(tmp_path):
+    from quad_takes import quad_take
+
+    take = quad_take()
+    swap = [1, 2]  # polygon 0's second triangle and polygon 1's first
+    faces, uvs = take.faces.copy(), take.uvs.copy()
+    faces[swap], uvs[swap] = faces[swap[::-1]], uvs[swap[::-1]]
+    out = tmp_path / "out"
+    with pytest.raises(TakeError, match="triangle_polygons.npy: triangle 1 .* not a corner of its polygon 0"):
+        write_take(dataclasses.replace(take, faces=faces, uvs=uvs), out)
+    assert not out.exists() or not any(out.iterdir())
+    owners = take.polygons.triangle_polygons.copy()
+    owners[swap] = owners[swap[::-1]]
+    polygons = dataclasses.replace(take.polygons, triangle_polygons=owners)
+    write_take(dataclasses.replace(take, faces=faces, uvs=uvs, polygons=polygons), out)  # order is free
+    back = load_take(out)
+    assert np.array_equal(back.faces, faces) and np.array_equal(back.uvs, uvs)
