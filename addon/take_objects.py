@@ -19,7 +19,7 @@ import bpy
 import numpy as np
 
 from ..core import pc2, pose
-from ..core.take import Take
+from ..core.take import Take, polygon_parts, polygons_of, take_corner_uvs, triangle_corners
 from . import animation
 
 FRAMES_MODIFIER = "Head Take Frames"
@@ -159,22 +159,7 @@ def import_take(
 
 def _head_object(take: Take, cache: Path, first_frame: int, created: _Created) -> bpy.types.Object:
     mesh = created.add(bpy.data.meshes.new(take.name))
-    rest = np.ascontiguousarray(take.vertices[0], dtype=np.float32)
-    faces = take.faces
-    mesh.vertices.add(len(rest))
-    mesh.vertices.foreach_set("co", rest.ravel())
-    mesh.loops.add(faces.size)
-    mesh.loops.foreach_set("vertex_index", faces.ravel())
-    mesh.polygons.add(len(faces))
-    mesh.polygons.foreach_set("loop_start", np.arange(0, faces.size, 3, dtype=np.int32))
-    if take.uvs is not None:
-        mesh.uv_layers.new(name="UVMap").data.foreach_set("uv", take.uvs.ravel())
-    if take.parts is not None:  # one part per face (the most common among its corners): a clean mask
-        lab = take.parts["labels"][faces]
-        face_part = np.where(lab[:, 1] == lab[:, 2], lab[:, 1], lab[:, 0]).astype(np.float32)
-        mesh.attributes.new(PART_ATTRIBUTE, "FLOAT", "FACE").data.foreach_set("value", face_part)
-        mesh["headtake_parts"] = ",".join(take.parts["names"])
-    mesh.update()
+    build_mesh(mesh, take)
     mesh.shade_smooth()
     obj = created.add(bpy.data.objects.new(take.name, mesh))
     obj.headtake.role = "HEAD"
@@ -183,6 +168,79 @@ def _head_object(take: Take, cache: Path, first_frame: int, created: _Created) -
     mod = obj.modifiers.new(FRAMES_MODIFIER, "MESH_CACHE")
     _stream_from(mod, cache, first_frame)
     return obj
+
+
+def build_mesh(mesh: bpy.types.Mesh, take: Take) -> None:
+    """Fill the empty `mesh` with the take's rest frame and its polygons (a take of triangles: one
+    polygon per triangle), its UVs per corner as "UVMap", and one part per polygon."""
+    rest = np.ascontiguousarray(take.vertices[0], dtype=np.float32)
+    polygons = polygons_of(take)
+    mesh.vertices.add(len(rest))
+    mesh.vertices.foreach_set("co", rest.ravel())
+    mesh.loops.add(len(polygons.corners))
+    mesh.loops.foreach_set("vertex_index", np.ascontiguousarray(polygons.corners, np.int32))
+    mesh.polygons.add(len(polygons.sizes))
+    # Blender 5.0 derives each polygon's loop_total from the next one's loop_start.
+    mesh.polygons.foreach_set("loop_start", polygons.starts.astype(np.int32))
+    uvs = take_corner_uvs(take)
+    if uvs is not None:
+        mesh.uv_layers.new(name="UVMap").data.foreach_set("uv", uvs.ravel())
+    if take.parts is not None:
+        part = polygon_parts(polygons, take.parts["labels"]).astype(np.float32)
+        mesh.attributes.new(PART_ATTRIBUTE, "FLOAT", "FACE").data.foreach_set("value", part)
+        mesh["headtake_parts"] = ",".join(take.parts["names"])
+    mesh.update()
+
+
+def mesh_topology(mesh: bpy.types.Mesh, uv_layer: str | None = None):
+    """A mesh's polygons as the take format keeps them: triangles (F, 3) int32 (Blender's
+    loop_triangles, the ones Cycles renders), their UVs (F, 3, 2) float32 from `uv_layer` (the
+    active layer by default; None without UVs), and Polygons (corners, sizes, the triangles'
+    polygons)."""
+    from ..core.take import Polygons
+
+    corners = np.empty(len(mesh.loops), np.int32)
+    mesh.loops.foreach_get("vertex_index", corners)
+    sizes = np.empty(len(mesh.polygons), np.int32)
+    mesh.polygons.foreach_get("loop_total", sizes)
+    loops = loop_triangle_corners(mesh)
+    owners = np.empty(len(loops), np.int32)
+    mesh.loop_triangle_polygons.foreach_get("value", owners)
+    uvs = None
+    layer = mesh.uv_layers.get(uv_layer) if uv_layer else mesh.uv_layers.active
+    if layer is not None:
+        corner_uv = np.empty(len(mesh.loops) * 2, np.float32)
+        layer.data.foreach_get("uv", corner_uv)
+        uvs = corner_uv.reshape(-1, 2)[loops]
+    return corners[loops], uvs, Polygons(corners=corners, sizes=sizes, triangle_polygons=owners)
+
+
+def loop_triangle_corners(mesh: bpy.types.Mesh) -> np.ndarray:
+    """(F, 3) int64 corner (loop) of each corner of the mesh's loop_triangles."""
+    loops = np.empty(len(mesh.loop_triangles) * 3, np.int32)
+    mesh.loop_triangles.foreach_get("loops", loops)
+    return loops.reshape(-1, 3).astype(np.int64)
+
+
+def triangulation_differences(take: Take, mesh: bpy.types.Mesh) -> list[int]:
+    """Polygons that Blender splits into other triangles than the take's stored triangulation (the
+    same triangles in another order, or starting at another corner, are the same split)."""
+    polygons = polygons_of(take)
+    stored = _split_of(triangle_corners(polygons, take.faces), polygons.triangle_polygons)
+    owners = np.empty(len(mesh.loop_triangles), np.int32)
+    mesh.loop_triangle_polygons.foreach_get("value", owners)
+    blender = _split_of(loop_triangle_corners(mesh), owners)
+    if stored.shape != blender.shape:
+        return sorted(set(polygons.triangle_polygons.tolist()))
+    return sorted(set(stored[(stored != blender).any(1), 0].tolist()))
+
+
+def _split_of(corners: np.ndarray, owners: np.ndarray) -> np.ndarray:
+    """Triangles as rows (polygon, corners rotated to start at the lowest), sorted: one per split."""
+    start = np.argmin(corners, axis=1)
+    rotated = np.take_along_axis(corners, (start[:, None] + np.arange(3)) % 3, axis=1)
+    rows = np.column_stack([owners, rotated])
+    return rows[np.lexsort(rows.T[::-1])]
 
 
 def _stream_from(mod, cache: Path, first_frame: int) -> None:

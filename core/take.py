@@ -205,7 +205,7 @@ def load_take(folder: str | Path, check_finite: bool = True) -> Take:
         f = int(degenerate[0])
         raise TakeError(f"face {f} repeats a vertex: {faces[f].tolist()}", faces_path)
 
-    polygons, triangle_corners = None, None
+    polygons, tri_corners = None, None
     if version >= 2:
         if meta.get("uvs") is not None:
             raise TakeError(
@@ -213,7 +213,7 @@ def load_take(folder: str | Path, check_finite: bool = True) -> Take:
                 "corner, in 'polygons.uvs'",
                 meta_path,
             )
-        polygons, triangle_corners = _load_polygons(folder, meta, meta_path, faces, vertex_count)
+        polygons, tri_corners = _load_polygons(folder, meta, meta_path, faces, vertex_count)
     elif meta.get("polygons") is not None:
         raise TakeError("'polygons' needs format_version 2 (this take says 1)", meta_path)
 
@@ -235,7 +235,7 @@ def load_take(folder: str | Path, check_finite: bool = True) -> Take:
         finite = np.isfinite(corner_uv).all(1)
         if not finite.all():
             raise TakeError(f"the UV of corner {int(np.argmin(finite))} is NaN or Inf", uv_path)
-        uvs = corner_uv.astype(np.float32)[triangle_corners]
+        uvs = corner_uv.astype(np.float32)[tri_corners]
     elif meta.get("uvs") is not None:
         uv_path = _member(folder, meta, "uvs", meta_path)
         uvs = _load_array(uv_path, kind="f", ndim=3, last=2, what="per-corner UVs")
@@ -630,7 +630,7 @@ def write_take(take: Take, folder: str | Path, texture_bytes: bytes | None = Non
         # Checked as the reader checks, and the UVs gathered per corner, before any file is written.
         poly = take.polygons
         targets = {kind: folder / name for kind, name in POLYGON_FILES.items()}
-        checked, triangle_corners = validate_polygons(
+        checked, tri_corners = validate_polygons(
             np.asarray(poly.corners),
             np.asarray(poly.sizes),
             np.asarray(poly.triangle_polygons),
@@ -644,7 +644,7 @@ def write_take(take: Take, folder: str | Path, texture_bytes: bytes | None = Non
         arrays[POLYGON_FILES["triangle_polygons"]] = checked.triangle_polygons
         if take.uvs is not None:
             arrays[POLYGON_FILES["uvs"]] = corner_uvs(
-                take.uvs, triangle_corners, len(checked.corners), targets["uvs"]
+                take.uvs, tri_corners, len(checked.corners), targets["uvs"]
             )
             meta["polygons"]["uvs"] = POLYGON_FILES["uvs"]
     for key, value, dtype in (
@@ -841,17 +841,52 @@ def validate_polygons(
     return polygons, tri_corners
 
 
+def triangle_corners(polygons: Polygons, faces: np.ndarray) -> np.ndarray:
+    """(F, 3) int64 corner of each corner of the triangles `faces` (F, 3) that triangulate
+    `polygons` (as validate_polygons checks): found by (polygon, vertex), unique in a polygon."""
+    span = np.int64(max(int(polygons.corners.max()), int(np.max(faces))) + 1)
+    keys = polygons.corner_polygons * span + polygons.corners
+    order = np.argsort(keys, kind="stable")
+    wanted = np.asarray(polygons.triangle_polygons, np.int64)[:, None] * span + faces
+    return order[np.searchsorted(keys[order], wanted)]
+
+
+def take_corner_uvs(take: Take) -> np.ndarray | None:
+    """(C, 2) float32 UV of each corner of polygons_of(take), or None for a take without UVs."""
+    if take.uvs is None:
+        return None
+    polygons = polygons_of(take)
+    return corner_uvs(take.uvs, triangle_corners(polygons, take.faces), len(polygons.corners), take.folder)
+
+
+def polygon_parts(polygons, labels: np.ndarray) -> np.ndarray:
+    """(P,) int64 part of each polygon: the most common among its corners' vertices, ties going to
+    the earliest corner (for a triangle: the label two corners share, else the first's)."""
+    corner_label = np.asarray(labels, np.int64)[polygons.corners]
+    owner = polygons.corner_polygons
+    parts = int(corner_label.max()) + 1
+    counts = np.zeros((len(polygons.sizes), parts), np.int64)
+    np.add.at(counts, (owner, corner_label), 1)
+    within = np.arange(len(owner)) - polygons.starts[owner]
+    # The most votes first, then the earliest corner: the largest score in each polygon wins.
+    score = counts[owner, corner_label] * (int(polygons.sizes.max()) + 1) - within
+    best = np.maximum.reduceat(score, polygons.starts)
+    first = np.flatnonzero(score == best[owner])
+    first = first[np.unique(owner[first], return_index=True)[1]]
+    return corner_label[first]
+
+
 def _polygon_text(polygons: Polygons, p: int, most: int = 12) -> str:
     start = int(polygons.starts[p])
     ring = polygons.corners[start : start + int(polygons.sizes[p])].tolist()
     return str(ring) if len(ring) <= most else f"[{', '.join(map(str, ring[:most]))}, ...]"
 
 
-def corner_uvs(uvs: np.ndarray, triangle_corners: np.ndarray, corner_count: int, path: Path) -> np.ndarray:
+def corner_uvs(uvs: np.ndarray, tri_corners: np.ndarray, corner_count: int, path: Path) -> np.ndarray:
     """(C, 2) float32 UV of each polygon corner from per-triangle UVs (F, 3, 2); TakeError naming
     `path` and the corner when two triangles of a polygon give one corner different UVs."""
     uvs = np.asarray(uvs, np.float32)
-    flat, where = uvs.reshape(-1, 2), triangle_corners.ravel()
+    flat, where = uvs.reshape(-1, 2), tri_corners.ravel()
     out = np.zeros((corner_count, 2), np.float32)
     out[where] = flat
     differ = np.flatnonzero((out[where] != flat).any(1))

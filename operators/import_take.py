@@ -64,6 +64,14 @@ class HEADTAKE_OT_import_take(bpy.types.Operator, ImportHelper):
         head = collection.headtake.head
         head.select_set(True)
         context.view_layer.objects.active = head
+        resplit = take_objects.triangulation_differences(take, head.data)
+        if resplit:
+            self.report(
+                {"WARNING"},
+                f"Head Take: Blender splits {len(resplit)} of the take's polygons (first: polygon "
+                f"{resplit[0]}) into other triangles than the take stores; Cycles renders those as Blender "
+                f"splits them, the take's own tools as stored",
+            )
         self.report(
             {"INFO"},
             f"Imported take '{take.name}': {take.frame_count} frames, "

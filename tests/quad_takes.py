@@ -1,5 +1,6 @@
 """A take in the artist's topology: a grid of quads on a cylinder facing -Y, with a few triangles, one
-hexagon, bumps that make quads non-planar, and a UV seam along polygon edges (version 2 data)."""
+hexagon, bumps that make quads non-planar (by 6 to 8 mm), one concave quad, and a UV seam along
+polygon edges (version 2 data)."""
 
 from __future__ import annotations
 
@@ -11,6 +12,8 @@ ROWS, COLS = 9, 12  # vertices
 HEXAGON = (3, 4)  # (row, col) of the quad that takes in the one to its right as a hexagon
 TRIANGULATED = ((1, 2), (6, 8))  # quads given as two triangles
 BUMPS = ((2, 3, 0.006), (5, 6, -0.007), (6, 3, 0.008), (4, 9, 0.006))  # (row, col, metres outward)
+DART = (6, 9)  # this quad's second corner, vertex (7, 9), is pulled in past its 0-2 diagonal: concave
+DART_AT = (0.7, 0.45)  # where, as fractions of the quad's columns and rows
 
 
 def grid_vertices(frames: int = 4) -> np.ndarray:
@@ -22,6 +25,9 @@ def grid_vertices(frames: int = 4) -> np.ndarray:
     for r, c, bump in BUMPS:
         radius[r, c] += bump
     a, z = np.meshgrid(angle, height)
+    r, c = DART
+    a[r + 1, c] = angle[c] + DART_AT[0] * (angle[c + 1] - angle[c])
+    z[r + 1, c] = height[r] + DART_AT[1] * (height[r + 1] - height[r])
     out = []
     for t in range(frames):
         rt = radius + 0.002 * t * np.sin(a * 3 + z * 40)

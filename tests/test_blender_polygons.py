@@ -1,0 +1,149 @@
+"""Polygons kept (take format version 2) in Blender: a take of quads, triangles and a hexagon imports as
+those polygons with its per-corner UVs, Blender's triangles are the ones the take stores, and an edit
+baked gives back the same polygons, UVs and triangles."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+from quad_takes import COLS, DART, quad_take
+from take_fields import assert_same_take
+from test_blender_import import import_take
+from test_blender_warp import cp_object, take_settings
+
+from headtake.core.take import Polygons, load_take, write_take
+
+
+def polygon_rings(corners, sizes):
+    starts = np.concatenate([[0], np.cumsum(sizes)[:-1]])
+    return [corners[s : s + k].tolist() for s, k in zip(starts, sizes)]
+
+
+def triangles_of(bpy, mesh):
+    """Blender's loop_triangles as vertex triples (F, 3) and their polygons (F,), read one by one
+    (not through foreach_get, which the code under test uses)."""
+    mesh.calc_loop_triangles()
+    return (
+        np.array([tuple(t.vertices) for t in mesh.loop_triangles], np.int32),
+        np.array([t.polygon_index for t in mesh.loop_triangles], np.int32),
+    )
+
+
+def exported(ext, take, mesh):
+    """The take as Blender holds it: its triangles, UVs and polygons read from the mesh."""
+    faces, uvs, polys = ext.addon.take_objects.mesh_topology(mesh)
+    polygons = Polygons(polys.corners, polys.sizes, polys.triangle_polygons)
+    return dataclasses.replace(take, faces=faces, uvs=uvs, polygons=polygons, folder=None)
+
+
+def splits(faces, owners, rings):
+    """Each polygon's triangles as sets of vertex triples, cyclic order kept (rotated to the lowest)."""
+    out = [set() for _ in rings]
+    for tri, p in zip(faces.tolist(), owners.tolist()):
+        k = tri.index(min(tri))
+        out[p].add(tuple(tri[k:] + tri[:k]))
+    return out
+
+
+def test_a_quad_take_imports_as_its_polygons_with_per_corner_uvs(blender, ext, tmp_path):
+    bpy = blender
+    take = quad_take()  # fanned from each polygon's first corner
+    write_take(take, tmp_path / "fanned")
+    assert import_take(bpy, tmp_path / "fanned") == {"FINISHED"}
+    mesh = take_settings(bpy).head.data
+    corners = np.array([loop.vertex_index for loop in mesh.loops])
+    sizes = np.array([p.loop_total for p in mesh.polygons])
+    assert np.array_equal(corners, take.polygons.corners) and np.array_equal(sizes, take.polygons.sizes)
+    assert sorted(set(sizes.tolist())) == [3, 4, 6] and len(mesh.edges) > 0
+    uv_layer = mesh.uv_layers["UVMap"]
+    corner_uv = np.load(tmp_path / "fanned" / "uv_corners.npy")
+    assert np.array_equal(np.array([tuple(d.uv) for d in uv_layer.data], np.float32), corner_uv)
+    # Blender splits the hexagon and the concave quad (and any folded past a right angle) its own way.
+    rings = polygon_rings(take.polygons.corners, take.polygons.sizes)
+    faces, owners = triangles_of(bpy, mesh)
+    want = splits(take.faces, take.polygons.triangle_polygons, rings)
+    have = splits(faces, owners, rings)
+    differ = [p for p in range(len(rings)) if want[p] != have[p]]
+    hexagon = int(np.flatnonzero(take.polygons.sizes == 6)[0])
+    dart = next(
+        p
+        for p, ring in enumerate(rings)
+        if ring[:2] == [DART[0] * COLS + DART[1], (DART[0] + 1) * COLS + DART[1]]
+    )
+    assert differ == sorted([hexagon, dart])
+    a, b, c, d = rings[dart]
+    assert have[dart] == splits(np.array([[a, b, d], [b, c, d]]), np.zeros(2, int), [rings[dart]])[0]
+    assert ext.addon.take_objects.triangulation_differences(take, mesh) == differ
+
+
+def test_quads_come_back_identical_through_import_edit_and_bake(blender, ext, tmp_path):
+    bpy = blender
+    fanned = quad_take()
+    write_take(fanned, tmp_path / "fanned")
+    import_take(bpy, tmp_path / "fanned")
+    made = exported(ext, fanned, take_settings(bpy).head.data)  # as Make Take from Object writes it
+    write_take(made, tmp_path / "made")
+    source = load_take(tmp_path / "made")
+    assert not np.array_equal(source.faces, fanned.faces), "Blender splits some polygon its own way"
+
+    bpy.ops.wm.read_factory_settings(use_empty=True)
+    bpy.ops.preferences.addon_enable(module=ext.__name__)
+    assert import_take(bpy, tmp_path / "made") == {"FINISHED"}
+    s = take_settings(bpy)
+    assert ext.addon.take_objects.triangulation_differences(source, s.head.data) == []
+    faces, owners = triangles_of(bpy, s.head.data)
+    assert np.array_equal(faces, source.faces) and np.array_equal(owners, source.polygons.triangle_polygons)
+    # Cycles renders the evaluated mesh of each frame: its triangles stay the stored ones.
+    depsgraph = bpy.context.evaluated_depsgraph_get()
+    for t in range(source.frame_count):
+        bpy.context.scene.frame_set(s.first_frame + t)
+        evaluated = s.head.evaluated_get(depsgraph).data
+        assert np.array_equal(triangles_of(bpy, evaluated)[0], source.faces), f"frame {t}"
+
+    bpy.context.scene.frame_set(s.first_frame + 1)
+    cp_object(s, "middle").location = (0.0, -0.006, 0.002)
+    assert bpy.ops.headtake.propagate_edit(name="push") == {"FINISHED"}
+    assert bpy.ops.headtake.bake_edit(directory=str(tmp_path / "baked")) == {"FINISHED"}
+    baked = load_take(tmp_path / "baked")
+    assert np.abs(np.asarray(baked.vertices) - source.vertices).max() > 1e-3, "the edit moved the head"
+    assert_same_take(
+        baked,
+        source,
+        changed={"name": "quads_edited", "vertices": baked.vertices, "folder": tmp_path / "baked"},
+    )
+    for name in ("polygon_corners.npy", "polygon_sizes.npy", "uv_corners.npy", "faces.npy"):
+        assert (tmp_path / "baked" / name).read_bytes() == (tmp_path / "made" / name).read_bytes(), name
+    # Same corner order as the artist's polygons, and the per-corner UVs the fanned take was written with.
+    assert polygon_rings(baked.polygons.corners, baked.polygons.sizes) == polygon_rings(
+        fanned.polygons.corners, fanned.polygons.sizes
+    )
+    assert np.array_equal(
+        np.load(tmp_path / "baked" / "uv_corners.npy"), np.load(tmp_path / "fanned" / "uv_corners.npy")
+    )
+
+
+@pytest.mark.parametrize("case", ["sizes_do_not_sum", "hexagon_crossed", "corner_wraps", "v1_with_polygons"])
+def test_a_broken_version_2_take_leaves_the_scene_and_files_as_they_were(
+    blender, quad_take_folder, tmp_path, case
+):
+    import shutil
+
+    from broken_takes import V2_CASES
+    from test_blender_import import datablock_counts
+    from test_take_format import folder_digest
+
+    bpy = blender
+    folder, _take = quad_take_folder
+    broken = tmp_path / "broken"
+    shutil.copytree(folder, broken)
+    breaker, fragments = V2_CASES[case]
+    breaker(broken)
+    before, files = datablock_counts(bpy), folder_digest(broken)
+    with pytest.raises(RuntimeError) as err:
+        import_take(bpy, broken)
+    assert all(fragment in str(err.value) for fragment in fragments), str(err.value)
+    assert datablock_counts(bpy) == before
+    assert folder_digest(broken) == files
+    assert not (broken / "cache").exists()
