@@ -51,7 +51,7 @@ def field_of(settings, mesh=None):
         uvn = next((n for n in node.id_data.nodes if n.bl_idname == "ShaderNodeUVMap"), None)
         uv_name = uvn.uv_map if uvn else None
     uvs = (
-        texture_objects.get_uvs(mesh, uv_name if uv_name in mesh.uv_layers else None)
+        texture_objects.get_uvs(mesh, uv_name if uv_name and uv_name in mesh.uv_layers else None)
         if mesh.uv_layers
         else np.zeros((len(faces), 3, 2), np.float32)
     )

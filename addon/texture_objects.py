@@ -12,6 +12,8 @@ from pathlib import Path
 import bpy
 import numpy as np
 
+from .take_objects import loop_triangle_corners
+
 ATLAS_LAYER = "Head Take Atlas"
 TAKE_LAYER = "UVMap"
 CHECKER_IMAGE = "Head Take UV Checker"
@@ -19,26 +21,40 @@ DISTORTION_ATTRIBUTE = "ht_uv_distortion"
 
 
 def set_uvs(mesh: bpy.types.Mesh, uvs: np.ndarray, name: str = ATLAS_LAYER) -> None:
-    """Write per-corner UVs (F, 3, 2) to the UV layer `name` (made if missing) and make it active."""
+    """Write UVs (F, 3, 2), one per corner of each of the mesh's loop_triangles, to the UV layer
+    `name` (made if missing) and make it active. The triangles of a polygon must agree on the UVs
+    of its corners (core/uv.unwrap keeps polygons whole); ValueError naming the corner otherwise."""
+    from ..core.take import corner_uvs
+
+    per_corner = corner_uvs(uvs, loop_triangle_corners(mesh), len(mesh.loops), None)
     layer = mesh.uv_layers.get(name) or mesh.uv_layers.new(name=name)
-    layer.data.foreach_set("uv", np.ascontiguousarray(uvs, np.float32).ravel())
+    layer.data.foreach_set("uv", per_corner.ravel())
     mesh.uv_layers.active = layer
     layer.active_render = True
     mesh.update()
 
 
 def mesh_faces(mesh) -> np.ndarray:
-    """Triangles (F, 3) int32 of a (triangle) mesh."""
-    faces = np.empty(len(mesh.polygons) * 3, np.int32)
-    mesh.polygons.foreach_get("vertices", faces)
+    """Triangles (F, 3) int32 of the mesh: its loop_triangles, Blender's split of its polygons (the
+    triangles Cycles renders, and a take's stored triangulation)."""
+    faces = np.empty(len(mesh.loop_triangles) * 3, np.int32)
+    mesh.loop_triangles.foreach_get("vertices", faces)
     return faces.reshape(-1, 3)
 
 
+def triangle_polygons(mesh) -> np.ndarray:
+    """(F,) int32 polygon of each of the mesh's loop_triangles."""
+    owners = np.empty(len(mesh.loop_triangles), np.int32)
+    mesh.loop_triangle_polygons.foreach_get("value", owners)
+    return owners
+
+
 def get_uvs(mesh, name: str | None = None) -> np.ndarray:
+    """UVs (F, 3, 2) of the layer `name` (the active one by default) on the mesh's loop_triangles."""
     layer = mesh.uv_layers[name] if name else mesh.uv_layers.active
     uv = np.empty(len(mesh.loops) * 2, np.float32)
     layer.data.foreach_get("uv", uv)
-    return uv.reshape(-1, 3, 2)
+    return uv.reshape(-1, 2)[loop_triangle_corners(mesh)]
 
 
 def image_from_pixels(name: str, pixels: np.ndarray, colorspace: str = "sRGB") -> bpy.types.Image:
@@ -122,12 +138,16 @@ def show_checker(settings, on: bool, squares: int = 16, size: int = 1024) -> Non
 
 
 def store_distortion(mesh, colours: np.ndarray) -> None:
-    """Per-face colours (F, 4) as a corner colour attribute (each face's corners share its colour),
-    made active so Attribute viewport shading shows it."""
+    """Per-triangle colours (F, 4), one for each of the mesh's loop_triangles, as a corner colour
+    attribute (each corner takes the colour of a triangle holding it), made active so Attribute
+    viewport shading shows it."""
     attr = mesh.color_attributes.get(DISTORTION_ATTRIBUTE)
     if attr is None:
         attr = mesh.color_attributes.new(DISTORTION_ATTRIBUTE, "FLOAT_COLOR", "CORNER")
-    corners = np.repeat(np.ascontiguousarray(colours, np.float32), 3, axis=0)  # triangles: 3 corners each
+    corners = np.zeros((len(mesh.loops), 4), np.float32)
+    corners[loop_triangle_corners(mesh).ravel()] = np.repeat(
+        np.ascontiguousarray(colours, np.float32), 3, axis=0
+    )
     attr.data.foreach_set("color", corners.ravel())
     mesh.color_attributes.active_color = attr
 

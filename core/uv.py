@@ -1,7 +1,9 @@
 """One UV layout for a whole take: xatlas unwrap of a rest frame, its quality, and a UV checker.
 
 A take has one topology, so per-corner UVs made on one frame are the UVs of every frame: the unwrap
-runs once, on the rest frame, and the result is shared by construction.
+runs once, on the rest frame, and the result is shared by construction. xatlas unwraps triangles and
+may cut a chart seam through a quad (its diagonal); a polygon has one UV per corner, so such a
+polygon's triangles are then moved into one chart (keep_polygons_whole).
 """
 
 from __future__ import annotations
@@ -25,10 +27,18 @@ class UnwrapOptions:
     rotate_charts: bool = True
 
 
-def unwrap(vertices: np.ndarray, faces: np.ndarray, options: UnwrapOptions | None = None):
+def unwrap(
+    vertices: np.ndarray,
+    faces: np.ndarray,
+    options: UnwrapOptions | None = None,
+    triangle_polygons: np.ndarray | None = None,
+):
     """Per-corner UVs (F, 3, 2) float32 in [0, 1] for triangles `faces` over `vertices` (N, 3).
+    With `triangle_polygons` (F,), the polygon of each triangle, the triangles of a polygon agree
+    on its corners' UVs (keep_polygons_whole).
 
-    Returns (uvs, info) with info = {"charts", "utilization", "width", "height"} from xatlas.
+    Returns (uvs, info) with info = {"charts", "utilization", "width", "height"} from xatlas and
+    "polygons_moved", the polygons whose triangles xatlas put in different charts.
     """
     import xatlas
 
@@ -51,13 +61,119 @@ def unwrap(vertices: np.ndarray, faces: np.ndarray, options: UnwrapOptions | Non
     if not np.array_equal(vmapping[indices], faces):
         raise RuntimeError("xatlas changed the face order; per-corner UVs would not match the take")
     uvs = uv[indices].astype(np.float32)
+    moved = 0
+    if triangle_polygons is not None:
+        uvs, moved = keep_polygons_whole(vertices, faces, uvs, triangle_polygons, o.resolution)
     info = {
         "charts": int(atlas.chart_count),
         "utilization": float(atlas.utilization),
         "width": int(atlas.width),
         "height": int(atlas.height),
+        "polygons_moved": moved,
     }
     return uvs, info
+
+
+def split_polygons(faces: np.ndarray, uvs: np.ndarray, triangle_polygons: np.ndarray) -> np.ndarray:
+    """Polygons (sorted, int64) whose triangles give one of its vertices two different UVs."""
+    owners = np.asarray(triangle_polygons, np.int64)
+    span = np.int64(int(np.max(faces)) + 1)
+    keys = (owners[:, None] * span + faces).ravel()
+    order = np.argsort(keys, kind="stable")
+    k, u = keys[order], np.asarray(uvs).reshape(-1, 2)[order]
+    differ = (k[1:] == k[:-1]) & (u[1:] != u[:-1]).any(1)
+    return np.unique(k[1:][differ] // span)
+
+
+def keep_polygons_whole(vertices, faces, uvs, triangle_polygons, resolution: int = 1024):
+    """UVs (F, 3, 2) in which every polygon lies in one chart, and how many polygons were moved.
+
+    A split polygon is laid into the chart of one of its triangles: its other triangles are unfolded
+    into that chart one by one across the edges (diagonals) they share with triangles already placed,
+    each new corner keeping its place relative to the shared edge, scaled by that edge's UV length,
+    on the side that keeps the chart's winding (a similarity: no angle distortion). Of the polygon's
+    triangles, the chart is the one where the unfolded triangles cover the fewest texels (at
+    `resolution`) already covered by other triangles, then the largest in UV. The polygon's area in
+    its other chart is left unused."""
+    uvs = np.array(uvs, np.float32)
+    split = split_polygons(faces, uvs, triangle_polygons)
+    if not len(split):
+        return uvs, 0
+    v = np.asarray(vertices, np.float64)
+    owners = np.asarray(triangle_polygons)
+    order = np.argsort(owners, kind="stable")
+    bounds = np.searchsorted(owners[order], np.stack([split, split + 1]))
+    covered = _coverage(uvs, resolution)
+    for lo, hi in bounds.T:
+        tris = order[lo:hi]
+        options = [_unfold(v, faces[tris], uvs[tris], seed) for seed in range(len(tris))]
+        # Work in the texels around the polygon's old and possible places only.
+        box = np.concatenate([uvs[tris]] + options).reshape(-1, 2) * resolution
+        x0, y0 = np.clip(np.floor(box.min(0)).astype(int) - 1, 0, resolution)
+        x1, y1 = np.clip(np.ceil(box.max(0)).astype(int) + 2, 0, resolution)
+        window = (slice(resolution - y1, resolution - y0), slice(x0, x1))
+        own = _coverage(uvs[tris], resolution, (x0, y0, x1, y1))
+        others = covered[window] - own
+        best = None
+        for seed, laid in enumerate(options):
+            moved = np.flatnonzero((laid != uvs[tris]).any((1, 2)))
+            # Texels the moved triangles would share with other triangles (their own old place aside).
+            overlap = int(((_coverage(laid[moved], resolution, (x0, y0, x1, y1)) > 0) & (others > 0)).sum())
+            score = (overlap, -abs(_signed_area(uvs[tris[seed]])))
+            if best is None or score < best[0]:
+                best = (score, laid)
+        uvs[tris] = best[1]
+        covered[window] = others + _coverage(best[1], resolution, (x0, y0, x1, y1))
+    return uvs, len(split)
+
+
+def _coverage(uvs: np.ndarray, resolution: int, box=None) -> np.ndarray:
+    """How many of the UV triangles (n, 3, 2) cover each texel centre: (R, R) int32, row 0 at v = 1,
+    or only the texels of `box` = (x0, y0, x1, y1) (u, v texel bounds), as an (y1 - y0, x1 - x0)."""
+    x0, y0, x1, y1 = box or (0, 0, resolution, resolution)
+    pts = np.asarray(uvs, np.float64).reshape(-1, 2) * resolution - 0.5
+    pts[:, 0] -= x0
+    pts[:, 1] = (y1 - 1 - y0) - (pts[:, 1] - y0)
+    return raster.coverage_counts(pts, np.arange(len(pts)).reshape(-1, 3), y1 - y0, x1 - x0)
+
+
+def _unfold(v: np.ndarray, faces: np.ndarray, uvs: np.ndarray, seed: int) -> np.ndarray:
+    """UVs (n, 3, 2) of one polygon's triangles (faces (n, 3), uvs (n, 3, 2)) laid into the chart of
+    triangle `seed`, each unfolded across an edge it shares with triangles already laid."""
+    out = np.array(uvs, np.float64)
+    winding = np.sign(_signed_area(out[seed]))
+    placed = {int(faces[seed, k]): out[seed, k] for k in range(3)}
+    left = [t for t in range(len(faces)) if t != seed]
+    while left:
+        t = next(t for t in left if sum(int(x) in placed for x in faces[t]) >= 2)
+        left.remove(t)
+        known = [k for k in range(3) if int(faces[t, k]) in placed]
+        if len(known) == 3:
+            out[t] = [placed[int(x)] for x in faces[t]]
+            continue
+        new = 3 - sum(known)  # the one corner of 0, 1, 2 not yet laid
+        a, b = known
+        pa, pb, pc = v[faces[t, a]], v[faces[t, b]], v[faces[t, new]]
+        ua, ub = placed[int(faces[t, a])], placed[int(faces[t, b])]
+        e = pb - pa
+        along = float((pc - pa) @ e / (e @ e))
+        height = float(np.linalg.norm(pc - pa - along * e) / np.linalg.norm(e))
+        f = ub - ua
+        across = np.array([-f[1], f[0]])
+        for side in (1.0, -1.0):
+            tri = np.empty((3, 2))
+            tri[a], tri[b], tri[new] = ua, ub, ua + along * f + side * height * across
+            if np.sign(_signed_area(tri)) == winding:
+                break
+        placed[int(faces[t, new])] = tri[new]
+        out[t] = tri
+    return out.astype(np.float32)
+
+
+def _signed_area(tri: np.ndarray) -> float:
+    """Twice the signed area of a UV triangle (3, 2): positive when counter-clockwise."""
+    (x0, y0), (x1, y1), (x2, y2) = np.asarray(tri, np.float64)
+    return (x1 - x0) * (y2 - y0) - (x2 - x0) * (y1 - y0)
 
 
 # ----------------------------------------------------------------------------- quality

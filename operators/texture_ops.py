@@ -71,6 +71,7 @@ class HEADTAKE_OT_unwrap(_TakeOperator, bpy.types.Operator):
                 verts,
                 faces,
                 uv.UnwrapOptions(resolution=self.resolution, padding=self.padding, max_cost=self.max_cost),
+                triangle_polygons=tex.triangle_polygons(mesh),
             )
         except (OSError, ValueError, RuntimeError) as exc:
             self.report({"ERROR"}, f"Head Take: unwrap failed: {exc}")
@@ -84,7 +85,8 @@ class HEADTAKE_OT_unwrap(_TakeOperator, bpy.types.Operator):
         self.report(
             {"INFO"},
             f"Unwrapped take frame {self.rest_frame}: {info['charts']} charts, "
-            f"{info['utilization']:.0%} used, in {time.perf_counter() - started:.1f} s",
+            f"{info['utilization']:.0%} used, {info['polygons_moved']} polygons laid into one chart, "
+            f"in {time.perf_counter() - started:.1f} s",
         )
         return {"FINISHED"}
 

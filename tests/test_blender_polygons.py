@@ -147,3 +147,31 @@ def test_a_broken_version_2_take_leaves_the_scene_and_files_as_they_were(
     assert datablock_counts(bpy) == before
     assert folder_digest(broken) == files
     assert not (broken / "cache").exists()
+
+
+def test_unwrap_quality_and_radiance_field_of_a_quad_head(blender, ext, tmp_path):
+    bpy = blender
+    fanned = quad_take()
+    write_take(fanned, tmp_path / "fanned")
+    import_take(bpy, tmp_path / "fanned")
+    made = exported(ext, fanned, take_settings(bpy).head.data)
+    write_take(made, tmp_path / "made")
+    bpy.ops.wm.read_factory_settings(use_empty=True)
+    bpy.ops.preferences.addon_enable(module=ext.__name__)
+    import_take(bpy, tmp_path / "made")
+    s = take_settings(bpy)
+    mesh = s.head.data
+    assert bpy.ops.headtake.unwrap(resolution=256) == {"FINISHED"}
+    assert mesh.uv_layers.active.name == "Head Take Atlas"
+    corner_uv = np.array([tuple(d.uv) for d in mesh.uv_layers.active.data], np.float32)
+    loops = np.array([tuple(t.loops) for t in mesh.loop_triangles])
+    tex = ext.addon.texture_objects
+    assert np.array_equal(tex.get_uvs(mesh), corner_uv[loops])
+    assert np.array_equal(tex.mesh_faces(mesh), made.faces)
+    assert np.array_equal(tex.triangle_polygons(mesh), made.polygons.triangle_polygons)
+    assert (corner_uv > 0).all() and (corner_uv < 1).all() and len(np.unique(corner_uv, axis=0)) > 50
+    assert bpy.ops.headtake.uv_quality(resolution=256) == {"FINISHED"}
+    assert s.uv_overlaps == 0 and s.uv_angle < 0.05
+    assert len(mesh.color_attributes["ht_uv_distortion"].data) == len(mesh.loops)
+    field = ext.addon.radiance_engine.field_of(s)
+    assert np.array_equal(field.faces, made.faces) and np.array_equal(field.face_uvs, corner_uv[loops])

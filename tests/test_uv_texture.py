@@ -82,6 +82,46 @@ def test_unwrap_of_the_sample_head(head):
     assert q["angle_mean"] < 0.05 and q["texel_use"] > 0.4 and info["charts"] > 1
 
 
+def test_unwrap_keeps_each_polygon_in_one_chart(head):
+    """The head's triangle pairs as quads: xatlas alone cuts seams through some of them; with the
+    triangles' polygons every quad's corners get one UV each, the moved triangles undistorted."""
+    from take_fields import quads_of_triangle_pairs
+
+    from headtake.core.take import corner_uvs, triangle_corners
+
+    polygons = quads_of_triangle_pairs(head.faces, head.uvs)
+    owners = polygons.triangle_polygons
+    assert (polygons.sizes == 4).sum() > 1000
+    options = uv.UnwrapOptions(resolution=512)
+    plain, _ = uv.unwrap(head.vertices, head.faces, options)
+    cut = uv.split_polygons(head.faces, plain, owners)
+    assert len(cut) > 5, "xatlas should cut through some quads: else this test shows nothing"
+    whole, info = uv.unwrap(head.vertices, head.faces, options, triangle_polygons=owners)
+    assert info["polygons_moved"] == len(cut) and len(uv.split_polygons(head.faces, whole, owners)) == 0
+    per_corner = corner_uvs(whole, triangle_corners(polygons, head.faces), len(polygons.corners), None)
+    assert per_corner.shape == (len(polygons.corners), 2)
+    moved = (whole != plain).any((1, 2))
+    assert np.isin(owners[moved], cut).all() and moved.sum() < 2 * len(cut)
+    before, after = (uv.uv_quality(head.vertices, head.faces, u, 512) for u in (plain, whole))
+    assert after["angle"][moved].max() < 1e-4  # each moved triangle keeps its shape
+    assert after["overlap_texels"] <= 4 and (whole >= -0.01).all() and (whole <= 1.01).all()
+    assert after["angle_mean"] <= before["angle_mean"] + 1e-4
+
+
+def test_a_quad_split_across_charts_is_unfolded_into_one():
+    """A unit square whose two triangles xatlas put apart (the second moved, turned and smaller in
+    UV): laid into the first one's chart, the square comes back as a square of the first's scale."""
+    v = np.array([[0, 0, 0], [1, 0, 0], [1, 1, 0], [0, 1, 0.0]])
+    faces = np.array([[0, 1, 2], [0, 2, 3]])
+    uvs = np.array(
+        [[[0.1, 0.1], [0.3, 0.1], [0.3, 0.3]], [[0.8, 0.8], [0.8, 0.65], [0.65, 0.65]]], np.float32
+    )
+    whole, moved = uv.keep_polygons_whole(v, faces, uvs, np.array([0, 0]), resolution=64)
+    assert moved == 1
+    assert np.array_equal(whole[0], uvs[0])
+    assert np.allclose(whole[1], [[0.1, 0.1], [0.3, 0.3], [0.1, 0.3]], atol=1e-6)
+
+
 def test_camera_conversion_round_trips_and_projects():
     rig = arc_rig(count=3, width=64, height=48)
     for cam in rig["cameras"]:
