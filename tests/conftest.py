@@ -37,6 +37,7 @@ SLOW_TESTS = {
     "test_the_triangle_grid_finds_the_exact_closest_point_and_its_proposal_is_conservative",
     "test_modifier_equals_core_on_every_frame",
     "test_bake_writes_the_edited_take",
+    "test_core_depth_of_non_planar_quads_matches_cycles",
 }
 
 

@@ -175,3 +175,70 @@ def test_unwrap_quality_and_radiance_field_of_a_quad_head(blender, ext, tmp_path
     assert len(mesh.color_attributes["ht_uv_distortion"].data) == len(mesh.loops)
     field = ext.addon.radiance_engine.field_of(s)
     assert np.array_equal(field.faces, made.faces) and np.array_equal(field.face_uvs, corner_uv[loops])
+
+
+def test_core_depth_of_non_planar_quads_matches_cycles(blender, ext, tmp_path):
+    """Cycles renders Blender's split of each quad; the core rasterizes the take's stored triangles.
+    Quads bent 6 to 8 mm out of plane: the depths agree within 1 mm where the stored split is
+    Blender's, and differ by more where a quad is split along its other diagonal."""
+    from test_blender_capture import capture
+
+    from headtake.core import raster
+    from headtake.core.cameras import arc_rig, project
+    from headtake.core.texture_io import read_texture
+
+    bpy = blender
+    fanned = quad_take()
+    write_take(fanned, tmp_path / "fanned")
+    import_take(bpy, tmp_path / "fanned")
+    made = exported(ext, fanned, take_settings(bpy).head.data)
+    write_take(made, tmp_path / "made")
+    bpy.ops.wm.read_factory_settings(use_empty=True)
+    bpy.ops.preferences.addon_enable(module=ext.__name__)
+    import_take(bpy, tmp_path / "made")
+    s = take_settings(bpy)
+    W, H = 128, 96
+    rig = arc_rig(
+        count=2, arc_degrees=40, distance=0.4, width=W, height=H, fov_degrees=30, target=(0, -0.05, 0.072)
+    )
+    summary = capture(bpy, ext, s, tmp_path / "capture", rig, frames=(2,))
+    assert summary["complete"]
+
+    # The other diagonal of every quad but the concave one: what a core that split the bent quads
+    # its own way would draw.
+    other = made.faces.copy()
+    rings = polygon_rings(made.polygons.corners, made.polygons.sizes)
+    for p, ring in enumerate(rings):
+        if len(ring) == 4 and ring[1] != (DART[0] + 1) * COLS + DART[1]:
+            rows = np.flatnonzero(made.polygons.triangle_polygons == p)
+            a, b, c, d = ring
+            zero_two = {frozenset((a, b, c)), frozenset((a, c, d))}
+            flipped = (
+                [[a, b, d], [b, c, d]]
+                if {frozenset(f) for f in other[rows].tolist()} == zero_two
+                else [[a, b, c], [a, c, d]]
+            )
+            other[rows] = flipped
+    verts = made.vertices[2].astype(np.float64)
+    worst_stored, worst_other = 0.0, 0.0
+    for cam in rig["cameras"]:
+        depth = read_texture(tmp_path / "capture" / "depth" / cam["name"] / "00002.exr")[..., 0]
+        vp, vz = project(verts, cam["K"], cam["camera_to_world"])
+        face, _bary, z = raster.rasterize(vp, made.faces, H, W, depth=vz)
+        _f, _b, z_other = raster.rasterize(vp, other, H, W, depth=vz)
+        covered = face >= 0
+        interior = covered.copy()  # away from silhouettes: the pixel's 3 x 3 neighbourhood is covered
+        for dy in (-1, 0, 1):
+            for dx in (-1, 0, 1):
+                interior[1:-1, 1:-1] &= covered[1 + dy : H - 1 + dy, 1 + dx : W - 1 + dx]
+        interior[[0, -1]] = False
+        interior[:, [0, -1]] = False
+        sel = interior & (depth > 0)
+        assert sel.sum() > 2000
+        worst_stored = max(worst_stored, float(np.abs(depth[sel] - z[sel]).max()))
+        worst_other = max(worst_other, float(np.abs(depth[sel] - z_other[sel]).max()))
+    print(
+        f"core vs Cycles depth: stored split {worst_stored * 1000:.3f} mm, other split {worst_other * 1000:.3f} mm"
+    )
+    assert worst_stored < 0.001
+    assert worst_other > 0.002
