@@ -379,3 +379,21 @@ def test_a_take_whose_triangles_are_not_its_polygons_is_refused_before_any_file(
     write_take(dataclasses.replace(take, faces=faces, uvs=uvs, polygons=polygons), out)  # order is free
     back = load_take(out)
     assert np.array_equal(back.faces, faces) and np.array_equal(back.uvs, uvs)
+
+
+def test_each_polygon_takes_its_most_common_part_and_a_triangle_the_one_it_took_before(small_take):
+    from headtake.core.take import polygon_parts
+
+    folder, take = small_take
+    labels = take.parts["labels"]
+    lab = np.asarray(labels)[take.faces]
+    before = np.where(lab[:, 1] == lab[:, 2], lab[:, 1], lab[:, 0])  # the rule for triangles
+    assert len(set(before.tolist())) > 2
+    assert np.array_equal(polygon_parts(Polygons.of_triangles(take.faces), labels), before)
+    quads = Polygons(
+        corners=np.arange(12, dtype=np.int32),
+        sizes=np.array([4, 4, 4], np.int32),
+        triangle_polygons=np.zeros(0, np.int32),
+    )
+    corner_labels = np.array([1, 2, 2, 1, 3, 2, 2, 5, 0, 4, 3, 4])
+    assert polygon_parts(quads, corner_labels).tolist() == [1, 2, 4]

@@ -124,7 +124,8 @@ def from_take(
     width: float = 0.000025,
     optical_depth: float = 20.0,
 ) -> HeadField:
-    """A field from a take's topology, per-corner UVs (F, 3, 2) and texture (8-bit or float): the
+    """A field from a take's triangles (F, 3) (for a take with polygons, its stored triangulation,
+    the one Cycles renders), their per-corner UVs (F, 3, 2) and texture (8-bit or float): the
     canonical part; every frame brings its vertices."""
     tex = np.asarray(texture, np.float32)
     if tex.max() > 1.5:
