@@ -876,6 +876,40 @@ def polygon_parts(polygons, labels: np.ndarray) -> np.ndarray:
     return corner_label[first]
 
 
+def quads_split_one_three(vertices: np.ndarray, quads: np.ndarray) -> np.ndarray:
+    """Where Blender splits quads (Q, 4) (vertex indices, in winding order) over `vertices` (..., N, 3)
+    along their 1-3 diagonal: when the triangles of the 0-2 split, (0 1 2) and (0 2 3), face away from
+    each other (a quad concave at corner 1 or 3, or folded past a right angle). (..., Q) bool."""
+    v = np.asarray(vertices, np.float64)
+    a, b, c, d = (v[..., quads[:, k], :] for k in range(4))
+    first = np.cross(b - a, c - a)
+    second = np.cross(c - a, d - a)
+    return np.einsum("...i,...i->...", first, second) < 0
+
+
+def resplit_quads(take: Take) -> dict[int, list[int]]:
+    """{frame: quads} where Blender, re-splitting each frame's quads by their shape, splits a quad of
+    the take's polygons along the other diagonal than the stored triangulation (n-gons not checked)."""
+    polygons = polygons_of(take)
+    quads = np.flatnonzero(polygons.sizes == 4)
+    if not len(quads):
+        return {}
+    corners = polygons.starts[quads][:, None] + np.arange(4)
+    tri = triangle_corners(polygons, take.faces)
+    local = tri - polygons.starts[polygons.triangle_polygons][:, None]
+    # Of a quad's two splits, only the 1-3 one has a triangle holding both corners 1 and 3.
+    one_three = np.zeros(len(polygons.sizes), bool)
+    one_three[polygons.triangle_polygons[(local == 1).any(1) & (local == 3).any(1)]] = True
+    stored = one_three[quads]
+    out = {}
+    for start in range(0, take.frame_count, 64):
+        block = quads_split_one_three(take.vertices[start : start + 64], polygons.corners[corners])
+        for t, row in enumerate(block != stored[None]):
+            if row.any():
+                out[start + t] = quads[row].tolist()
+    return out
+
+
 def _polygon_text(polygons: Polygons, p: int, most: int = 12) -> str:
     start = int(polygons.starts[p])
     ring = polygons.corners[start : start + int(polygons.sizes[p])].tolist()

@@ -64,6 +64,17 @@ class HEADTAKE_OT_import_take(bpy.types.Operator, ImportHelper):
         head = collection.headtake.head
         head.select_set(True)
         context.view_layer.objects.active = head
+        from ..core.take import resplit_quads
+
+        refolded = resplit_quads(take)
+        if refolded:
+            first = min(refolded)
+            self.report(
+                {"WARNING"},
+                f"Head Take: on {len(refolded)} frames (first: take frame {first}, quad polygon "
+                f"{refolded[first][0]}) a quad turns concave or folds, and Blender splits it along the "
+                f"other diagonal than the take stores",
+            )
         resplit = take_objects.triangulation_differences(take, head.data)
         if resplit:
             self.report(

@@ -242,3 +242,30 @@ def test_core_depth_of_non_planar_quads_matches_cycles(blender, ext, tmp_path):
     )
     assert worst_stored < 0.001
     assert worst_other > 0.002
+
+
+def test_blender_splits_quads_as_the_core_predicts(blender):
+    """Random quads, flat, bent, folded and concave: Blender's loop_triangles split each along 1-3
+    exactly where core.take.quads_split_one_three says."""
+    from headtake.core.take import quads_split_one_three
+
+    bpy = blender
+    rng = np.random.default_rng(3)
+    count = 600
+    square = np.array([[0, 0, 0], [1, 0, 0], [1, 1, 0], [0, 1, 0.0]])
+    verts = (square[None] + rng.normal(0, [[0.35, 0.35, 0.5]], (count, 4, 3))).reshape(-1, 3)
+    mesh = bpy.data.meshes.new("quads")
+    mesh.vertices.add(len(verts))
+    mesh.vertices.foreach_set("co", verts.astype(np.float32).ravel())
+    mesh.loops.add(len(verts))
+    mesh.loops.foreach_set("vertex_index", np.arange(len(verts), dtype=np.int32))
+    mesh.polygons.add(count)
+    mesh.polygons.foreach_set("loop_start", np.arange(0, len(verts), 4, dtype=np.int32))
+    mesh.update()
+    blender_one_three = np.zeros(count, bool)
+    for t in mesh.loop_triangles:
+        local = {i % 4 for i in t.loops}
+        blender_one_three[t.polygon_index] |= {1, 3} <= local
+    predicted = quads_split_one_three(verts.astype(np.float32), np.arange(len(verts)).reshape(-1, 4))
+    assert 50 < blender_one_three.sum() < count - 50
+    assert np.array_equal(predicted, blender_one_three), np.flatnonzero(predicted != blender_one_three)

@@ -397,3 +397,39 @@ def test_each_polygon_takes_its_most_common_part_and_a_triangle_the_one_it_took_
     )
     corner_labels = np.array([1, 2, 2, 1, 3, 2, 2, 5, 0, 4, 3, 4])
     assert polygon_parts(quads, corner_labels).tolist() == [1, 2, 4]
+
+
+def test_quads_blender_would_split_otherwise_are_named_per_frame():
+    from quad_takes import COLS, DART, quad_take
+
+    from headtake.core.take import resplit_quads
+
+    take = quad_take()  # fanned: every quad split 0-2, the concave one too
+    rings = [
+        take.polygons.corners[s : s + k].tolist() for s, k in zip(take.polygons.starts, take.polygons.sizes)
+    ]
+    dart = next(
+        p for p, ring in enumerate(rings) if len(ring) == 4 and ring[1] == (DART[0] + 1) * COLS + DART[1]
+    )
+    assert resplit_quads(take) == {t: [dart] for t in range(take.frame_count)}
+    faces = take.faces.copy()
+    a, b, c, d = rings[dart]
+    faces[take.polygons.triangle_polygons == dart] = [[a, b, d], [b, c, d]]
+    uvs = take.uvs.copy()
+    corner_uv = dict(
+        zip(
+            take.faces[take.polygons.triangle_polygons == dart].ravel().tolist(),
+            uvs[take.polygons.triangle_polygons == dart].reshape(-1, 2),
+        )
+    )
+    uvs[take.polygons.triangle_polygons == dart] = [
+        [corner_uv[x] for x in tri] for tri in ([a, b, d], [b, c, d])
+    ]
+    split = dataclasses.replace(take, faces=faces, uvs=uvs)
+    assert resplit_quads(split) == {}
+    # Quad 0 turns concave on frame 3 only: its corner 1 pulled across the 0-2 diagonal.
+    vertices = split.vertices.copy()
+    a, b, c, d = (vertices[3, k] for k in rings[0])
+    middle = (a + c) / 2
+    vertices[3, rings[0][1]] = middle + 0.5 * (d - middle)
+    assert resplit_quads(dataclasses.replace(split, vertices=vertices)) == {3: [0]}
