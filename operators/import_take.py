@@ -37,7 +37,8 @@ class HEADTAKE_OT_import_take(bpy.types.Operator, ImportHelper, Work):
 
     def work(self, context):
         from ..addon import take_objects
-        from ..core.take import load_take
+        from ..addon.stable_vertices import stable_group
+        from ..core.take import load_take, resplit_quads
 
         path = Path(bpy.path.abspath(self.filepath))
         started = time.perf_counter()
@@ -57,8 +58,23 @@ class HEADTAKE_OT_import_take(bpy.types.Operator, ImportHelper, Work):
         head = collection.headtake.head
         head.select_set(True)
         context.view_layer.objects.active = head
-        from ..addon.stable_vertices import stable_group
-
+        refolded = resplit_quads(take)
+        if refolded:
+            first = min(refolded)
+            self.report(
+                {"WARNING"},
+                f"Head Take: on {len(refolded)} frames (first: take frame {first}, quad polygon "
+                f"{refolded[first][0]}) a quad turns concave or folds, and Blender splits it along the "
+                f"other diagonal than the take stores",
+            )
+        resplit = take_objects.triangulation_differences(take, head.data)
+        if resplit:
+            self.report(
+                {"WARNING"},
+                f"Head Take: Blender splits {len(resplit)} of the take's polygons (first: polygon "
+                f"{resplit[0]}) into other triangles than the take stores; Cycles renders those as Blender "
+                f"splits them, the take's own tools as stored",
+            )
         kept = len(stable_group(head))
         how = "listed stable" if take.stable_vertices is not None else "rigid (found)"
         return (

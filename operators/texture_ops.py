@@ -62,7 +62,8 @@ class HEADTAKE_OT_unwrap(_TakeOperator, Work, bpy.types.Operator):
         info = yield from tex.unwrap_steps(s, self.rest_frame, options)
         return (
             f"Unwrapped take frame {self.rest_frame}: {info['charts']} charts, "
-            f"{info['utilization']:.0%} used, in {time.perf_counter() - started:.1f} s"
+            f"{info['utilization']:.0%} used, {info['polygons_moved']} polygons laid into one chart, "
+            f"in {time.perf_counter() - started:.1f} s"
         )
 
 

@@ -37,6 +37,7 @@ SLOW_TESTS = {
     "test_the_triangle_grid_finds_the_exact_closest_point_and_its_proposal_is_conservative",
     "test_modifier_equals_core_on_every_frame",
     "test_bake_writes_the_edited_take",
+    "test_core_depth_of_non_planar_quads_matches_cycles",
 }
 
 
@@ -122,5 +123,18 @@ def small_take(tmp_path):
 
     take, _texture, truth = build_sample_take(vertex_count=2500, frame_count=6, texture_size=32)
     folder = tmp_path / "small_take"
+    write_take(take, folder)
+    return folder, take
+
+
+@pytest.fixture
+def quad_take_folder(tmp_path):
+    """A version 2 take folder (tests/quad_takes.py: quads, triangles, a hexagon), and its Take."""
+    from quad_takes import quad_take
+
+    from headtake.core.take import write_take
+
+    take = quad_take()
+    folder = tmp_path / "quad_take"
     write_take(take, folder)
     return folder, take
