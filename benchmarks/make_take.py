@@ -76,7 +76,7 @@ def main() -> None:
     import bpy
     from import_take import machine
 
-    from headtake.core import obj_frames
+    from headtake.core import frame_folder
     from headtake.core.new_take import run_to_end
     from headtake.core.take import read_mesh_file, write_take
     from headtake.sample_scenes.sample_take import build_sample_take
@@ -194,10 +194,10 @@ def main() -> None:
     whole_s, _ = median_time(new_whole, args.runs)
 
     def folder_read():
-        return run_to_end(obj_frames.read_frame_folder(plain_dir, 30.0))
+        return run_to_end(frame_folder.read_frame_folder(plain_dir, 30.0))
 
     def folder_read_uvs():
-        return run_to_end(obj_frames.read_frame_folder(uv_dir, 30.0))
+        return run_to_end(frame_folder.read_frame_folder(uv_dir, 30.0))
 
     folder_s, folder_take = median_time(folder_read, args.runs)
     uv_s, uv_take = median_time(folder_read_uvs, args.runs)

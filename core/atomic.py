@@ -13,6 +13,8 @@ the target as it was.
     write_npy(path, array)             one .npy array, allow_pickle=False
     with open_for_write(path) as f:    a binary file object, for streamed writers (PC2, .npz)
     with temporary_path(path) as tmp:  a path, for libraries that open files by name (OIIO, cv2)
+    with folder_for_write(folder) as tmp:  a whole folder, written hidden beside `folder`, then
+                                       renamed into place (an existing one replaced only then)
 """
 
 from __future__ import annotations
@@ -20,6 +22,7 @@ from __future__ import annotations
 import contextlib
 import json
 import os
+import shutil
 import uuid
 from collections.abc import Iterator
 from pathlib import Path
@@ -91,3 +94,33 @@ def write_npy(path: str | Path, array: np.ndarray) -> Path:
     with open_for_write(path) as f:
         np.save(f, np.ascontiguousarray(array), allow_pickle=False)
     return Path(path)
+
+
+@contextlib.contextmanager
+def folder_for_write(folder: str | Path, replace: bool = False) -> Iterator[Path]:
+    """A hidden folder beside `folder` to write a whole folder into (its files each written through
+    this module). When the block ends without an exception it is renamed to `folder`; an existing
+    `folder` is refused unless empty or `replace`, and then moved aside and removed only after the
+    rename (put back if the rename fails). On any exception the hidden folder is removed and
+    `folder` is as it was."""
+    folder = Path(folder)
+    if folder.exists() and any(folder.iterdir()) and not replace:
+        raise FileExistsError(f"{folder} is not empty")
+    folder.parent.mkdir(parents=True, exist_ok=True)
+    tmp = folder.with_name(f".{folder.name}.{uuid.uuid4().hex[:8]}{PARTIAL}")
+    tmp.mkdir()
+    old = None
+    try:
+        yield tmp
+        if folder.exists():
+            old = folder.with_name(f".{folder.name}.{uuid.uuid4().hex[:8]}.old")
+            os.replace(folder, old)
+        os.replace(tmp, folder)
+    except BaseException:
+        if old is not None and not folder.exists():
+            os.replace(old, folder)
+            old = None
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise
+    if old is not None:
+        shutil.rmtree(old, ignore_errors=True)

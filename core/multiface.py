@@ -19,13 +19,12 @@ World axes are the dataset's own (only the unit changes).
 
 from __future__ import annotations
 
-import os
-import shutil
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
+from . import atomic
 from .errors import TakeError
 
 MM = 0.001  # metres per millimetre
@@ -339,20 +338,12 @@ def write_multiface(
     if out.exists() and (not out.is_dir() or any(out.iterdir())):
         raise TakeError("the output folder is not empty: choose a new one", out)
     step = progress or (lambda _fraction: None)
-    tmp = out.with_name(f".{out.name}.partial-{os.getpid()}")
-    shutil.rmtree(tmp, ignore_errors=True)
-    try:
+    with atomic.folder_for_write(out) as tmp:
         take_dir = tmp / "take"
         write_take(mf.take, take_dir)
-        np.save(take_dir / "head_pose.npy", mf.head_pose, allow_pickle=False)
+        atomic.write_npy(take_dir / "head_pose.npy", mf.head_pose)
         step(0.1)
         captured = _write_capture(mf, tmp / "capture", test_cameras, step) if mf.photos else False
-        if out.exists():
-            out.rmdir()
-        os.replace(tmp, out)
-    except BaseException:
-        shutil.rmtree(tmp, ignore_errors=True)
-        raise
     step(1.0)
     return out / "take" / "take.json", (out / "capture") if captured else None
 
@@ -385,7 +376,7 @@ def _write_capture(mf: MultifaceTake, cap: Path, test_cameras, step) -> bool:
         mask = cap / "masks" / name / f"{t:05d}.png"
         image.parent.mkdir(parents=True, exist_ok=True)
         mask.parent.mkdir(parents=True, exist_ok=True)
-        shutil.copyfile(photo, image)
+        atomic.write_bytes(image, Path(photo).read_bytes())
         px, z = project(mf.take.vertices[t], cam["K"], cam["camera_to_world"])
         ahead = mf.take.faces[(z[mf.take.faces] > 0).all(1)]  # triangles in front of the camera
         face, _bary, _z = raster.rasterize(px, ahead, cam["height"], cam["width"], depth=z)

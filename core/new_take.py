@@ -7,11 +7,9 @@ no folder and no file behind.
 
 from __future__ import annotations
 
-import os
-import shutil
-import uuid
 from pathlib import Path
 
+from . import atomic
 from .errors import TakeError
 from .take import TAKE_FILE, Take, load_take, write_take
 
@@ -36,28 +34,13 @@ def write_new_take(
 ) -> Path:
     """Write `take` as the take folder `folder` and return its take.json; all or nothing."""
     folder = check_destination(folder, overwrite)
-    folder.parent.mkdir(parents=True, exist_ok=True)
-    partial = folder.with_name(f".{folder.name}.partial-{uuid.uuid4().hex[:8]}")
-    old = None
-    try:
+    with atomic.folder_for_write(folder, replace=overwrite) as partial:
         write_take(take, partial, texture_bytes=texture_bytes)
         try:
             load_take(partial)  # every check an import makes, before anything is in place
         except TakeError as exc:  # name the file as it would have been, not the hidden folder
             file = None if exc.file is None else exc.file.replace(str(partial), str(folder))
             raise TakeError(exc.reason, file, exc.frame) from None
-        if folder.exists():
-            old = folder.with_name(f".{folder.name}.old-{uuid.uuid4().hex[:8]}")
-            os.replace(folder, old)
-        os.replace(partial, folder)
-    except BaseException:
-        if old is not None and not folder.exists():
-            os.replace(old, folder)
-            old = None
-        shutil.rmtree(partial, ignore_errors=True)
-        raise
-    if old is not None:
-        shutil.rmtree(old, ignore_errors=True)
     return folder / TAKE_FILE
 
 

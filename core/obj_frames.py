@@ -1,4 +1,4 @@
-"""Mesh frames on disk: a fast OBJ reader in NumPy, and a folder of OBJ/PLY frames read as a take.
+"""Mesh frames on disk: a fast OBJ reader in NumPy, and the frames of a folder of OBJ/PLY files.
 
 A tracked head often comes as one OBJ (or PLY) per frame, all in one topology. `parse_obj` reads a
 frame's `v`, `vt` and `f` lines with whole-buffer NumPy operations instead of a Python loop per
@@ -6,8 +6,8 @@ line (all face forms: `f a`, `f a/b`, `f a/b/c`, `f a//c`, negative indices rela
 vertices read so far); anything the fast path does not expect (comments after data, `v` lines
 with colours, broken numbers) goes through a line-by-line reader that gives the same arrays, or
 names the line that is wrong. Polygons are kept as read; `triangulate` is the one place they
-become the take format's triangles. `read_frame_folder` lists the frames of a folder by the
-number in their names, refuses a gap naming the missing frame, and builds a `Take` step by step.
+become the take format's triangles. `frame_files` lists the frames of a folder by the number in
+their names, refusing a gap naming the missing frame; core/frame_folder.py reads them as a take.
 """
 
 from __future__ import annotations
@@ -337,55 +337,3 @@ def frame_files(folder: str | Path) -> list[Path]:
             missing,
         )
     return [numbered[n] for n in numbers]
-
-
-def read_frame_folder(folder: str | Path, fps: float, name: str | None = None):
-    """Read a folder of frames as a take, one step per frame: a generator of (done, total).
-
-    Its return value (StopIteration.value, or `run_to_end`) is the `Take`: vertices (T, N, 3)
-    float32 in file order, the first frame's polygons as triangles, its UVs (if every corner has
-    one) per triangle corner, no control points. Every frame must have the first frame's vertex
-    count and polygons; a TakeError names the file and the frame that differs.
-    """
-    from .take import Take
-
-    files = frame_files(folder)
-    if not fps > 0:
-        raise TakeError(f"fps must be > 0, got {fps}", folder)
-    first = read_frame(files[0], 0)
-    if len(first.vertices) == 0:
-        raise TakeError("has no vertices", files[0], 0)
-    if len(first.sizes) == 0:
-        raise TakeError("has no faces: a take needs a surface", files[0], 0)
-    vertices = np.empty((len(files),) + first.vertices.shape, dtype=np.float32)
-    for t, path in enumerate(files):
-        mesh = first if t == 0 else read_frame(path, t, like=first)
-        if len(mesh.vertices) != len(first.vertices):
-            raise TakeError(
-                f"has {len(mesh.vertices)} vertices, frame 0 ({files[0].name}) has "
-                f"{len(first.vertices)}: every frame needs the same topology",
-                path,
-                t,
-            )
-        shared = mesh.corners is first.corners
-        if not shared and not (
-            np.array_equal(mesh.sizes, first.sizes) and np.array_equal(mesh.corners, first.corners)
-        ):
-            raise TakeError(
-                f"faces differ from frame 0's ({files[0].name}): every frame needs the same topology",
-                path,
-                t,
-            )
-        finite = np.isfinite(mesh.vertices).all(axis=1)
-        if not finite.all():
-            raise TakeError(f"vertex {int(np.argmin(finite))} is NaN or Inf", path, t)
-        vertices[t] = mesh.vertices
-        yield t + 1, len(files)
-    return Take(
-        name=name or Path(folder).resolve().name,
-        fps=float(fps),
-        vertices=vertices,
-        faces=first.triangles(),
-        control_points=[],
-        uvs=first.corner_uvs(),
-    )

@@ -200,12 +200,12 @@ class HEADTAKE_OT_import_frames(_NewTakeOptions, _StepsOperator, bpy.types.Opera
 
 
 def _frame_folder_steps(frames: Path, options: _NewTakeOptions, fps: float, overwrite: bool):
-    from ..core import obj_frames
+    from ..core import frame_folder
     from ..core.new_take import check_destination, write_new_take
 
     frames = frames.resolve()
     destination = check_destination(options.destination(frames, frames.name), overwrite)
-    take = yield from obj_frames.read_frame_folder(frames, fps)
+    take = yield from frame_folder.read_frame_folder(frames, fps)
     return write_new_take(take, destination, overwrite=overwrite)
 
 

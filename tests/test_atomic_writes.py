@@ -243,3 +243,22 @@ def test_no_module_writes_files_around_the_atomic_helper():
             continue
         offences += [f"{rel}:{hit}" for hit in hand_rolled_writes(path.read_text(encoding="utf-8"))]
     assert offences == [], "write through core/atomic.py instead:\n" + "\n".join(offences)
+
+
+def test_a_folder_is_written_whole_or_not_at_all(tmp_path):
+    target = tmp_path / "out"
+    with atomic.folder_for_write(target) as tmp:
+        atomic.write_bytes(tmp / "a.bin", b"new")
+        assert not target.exists()  # nothing is visible until the block ends
+    assert (target / "a.bin").read_bytes() == b"new"
+    with pytest.raises(FileExistsError), atomic.folder_for_write(target):
+        pass
+    with pytest.raises(RuntimeError), atomic.folder_for_write(target, replace=True) as tmp:
+        atomic.write_bytes(tmp / "b.bin", b"half")
+        raise RuntimeError("the writer fails part-way")
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["out"]
+    assert sorted(p.name for p in target.iterdir()) == ["a.bin"]
+    with atomic.folder_for_write(target, replace=True) as tmp:
+        atomic.write_bytes(tmp / "c.bin", b"next")
+    assert sorted(p.name for p in target.iterdir()) == ["c.bin"]
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["out"]  # the old folder is gone

@@ -12,7 +12,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from test_take_format import folder_digest
 
-from headtake.core import obj_frames
+from headtake.core import frame_folder, obj_frames
 from headtake.core.errors import TakeError
 from headtake.core.new_take import run_to_end, write_new_take
 from headtake.core.take import load_take, read_mesh_file
@@ -207,7 +207,7 @@ def test_a_folder_of_obj_frames_reads_as_the_take_it_was_written_from(small_take
     _folder, take = small_take
     frames = write_obj_frames(tmp_path / "frames", take)
     (frames / "notes.txt").write_text("not a frame")
-    steps = obj_frames.read_frame_folder(frames, fps=25.0)
+    steps = frame_folder.read_frame_folder(frames, fps=25.0)
     progress = []
     while True:
         try:
@@ -281,7 +281,7 @@ def test_a_broken_frame_is_named_and_nothing_is_written(small_take, tmp_path, ho
     break_frame(frames, how)
     before = folder_digest(tmp_path)
     with pytest.raises(TakeError, match=re.escape(fragment)):
-        made = run_to_end(obj_frames.read_frame_folder(frames, fps=30.0))
+        made = run_to_end(frame_folder.read_frame_folder(frames, fps=30.0))
         write_new_take(made, tmp_path / "take")
     assert folder_digest(tmp_path) == before
     assert sorted(p.name for p in tmp_path.iterdir()) == ["frames"]
@@ -291,10 +291,10 @@ def test_an_empty_mesh_is_refused(tmp_path):
     (tmp_path / "frames").mkdir()
     (tmp_path / "frames" / "0001.obj").write_text("# nothing\n")
     with pytest.raises(TakeError, match="0001.obj: frame 0: has no vertices"):
-        run_to_end(obj_frames.read_frame_folder(tmp_path / "frames", fps=30.0))
+        run_to_end(frame_folder.read_frame_folder(tmp_path / "frames", fps=30.0))
     (tmp_path / "frames" / "0001.obj").write_text("v 0 0 0\nv 1 0 0\n")
     with pytest.raises(TakeError, match="has no faces"):
-        run_to_end(obj_frames.read_frame_folder(tmp_path / "frames", fps=30.0))
+        run_to_end(frame_folder.read_frame_folder(tmp_path / "frames", fps=30.0))
 
 
 # ----------------------------------------------------------------------------- writing all or nothing
@@ -358,6 +358,6 @@ def test_a_folder_of_ply_frames_reads_through_trimesh(small_take, tmp_path):
     frames.mkdir()
     for t, verts in enumerate(take.vertices):
         trimesh.Trimesh(verts, take.faces, process=False).export(frames / f"scan.{t + 10}.ply")
-    made = run_to_end(obj_frames.read_frame_folder(frames, fps=60.0))
+    made = run_to_end(frame_folder.read_frame_folder(frames, fps=60.0))
     assert np.array_equal(made.vertices, take.vertices)
     assert np.array_equal(made.faces, take.faces) and made.uvs is None

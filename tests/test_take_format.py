@@ -173,7 +173,7 @@ def test_the_field_comparison_sees_a_lost_or_changed_field(full_take, tmp_path):
 
 
 def _tiny_take(tmp_path, faces, stable=None):
-    verts = np.arange(2 * 5 * 3, dtype=np.float32).reshape(2, 5, 3) / 10
+    verts = np.random.default_rng(5).normal(size=(2, 5, 3)).astype(np.float32)  # no three on a line
     take = Take("tiny", 24.0, verts, np.array([[0, 1, 2], [2, 3, 4]], np.int32), [])
     folder = tmp_path / "tiny"
     write_take(take, folder)
