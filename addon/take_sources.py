@@ -36,6 +36,22 @@ def mesh_triangles(mesh) -> tuple[np.ndarray, np.ndarray]:
     return vertices.reshape(-1, 3), loops.reshape(-1, 3)
 
 
+def _polygons(mesh):
+    """The mesh's own polygons for the take (format version 2), or None when they are all
+    triangles (the take stays version 1): corners, sizes, and the polygon of each loop triangle."""
+    from ..core.take import Polygons
+
+    sizes = np.empty(len(mesh.polygons), np.int32)
+    mesh.polygons.foreach_get("loop_total", sizes)
+    if (sizes == 3).all():
+        return None
+    corners = np.empty(len(mesh.loops), np.int32)
+    mesh.loops.foreach_get("vertex_index", corners)
+    owners = np.empty(len(mesh.loop_triangles), np.int32)
+    mesh.loop_triangle_polygons.foreach_get("value", owners)
+    return Polygons(corners=corners, sizes=sizes, triangle_polygons=owners)
+
+
 def _evaluated_mesh(obj, depsgraph):
     evaluated = obj.evaluated_get(depsgraph)
     return evaluated, evaluated.data  # for a mesh object: the mesh after its modifiers
@@ -203,6 +219,7 @@ def make_take_steps(
         topology = _topology(mesh)
         faces, tri_loops = mesh_triangles(mesh)
         uvs = _corner_uvs(mesh, tri_loops)
+        polygons = _polygons(mesh)
         vertices = np.empty((total, n, 3), np.float32)
         identity = np.eye(4)
         for t in range(total):
@@ -234,6 +251,7 @@ def make_take_steps(
             texture=texture,
             rig=carried.get("rig"),
             parts=carried.get("parts"),
+            polygons=polygons,
         )
         return write_new_take(take, folder, texture_bytes=texture_bytes, overwrite=overwrite)
     finally:

@@ -125,6 +125,48 @@ def test_shape_key_animation_and_a_moving_object_make_their_evaluated_take(blend
     assert made.name == "grid" and made.control_points == []
 
 
+def test_a_quad_mesh_keeps_its_polygons_through_make_take_and_import(blender, tmp_path):
+    """A grid of quads with one n-gon made by dissolving: the take stores the very polygons Blender
+    has (corner order kept) and Blender's own triangles; imported again, the head has them too."""
+    bpy = blender
+    scene = bpy.context.scene
+    scene.frame_start, scene.frame_end = 1, 3
+    # quads (one bent out of plane), a pentagon and a triangle, in the artist's corner order
+    verts = [(x * 0.05, 0.0, y * 0.05) for y in range(3) for x in range(3)]
+    verts[4] = (0.05, -0.01, 0.05)
+    verts += [(0.05, 0.0, 0.14), (0.15, 0.0, 0.0), (0.17, 0.0, 0.1)]
+    faces = [(0, 1, 4, 3), (1, 2, 5, 4), (3, 4, 7, 6), (4, 5, 8, 7), (6, 7, 9), (2, 10, 11, 8, 5)]
+    mesh = bpy.data.meshes.new("quads")
+    mesh.from_pydata(verts, [], faces)
+    mesh.update()
+    obj = bpy.data.objects.new("quads", mesh)
+    scene.collection.objects.link(obj)
+    bpy.context.view_layer.objects.active = obj
+    for frame, z in ((1, 0.0), (3, 0.1)):
+        obj.location = (0.0, 0.0, z)
+        obj.keyframe_insert("location", frame=frame)
+
+    def polygons_of(m):
+        sizes = np.array([p.loop_total for p in m.polygons])
+        corners = np.array([m.loops[i].vertex_index for p in m.polygons for i in p.loop_indices])
+        m.calc_loop_triangles()
+        tris = np.array([t.vertices[:] for t in m.loop_triangles])
+        return sizes, corners, tris
+
+    sizes, corners, tris = polygons_of(mesh)
+    assert sizes.tolist() == [4, 4, 4, 4, 3, 5]
+    assert bpy.ops.headtake.make_take(directory=str(tmp_path / "quads")) == {"FINISHED"}
+    made = load_take(tmp_path / "quads")
+    assert made.polygons is not None
+    assert np.array_equal(made.polygons.sizes, sizes) and np.array_equal(made.polygons.corners, corners)
+    assert np.array_equal(made.faces, tris)
+    assert bpy.ops.headtake.import_take(filepath=str(tmp_path / "quads" / "take.json")) == {"FINISHED"}
+    head = bpy.context.active_object
+    got_sizes, got_corners, got_tris = polygons_of(head.data)
+    assert np.array_equal(got_sizes, sizes) and np.array_equal(got_corners, corners)
+    assert np.array_equal(got_tris, tris)
+
+
 def _fcurves(action):
     """An action's F-curves: directly (older API) or through its layered channelbag (Blender 5)."""
     if hasattr(action, "fcurves") and len(getattr(action, "fcurves", ())):
