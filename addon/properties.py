@@ -9,6 +9,7 @@ from bpy.props import (
     EnumProperty,
     FloatProperty,
     IntProperty,
+    IntVectorProperty,
     PointerProperty,
     StringProperty,
 )
@@ -44,6 +45,17 @@ class HeadTakeObjectSettings(bpy.types.PropertyGroup):
     role: EnumProperty(name="Role", items=ROLES, default="NONE")
     control_index: IntProperty(name="Control Point Index", min=0)
     control_group: StringProperty(name="Group")
+    control_name: StringProperty(name="Name", description="The control point's name in the take")
+    control_vertex: IntProperty(
+        name="Vertex", default=-1, min=-1, description="Head vertex the control point rides on (-1: none)"
+    )
+    placement_error: FloatProperty(
+        name="Placement Distance",
+        default=-1.0,
+        subtype="DISTANCE",
+        unit="LENGTH",
+        description="Place NeP Control Points: how far the registered template point was from this vertex",
+    )
     radius: FloatProperty(
         name="Radius",
         description="Width r of this control point's influence (NeP eq. 4)",
@@ -135,6 +147,13 @@ class HeadTakeCollectionSettings(bpy.types.PropertyGroup):
     uv_area: FloatProperty(name="Area Distortion", default=-1.0)
     uv_texel_use: FloatProperty(name="Texel Use", default=-1.0)
     uv_overlaps: IntProperty(name="Overlapping Texels", default=-1)
+    landmarks: IntVectorProperty(
+        name="Landmarks",
+        size=5,
+        default=(-1, -1, -1, -1, -1),
+        description="Head vertices of the outer eye corners (left, right), nose tip and mouth corners "
+        "(left, right), for Place NeP Control Points (-1: not picked)",
+    )
 
 
 classes = (HeadTakeObjectSettings, HeadTakeEdit, HeadTakeCollectionSettings)

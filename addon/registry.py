@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import bpy
 
-from ..operators import capture_ops, edit_ops, import_take, texture_ops
+from ..operators import capture_ops, control_point_ops, edit_ops, import_take, texture_ops
 from ..panels import sidebar
 from . import properties, radiance_engine
 
@@ -12,6 +12,7 @@ classes = (
     *properties.classes,
     *import_take.classes,
     *edit_ops.classes,
+    *control_point_ops.classes,
     *texture_ops.classes,
     *capture_ops.classes,
     *sidebar.classes,

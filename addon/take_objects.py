@@ -240,6 +240,8 @@ def _control_point_object(take: Take, k: int, tracks, created: _Created) -> bpy.
     settings.role = "CONTROL_POINT"
     settings.control_index = k
     settings.control_group = cp.group
+    settings.control_name = cp.name
+    settings.control_vertex = -1 if cp.vertex is None else cp.vertex
     settings.radius = cp.radius
     return obj
 

@@ -40,6 +40,8 @@ class HEADTAKE_PT_take(bpy.types.Panel):
             cp.label(text=obj.name, icon="EMPTY_DATA")
             cp.label(text=f"Group: {obj.headtake.control_group}")
             cp.prop(obj.headtake, "radius")
+            if obj.headtake.placement_error >= 0:
+                cp.label(text=f"Placed {1e3 * obj.headtake.placement_error:.1f} mm from the template point")
 
 
 class _TakePanel:
@@ -98,6 +100,33 @@ class HEADTAKE_PT_edit(_TakePanel, bpy.types.Panel):
         row.operator("headtake.bake_edit", icon="EXPORT")
 
 
+class HEADTAKE_PT_control_points(_TakePanel, bpy.types.Panel):
+    bl_idname = "HEADTAKE_PT_control_points"
+    bl_label = "Control Points"
+    bl_options = {"DEFAULT_CLOSED"}
+
+    def draw(self, context):
+        from ..addon.properties import take_collection_of
+
+        s = take_collection_of(context.active_object).headtake
+        layout = self.layout
+        layout.label(text="In Edit Mode, select head vertices:")
+        layout.operator("headtake.add_control_points", icon="ADD")
+        row = layout.row(align=True)
+        row.operator("headtake.remove_control_points", text="Remove", icon="REMOVE")
+        row.operator("headtake.rename_control_point", text="Rename", icon="SORTALPHA")
+        row.operator("headtake.regroup_control_points", text="Regroup", icon="GROUP")
+        box = layout.box()
+        box.label(text="NeP landmarks (one vertex each):")
+        names = ("Left eye outer", "Right eye outer", "Nose tip", "Left mouth", "Right mouth")
+        for i, name in enumerate(names):
+            row = box.row(align=True)
+            row.label(text=f"{name}: {s.landmarks[i] if s.landmarks[i] >= 0 else '-'}")
+            row.operator("headtake.set_landmark", text="Set", icon="VERTEXSEL").landmark = str(i)
+        box.operator("headtake.place_control_points", icon="SHADERFX")
+        layout.operator("headtake.save_take", icon="FILE_TICK")
+
+
 class HEADTAKE_PT_texture(_TakePanel, bpy.types.Panel):
     bl_idname = "HEADTAKE_PT_texture"
     bl_label = "UV and Texture"
@@ -154,4 +183,11 @@ class HEADTAKE_PT_capture(_TakePanel, bpy.types.Panel):
         layout.operator("headtake.export_field", icon="EXPORT")
 
 
-classes = (HEADTAKE_PT_take, HEADTAKE_UL_edits, HEADTAKE_PT_edit, HEADTAKE_PT_texture, HEADTAKE_PT_capture)
+classes = (
+    HEADTAKE_PT_take,
+    HEADTAKE_UL_edits,
+    HEADTAKE_PT_edit,
+    HEADTAKE_PT_control_points,
+    HEADTAKE_PT_texture,
+    HEADTAKE_PT_capture,
+)

@@ -434,3 +434,22 @@ def paint_albedo(head: H.Head, size: int = 1024) -> np.ndarray:
     inside = (u0 <= U) & (u1 >= U) & (v0 <= V) & (v1 >= V)
     img = np.where(inside[..., None], np.array([0.30, 0.07, 0.08]), img)
     return (np.clip(img, 0, 1) * 255 + 0.5).astype(np.uint8)
+
+
+# ----------------------------------------------------------------------------- placement template
+
+
+def template_head(vertex_count: int = 10000, reach: float = 0.03):
+    """The template for placing NeP's 96 control points on other heads (core/placement.py): the
+    rest head with its eyes open (as on the take's frames), its control points, and the region
+    registered onto a target: skin within `reach` metres of a control point."""
+    from ..core.placement import Template
+
+    head = H.build_head(vertex_count)
+    vertices = Performance(head).eyes(head.vertices.copy(), 1.0)
+    cps = control_points(head)
+    skin = head.parts["skin"]
+    at = vertices[[c.vertex for c in cps]]
+    d = np.min(np.linalg.norm(vertices[skin, None] - at[None], axis=2), axis=1)
+    skin_faces = head.faces[np.isin(head.faces, skin).all(1)]
+    return Template(vertices=vertices, faces=skin_faces, points=cps, region=skin[d <= reach])

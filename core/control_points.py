@@ -1,0 +1,143 @@
+"""Writing a take's control points back into its take.json, safely.
+
+    path = save_control_points(folder, points, free_positions)
+
+take.json is read as it is, only its `control_points` (and, when free points change,
+`free_control_points`) are replaced, every other key is kept as read. The points are checked as
+the reader checks them, the previous take.json is kept as `take.json.bak`, and the new file is
+written under a temporary name and renamed over the old one, so a failure part-way leaves the
+old take.json whole.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import shutil
+from pathlib import Path
+
+import numpy as np
+
+from . import take as core_take
+from .errors import TakeError
+
+BACKUP_SUFFIX = ".bak"
+
+
+def entries(points: list[core_take.ControlPoint]) -> list[dict]:
+    """take.json's list of `{"name", "group", "vertex", "radius"}` for `points`."""
+    return [
+        {"name": cp.name, "group": cp.group, "vertex": cp.vertex, "radius": float(cp.radius)} for cp in points
+    ]
+
+
+def check_control_points(points: list[core_take.ControlPoint], vertex_count: int, source) -> None:
+    """Raise TakeError naming `source` unless the points are what the take reader accepts."""
+    # the reader's own checks, so a saved take always loads
+    core_take._parse_control_points({"control_points": entries(points)}, Path(source), vertex_count)
+
+
+def save_control_points(
+    folder: str | Path,
+    points: list[core_take.ControlPoint],
+    free_positions: np.ndarray | None = None,
+    vertex_count: int | None = None,
+) -> Path:
+    """Replace the control points in `folder`/take.json; returns its path.
+
+    points: the take's control points, in order. free_positions: (T, P, 3) float32 metres, the
+    positions of the P points whose vertex is None, in list order (needed only when P > 0).
+    vertex_count: the head's vertex count as the caller knows it; a take.json that says otherwise
+    is refused. Nothing on disk changes when the points or the file are refused (TakeError names
+    the file).
+    """
+    folder = Path(folder)
+    path = folder / core_take.TAKE_FILE
+    if not path.is_file():
+        raise TakeError("no take.json here: cannot save control points", folder)
+    old = path.read_bytes()
+    try:
+        meta = json.loads(old.decode("utf-8"))
+    except (UnicodeDecodeError, json.JSONDecodeError) as exc:
+        raise TakeError(f"not valid JSON, left as it is: {exc}", path) from None
+    if not isinstance(meta, dict):
+        raise TakeError("top level must be a JSON object", path)
+    frame_count = meta.get("frame_count")
+    if not isinstance(meta.get("vertex_count"), int) or not isinstance(frame_count, int):
+        raise TakeError("'vertex_count' and 'frame_count' must be integers", path)
+    if vertex_count is not None and vertex_count != meta["vertex_count"]:
+        raise TakeError(
+            f"says vertex_count {meta['vertex_count']}, the head has {vertex_count}: not this take's folder",
+            path,
+        )
+    check_control_points(points, meta["vertex_count"], path)
+
+    n_free = sum(cp.vertex is None for cp in points)
+    free_file = None
+    if n_free:
+        free = np.asarray(free_positions, np.float32) if free_positions is not None else None
+        if free is None or free.shape != (frame_count, n_free, 3):
+            got = None if free is None else free.shape
+            raise TakeError(
+                f"{n_free} control points are on no vertex: their positions must be "
+                f"({frame_count}, {n_free}, 3), got {got}",
+                path,
+            )
+        if not np.isfinite(free).all():
+            raise TakeError("a free control point position is NaN or Inf", path)
+        free_file = _free_positions_file(folder, meta, free)
+    meta["control_points"] = entries(points)
+    if free_file is not None:
+        meta["free_control_points"] = free_file
+    else:
+        meta.pop("free_control_points", None)
+    data = (json.dumps(meta, indent=1) + "\n").encode("utf-8")
+    if data != old:
+        write_atomically(path.with_name(path.name + BACKUP_SUFFIX), old)
+        write_atomically(path, data)
+    return path
+
+
+def _free_positions_file(folder: Path, meta: dict, free: np.ndarray) -> str:
+    """The free points' file name: the one take.json names when it holds these positions already,
+    else a new file named by its content (the old take.json keeps pointing at the old one)."""
+    named = meta.get("free_control_points")
+    if isinstance(named, str):
+        try:
+            current = np.load(
+                core_take.resolve_member(folder, named, folder, "free_control_points"), allow_pickle=False
+            )
+            if current.shape == free.shape and np.array_equal(current, free):
+                return named
+        except (OSError, ValueError, TakeError):
+            pass  # unreadable or elsewhere: write a fresh one
+    digest = hashlib.sha1(np.ascontiguousarray(free).tobytes()).hexdigest()[:10]
+    name = f"free_control_points-{digest}.npy"
+    target = folder / name
+    if not target.exists():
+        tmp = target.with_name(f".{name}.{os.getpid()}.tmp")
+        try:
+            with open(tmp, "wb") as f:
+                np.save(f, np.ascontiguousarray(free), allow_pickle=False)
+            os.replace(tmp, target)
+        finally:
+            tmp.unlink(missing_ok=True)
+    return name
+
+
+def write_atomically(path: Path, data: bytes) -> None:
+    """Write `data` to `path` whole or not at all: a temporary file beside it, then a rename."""
+    # TODO: core/atomic.py (another branch adds the shared atomic writer; swap this for it)
+    path = Path(path)
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+    try:
+        with open(tmp, "wb") as f:
+            f.write(data)
+            f.flush()
+            os.fsync(f.fileno())
+        if path.exists():
+            shutil.copymode(path, tmp)
+        os.replace(tmp, path)
+    finally:
+        tmp.unlink(missing_ok=True)
