@@ -145,12 +145,12 @@ def rebuild(settings, specs: list[Spec]) -> list[bpy.types.Object]:
             _remap_edit(item.object, specs)
 
     kept = {s.old for s in specs if s.old is not None}
+    current_vertex = {k: o.headtake.control_vertex for k, o in enumerate(old_objs)}
     points_coll = _points_collection(settings, old_objs)
     for k, obj in enumerate(old_objs):
         if k not in kept:
             bpy.data.objects.remove(obj)
     out = []
-    current_vertex = {k: o.headtake.control_vertex for k, o in enumerate(old_objs)}
     for k, s in enumerate(specs):
         obj = old_objs[s.old] if s.old is not None else _new_empty(settings, points_coll, s.name)
         obj.parent_vertices = (k, 0, 0)

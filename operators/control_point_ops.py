@@ -34,8 +34,9 @@ def _selected_points(context, settings) -> list[int]:
 
 
 def _select_only(context, objs, active=None) -> None:
-    for obj in context.view_layer.objects.selected:
-        obj.select_set(False)
+    for obj in context.view_layer.objects:
+        if obj.select_get():
+            obj.select_set(False)
     for obj in objs:
         obj.select_set(True)
     if objs:
