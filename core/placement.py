@@ -139,9 +139,11 @@ def main_surface(vertices: np.ndarray, faces: np.ndarray, keep: float = 0.2) -> 
 
 
 class _Surface:
-    """The target's main surface near `box` (2, 3), with two grids for exact closest points: a
-    fine one for points already close (most of them, after the first steps) and a coarse one
-    reaching `radius`."""
+    """The target's main surface near `box` (2, 3), with grids for exact closest points within
+    `radius`: fine ones for the points already close (most of them, after the first steps),
+    coarser ones for the rest, each listing fewer triangles per cell than the next."""
+
+    LEVELS = (1 / 8, 1 / 3, 1.0)  # cell and reach of each grid, in parts of the radius
 
     def __init__(self, vertices, faces, radius, box=None):
         self.vertices = np.asarray(vertices, np.float64)
@@ -158,16 +160,16 @@ class _Surface:
         self.normals = face_normals_of(self.tri)
         self.radius = radius
         lo, hi = self.tri.reshape(-1, 3).min(0) - radius, self.tri.reshape(-1, 3).max(0) + radius
-        fine = radius / 4
-        self.fine = TriangleGrid(self.tri, lo, hi, cell=fine, radius=fine)
-        self.coarse = TriangleGrid(self.tri, lo, hi, cell=radius, radius=radius)
+        self.grids = [TriangleGrid(self.tri, lo, hi, cell=radius * f, radius=radius * f) for f in self.LEVELS]
 
     def closest(self, points):
         """Distance (n,) (inf beyond the radius), closest points (n, 3) and their face normals (n, 3)."""
-        dist, face, bary = self.fine.closest(points)
-        far = ~np.isfinite(dist)
-        if far.any():
-            dist[far], face[far], bary[far] = self.coarse.closest(points[far])
+        dist, face, bary = self.grids[0].closest(points)
+        for grid in self.grids[1:]:
+            far = np.flatnonzero(~np.isfinite(dist))
+            if not len(far):
+                break
+            dist[far], face[far], bary[far] = grid.closest(points[far])
         p = np.einsum("nk,nkc->nc", bary, self.tri[face])
         return dist, p, self.normals[face]
 
@@ -360,9 +362,9 @@ def estimate_alignment(template: Template, surface: _Surface, log=None):
     alone, point to plane against the exact surface, and the least residual wins.
     """
     src_all = np.asarray(template.vertices, np.float64)[np.unique(template.faces)]
-    src = src_all[_subsample(src_all, 1500, 1)]
+    src = src_all[_subsample(src_all, 800, 1)]
     dst = surface.vertices[surface.vertex_ids]
-    dst = dst[_subsample(dst, 4000, 2)]
+    dst = dst[_subsample(dst, 3000, 2)]
     face = np.asarray(template.vertices, np.float64)[template.region]
     size_s = np.sqrt(((src - src.mean(0)) ** 2).sum(1).mean())
     size_d = np.sqrt(((dst - dst.mean(0)) ** 2).sum(1).mean())
@@ -372,15 +374,16 @@ def estimate_alignment(template: Template, surface: _Surface, log=None):
             r = _rot_z(yaw) @ _rot_x(pitch)
             s = size_d / size_s
             fit = (s, r, dst.mean(0) - s * r @ src.mean(0))
-            fit, err = _similarity_icp(src, dst, fit, 10)
+            fit, err = _similarity_icp(src, dst, fit, 8)
             starts.append((err, fit, yaw, pitch))
     starts.sort(key=lambda item: item[0])
     best = None
+    few = face[_subsample(face, 500, 3)]
     for err, fit, yaw, pitch in starts[:3]:
-        fit, face_err = _similarity_to_surface(face, surface, fit, 30)
+        fit, face_err = _similarity_to_surface(few, surface, fit, 12)
         if best is None or face_err < best[1]:
             best = (fit, face_err, yaw, pitch, err)
-    fit, face_err = best[0], best[1]
+    fit, face_err = _similarity_to_surface(face, surface, best[0], 10)
     if log is not None:
         log.append(
             f"estimated alignment: start turn {np.degrees(best[2]):.0f} deg, nod "
@@ -445,7 +448,12 @@ def snap_to_vertices(points: np.ndarray, vertices: np.ndarray, allowed: np.ndarr
     cand = np.asarray(vertices, np.float64)[allowed]
     k = min(len(points) + 1, len(cand))  # enough for every point to find a free one
     d = np.linalg.norm(points[:, None] - cand[None], axis=2)
-    order = np.argsort(d, axis=1)[:, :k]
+    near = (
+        np.argpartition(d, k - 1, axis=1)[:, :k]
+        if k < len(cand)
+        else np.tile(np.arange(len(cand)), (len(points), 1))
+    )
+    order = np.take_along_axis(near, np.argsort(np.take_along_axis(d, near, 1), axis=1), 1)
     out = np.full(len(points), -1)
     taken: set[int] = set()
     for i in np.argsort(d[np.arange(len(points)), order[:, 0]]):
@@ -537,10 +545,13 @@ def place_control_points(
         surface = _Surface(vertices, faces, radius, box=(reach.min(0) - radius, reach.max(0) + radius))
     else:
         target_size = np.sqrt(((vertices - vertices.mean(0)) ** 2).sum(1).mean())
-        surface = _Surface(vertices, faces, 0.1 * target_size)
-        fit = estimate_alignment(template, surface, log)
-        lm = snap_to_vertices(_apply(fit, tmpl_lm), vertices, surface.vertex_ids)
+        whole = _Surface(vertices, faces, 0.1 * target_size)
+        fit = estimate_alignment(template, whole, log)
+        lm = snap_to_vertices(_apply(fit, tmpl_lm), vertices, whole.vertex_ids)
         estimated = True
+        radius = 0.1 * size * fit[0]
+        reach = _apply(fit, template.vertices[template.region])
+        surface = _Surface(vertices, faces, radius, box=(reach.min(0) - radius, reach.max(0) + radius))
     log.append(f"similarity: scale {fit[0]:.4f}")
     deformed, _graph, _params = register(
         template,

@@ -37,6 +37,8 @@ SLOW_TESTS = {
     "test_the_triangle_grid_finds_the_exact_closest_point_and_its_proposal_is_conservative",
     "test_modifier_equals_core_on_every_frame",
     "test_bake_writes_the_edited_take",
+    "test_placed_points_land_within_2_mm_on_average_from_five_landmarks",
+    "test_estimated_landmarks_place_the_points_as_well",
 }
 
 

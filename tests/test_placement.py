@@ -1,0 +1,120 @@
+"""Placing NeP's control points on other heads (no bpy): the similarity fit, the main surface,
+the snap, landmark checks, and the accuracy on a remeshed, reshaped copy of the sample head whose
+true points are known (the template's points carried by the same reshaping)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from headtake.core import placement as P
+from headtake.sample_scenes import head as H
+from headtake.sample_scenes import sample_take as S
+
+
+def random_rotation(rng):
+    q, r = np.linalg.qr(rng.normal(size=(3, 3)))
+    q *= np.sign(np.diag(r))
+    return q if np.linalg.det(q) > 0 else -q
+
+
+def test_similarity_fit_recovers_a_known_similarity():
+    rng = np.random.default_rng(4)
+    src = rng.normal(size=(5, 3))
+    rot, scale, t = random_rotation(rng), 1.37, rng.normal(size=3)
+    s, r, tt = P.similarity_fit(src, scale * src @ rot.T + t)
+    assert s == pytest.approx(scale, abs=1e-12)
+    assert np.allclose(r, rot, atol=1e-12) and np.allclose(tt, t, atol=1e-12)
+    # a mirrored target still gives a rotation, never a reflection
+    _s, r, _t = P.similarity_fit(src, src * np.array([-1.0, 1.0, 1.0]))
+    assert np.linalg.det(r) == pytest.approx(1.0)
+    with pytest.raises(P.PlacementError, match="on a line"):
+        P.similarity_fit(np.outer(np.arange(5.0), [1.0, 2.0, 3.0]), rng.normal(size=(5, 3)))
+
+
+def test_the_main_surface_leaves_out_eyeballs_and_the_mouth_cavity():
+    head = H.build_head(2500)
+    skin = np.isin(head.faces, head.parts["skin"]).all(1)
+    assert np.array_equal(P.main_surface(head.vertices, head.faces), skin)
+
+
+def test_the_snap_gives_each_vertex_once_nearest_first():
+    vertices = np.array([[0.0, 0, 0], [1.0, 0, 0], [2.0, 0, 0], [3.0, 0, 0]])
+    points = np.array([[0.2, 0, 0], [0.1, 0, 0], [2.6, 0, 0]])
+    assert P.snap_to_vertices(points, vertices, np.arange(4)).tolist() == [1, 0, 3]
+    # the nearer point (0.2) takes vertex 1 first, the other gets its next nearest
+    assert P.snap_to_vertices(points, vertices, np.array([1, 2, 3])).tolist() == [1, 2, 3]
+
+
+@pytest.mark.parametrize(
+    "landmarks, message",
+    [
+        ({"left_eye_outer_corner": 1, "nose_tip": 2}, "2 landmarks given, 5 are needed: missing right_eye"),
+        ([1, 2, 3], "3 landmarks given, 5 are needed"),
+        (
+            dict(zip(P.LANDMARKS, [1, 2, 3, 4, 100])),
+            "'mouth_right_corner': vertex 100 is not an index in 0..99",
+        ),
+        (dict(zip(P.LANDMARKS, [1, 2, 3, 4, -1])), "vertex -1 is not an index"),
+        (dict(zip(P.LANDMARKS, [1, 2, 3.5, 4, 5])), "'nose_tip': vertex 3.5 is not an integer"),
+        (dict(zip(P.LANDMARKS, [1, 2, 3, 4, 4])), "the same vertex"),
+        ({**dict(zip(P.LANDMARKS, [1, 2, 3, 4, 5])), "chin": 6}, "unknown landmark 'chin'"),
+    ],
+)
+def test_bad_landmarks_are_named(landmarks, message):
+    with pytest.raises(P.PlacementError, match=message):
+        P.check_landmarks(landmarks, 100)
+
+
+def reshape(p):
+    """The known reshaping: anisotropic scale, a sideways bend of the head and a deeper face,
+    turned 20 degrees and moved 1.6 m up."""
+    p = np.asarray(p, np.float64) * np.array([1.08, 0.94, 1.05])
+    p[:, 0] += 0.8 * p[:, 2] ** 2
+    p[:, 1] += 1.5 * p[:, 0] ** 2
+    a = np.radians(20.0)
+    r = np.array([[np.cos(a), -np.sin(a), 0.0], [np.sin(a), np.cos(a), 0.0], [0.0, 0.0, 1.0]])
+    return p @ r.T + np.array([0.02, -0.01, 1.6])
+
+
+@pytest.fixture(scope="module")
+def reshaped_head():
+    """The template (10,000 vertices), the sample head remeshed at NeP's 36,942 vertices with its
+    eyes open, reshaped, and the true place of each template point on it."""
+    template = S.template_head(10000)
+    head = H.build_head(36942)
+    target = reshape(S.Performance(head).eyes(head.vertices.copy(), 1.0))
+    truth = reshape(template.vertices[[cp.vertex for cp in template.points]])
+    return template, target, head.faces, truth
+
+
+def placement_errors(placed, target, truth):
+    return np.linalg.norm(target[placed.vertices] - truth, axis=1)
+
+
+def test_placed_points_land_within_2_mm_on_average_from_five_landmarks(reshaped_head):
+    template, target, faces, truth = reshaped_head
+    names = [cp.name for cp in template.points]
+    # the artist picks the vertex at each landmark: the one nearest its true place
+    landmarks = {
+        n: int(np.argmin(np.linalg.norm(target - truth[names.index(n)], axis=1))) for n in P.LANDMARKS
+    }
+    placed = P.place_control_points(template, target, faces, landmarks)
+    err = placement_errors(placed, target, truth)
+    assert err.mean() <= 0.002 and err.max() <= 0.005, (err.mean(), err.max())
+    assert len(set(placed.vertices.tolist())) == 96 and [p.name for p in placed.points] == names
+    similarity_only = P._apply(
+        P.similarity_fit(template.vertices[template.landmark_vertices()], target[list(landmarks.values())]),
+        template.vertices[[cp.vertex for cp in template.points]],
+    )
+    # the non-rigid step is what brings the worst point in
+    assert np.linalg.norm(similarity_only - truth, axis=1).max() > 0.005
+    assert placed.worst(1)[0][1] == pytest.approx((placed.residual + placed.snap).max())
+
+
+def test_estimated_landmarks_place_the_points_as_well(reshaped_head):
+    template, target, faces, truth = reshaped_head
+    placed = P.place_control_points(template, target, faces, None)
+    err = placement_errors(placed, target, truth)
+    assert placed.estimated
+    assert err.mean() <= 0.002 and err.max() <= 0.005, (err.mean(), err.max())
