@@ -141,3 +141,26 @@ def write_atomically(path: Path, data: bytes) -> None:
         os.replace(tmp, path)
     finally:
         tmp.unlink(missing_ok=True)
+
+
+def merge_placed(
+    current: list[core_take.ControlPoint], placed: list[core_take.ControlPoint]
+) -> list[core_take.ControlPoint]:
+    """The take's points with placed ones put in: a point of the same name takes the placed
+    vertex, group and radius in its own place, new names follow, the rest stay as they are.
+    Raises ValueError when a point kept sits on a vertex where a placed one lands."""
+    by_name = {cp.name: cp for cp in placed}
+    landing = {cp.vertex: cp.name for cp in placed}
+    out = []
+    for cp in current:
+        if cp.name in by_name:
+            out.append(by_name[cp.name])
+        elif cp.vertex in landing:
+            raise ValueError(
+                f"control point '{cp.name}' sits on vertex {cp.vertex}, where '{landing[cp.vertex]}' "
+                "lands: remove or move it first"
+            )
+        else:
+            out.append(cp)
+    names = {cp.name for cp in current}
+    return out + [cp for cp in placed if cp.name not in names]

@@ -107,3 +107,55 @@ def test_a_failure_mid_save_leaves_the_old_take_json_whole(small_take, monkeypat
     assert load_take(folder).control_points == take.control_points
     leftovers = [p.name for p in folder.iterdir() if p.name.endswith(".tmp")]
     assert leftovers == []
+
+
+def test_merge_placed_moves_same_names_keeps_others_and_refuses_a_clash():
+    current = [ControlPoint("a", "nose", 1, 0.01), ControlPoint("mole", "other", 2, 0.01)]
+    placed = [ControlPoint("a", "mouth", 5, 0.02), ControlPoint("b", "mouth", 6, 0.02)]
+    assert C.merge_placed(current, placed) == [placed[0], current[1], placed[1]]
+    with pytest.raises(ValueError, match="'mole' sits on vertex 2, where 'b' lands"):
+        C.merge_placed(current, [ControlPoint("b", "mouth", 2, 0.02)])
+
+
+def test_the_tool_places_nep_points_into_the_take_and_keeps_a_backup(small_take, tmp_path, capsys):
+    import place_control_points as tool
+
+    from headtake.core import placement as P
+    from headtake.sample_scenes.sample_take import template_head
+
+    folder, take = small_take
+    back_of_head = int(np.argmax(take.vertices[0, :, 1]))  # far from the face: no placed point lands there
+    mole = ControlPoint("mole", "other", back_of_head, 0.004)
+    C.save_control_points(folder, [*take.control_points, mole])
+    old = (folder / "take.json").read_bytes()
+    by_name = {cp.name: cp.vertex for cp in take.control_points}
+    landmarks = tmp_path / "landmarks.json"
+    landmarks.write_text(json.dumps({n: by_name[n] for n in P.LANDMARKS}))
+    assert tool.main([str(folder), "--landmarks", str(landmarks)]) == 0
+    report = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    reference = P.place_control_points(
+        template_head(), take.vertices[0], take.faces, {n: by_name[n] for n in P.LANDMARKS}
+    )
+    loaded = load_take(folder)
+    assert loaded.control_points == [*reference.points, mole]
+    assert (folder / "take.json.bak").read_bytes() == old
+    assert report["placed"] == 96 and report["landmark_vertices"] == [by_name[n] for n in P.LANDMARKS]
+
+
+@pytest.mark.parametrize(
+    "content, message",
+    [
+        ({"left_eye_outer_corner": 1, "nose_tip": 2}, "landmarks.json: 2 landmarks given, 5 are needed"),
+        ("[1, 2", "landmarks.json: cannot read landmarks"),
+    ],
+)
+def test_the_tool_refuses_bad_landmarks_and_changes_nothing(small_take, tmp_path, capsys, content, message):
+    import place_control_points as tool
+
+    folder, take = small_take
+    before = {p.name: p.read_bytes() for p in folder.iterdir() if p.is_file()}
+    landmarks = tmp_path / "landmarks.json"
+    landmarks.write_text(content if isinstance(content, str) else json.dumps(content))
+    assert tool.main([str(folder), "--landmarks", str(landmarks)]) == 1
+    assert message in capsys.readouterr().err
+    assert {p.name: p.read_bytes() for p in folder.iterdir() if p.is_file()} == before
