@@ -359,7 +359,9 @@ def placed_specs(settings, placement) -> list[Spec]:
     return specs
 
 
-def compute_placement(settings, frame: int, landmarks=None, template_vertices: int = 10000, log=None):
+def compute_placement(
+    settings, frame: int, landmarks=None, template_vertices: int = 10000, log=None, progress=None
+):
     """Where NeP's control points of the template head land on this take's head on take frame
     `frame` (core/placement.py); changes nothing."""
     from ..core import placement as P
@@ -369,7 +371,7 @@ def compute_placement(settings, frame: int, landmarks=None, template_vertices: i
     if landmarks is not None:
         P.check_landmarks(landmarks, len(vertices))  # before the template is built
     template = template_head(template_vertices)
-    placement = P.place_control_points(template, vertices, faces, landmarks, log=log)
+    placement = P.place_control_points(template, vertices, faces, landmarks, log=log, progress=progress)
     placed_specs(settings, placement)  # refuses a clash with a point kept, before anything changes
     return placement
 

@@ -259,6 +259,7 @@ def register(  # noqa: PLR0913
     iterations: int = 6,
     landmark_weight: float = 10.0,
     log=None,
+    progress=None,
 ):
     """Deformed positions (R, 3) of the template's region on the target, and the graph.
 
@@ -284,6 +285,8 @@ def register(  # noqa: PLR0913
     lm_basis = basis[lm_local]
     limit = surface.radius
     for stage, alpha in enumerate(stiffness):
+        if progress is not None:
+            progress(stage / len(stiffness))
         for _ in range(iterations):
             y = x + basis @ params
             dist, target, normal = surface.closest(y)
@@ -524,11 +527,14 @@ def place_control_points(
     faces: np.ndarray,
     landmarks=None,
     log: list | None = None,
+    progress=None,
 ) -> Placement:
     """Place the template's control points on the target head (vertices (N, 3), faces (F, 3)).
 
     landmarks: {name: vertex} or five vertex ids in LANDMARKS order; None estimates them.
+    progress: optional callable taking the fraction done (0 to 1).
     """
+    step = progress or (lambda _fraction: None)
     vertices = np.asarray(vertices, np.float64)
     if not np.isfinite(vertices).all():
         bad = int(np.argwhere(~np.isfinite(vertices).all(1))[0, 0])
@@ -553,12 +559,15 @@ def place_control_points(
         reach = _apply(fit, template.vertices[template.region])
         surface = _Surface(vertices, faces, radius, box=(reach.min(0) - radius, reach.max(0) + radius))
     log.append(f"similarity: scale {fit[0]:.4f}")
+    first = 0.4 if estimated else 0.1
+    step(first)
     deformed, _graph, _params = register(
         template,
         surface,
         fit,
         None if estimated else vertices[lm],
         log=log,
+        progress=lambda f: step(first + (0.95 - first) * f),
     )
     local = {int(v): i for i, v in enumerate(template.region)}
     positions = deformed[[local[cp.vertex] for cp in template.points]]
@@ -578,6 +587,7 @@ def place_control_points(
         ControlPoint(cp.name, cp.group, int(v), float(cp.radius * fit[0]))
         for cp, v in zip(template.points, chosen)
     ]
+    step(1.0)
     return Placement(
         points=points,
         vertices=chosen,

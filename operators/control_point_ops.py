@@ -259,7 +259,12 @@ class HEADTAKE_OT_place_control_points(_TakeObject, bpy.types.Operator):
                 landmarks = P.read_landmarks(Path(bpy.path.abspath(self.filepath)), s.vertex_count)
             started = time.perf_counter()
             frame = context.scene.frame_current - s.first_frame
-            placement = cp.compute_placement(s, frame, landmarks)
+            wm = context.window_manager
+            wm.progress_begin(0.0, 1.0)
+            try:
+                placement = cp.compute_placement(s, frame, landmarks, progress=wm.progress_update)
+            finally:
+                wm.progress_end()
             if context.mode != "OBJECT":
                 bpy.ops.object.mode_set(mode="OBJECT")
             objs = cp.apply_placement(s, placement)

@@ -84,18 +84,17 @@ def test_a_failure_mid_save_leaves_the_old_take_json_whole(small_take, monkeypat
     old = (folder / "take.json").read_bytes()
     points = edited_points(take)[:-1]  # no free point
     real_fsync, real_replace = os.fsync, os.replace
-    writing = {"take.json": False}
+    calls = {"fsync": 0}
 
     def fsync(fd):
-        if writing["take.json"]:
+        calls["fsync"] += 1
+        if failing == "fsync" and calls["fsync"] == 2:  # the backup's went through; take.json's fails
             raise OSError(28, "No space left on device")
         return real_fsync(fd)
 
     def replace(src, dst):
-        if str(dst).endswith("take.json"):
+        if failing == "replace" and str(dst).endswith("take.json"):
             raise OSError(5, "Input/output error")
-        if str(dst).endswith("take.json.bak"):
-            writing["take.json"] = failing == "fsync"  # the next write is take.json's
         return real_replace(src, dst)
 
     monkeypatch.setattr(os, "fsync", fsync)
