@@ -6,6 +6,7 @@ import bpy
 
 from ..operators import (
     capture_ops,
+    control_point_ops,
     edit_ops,
     import_multiface,
     import_take,
@@ -24,6 +25,7 @@ classes = (
     *make_take_ops.classes,
     *edit_ops.classes,
     *pose_ops.classes,
+    *control_point_ops.classes,
     *texture_ops.classes,
     *capture_ops.classes,
     *radiance_ops.classes,

@@ -261,7 +261,7 @@ def load_take(folder: str | Path, check_finite: bool = True) -> Take:
             raise TakeError(problem, sp)
         stable = stable.astype(np.int32)
 
-    control_points = _parse_control_points(meta, meta_path, vertex_count)
+    control_points = parse_control_points(meta, meta_path, vertex_count)
     n_free = sum(cp.vertex is None for cp in control_points)
     free = None
     if n_free or meta.get("free_control_points") is not None:
@@ -532,7 +532,7 @@ def _load_polygons(folder: Path, meta: dict, meta_path: Path, faces: np.ndarray,
     )
 
 
-def _parse_control_points(meta: dict, path: Path, vertex_count: int) -> list[ControlPoint]:
+def parse_control_points(meta: dict, path: Path, vertex_count: int) -> list[ControlPoint]:
     entries = meta.get("control_points", [])
     if not isinstance(entries, list):
         raise TakeError("'control_points' must be a list", path)

@@ -38,6 +38,8 @@ SLOW_TESTS = {
     "test_modifier_equals_core_on_every_frame",
     "test_bake_writes_the_edited_take",
     "test_core_depth_of_non_planar_quads_matches_cycles",
+    "test_placed_points_land_within_2_mm_on_average_from_five_landmarks",
+    "test_estimated_landmarks_place_the_points_as_well",
 }
 
 
