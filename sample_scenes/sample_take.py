@@ -260,6 +260,16 @@ def control_points(head: H.Head) -> list[ControlPoint]:
             if int(skin_ids[i]) not in used:
                 return int(skin_ids[i])
 
+    def on_face(x, z):
+        """The front-most skin vertex at (x, z) seen from the front (-y): the face's outline and
+        inner points are placed where a frontal view shows them, not nearest a point in the air
+        in front of the face (which would gather them on the nose tip)."""
+        front = skin[:, 1] < 0.0
+        d = (skin[:, 0] - x) ** 2 + (skin[:, 2] - z) ** 2 + (~front) * 1.0
+        for i in np.argsort(d, kind="stable"):
+            if int(skin_ids[i]) not in used:
+                return int(skin_ids[i])
+
     def slit_col(slit, frac):
         return int(round(slit.first + frac * (slit.last - slit.first)))
 
@@ -310,7 +320,7 @@ def control_points(head: H.Head) -> list[ControlPoint]:
     for i, ang in enumerate(np.linspace(0, 2 * np.pi, 27, endpoint=False)):
         x = 0.066 * np.sin(ang)
         z = -0.018 + (0.078 if np.cos(ang) > 0 else 0.094) * np.cos(ang)
-        add(f"outer_face_{i:02d}", "outer_face", nearest((x, -0.14, z)), 0.022)
+        add(f"outer_face_{i:02d}", "outer_face", on_face(x, z), 0.022)
 
     inner_targets = []
     for zz in (0.058, 0.062):
@@ -328,7 +338,7 @@ def control_points(head: H.Head) -> list[ControlPoint]:
         inner_targets.append((xx, -0.100))
     inner_targets += [(0.0, -0.104), (0.0, 0.030)]
     for i, (xx, zz) in enumerate(inner_targets):
-        add(f"inner_face_{i:02d}", "inner_face", nearest((xx, -0.14, zz)), 0.018)
+        add(f"inner_face_{i:02d}", "inner_face", on_face(xx, zz), 0.018)
     counts = {}
     for p in points:
         counts[p.group] = counts.get(p.group, 0) + 1
