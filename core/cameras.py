@@ -256,7 +256,7 @@ SAMPLE_LAYOUT = np.array(
 SAMPLE_WIDTH = 0.189905672801  # metres: the vertices' extent from ear to ear
 # HEAD_CENTRE minus the control points' (or, without them, the vertices') bounding-box centre, in
 # the head's axes, metres:
-SAMPLE_CONTROL_OFFSET = np.array([0.000293849944, 0.091433843683, 0.011052631579])
+SAMPLE_CONTROL_OFFSET = np.array([0.0, 0.064082273603, 0.003702347474])
 SAMPLE_VERTEX_OFFSET = np.array([0.0, 0.002484974763, 0.016])
 
 LAYOUT_GROUPS = ("left_eye", "right_eye", "left_brow", "right_brow", "nose")

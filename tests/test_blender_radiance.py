@@ -100,7 +100,8 @@ def test_after_an_edit_the_core_follows_the_modifier(blender, ext, sample_take_d
     assert bpy.ops.headtake.propagate_edit(name="big nose") == {"FINISHED"}
     rig_objects = importlib.import_module(f"{ext.__name__}.addon.rig_objects")
     engine = importlib.import_module(f"{ext.__name__}.addon.radiance_engine")
-    cam = arc_rig(count=12, arc_degrees=120, distance=1.0, width=96, height=70, fov_degrees=26)["cameras"][1]
+    # camera 0 (60 degrees off the front) sees the nose in profile on frame 30
+    cam = arc_rig(count=12, arc_degrees=120, distance=1.0, width=96, height=70, fov_degrees=26)["cameras"][0]
     coll = bpy.data.collections.new("rig")
     scene.collection.children.link(coll)
     cams = rig_objects.create_rig({"cameras": [cam]}, coll, scene)
@@ -111,6 +112,7 @@ def test_after_an_edit_the_core_follows_the_modifier(blender, ext, sample_take_d
     got = rgba[..., 3] > 0.5
     assert (got & seen).sum() / (got | seen).sum() >= 0.97
     # and the edit is there: the unedited silhouette differs
+    # and the edit is there: the unedited silhouette differs (the nose, seen in profile)
     s.edits[0].muted = True
     unedited = (
         engine.render_camera(bpy.context.evaluated_depsgraph_get(), scene, cams[0], s, 96, 70)[0][..., 3]
