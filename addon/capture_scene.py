@@ -225,14 +225,17 @@ def run_capture(
     progress=None,
     should_stop=None,
     around=None,
+    only=None,
+    finish=True,
 ) -> dict:
     """Capture the take of `settings` from `rig` into `out`; returns a summary dict.
 
     progress(done, total, frame, camera) is called after each job; should_stop() ends it early
     (what is written stays; a later run resumes). `around`: the HeadFrame the lights stand around
-    (add_lighting; default the origin's sample head)."""
+    (add_lighting; default the origin's sample head). `only`: render just these (frame, camera)
+    jobs of the shard; finish=False: no calibrations or manifest (a farm task, tools/farm.py)."""
     summary = {}
-    steps = capture_steps(context, settings, rig, out, cs, shard, around)
+    steps = capture_steps(context, settings, rig, out, cs, shard, around, only, finish)
     try:
         for step in steps:
             summary = step
@@ -253,16 +256,22 @@ def capture_steps(
     cs: capture.CaptureSettings,
     shard: tuple[int, int] = (0, 1),
     around=None,
+    only=None,
+    finish=True,
 ):
     """The capture as a generator: yields a summary after each job (a modal operator steps it and
     can stop between jobs); closing it early restores the scene all the same."""
     scene = context.scene
     out.mkdir(parents=True, exist_ok=True)
-    capture.remove_partials(out)
+    if only is None:  # a farm task leaves the partials of the tasks beside it alone
+        capture.remove_partials(out)
     names = [c["name"] for c in rig["cameras"]]
     test = list(cs.test_cameras) or ([sorted(names)[4]] if len(names) > 4 else [])
     cs.test_cameras = tuple(test)
     todo = capture.jobs(cs.frames, names, shard)
+    if only is not None:
+        wanted = {(int(f), str(c)) for f, c in only}
+        todo = [j for j in todo if j in wanted]
     state = _SceneState(scene)
     created: list = []
     lighting: list = []
@@ -362,7 +371,7 @@ def capture_steps(
             f.result()
         writing.clear()
         complete = all(capture.job_done(capture.output_paths(out, f, c, cs)) for f, c in todo)
-        if complete:
+        if complete and finish:
             _write_calibrations(out, rig, cs, settings.frame_count, head.data.get("headtake_parts"))
             files += [
                 out / "rig.json",

@@ -4,18 +4,23 @@
         [--blend FILE] [--frames all|start:stop:step|a,b,c] [--samples 16] [--denoise]
         [--lighting STUDIO|ENVIRONMENT|RANDOM|ALBEDO] [--seed 0] [--colour-bits 8|16] [--colour-exr]
         [--original] [--shard i/N] [--deterministic] [--rig-frame N]
+        [--dask [ADDRESS]] [--workers N] [--retries N]
 
 TAKE_DIR is a take folder (take.json); with --blend, a .blend holding an imported (and maybe edited)
 take is opened instead. The rig is a rig.json, an OpenCV calibration (cameras.yaml) or a
 transforms.json; by default NeP's 12-camera preset, placed around the take's head as it is on
 take frame --rig-frame (default: the scene's current frame; 0 for a take folder). Views whose matte
 is empty are printed and listed in the manifest. Run it again to resume a killed capture; run
-shards 0/N .. N-1/N in parallel (processes or machines) to split the work.
+shards 0/N .. N-1/N in parallel (processes or machines) to split the work. With --dask, the jobs
+run on a Dask cluster (tools/farm.py): a new local one of --workers processes, or the scheduler at
+ADDRESS; the take, the .blend, the rig file and OUT_DIR must be on storage every worker sees.
 """
 
 from __future__ import annotations
 
 import argparse
+import json
+import os
 import sys
 import time
 from pathlib import Path
@@ -42,7 +47,17 @@ def main(argv=None) -> int:
     parser.add_argument("--shard", default="0/1")
     parser.add_argument("--deterministic", action="store_true", help="one render thread: bit-exact passes")
     parser.add_argument("--rig-frame", type=int, help="take frame whose head the preset is placed around")
+    parser.add_argument(
+        "--dask", nargs="?", const="", metavar="ADDRESS", help="run on a Dask cluster (none: a local one)"
+    )
+    parser.add_argument("--workers", type=int, default=os.cpu_count() or 1, help="local cluster size")
+    parser.add_argument("--retries", type=int, default=2, help="Dask: tries after a task's first failure")
+    parser.add_argument("--jobs", help=argparse.SUPPRESS)  # a farm task's [[frame, camera], ...]
+    parser.add_argument("--no-finish", action="store_true", help=argparse.SUPPRESS)  # farm task: no manifest
     args = parser.parse_args(argv)
+    for name in ("take", "out", "rig", "blend"):  # absolute, as a farm's workers get them
+        if getattr(args, name) is not None:
+            setattr(args, name, getattr(args, name).resolve())
 
     import package
 
@@ -94,6 +109,8 @@ def main(argv=None) -> int:
         )
         shard = capture.parse_shard(args.shard)
         started = time.perf_counter()
+        if args.dask is not None:
+            return _on_dask(args, bpy.context, s, rig, cs, shard, head, capture_scene)
 
         def progress(done, total, frame, camera):
             rate = done / max(time.perf_counter() - started, 1e-9) * 60
@@ -102,8 +119,18 @@ def main(argv=None) -> int:
                 flush=True,
             )
 
+        only = None if args.jobs is None else [tuple(j) for j in json.loads(args.jobs)]
         summary = capture_scene.run_capture(
-            bpy.context, s, rig, args.out.resolve(), cs, shard, progress=progress, around=head
+            bpy.context,
+            s,
+            rig,
+            args.out,
+            cs,
+            shard,
+            progress=progress,
+            around=head,
+            only=only,
+            finish=not args.no_finish,
         )
     except (TakeError, ValueError, OSError) as exc:
         print(f"capture: {exc}", file=sys.stderr)
@@ -119,6 +146,66 @@ def main(argv=None) -> int:
         + (f" ({len(summary['empty_views'])} views empty)" if warning else "")
     )
     return 0
+
+
+def worker_argv(args) -> list[str]:
+    """This capture's options for a farm task (tools/farm.run_jobs adds --jobs and --no-finish)."""
+    argv = [str(args.take), str(args.out), "--preset", args.preset, "--frames", args.frames]
+    argv += ["--samples", str(args.samples), "--lighting", args.lighting, "--seed", str(args.seed)]
+    argv += ["--colour-bits", str(args.colour_bits), "--shard", args.shard]
+    for flag in ("denoise", "colour_exr", "original", "deterministic"):
+        if getattr(args, flag):
+            argv.append("--" + flag.replace("_", "-"))
+    for name in ("rig", "blend", "rig_frame"):
+        if getattr(args, name) is not None:
+            argv += ["--" + name.replace("_", "-"), str(getattr(args, name))]
+    return argv
+
+
+def _on_dask(args, context, s, rig, cs, shard, head, capture_scene) -> int:
+    """Run the shard's jobs on a Dask cluster, then write the calibrations and manifest here."""
+    import farm
+
+    from headtake.core import capture
+
+    names = [c["name"] for c in rig["cameras"]]
+    out = args.out
+    out.mkdir(parents=True, exist_ok=True)
+    capture.remove_partials(out)
+    todo = [
+        j
+        for j in capture.jobs(cs.frames, names, shard)
+        if not capture.job_done(capture.output_paths(out, *j, cs))
+    ]
+    readable = [args.blend if args.blend else args.take / "take.json"] + ([args.rig] if args.rig else [])
+    client = farm.connect(args.dask or None, args.workers)
+    try:
+        where = args.dask or f"a local cluster of {args.workers} workers"
+        print(f"capture: {len(todo)} jobs on {where}", flush=True)
+        failed = farm.capture(client, worker_argv(args), todo, readable, out, args.retries, progress=_say)
+    finally:
+        cluster = client.cluster
+        client.close()
+        if cluster is not None:
+            cluster.close()
+    capture.remove_partials(out)  # what killed workers left
+    for leftover in (out / capture_scene.TMP).glob("*.exr"):
+        leftover.unlink()
+    if failed:
+        for frame, camera, error in failed:
+            print(f"capture: frame {frame} camera {camera} failed on every try: {error}", file=sys.stderr)
+        print(f"capture: {len(failed)} of {len(todo)} jobs failed; run again to retry them", file=sys.stderr)
+        return 1
+    summary = capture_scene.run_capture(context, s, rig, out, cs, shard, around=head)  # all done: manifest
+    print(
+        f"capture: {len(todo)} rendered on Dask, {summary['skipped'] - len(todo)} already there, "
+        f"{'complete' if summary['complete'] else 'incomplete'} -> {out}"
+    )
+    return 0 if summary["complete"] else 1
+
+
+def _say(line: str) -> None:
+    print(line, flush=True)
 
 
 if __name__ == "__main__":
