@@ -233,7 +233,7 @@ def run_capture(
     progress(done, total, frame, camera) is called after each job; should_stop() ends it early
     (what is written stays; a later run resumes). `around`: the HeadFrame the lights stand around
     (add_lighting; default the origin's sample head). `only`: render just these (frame, camera)
-    jobs of the shard; finish=False: no calibrations or manifest (a farm task, tools/farm.py)."""
+    jobs of the shard; finish=False: no calibrations or manifest (a farm task, tools/dask_capture.py)."""
     summary = {}
     steps = capture_steps(context, settings, rig, out, cs, shard, around, only, finish)
     try:

@@ -12,7 +12,7 @@ transforms.json; by default NeP's 12-camera preset, placed around the take's hea
 take frame --rig-frame (default: the scene's current frame; 0 for a take folder). Views whose matte
 is empty are printed and listed in the manifest. Run it again to resume a killed capture; run
 shards 0/N .. N-1/N in parallel (processes or machines) to split the work. With --dask, the jobs
-run on a Dask cluster (tools/farm.py): a new local one of --workers processes, or the scheduler at
+run on a Dask cluster (tools/dask_capture.py): a new local one of --workers processes, or the scheduler at
 ADDRESS; the take, the .blend, the rig file and OUT_DIR must be on storage every worker sees.
 """
 
@@ -149,7 +149,7 @@ def main(argv=None) -> int:
 
 
 def worker_argv(args) -> list[str]:
-    """This capture's options for a farm task (tools/farm.run_jobs adds --jobs and --no-finish)."""
+    """This capture's options for a farm task (tools/dask_capture.run_jobs adds --jobs and --no-finish)."""
     argv = [str(args.take), str(args.out), "--preset", args.preset, "--frames", args.frames]
     argv += ["--samples", str(args.samples), "--lighting", args.lighting, "--seed", str(args.seed)]
     argv += ["--colour-bits", str(args.colour_bits), "--shard", args.shard]
@@ -164,7 +164,7 @@ def worker_argv(args) -> list[str]:
 
 def _on_dask(args, context, s, rig, cs, shard, head, capture_scene) -> int:
     """Run the shard's jobs on a Dask cluster, then write the calibrations and manifest here."""
-    import farm
+    import dask_capture
 
     from headtake.core import capture
 
@@ -178,11 +178,13 @@ def _on_dask(args, context, s, rig, cs, shard, head, capture_scene) -> int:
         if not capture.job_done(capture.output_paths(out, *j, cs))
     ]
     readable = [args.blend if args.blend else args.take / "take.json"] + ([args.rig] if args.rig else [])
-    client = farm.connect(args.dask or None, args.workers)
+    client = dask_capture.connect(args.dask or None, args.workers)
     try:
         where = args.dask or f"a local cluster of {args.workers} workers"
         print(f"capture: {len(todo)} jobs on {where}", flush=True)
-        failed = farm.capture(client, worker_argv(args), todo, readable, out, args.retries, progress=_say)
+        failed = dask_capture.capture(
+            client, worker_argv(args), todo, readable, out, args.retries, progress=_say
+        )
     finally:
         cluster = client.cluster
         client.close()

@@ -1,0 +1,153 @@
+"""Captures on Dask (tools/capture.py --dask, tools/dask_capture.py): a 2-worker local cluster writes the same
+bytes as a serial capture, a worker killed mid-job costs nothing, a job failing on every try is named
+by frame and camera while the rest finishes, workers that cannot see the take are refused first,
+and the extension never imports Dask."""
+
+from __future__ import annotations
+
+import hashlib
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+distributed = pytest.importorskip("distributed")  # the headless pipeline's pin (requirements.txt)
+
+ROOT = Path(__file__).resolve().parent.parent
+TOOL = ROOT / "tools" / "capture.py"
+# 64 x 48, 4 samples, 3 cameras x 2 frames: 6 jobs, one frame task per worker.
+OPTIONS = ["--frames", "0,3", "--samples", "4", "--seed", "7", "--deterministic"]
+
+
+def run_tool(take, rig, out, *extra, **popen):
+    cmd = [sys.executable, str(TOOL), str(take), str(out), "--rig", str(rig), *OPTIONS, *extra]
+    return subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, **popen)
+
+
+def digests(folder: Path) -> dict[str, str]:
+    return {
+        p.relative_to(folder).as_posix(): hashlib.sha256(p.read_bytes()).hexdigest()
+        for p in sorted(folder.rglob("*"))
+        if p.is_file()
+    }
+
+
+@pytest.fixture(scope="module")
+def serial(tmp_path_factory):
+    """A small take, a 3-camera rig, and its serial capture (a plain tools/capture.py run)."""
+    from headtake.core.cameras import arc_rig
+    from headtake.core.rig import write_rig
+    from headtake.core.take import write_take
+    from headtake.sample_scenes.sample_take import build_sample_take
+
+    root = tmp_path_factory.mktemp("farm")
+    take, _texture, _truth = build_sample_take(vertex_count=2500, frame_count=6, texture_size=32)
+    write_take(take, root / "take")
+    write_rig(arc_rig(count=3, arc_degrees=90, distance=0.55, width=64, height=48), root / "rig.json")
+    proc = run_tool(root / "take", root / "rig.json", root / "serial")
+    out, err = proc.communicate(timeout=300)
+    assert proc.returncode == 0, err
+    return root, digests(root / "serial")
+
+
+def test_a_two_worker_dask_capture_is_byte_identical_to_a_serial_one(serial):
+    root, reference = serial
+    proc = run_tool(root / "take", root / "rig.json", root / "dask", "--dask", "--workers", "2")
+    out, err = proc.communicate(timeout=300)
+    assert proc.returncode == 0, err
+    assert "6/6 jobs" in out
+    assert "manifest.json" in reference and len(reference) > 6 * 5
+    assert digests(root / "dask") == reference  # every image, calibration and the manifest itself
+
+
+def _running_tasks(tool_pid: int) -> list:
+    """The Blender processes of farm tasks under the capture tool: (worker, task) psutil pairs."""
+    import psutil
+
+    found = []
+    for child in psutil.Process(tool_pid).children(recursive=True):
+        try:
+            if "--no-finish" in child.cmdline():
+                found.append((child.parent(), child))
+        except psutil.NoSuchProcess:
+            pass
+    return found
+
+
+def test_a_worker_killed_mid_job_costs_nothing(serial):
+    root, reference = serial
+    out_dir = root / "killed"
+    proc = run_tool(root / "take", root / "rig.json", out_dir, "--dask", "--workers", "2")
+    killed = None
+    deadline = time.monotonic() + 120
+    while killed is None and proc.poll() is None and time.monotonic() < deadline:
+        # Mid-job: a task's first camera is written, its others still rendering.
+        if any((out_dir / "images").rglob("*.png")):
+            for worker, task in _running_tasks(proc.pid):
+                os.kill(worker.pid, signal.SIGKILL)
+                killed = (worker.pid, task.cmdline())
+                break
+        time.sleep(0.02)
+    out, err = proc.communicate(timeout=300)
+    assert killed is not None, "no task was running to kill"
+    assert proc.returncode == 0, err
+    assert digests(out_dir) == reference
+    assert not list(out_dir.rglob("*.partial*"))
+    assert not (out_dir / ".capture_tmp").exists()
+
+
+def test_a_job_that_fails_on_every_try_is_named_and_the_rest_finishes(serial):
+    root, reference = serial
+    out_dir = root / "failing"
+    (out_dir / "images" / "cam01" / "00003.png").mkdir(parents=True)  # a folder where the file goes
+    proc = run_tool(root / "take", root / "rig.json", out_dir, "--dask", "--workers", "2", "--retries", "0")
+    out, err = proc.communicate(timeout=300)
+    assert proc.returncode == 1, out
+    assert "frame 3 camera cam01 failed on every try" in err
+    assert "1 of 6 jobs failed" in err
+    got = digests(out_dir)
+    expected = {k: v for k, v in reference.items() if k.count("/") == 2 and "/cam01/00003." not in k}
+    assert {k: got.get(k) for k in expected} == expected  # every other job's files, the same bytes
+    assert "manifest.json" not in got  # an incomplete capture has no manifest, as a serial one
+
+
+def test_workers_that_cannot_read_the_take_are_refused_before_any_job(tmp_path):
+    import dask_capture
+
+    out = tmp_path / "out"
+    client = dask_capture.connect(None, 1)
+    try:
+        with pytest.raises(ValueError) as caught:
+            dask_capture.capture(client, [], [(0, "cam00")], [tmp_path / "nowhere" / "take.json"], out)
+        message = str(caught.value)
+        worker = next(iter(client.scheduler_info()["workers"]))
+    finally:
+        cluster = client.cluster
+        client.close()
+        cluster.close()
+    assert f"worker {worker}" in message and f"cannot read {tmp_path / 'nowhere' / 'take.json'}" in message
+    assert list(out.iterdir()) == []  # no job started, nothing written
+
+
+def test_the_extension_never_imports_dask_when_blender_starts():
+    script = (
+        "import sys; sys.path.insert(0, {!r}); import package; ext = package.load(); import bpy; "
+        "bpy.ops.wm.read_factory_settings(use_empty=True); ext.register(); "
+        "print(sorted(m for m in sys.modules if m.split('.')[0] in ('dask', 'distributed'))); "
+        "ext.unregister()"
+    ).format(str(ROOT / "tools"))
+    done = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=120)
+    assert done.returncode == 0, done.stderr
+    assert done.stdout.strip().splitlines()[-1] == "[]"
+    # And no module of the extension's zip names Dask (tools/ is not in it).
+    offenders = [
+        p.relative_to(ROOT).as_posix()
+        for p in ROOT.rglob("*.py")
+        if p.parts[len(ROOT.parts)] not in ("tools", "tests", ".venv", ".venv-bpy")
+        and ("import dask" in p.read_text() or "import distributed" in p.read_text())
+    ]
+    assert offenders == []
