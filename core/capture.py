@@ -23,7 +23,7 @@ from __future__ import annotations
 
 import hashlib
 from dataclasses import asdict, dataclass, field
-from pathlib import Path
+from pathlib import Path, PurePosixPath
 
 import numpy as np
 
@@ -205,6 +205,47 @@ def write_manifest(
         "empty_views": [{"frame": int(f), "camera": c} for f, c in empty_views],
     }
     return atomic.write_json(root / name, doc)
+
+
+def merge_manifests(root: Path) -> Path:
+    """The shards' manifest-<i>-of-<N>.json in `root` merged into manifest.json, the very file one
+    unsharded capture of the same jobs writes. ValueError naming the file when a shard's manifest is
+    missing or its settings, versions or a file's checksum disagree with shard 0's."""
+    from .json_file import read_json
+
+    docs = {}
+    for path in sorted(root.glob("manifest-*-of-*.json")):
+        doc = read_json(path)
+        if not isinstance(doc, dict) or doc.get("format") != FORMAT:
+            raise ValueError(f"{path}: not a capture manifest ({FORMAT})")
+        docs[tuple(doc["shard"])] = (path, doc)
+    counts = sorted({n for _, n in docs})
+    if len(counts) != 1:
+        raise ValueError(f"{root}: no shard manifests" if not counts else f"{root}: shards of {counts} mixed")
+    n = counts[0]
+    absent = [f"manifest-{i}-of-{n}.json" for i in range(n) if (i, n) not in docs]
+    if absent:
+        raise ValueError(f"{root}: {', '.join(absent)} missing (that shard has not finished)")
+    first = docs[(0, n)][1]
+    files, empty = {}, set()
+    for path, doc in docs.values():
+        for key in ("format_version", "settings", "seed", "versions"):
+            if doc.get(key) != first.get(key):
+                raise ValueError(f"{path}: its {key} differ from shard 0's; not one capture")
+        for rel, digest in doc["files"].items():
+            if files.setdefault(rel, digest) != digest:
+                raise ValueError(f"{path}: {rel} has another checksum in another shard")
+        empty |= {(int(v["frame"]), v["camera"]) for v in doc["empty_views"]}
+    cameras = [c["name"] for c in read_json(root / "rig.json")["cameras"]]
+    frames = first["settings"]["frames"]
+    order = {job: k for k, job in enumerate((f, c) for f in frames for c in cameras)}  # capture order
+    doc = {
+        **first,
+        "shard": [0, 1],
+        "files": dict(sorted(files.items(), key=lambda kv: PurePosixPath(kv[0]))),
+        "empty_views": [{"frame": f, "camera": c} for f, c in sorted(empty, key=lambda j: order.get(j, -1))],
+    }
+    return atomic.write_json(root / "manifest.json", doc)
 
 
 def job_seed(seed: int, frame: int, camera: str) -> int:

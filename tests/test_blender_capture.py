@@ -246,6 +246,10 @@ def test_killed_capture_resumes_byte_identical_and_shards_split_the_work(capture
 
     assert not images(ma) & images(mb)
     assert digests(shards) == digests(full)
+    # The shards' manifests merge into the very manifest.json the unsharded capture wrote.
+    core_capture = importlib.import_module(f"{ext.__name__}.core.capture")
+    core_capture.merge_manifests(shards)
+    assert (shards / "manifest.json").read_bytes() == (full / "manifest.json").read_bytes()
 
 
 def test_rig_export_and_import_round_trip(blender, ext, tmp_path):

@@ -1,0 +1,38 @@
+"""Merge a sharded capture's manifests (manifest-<i>-of-<N>.json) into one manifest.json.
+
+    .venv/bin/python tools/merge_manifests.py CAPTURE_DIR
+
+The result is the manifest one unsharded capture of the same jobs writes, byte for byte; a missing
+shard or shards that disagree (settings, versions, a file's checksum) are named and nothing is written.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("capture", type=Path)
+    args = parser.parse_args(argv)
+    import package
+
+    package.load()
+    from headtake.core import capture
+    from headtake.core.errors import TakeError
+
+    try:
+        path = capture.merge_manifests(args.capture)
+    except (TakeError, ValueError, OSError, KeyError) as exc:
+        print(f"merge_manifests: {exc}", file=sys.stderr)
+        return 1
+    print(f"merge_manifests: -> {path}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
