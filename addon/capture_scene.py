@@ -215,6 +215,17 @@ def add_lighting(scene, preset: str, seed: int, frame: int, created: list, aroun
         raise ValueError(f"lighting preset {preset!r} is not one of STUDIO, ENVIRONMENT, RANDOM, ALBEDO")
 
 
+def include_parts(settings, cs: capture.CaptureSettings) -> None:
+    """Add the part index output when the take's head has parts, as every capture of it writes."""
+    head = settings.head
+    if (
+        head.data.get("headtake_parts")
+        and PART_ATTRIBUTE in head.data.attributes
+        and "parts" not in cs.outputs
+    ):
+        cs.outputs = tuple(cs.outputs) + ("parts",)
+
+
 def run_capture(
     context,
     settings,
@@ -318,9 +329,7 @@ def capture_steps(
             warp.show_render = warp.show_viewport = False
         if cs.lighting == "ALBEDO" and original_material is not None:
             head.data.materials[0] = rig_objects.flat_material(original_material)
-        part_names = head.data.get("headtake_parts")
-        if part_names and PART_ATTRIBUTE in head.data.attributes and "parts" not in cs.outputs:
-            cs.outputs = tuple(cs.outputs) + ("parts",)
+        include_parts(settings, cs)
         if "parts" in cs.outputs:
             part_undo = add_part_output(scene, head)
         lit_frame = None

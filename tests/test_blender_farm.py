@@ -1,6 +1,6 @@
 """Captures on Dask (tools/capture.py --dask, tools/dask_capture.py): a 2-worker local cluster writes the same
 bytes as a serial capture, a worker killed mid-job costs nothing, a job failing on every try is named
-by frame and camera while the rest finishes, workers that cannot see the take are refused first,
+by frame and camera while the rest finishes (and --missing lists it), workers that cannot see the take are refused first,
 and the extension never imports Dask."""
 
 from __future__ import annotations
@@ -113,6 +113,12 @@ def test_a_job_that_fails_on_every_try_is_named_and_the_rest_finishes(serial):
     expected = {k: v for k, v in reference.items() if k.count("/") == 2 and "/cam01/00003." not in k}
     assert {k: got.get(k) for k in expected} == expected  # every other job's files, the same bytes
     assert "manifest.json" not in got  # an incomplete capture has no manifest, as a serial one
+    listing = run_tool(root / "take", root / "rig.json", out_dir, "--missing")
+    out, err = listing.communicate(timeout=300)
+    assert listing.returncode == 0, err
+    assert [line for line in out.splitlines() if line.startswith("missing:")] == [
+        "missing: frame 3 camera cam01"
+    ]
 
 
 def test_workers_that_cannot_read_the_take_are_refused_before_any_job(tmp_path):

@@ -4,7 +4,7 @@
         [--blend FILE] [--frames all|start:stop:step|a,b,c] [--samples 16] [--denoise]
         [--lighting STUDIO|ENVIRONMENT|RANDOM|ALBEDO] [--seed 0] [--colour-bits 8|16] [--colour-exr]
         [--original] [--shard i/N] [--deterministic] [--rig-frame N]
-        [--dask [ADDRESS]] [--workers N] [--retries N]
+        [--dask [ADDRESS]] [--workers N] [--retries N] [--missing]
 
 TAKE_DIR is a take folder (take.json); with --blend, a .blend holding an imported (and maybe edited)
 take is opened instead. The rig is a rig.json, an OpenCV calibration (cameras.yaml) or a
@@ -52,6 +52,9 @@ def main(argv=None) -> int:
     )
     parser.add_argument("--workers", type=int, default=os.cpu_count() or 1, help="local cluster size")
     parser.add_argument("--retries", type=int, default=2, help="Dask: tries after a task's first failure")
+    parser.add_argument(
+        "--missing", action="store_true", help="list the jobs whose files are absent; render none"
+    )
     parser.add_argument("--jobs", help=argparse.SUPPRESS)  # a farm task's [[frame, camera], ...]
     parser.add_argument("--no-finish", action="store_true", help=argparse.SUPPRESS)  # farm task: no manifest
     args = parser.parse_args(argv)
@@ -109,6 +112,9 @@ def main(argv=None) -> int:
         )
         shard = capture.parse_shard(args.shard)
         started = time.perf_counter()
+        capture_scene.include_parts(s, cs)  # so a job missing only its part mask counts as missing
+        if args.missing:
+            return _list_missing(args.out, rig, cs, shard)
         if args.dask is not None:
             return _on_dask(args, bpy.context, s, rig, cs, shard, head, capture_scene)
 
@@ -145,6 +151,19 @@ def main(argv=None) -> int:
         f"{'complete' if summary['complete'] else 'incomplete'}, {summary['seconds']:.1f} s -> {args.out}"
         + (f" ({len(summary['empty_views'])} views empty)" if warning else "")
     )
+    return 0
+
+
+def _list_missing(out: Path, rig: dict, cs, shard) -> int:
+    """Print the shard's jobs with a file absent, one a line; a plain rerun renders just those."""
+    from headtake.core import capture
+
+    names = [c["name"] for c in rig["cameras"]]
+    todo = capture.jobs(cs.frames, names, shard)
+    missing = [j for j in todo if not capture.job_done(capture.output_paths(out, *j, cs))]
+    for frame, camera in missing:
+        print(f"missing: frame {frame} camera {camera}")
+    print(f"capture: {len(missing)} of {len(todo)} jobs missing in {out}")
     return 0
 
 
