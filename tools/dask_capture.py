@@ -13,6 +13,7 @@ Dask (`dask[distributed]`) is a headless dependency: the extension never imports
 
 from __future__ import annotations
 
+import heapq
 import json
 import os
 import signal
@@ -20,6 +21,7 @@ import socket
 import subprocess
 import sys
 import tempfile
+import time
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -36,8 +38,10 @@ def _die_with_parent() -> None:
         pass  # not Linux: the orphan finishes its frame, writing the same bytes atomically
 
 
-def run_jobs(tool_argv: list[str], jobs: list[list]) -> list[list]:
-    """On a worker: render `jobs` [[frame, camera], ...] in one Blender process; returns them."""
+def run_jobs(tool_argv: list[str], jobs: list[list]) -> tuple[list[list], float]:
+    """On a worker: render `jobs` [[frame, camera], ...] in one Blender process; returns them and
+    the task's wall seconds (Blender's start included)."""
+    started = time.perf_counter()
     cmd = [sys.executable, str(CAPTURE_TOOL), *tool_argv, "--jobs", json.dumps(jobs), "--no-finish"]
     proc = subprocess.run(
         cmd,
@@ -48,7 +52,7 @@ def run_jobs(tool_argv: list[str], jobs: list[list]) -> list[list]:
     if proc.returncode != 0:
         tail = (proc.stderr or proc.stdout).strip().splitlines()[-3:]
         raise RuntimeError(f"on {socket.gethostname()}: exit {proc.returncode}: {' | '.join(tail)}")
-    return jobs
+    return jobs, time.perf_counter() - started
 
 
 def check_worker(readable: list[str], out: str) -> list[str]:
@@ -113,9 +117,9 @@ def capture(
     for future in pending:
         batch = by_frame.get(int(future.key.rsplit("-", 1)[1])) if "frame" in future.key else None
         if future.status == "finished":
-            finished = future.result()
+            finished, seconds = future.result()
             done += len(finished)
-            progress(f"capture: {done}/{total} jobs ({future.key} done)")
+            progress(f"capture: {done}/{total} jobs ({future.key} done in {seconds:.2f} s)")
         elif batch is not None and len(batch) > 1:  # a frame failed: retry its cameras one by one
             progress(f"capture: {future.key} failed ({future.exception()}); its cameras one by one")
             for frame, camera in batch:
@@ -133,3 +137,17 @@ def _job_of(key: str) -> tuple[int, str]:
     """'capture-job-00003-cam_04' -> (3, 'cam_04')."""
     _, _, frame, camera = key.split("-", 3)
     return int(frame), camera
+
+
+def simulate_makespan(task_seconds: list[float], tasks: int, workers: int, dispatch_seconds: float) -> float:
+    """Wall seconds for `tasks` tasks on `workers` workers, each task taking the measured durations
+    in turn, the scheduler handing out one task per `dispatch_seconds` (its measured per-task cost,
+    serial in one scheduler): list scheduling onto the earliest free worker."""
+    free = [0.0] * workers  # when each worker is next free (a heap)
+    end = 0.0
+    for k in range(tasks):
+        start = max(heapq.heappop(free), (k + 1) * dispatch_seconds)
+        finish = start + task_seconds[k % len(task_seconds)]
+        heapq.heappush(free, finish)
+        end = max(end, finish)
+    return end

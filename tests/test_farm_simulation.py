@@ -1,0 +1,21 @@
+"""The makespan simulation behind benchmarks/dask_capture.py (tools/dask_capture.simulate_makespan),
+against schedules worked out by hand."""
+
+from __future__ import annotations
+
+import dask_capture
+
+
+def test_equal_tasks_fill_the_workers_in_rounds():
+    # 10 tasks of 2 s on 4 workers: rounds of 4, 4, 2 -> 6 s; dispatch free.
+    assert dask_capture.simulate_makespan([2.0], 10, 4, 0.0) == 6.0
+
+
+def test_the_scheduler_dispatch_bounds_many_workers():
+    # 1,000 workers, 1,000 tasks of 1 s, one dispatch per 0.01 s: the last starts at 10 s.
+    assert abs(dask_capture.simulate_makespan([1.0], 1000, 1000, 0.01) - 11.0) < 1e-9
+
+
+def test_a_long_task_goes_beside_the_short_ones():
+    # Durations 5, 1, 1, 1, 1, 1 on 2 workers: one runs the 5 s task, the other the five 1 s ones.
+    assert dask_capture.simulate_makespan([5.0, 1.0, 1.0, 1.0, 1.0, 1.0], 6, 2, 0.0) == 5.0
