@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import hashlib
 import os
+import re
 import signal
 import subprocess
 import sys
@@ -149,11 +150,12 @@ def test_the_extension_never_imports_dask_when_blender_starts():
     done = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=120)
     assert done.returncode == 0, done.stderr
     assert done.stdout.strip().splitlines()[-1] == "[]"
-    # And no module of the extension's zip names Dask (tools/ is not in it).
+    # And no module of the extension's zip imports Dask (blender_manifest.toml leaves these out).
+    importing = re.compile(r"^\s*(import|from)\s+(dask|distributed)\b", re.M)
+    outside = ("tools", "tests", "benchmarks", ".venv", ".venv-bpy")
     offenders = [
         p.relative_to(ROOT).as_posix()
         for p in ROOT.rglob("*.py")
-        if p.parts[len(ROOT.parts)] not in ("tools", "tests", ".venv", ".venv-bpy")
-        and ("import dask" in p.read_text() or "import distributed" in p.read_text())
+        if p.relative_to(ROOT).parts[0] not in outside and importing.search(p.read_text())
     ]
     assert offenders == []
