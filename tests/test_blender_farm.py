@@ -16,7 +16,12 @@ from pathlib import Path
 
 import pytest
 
-distributed = pytest.importorskip("distributed")  # the headless pipeline's pin (requirements.txt)
+
+def needs_dask():
+    """Skip where dask[distributed] (requirements.txt, headless only) is not installed; the tests
+    are still collected, so the suite's slow list stays true."""
+    pytest.importorskip("distributed", reason="dask[distributed] from requirements.txt is not installed")
+
 
 ROOT = Path(__file__).resolve().parent.parent
 TOOL = ROOT / "tools" / "capture.py"
@@ -40,6 +45,7 @@ def digests(folder: Path) -> dict[str, str]:
 @pytest.fixture(scope="module")
 def serial(tmp_path_factory):
     """A small take, a 3-camera rig, and its serial capture (a plain tools/capture.py run)."""
+    needs_dask()
     from headtake.core.cameras import arc_rig
     from headtake.core.rig import write_rig
     from headtake.core.take import write_take
@@ -123,6 +129,7 @@ def test_a_job_that_fails_on_every_try_is_named_and_the_rest_finishes(serial):
 
 
 def test_workers_that_cannot_read_the_take_are_refused_before_any_job(tmp_path):
+    needs_dask()
     import dask_capture
 
     out = tmp_path / "out"
