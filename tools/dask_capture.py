@@ -115,7 +115,11 @@ def capture(
     total, done, failed = len(jobs), 0, []
     pending = as_completed(futures)
     for future in pending:
-        batch = by_frame.get(int(future.key.rsplit("-", 1)[1])) if "frame" in future.key else None
+        batch = (
+            by_frame.get(int(future.key.rsplit("-", 1)[1]))
+            if future.key.startswith("capture-frame-")
+            else None
+        )
         if future.status == "finished":
             finished, seconds = future.result()
             done += len(finished)
