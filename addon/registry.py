@@ -8,6 +8,7 @@ from ..operators import (
     capture_ops,
     control_point_ops,
     edit_ops,
+    export_ops,
     import_multiface,
     import_take,
     make_take_ops,
@@ -24,6 +25,7 @@ classes = (
     *import_multiface.classes,
     *make_take_ops.classes,
     *edit_ops.classes,
+    *export_ops.classes,
     *pose_ops.classes,
     *control_point_ops.classes,
     *texture_ops.classes,
@@ -43,9 +45,11 @@ def register():
     bpy.types.TOPBAR_MT_file_import.append(import_multiface.menu_import)
     bpy.types.TOPBAR_MT_file_import.append(make_take_ops.menu_import)
     bpy.types.VIEW3D_MT_object.append(make_take_ops.menu_object)
+    bpy.types.TOPBAR_MT_file_export.append(export_ops.menu_export)
 
 
 def unregister():
+    bpy.types.TOPBAR_MT_file_export.remove(export_ops.menu_export)
     bpy.types.VIEW3D_MT_object.remove(make_take_ops.menu_object)
     bpy.types.TOPBAR_MT_file_import.remove(make_take_ops.menu_import)
     bpy.types.TOPBAR_MT_file_import.remove(import_multiface.menu_import)

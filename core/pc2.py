@@ -17,6 +17,12 @@ SIGNATURE = b"POINTCACHE2\0"
 _HEADER = struct.Struct("<12siiffi")
 
 
+def pc2_header(points: int, frames: int) -> bytes:
+    """The header of a PC2 file of `frames` samples of `points` points (start 0, rate 1); the
+    samples follow, each points x 3 float32 little-endian, so a writer can stream them."""
+    return _HEADER.pack(SIGNATURE, 1, points, 0.0, 1.0, frames)
+
+
 def write_pc2(path: str | Path, vertices: np.ndarray, chunk_frames: int = 64) -> None:
     """Write vertices (T, N, 3) float, metres, to `path` atomically (temporary file, then rename).
 
@@ -24,7 +30,7 @@ def write_pc2(path: str | Path, vertices: np.ndarray, chunk_frames: int = 64) ->
     """
     frames, points, _ = vertices.shape
     with atomic.open_for_write(path) as f:
-        f.write(_HEADER.pack(SIGNATURE, 1, points, 0.0, 1.0, frames))
+        f.write(pc2_header(points, frames))
         for start in range(0, frames, chunk_frames):
             block = np.ascontiguousarray(vertices[start : start + chunk_frames], dtype="<f4")
             f.write(block.tobytes())

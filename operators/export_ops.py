@@ -1,0 +1,75 @@
+"""Export Head Take: the edited take, every frame as the head's modifiers show it, as Alembic, USD,
+OBJ or PLY frames, or a PC2 / MDD point cache (addon/take_export.py)."""
+
+from __future__ import annotations
+
+import time
+from pathlib import Path
+
+import bpy
+from bpy.props import BoolProperty, EnumProperty, IntProperty, StringProperty
+
+from ._run import Work
+
+
+def _take(context):
+    from ..addon.properties import take_collection_of
+
+    return take_collection_of(context.active_object)
+
+
+def _formats(self, context):
+    from ..addon.take_export import FORMATS
+
+    return FORMATS
+
+
+class HEADTAKE_OT_export_take(Work, bpy.types.Operator):
+    """Export the take as its head shows it on every frame (edits and moved control points included): Alembic, USD, OBJ or PLY frames, PC2 or MDD"""
+
+    bl_idname = "headtake.export_take"
+    bl_label = "Export Head Take"
+    bl_options = {"REGISTER"}  # writes files only: the scene is left as it was
+
+    filepath: StringProperty(
+        name="Path",
+        subtype="FILE_PATH",
+        description="The .abc or .usdc file; for frames and point caches, a new folder",
+    )
+    format: EnumProperty(name="Format", items=_formats)
+    use_take_range: BoolProperty(name="Whole Take", default=True)
+    frame_start: IntProperty(name="Start", default=1, description="First scene frame exported")
+    frame_end: IntProperty(name="End", default=250, description="Last scene frame exported")
+
+    stepped = browse = True
+    cancelled_report = "Export cancelled: nothing was written"
+
+    @classmethod
+    def poll(cls, context):
+        coll = _take(context)
+        if coll is None:
+            cls.poll_message_set("Select a take's head or one of its control points")
+            return False
+        return True
+
+    def work(self, context):
+        from ..addon import take_export
+
+        coll = _take(context)
+        if not self.filepath:
+            raise ValueError("choose where to export")
+        start, end = (None, None) if self.use_take_range else (self.frame_start, self.frame_end)
+        started = time.perf_counter()
+        report = yield from take_export.export_steps(
+            context, coll, Path(bpy.path.abspath(self.filepath)), self.format, start, end
+        )
+        return f"{report} in {time.perf_counter() - started:.1f} s"
+
+
+def menu_export(self, context):
+    self.layout.operator(
+        HEADTAKE_OT_export_take.bl_idname, text="Head Take (.abc, .usd, OBJ/PLY frames, PC2)"
+    )
+
+
+classes = (HEADTAKE_OT_export_take,)

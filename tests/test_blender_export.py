@@ -1,0 +1,199 @@
+"""Export Head Take: a take of quads, triangles and a hexagon, edited (one propagated edit, one
+control point moved and left live), exported as Alembic, USD, OBJ and PLY frames and PC2 / MDD
+caches, and read back by Blender's own importers (and by Mesh Cache modifiers for the caches):
+every frame equals what the head's modifiers show within 1e-6 m, polygons and UVs identical."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from test_blender_import import import_take
+from test_blender_polygons import polygon_rings
+from test_blender_warp import cp_object, take_settings
+
+from headtake.core.take import write_take
+
+TOLERANCE = 1e-6  # metres
+
+
+@pytest.fixture
+def edited(blender, tmp_path):
+    """The quad take imported, an edit propagated on its frame 1, another point moved live."""
+    from quad_takes import quad_take
+
+    bpy = blender
+    take = quad_take(frames=5)
+    write_take(take, tmp_path / "take")
+    assert import_take(bpy, tmp_path / "take") == {"FINISHED"}
+    s = take_settings(bpy)
+    bpy.context.scene.frame_set(s.first_frame + 1)
+    cp_object(s, "middle").location = (0.0, -0.006, 0.002)
+    assert bpy.ops.headtake.propagate_edit(name="push") == {"FINISHED"}
+    cp_object(s, "left").location = (0.004, 0.0, -0.003)  # a live offset, not propagated
+    return bpy, s, take
+
+
+def shown_frames(bpy, s):
+    """What the head's modifiers show on every frame, world space (T, N, 3) float64, read vertex by
+    vertex (not through foreach_get, which the exporter uses)."""
+    depsgraph = bpy.context.evaluated_depsgraph_get()
+    out = []
+    for t in range(s.frame_count):
+        bpy.context.scene.frame_set(s.first_frame + t)
+        ev = s.head.evaluated_get(depsgraph)
+        out.append([tuple(ev.matrix_world @ v.co) for v in ev.data.vertices])
+    return np.array(out)
+
+
+def mesh_rings_and_uvs(mesh):
+    corners = [loop.vertex_index for loop in mesh.loops]
+    sizes = [p.loop_total for p in mesh.polygons]
+    uv = mesh.uv_layers.active
+    uvs = None if uv is None else np.array([tuple(d.uv) for d in uv.data], np.float32)
+    return polygon_rings(np.array(corners), np.array(sizes)), uvs
+
+
+def imported_objects(bpy, importer, **options):
+    """The mesh objects that Blender's `importer` (an operator) makes from `options`."""
+    before = set(bpy.data.objects)
+    assert importer(**options) == {"FINISHED"}
+    return [o for o in bpy.data.objects if o not in before and o.type == "MESH"]
+
+
+def assert_frames_equal(bpy, s, obj, reference, frames=None):
+    depsgraph = bpy.context.evaluated_depsgraph_get()
+    for t in frames if frames is not None else range(len(reference)):
+        bpy.context.scene.frame_set(s.first_frame + t)
+        ev = obj.evaluated_get(depsgraph)
+        got = np.array([tuple(ev.matrix_world @ v.co) for v in ev.data.vertices])
+        assert got.shape == reference[t].shape, f"frame {t}"
+        assert np.abs(got - reference[t]).max() < TOLERANCE, (
+            f"frame {t}: {np.abs(got - reference[t]).max()} m"
+        )
+
+
+@pytest.mark.parametrize("fmt", ["ABC", "USD"])
+def test_alembic_and_usd_come_back_as_the_modifier_shows_every_frame(edited, tmp_path, fmt):
+    bpy, s, take = edited
+    reference = shown_frames(bpy, s)
+    assert np.abs(reference - take.vertices).max() > 1e-3, "the edits move the head"
+    rings, uvs = mesh_rings_and_uvs(s.head.data)
+    scene = bpy.context.scene
+    kept = (scene.frame_current, scene.frame_start, scene.frame_end, s.head.select_get())
+    path = tmp_path / ("head.abc" if fmt == "ABC" else "head.usdc")
+    assert bpy.ops.headtake.export_take(filepath=str(path), format=fmt) == {"FINISHED"}
+    assert (scene.frame_current, scene.frame_start, scene.frame_end, s.head.select_get()) == kept
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["head.abc" if fmt == "ABC" else "head.usdc", "take"]
+    if fmt == "ABC":
+        new = imported_objects(bpy, bpy.ops.wm.alembic_import, filepath=str(path), set_frame_range=False)
+    else:
+        new = imported_objects(bpy, bpy.ops.wm.usd_import, filepath=str(path), set_frame_range=False)
+    assert len(new) == 1
+    assert_frames_equal(bpy, s, new[0], reference)
+    got_rings, got_uvs = mesh_rings_and_uvs(new[0].data)
+    assert got_rings == rings
+    assert got_uvs is not None and np.array_equal(got_uvs, uvs)
+
+
+def test_obj_frames_come_back_as_the_modifier_shows_them(edited, tmp_path):
+    bpy, s, take = edited
+    reference = shown_frames(bpy, s)
+    rings, uvs = mesh_rings_and_uvs(s.head.data)
+    out = tmp_path / "frames"
+    assert bpy.ops.headtake.export_take(
+        filepath=str(out), format="OBJ", use_take_range=False, frame_start=2, frame_end=4
+    ) == {"FINISHED"}
+    names = sorted(p.name for p in out.iterdir())
+    assert names == ["quads.mtl", "quads_0002.obj", "quads_0003.obj", "quads_0004.obj"]
+    for frame in (2, 3, 4):
+        new = imported_objects(
+            bpy,
+            bpy.ops.wm.obj_import,
+            filepath=str(out / f"quads_{frame:04d}.obj"),
+            forward_axis="Y",
+            up_axis="Z",
+            validate_meshes=False,
+        )
+        assert len(new) == 1
+        obj = new[0]
+        got = np.array([tuple(obj.matrix_world @ v.co) for v in obj.data.vertices])
+        assert np.abs(got - reference[frame - 1]).max() < TOLERANCE, f"frame {frame}"
+        got_rings, got_uvs = mesh_rings_and_uvs(obj.data)
+        assert got_rings == rings and np.array_equal(got_uvs, uvs), f"frame {frame}"
+
+
+def test_ply_frames_and_point_caches_come_back_as_the_modifier_shows_them(edited, tmp_path):
+    bpy, s, take = edited
+    reference = shown_frames(bpy, s)
+    rings, _uvs = mesh_rings_and_uvs(s.head.data)
+    assert bpy.ops.headtake.export_take(filepath=str(tmp_path / "ply"), format="PLY") == {"FINISHED"}
+    for t in (0, take.frame_count - 1):
+        new = imported_objects(
+            bpy,
+            bpy.ops.wm.ply_import,
+            filepath=str(tmp_path / "ply" / f"quads_{t + 1:04d}.ply"),
+            forward_axis="Y",
+            up_axis="Z",
+        )
+        obj = new[0]
+        got = np.array([tuple(obj.matrix_world @ v.co) for v in obj.data.vertices])
+        assert np.abs(got - reference[t]).max() < TOLERANCE, f"frame {t}"
+        assert mesh_rings_and_uvs(obj.data)[0] == rings
+    for fmt in ("PC2", "MDD"):
+        out = tmp_path / fmt.lower()
+        bpy.context.view_layer.objects.active = s.head  # the importers made their object active
+        assert bpy.ops.headtake.export_take(filepath=str(out), format=fmt) == {"FINISHED"}
+        assert sorted(p.name for p in out.iterdir()) == sorted(
+            ["quads.mtl", "quads.obj", f"quads.{fmt.lower()}"]
+        )
+        rest = imported_objects(
+            bpy,
+            bpy.ops.wm.obj_import,
+            filepath=str(out / "quads.obj"),
+            forward_axis="Y",
+            up_axis="Z",
+            validate_meshes=False,
+        )[0]
+        assert mesh_rings_and_uvs(rest.data)[0] == rings
+        mod = rest.modifiers.new("cache", "MESH_CACHE")
+        mod.cache_format = fmt
+        mod.filepath = str(out / f"quads.{fmt.lower()}")
+        mod.forward_axis, mod.up_axis = "POS_Y", "POS_Z"
+        if fmt == "PC2":
+            mod.frame_start = s.first_frame
+        else:
+            mod.time_mode, mod.frame_start = "FRAME", s.first_frame
+        assert_frames_equal(bpy, s, rest, reference)
+
+
+def test_an_export_stopped_half_way_writes_nothing_and_bad_input_is_refused(edited, ext, tmp_path):
+    bpy, s, take = edited
+    from test_blender_texture import files_of
+
+    coll = next(c for c in bpy.data.collections if c.headtake.is_take)
+    scene = bpy.context.scene
+    kept = (scene.frame_current, [o.name for o in bpy.context.selected_objects])
+    files = files_of(tmp_path)
+    steps = ext.addon.take_export.export_steps(bpy.context, coll, tmp_path / "frames", "OBJ")
+    fractions = [next(steps) for _ in range(3)]
+    assert [f for f, _ in fractions] == sorted(f for f, _ in fractions) and 0 < fractions[-1][0] < 1
+    steps.close()
+    assert files_of(tmp_path) == files
+    assert (scene.frame_current, [o.name for o in bpy.context.selected_objects]) == kept
+    for options, words in (
+        (
+            {
+                "filepath": str(tmp_path / "x.abc"),
+                "format": "ABC",
+                "use_take_range": False,
+                "frame_start": 3,
+                "frame_end": 99,
+            },
+            "outside the take",
+        ),
+        ({"filepath": str(tmp_path / "take"), "format": "OBJ"}, "new or empty folder"),
+        ({"filepath": str(tmp_path / "nowhere" / "x.abc"), "format": "ABC"}, "no such folder"),
+    ):
+        with pytest.raises(RuntimeError, match=words):
+            bpy.ops.headtake.export_take(**options)
+        assert files_of(tmp_path) == files
