@@ -40,6 +40,7 @@ SLOW_TESTS = {
     "test_core_depth_of_non_planar_quads_matches_cycles",
     "test_placed_points_land_within_2_mm_on_average_from_five_landmarks",
     "test_estimated_landmarks_place_the_points_as_well",
+    "test_headless_tool_exports_a_saved_blend_and_a_take_folder",
 }
 
 

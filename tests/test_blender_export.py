@@ -197,3 +197,45 @@ def test_an_export_stopped_half_way_writes_nothing_and_bad_input_is_refused(edit
         with pytest.raises(RuntimeError, match=words):
             bpy.ops.headtake.export_take(**options)
         assert files_of(tmp_path) == files
+
+
+def obj_positions(path):
+    """The `v` lines of an OBJ file (N, 3) float64, read as text (not by the writer's code)."""
+    rows = [line.split()[1:4] for line in path.read_text().splitlines() if line.startswith("v ")]
+    return np.array(rows, np.float64)
+
+
+def test_headless_tool_exports_a_saved_blend_and_a_take_folder(edited, tmp_path):
+    import subprocess
+    import sys
+
+    from conftest import ROOT
+
+    bpy, s, take = edited
+    reference = shown_frames(bpy, s)
+    blend = tmp_path / "edited.blend"
+    bpy.ops.wm.save_as_mainfile(filepath=str(blend))
+
+    def tool(*args):
+        return subprocess.run(
+            [sys.executable, str(ROOT / "tools" / "export_take.py"), *map(str, args)],
+            capture_output=True,
+            text=True,
+            timeout=300,
+        )
+
+    done = tool(blend, tmp_path / "frames", "--format", "obj", "--frames", "2:3")
+    assert done.returncode == 0, done.stderr
+    for frame in (2, 3):
+        got = obj_positions(tmp_path / "frames" / f"quads_{frame:04d}.obj")
+        assert np.abs(got - reference[frame - 1]).max() < TOLERANCE, f"frame {frame}"
+    done = tool(tmp_path / "take", tmp_path / "plain", "--format", "OBJ")
+    assert done.returncode == 0, done.stderr
+    for t in range(take.frame_count):  # a take folder is exported as it is, unedited
+        got = obj_positions(tmp_path / "plain" / f"quads_{t + 1:04d}.obj")
+        assert np.abs(got - take.vertices[t]).max() < TOLERANCE, f"frame {t}"
+    refused = tool(blend, tmp_path / "late.abc", "--format", "abc", "--frames", "4:9")
+    assert refused.returncode == 1 and "reach outside the take (scene frames 1 to 5)" in refused.stderr
+    assert not (tmp_path / "late.abc").exists()
+    missing = tool(tmp_path / "nothing", tmp_path / "x.abc", "--format", "abc")
+    assert missing.returncode == 2 and "no take.json" in missing.stderr
