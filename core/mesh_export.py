@@ -15,11 +15,6 @@ import numpy as np
 MDD_TIME = ">f4"
 
 
-def polygon_rings(corners: np.ndarray, sizes: np.ndarray) -> list[np.ndarray]:
-    """Each polygon's corners (a slice of `corners` (C,) int, sizes (P,) int)."""
-    return np.split(np.asarray(corners), np.cumsum(sizes)[:-1])
-
-
 class MeshFrames:
     """One topology written as OBJ or PLY frames.
 
@@ -44,7 +39,7 @@ class MeshFrames:
         self._v_format = b"v %.9g %.9g %.9g\n" * self.vertex_count
         self._obj_head = self._obj_header()
         self._obj_tail = self._obj_faces()
-        self._ply_tail = self._ply_faces()
+        self._ply_tail = None  # made on the first PLY frame
 
     # ------------------------------------------------------------------ OBJ
     def _obj_header(self) -> bytes:
@@ -55,17 +50,23 @@ class MeshFrames:
 
     def _obj_faces(self) -> bytes:
         parts = []
-        v = (self.corners + 1).astype(str)
+        c = len(self.corners)
+        ends = np.cumsum(self.sizes) - 1
+        sep = np.full(c, " ", object)
+        sep[ends] = "\nf "  # each polygon's last corner closes its line and opens the next
         if self.corner_uvs is not None:
-            unique, index = np.unique(self.corner_uvs, axis=0, return_inverse=True)
+            unique, index = unique_uvs(self.corner_uvs)
             parts.append(b"vt %.9g %.9g\n" * len(unique) % tuple(unique.astype(np.float64).ravel()))
-            refs = np.char.add(np.char.add(v, "/"), (index.reshape(-1) + 1).astype(str))
+            fields = np.empty((c, 3), object)
+            fields[:, 0], fields[:, 1], fields[:, 2] = self.corners + 1, index + 1, sep
+            text = "%d/%d%s" * c % tuple(fields.ravel())
         else:
-            refs = v
+            fields = np.empty((c, 2), object)
+            fields[:, 0], fields[:, 1] = self.corners + 1, sep
+            text = "%d%s" * c % tuple(fields.ravel())
         if self.material:
             parts.append(f"usemtl {self.material}\n".encode())
-        lines = ["f " + " ".join(ring) for ring in polygon_rings(refs, self.sizes)]
-        parts.append(("\n".join(lines) + "\n").encode())
+        parts.append(("f " + text[: -len("f ")]).encode())
         return b"".join(parts)
 
     def obj_bytes(self, positions: np.ndarray) -> bytes:
@@ -77,16 +78,23 @@ class MeshFrames:
     def _ply_faces(self) -> bytes:
         """Binary little-endian face records: uchar count, int32 vertices, and with UVs MeshLab's
         per-corner `texcoord` (uchar 2k, float32 u v ...)."""
-        out = bytearray()
-        rings = polygon_rings(self.corners.astype("<i4"), self.sizes)
-        uv_rings = (
-            None if self.corner_uvs is None else polygon_rings(self.corner_uvs.astype("<f4"), self.sizes)
-        )
-        for p, ring in enumerate(rings):
-            out += struct.pack("<B", len(ring)) + ring.tobytes()
-            if uv_rings is not None:
-                out += struct.pack("<B", 2 * len(ring)) + uv_rings[p].tobytes()
-        return bytes(out)
+        uv = self.corner_uvs is not None
+        sizes = self.sizes
+        record = 1 + 4 * sizes + (1 + 8 * sizes if uv else 0)  # bytes of each polygon
+        start = np.concatenate([[0], np.cumsum(record)[:-1]])
+        out = np.zeros(int(record.sum()), np.uint8)
+        out[start] = sizes
+        first_corner = np.concatenate([[0], np.cumsum(sizes)[:-1]])
+        owner = np.repeat(np.arange(len(sizes)), sizes)
+        j = np.arange(len(self.corners)) - first_corner[owner]  # corner's place in its polygon
+        at = start[owner] + 1 + 4 * j
+        out[at[:, None] + np.arange(4)] = self.corners.astype("<i4").view(np.uint8).reshape(-1, 4)
+        if uv:
+            uv_start = start + 1 + 4 * sizes
+            out[uv_start] = 2 * sizes
+            at = uv_start[owner] + 1 + 8 * j
+            out[at[:, None] + np.arange(8)] = self.corner_uvs.astype("<f4").view(np.uint8).reshape(-1, 8)
+        return out.tobytes()
 
     def ply_header(self) -> bytes:
         lines = [
@@ -106,7 +114,17 @@ class MeshFrames:
 
     def ply_bytes(self, positions: np.ndarray) -> bytes:
         """One frame, positions (N, 3) float32 metres, as a binary PLY file's bytes."""
+        if self._ply_tail is None:
+            self._ply_tail = self._ply_faces()
         return self.ply_header() + np.ascontiguousarray(positions, "<f4").tobytes() + self._ply_tail
+
+
+def unique_uvs(corner_uvs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The distinct UVs (U, 2) float32 of (C, 2) float32 corner UVs, and each corner's (C,) int64
+    index into them; compared by their bits, one 64-bit key a UV (far faster than rows)."""
+    uv = np.ascontiguousarray(corner_uvs, np.float32)
+    keys, index = np.unique(uv.view(np.uint64).reshape(-1), return_inverse=True)
+    return keys.view(np.float32).reshape(-1, 2), index.reshape(-1)
 
 
 def obj_material(name: str, texture_file: str | None) -> bytes:
