@@ -239,3 +239,26 @@ def test_headless_tool_exports_a_saved_blend_and_a_take_folder(edited, tmp_path)
     assert not (tmp_path / "late.abc").exists()
     missing = tool(tmp_path / "nothing", tmp_path / "x.abc", "--format", "abc")
     assert missing.returncode == 2 and "no take.json" in missing.stderr
+
+
+def test_obj_frames_carry_the_takes_texture(blender, tmp_path):
+    import cv2
+
+    from headtake.sample_scenes.sample_take import build_sample_take
+
+    bpy = blender
+    take, texture, _ = build_sample_take(vertex_count=2500, frame_count=3, texture_size=32)
+    png = cv2.imencode(".png", texture[..., ::-1])[1].tobytes()
+    write_take(take, tmp_path / "take", texture_bytes=png)
+    assert import_take(bpy, tmp_path / "take") == {"FINISHED"}
+    out = tmp_path / "frames"
+    assert bpy.ops.headtake.export_take(filepath=str(out), format="OBJ") == {"FINISHED"}
+    mtl = (out / "sample_head.mtl").read_text()
+    texture_name = next(line.split()[1] for line in mtl.splitlines() if line.startswith("map_Kd"))
+    assert (out / texture_name).read_bytes() == png
+    obj = imported_objects(
+        bpy, bpy.ops.wm.obj_import, filepath=str(out / "sample_head_0002.obj"), forward_axis="Y", up_axis="Z"
+    )[0]
+    nodes = obj.active_material.node_tree.nodes
+    image = next(n.image for n in nodes if n.type == "TEX_IMAGE")
+    assert tuple(image.size) == (32, 32)
