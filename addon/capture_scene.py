@@ -16,10 +16,11 @@ from pathlib import Path
 import bpy
 import numpy as np
 
-from ..core import atomic, calibration, capture
+from ..core import atomic, calibration, capture, landmarks
 from ..core.cameras import HEAD_CENTRE
+from ..core.json_file import read_json
 from ..core.rig import write_rig
-from . import rig_objects
+from . import rig_objects, take_edits
 from .take_objects import PART_ATTRIBUTE
 
 TMP = ".capture_tmp"
@@ -314,6 +315,10 @@ def capture_steps(
             cs.outputs = tuple(cs.outputs) + ("parts",)
         if "parts" in cs.outputs:
             part_undo = add_part_output(scene, head)
+        marks = take_edits.control_points(settings) if settings.control_tracks is not None else []
+        if marks and "landmarks" not in cs.outputs:
+            cs.outputs = tuple(cs.outputs) + ("landmarks",)
+        cam_of = {c["name"]: c for c in rig["cameras"]}
         lit_frame = None
         tmp.mkdir(exist_ok=True)
         for n, (frame, cam_name) in enumerate(todo):
@@ -340,6 +345,13 @@ def capture_steps(
             exr.unlink()
             if capture.matte_is_empty(passes["combined"][..., 3]):
                 empty.append((frame, cam_name))
+            if "landmarks" in paths:
+                passes["landmarks"] = {
+                    "names": [o.name.removeprefix("CP ") for o in marks],
+                    "points": landmark_points(marks, cs.use_edits),
+                    "camera": cam_of[cam_name],
+                    "frame": frame,
+                }
             for done in [f for f in writing if f.done()]:
                 done.result()  # raise a writer's error here, not later
                 writing.remove(done)
@@ -424,6 +436,16 @@ def _remove(blocks: list) -> None:
     blocks.clear()
 
 
+def landmark_points(marks, use_edits: bool) -> np.ndarray:
+    """(K, 3) float64 world positions of the control points on the current frame: where they are
+    (live offsets included) for an edited capture, on their tracks for the original take."""
+    out = np.empty((len(marks), 3))
+    for k, obj in enumerate(marks):
+        world = np.array(obj.matrix_world.translation)
+        out[k] = world if use_edits else world - np.array(obj.location)
+    return out
+
+
 def _write_calibrations(
     out: Path, rig: dict, cs: capture.CaptureSettings, frame_count: int, part_names: str | None = None
 ) -> None:
@@ -444,6 +466,10 @@ def _write_calibrations(
                 mask_path=f"masks/{cam['name']}/{rel}.png" if "masks" in cs.outputs else None,
                 depth_path=f"depth/{cam['name']}/{rel}.exr" if "depth" in cs.outputs else None,
             )
+            if "landmarks" in cs.outputs:
+                marks = read_json(out / "landmarks" / cam["name"] / f"{rel}.json")
+                entry["landmarks_path"] = f"landmarks/{cam['name']}/{rel}.json"
+                entry.update({k: marks[k] for k in landmarks.FIELDS})
             by_split["test" if cam["name"] in cs.test_cameras else "train"].append(entry)
     extra = {"test_cameras": list(cs.test_cameras), "depth_unit_scale_factor": 1.0}
     calibration.write_transforms(by_split["train"] + by_split["test"], out / "transforms.json", extra)

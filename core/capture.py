@@ -9,6 +9,8 @@ Layout of a capture folder (take frame f as five digits, camera by name):
     normals/<camera>/<f>.exr     world-space unit normals, half float; 0 where empty
     uv/<camera>/<f>.exr          the head's active UV layout (u, v, alpha), float32
     parts/<camera>/<f>.png       when the take has parts: 0 background, 1 + part index (parts.json)
+    landmarks/<camera>/<f>.json  when the take has control points: each projected, with its depth
+                                 and visibility (core/landmarks.py); also in transforms.json frames
     rig.json, cameras.yaml       the cameras (core/rig.py, OpenCV FileStorage: core/calibration.py)
     transforms.json              NeRF-family, all frames; transforms_train.json, transforms_test.json
     manifest.json                settings, seed, versions, a SHA-256 per file (one per shard), and
@@ -83,7 +85,15 @@ def jobs(frames: list[int], cameras: list[str], shard: tuple[int, int] = (0, 1))
 
 
 def output_paths(root: Path, frame: int, camera: str, settings: CaptureSettings) -> dict[str, Path]:
-    ext = {"images": "png", "masks": "png", "depth": "exr", "normals": "exr", "uv": "exr", "parts": "png"}
+    ext = {
+        "images": "png",
+        "masks": "png",
+        "depth": "exr",
+        "normals": "exr",
+        "uv": "exr",
+        "parts": "png",
+        "landmarks": "json",
+    }
     paths = {o: root / o / camera / f"{frame:05d}.{ext[o]}" for o in settings.outputs}
     if settings.colour_exr:
         paths["images_exr"] = root / "images_exr" / camera / f"{frame:05d}.exr"
@@ -113,7 +123,8 @@ def linear_to_srgb(x: np.ndarray) -> np.ndarray:
 
 def write_outputs(passes: dict[str, np.ndarray], paths: dict[str, Path], settings: CaptureSettings) -> None:
     """Write one job's outputs from its render passes: combined (H, W, 4) linear premultiplied,
-    depth (H, W), normal (H, W, 3), uv (H, W, 3) as (A, U, V) from Blender."""
+    depth (H, W), normal (H, W, 3), uv (H, W, 3) as (A, U, V) from Blender; with a landmarks output,
+    passes["landmarks"] holds the view's control points: names, points (K, 3) world, camera, frame."""
     from .texture_io import write_texture
 
     for p in paths.values():
@@ -127,11 +138,15 @@ def write_outputs(passes: dict[str, np.ndarray], paths: dict[str, Path], setting
         write_texture(paths["images_exr"], rgba, 32)
     if "masks" in paths:
         write_texture(paths["masks"], alpha, 8)
+    depth = np.where(empty | ~np.isfinite(passes["depth"]) | (passes["depth"] > 1e9), 0.0, passes["depth"])
     if "depth" in paths:
-        depth = np.where(
-            empty | ~np.isfinite(passes["depth"]) | (passes["depth"] > 1e9), 0.0, passes["depth"]
-        )
         write_texture(paths["depth"], depth.astype(np.float32), 32)
+    if "landmarks" in paths:  # tested against the depth as written, so a reader can check it
+        from .landmarks import landmarks_in_view, write_landmarks
+
+        mark = passes["landmarks"]
+        found = landmarks_in_view(mark["points"], mark["camera"], depth.astype(np.float32))
+        write_landmarks(paths["landmarks"], mark["names"], mark["camera"]["name"], mark["frame"], found)
     if "normals" in paths:
         n = np.where(empty[..., None], 0.0, passes["normal"])
         write_texture(paths["normals"], n.astype(np.float32), 16)

@@ -113,6 +113,7 @@ def test_capture_writes_every_output_and_leaves_the_scene(captured):
         ("normals", "exr"),
         ("uv", "exr"),
         ("parts", "png"),
+        ("landmarks", "json"),
     ):
         assert len(list((out / kind).glob(f"*/*.{ext}"))) == 6, kind
     for name in (
@@ -125,7 +126,8 @@ def test_capture_writes_every_output_and_leaves_the_scene(captured):
     ):
         assert (out / name).is_file(), name
     manifest = json.loads((out / "manifest.json").read_text())
-    assert manifest["seed"] == 7 and len(manifest["files"]) == 6 * 6 + 6  # 6 outputs per view, parts.json
+    # 7 outputs per view (landmarks too), and rig.json, cameras.yaml, the 3 transforms, parts.json
+    assert manifest["seed"] == 7 and len(manifest["files"]) == 7 * 6 + 6
     from headtake.core.texture_io import read_texture
 
     names = json.loads((out / "parts.json").read_text())
@@ -495,3 +497,102 @@ def test_add_camera_rig_places_the_preset_around_the_head_on_the_rig_frame(
         assert -middle / np.linalg.norm(middle) @ facing > np.cos(np.radians(4.0)), frame
     with pytest.raises(RuntimeError, match="rig frame 6 is outside"):
         bpy.ops.headtake.add_rig(rig_kind="NEP", rig_frame=6)
+
+
+def blender_view(bpy, rig, points, depsgraph):
+    """Each camera's Blender projection of `points` (K, 3) world: pixels (transforms.json convention,
+    from world_to_camera_view), depths, and whether a ray from the camera reaches the point before
+    the head (scene.ray_cast), with the gap between the first hit and the point in metres."""
+    from bpy_extras.object_utils import world_to_camera_view
+    from mathutils import Vector
+
+    from headtake.addon import rig_objects
+
+    coll = bpy.data.collections.new("check")
+    bpy.context.scene.collection.children.link(coll)
+    cams = rig_objects.create_rig(rig, coll, bpy.context.scene)
+    out = {}
+    for cam_obj, cam in zip(cams, rig["cameras"]):
+        px, depth, seen, gap = [], [], [], []
+        origin = Vector(np.asarray(cam["camera_to_world"])[:3, 3])
+        for p in points:
+            ndc = world_to_camera_view(bpy.context.scene, cam_obj, Vector(p))
+            px.append((ndc.x * cam["width"], (1 - ndc.y) * cam["height"]))
+            depth.append(ndc.z)  # distance along the view axis
+            to = Vector(p) - origin
+            hit, where, *_ = bpy.context.scene.ray_cast(
+                depsgraph, origin, to.normalized(), distance=to.length
+            )
+            g = (to.length - (where - origin).length) if hit else 0.0
+            seen.append(g < 1e-3)
+            gap.append(g)
+        out[cam["name"]] = np.array(px), np.array(depth), np.array(seen), np.array(gap)
+    bpy.data.batch_remove(cams)
+    bpy.data.collections.remove(coll)
+    return out
+
+
+def test_landmarks_reproject_onto_blenders_camera_with_depth_and_visibility(captured, ext):
+    bpy, s, take, rig, out, _ = captured
+    from headtake.core import landmarks
+    from headtake.core.texture_io import read_texture
+
+    doc = json.loads((out / "transforms.json").read_text())
+    names = [cp.name for cp in take.control_points]
+    frame = 3
+    bpy.context.scene.frame_set(s.first_frame + frame)
+    points = take.control_point_positions()[frame].astype(np.float64)
+    views = blender_view(bpy, rig, points, bpy.context.evaluated_depsgraph_get())
+    for cam in rig["cameras"]:
+        entry = next(f for f in doc["frames"] if f["camera"] == cam["name"] and f["time"] > 0)
+        per_view = json.loads((out / entry["landmarks_path"]).read_text())
+        assert per_view["names"] == names and per_view["frame"] == frame
+        for key in landmarks.FIELDS:
+            assert per_view[key] == entry[key], key
+        px, depth, _seen, _gap = views[cam["name"]]
+        assert np.abs(np.array(entry["landmarks_2d"]) - px).max() < 0.01
+        assert np.abs(np.array(entry["landmarks_depth"]) - depth).max() < 1e-6
+        assert np.abs(np.array(entry["landmarks_3d"]) - points).max() < 1e-6
+        # visibility as the written depth pass says: hidden points have a nearer surface at their pixel
+        pass_depth = read_texture(out / entry["depth_file_path"])[..., 0]
+        xy = np.array(entry["landmarks_2d"])
+        inside = (xy[:, 0] >= 0) & (xy[:, 0] < W) & (xy[:, 1] >= 0) & (xy[:, 1] < H)
+        col, row = np.floor(xy[inside]).astype(int).T
+        seen = pass_depth[row, col]
+        z = np.array(entry["landmarks_depth"])[inside]
+        nearer = (seen > 0) & (seen < z - landmarks.tolerance(z, cam["K"][0][0]))
+        assert np.array_equal(np.array(entry["landmarks_visible"])[inside], ~nearer)
+        assert not np.array(entry["landmarks_visible"])[~inside].any()
+
+
+def test_a_point_behind_the_nose_is_hidden_from_a_side_camera(blender, ext, small_take, tmp_path):
+    from headtake.core.cameras import arc_rig
+
+    bpy = blender
+    folder, take = small_take
+    import_take(bpy, folder)
+    s = take_settings(bpy)
+    rig = arc_rig(count=3, arc_degrees=150, distance=0.6, width=160, height=120, fov_degrees=30)
+    capture(bpy, ext, s, tmp_path / "cap", rig, frames=(0,))
+    doc = json.loads((tmp_path / "cap" / "transforms.json").read_text())
+    bpy.context.scene.frame_set(s.first_frame)
+    points = take.control_point_positions()[0].astype(np.float64)
+    views = blender_view(bpy, rig, points, bpy.context.evaluated_depsgraph_get())
+    names = [cp.name for cp in take.control_points]
+    nose = np.array([cp.group == "nose" for cp in take.control_points])
+    hidden_by_nose = {}
+    for cam in rig["cameras"]:
+        entry = next(f for f in doc["frames"] if f["camera"] == cam["name"])
+        flags = np.array(entry["landmarks_visible"])
+        px, _depth, seen, gap = views[cam["name"]]
+        inside = (px[:, 0] >= 0) & (px[:, 0] < 160) & (px[:, 1] >= 0) & (px[:, 1] < 120)
+        clear = (gap < 1e-3) | (gap > 0.02)  # away from grazing hits, where a pixel decides
+        wrong = [names[k] for k in np.flatnonzero(inside & clear & (flags != seen))]
+        assert wrong == [], f"{cam['name']}: flags disagree with ray casts for {wrong}"
+        hidden_by_nose[cam["name"]] = [
+            names[k] for k in np.flatnonzero(nose & inside & ~flags & (gap > 0.005))
+        ]
+    front = rig["cameras"][1]["name"]
+    sides = [c["name"] for c in (rig["cameras"][0], rig["cameras"][2])]
+    # each side camera loses a nose point (its far ala, behind the nose) that the front camera sees
+    assert all(set(hidden_by_nose[c]) - set(hidden_by_nose[front]) for c in sides), hidden_by_nose

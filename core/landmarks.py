@@ -1,0 +1,80 @@
+"""Landmarks in a captured view: each control point projected into the camera, with its depth and
+whether the camera sees it, tested against the view's own depth pass.
+
+Per view, in the take's control-point order (K points):
+
+    landmarks_2d       (K, 2) float  pixels in transforms.json's convention: x right, y down, the
+                                     image's top-left corner at (0, 0), so a pixel's centre is at
+                                     i + 0.5 (OpenCV's projection + 0.5, as transforms.json's cx, cy)
+    landmarks_depth    (K,) float    metres along the camera's viewing axis (OpenCV +Z), as depth/
+    landmarks_visible  (K,) bool     inside the image, in front of the camera, and not hidden by the
+                                     head: the depth pass at its pixel is not nearer than its depth
+                                     by more than `tolerance(z, fx)` (an empty depth pixel, the
+                                     head's rim, counts as seen)
+    landmarks_3d       (K, 3) float  world positions, metres
+
+The per-view file `landmarks/<camera>/<f>.json` holds these and `names` (K control-point names),
+`camera`, `frame` and `pixel_convention`; transforms.json's frames carry the four arrays.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from . import atomic
+from .cameras import project
+
+PIXEL_CONVENTION = "pixel corners at integers: a pixel's centre is at i + 0.5 (transforms.json cx, cy)"
+FIELDS = ("landmarks_2d", "landmarks_depth", "landmarks_visible", "landmarks_3d")
+SURFACE_TOLERANCE = 0.005  # metres: a point this far behind the rendered surface still counts as on it
+
+
+def tolerance(z: np.ndarray, fx: float) -> np.ndarray:
+    """How far (metres) behind the depth pass a point may be and still be seen: 5 mm plus two
+    pixels' footprint at its depth, for the depth a pixel's centre sees on a slanted surface."""
+    return SURFACE_TOLERANCE + 2.0 * np.abs(z) / fx
+
+
+def landmarks_in_view(points: np.ndarray, cam: dict, depth: np.ndarray | None) -> dict:
+    """points (K, 3) world metres; cam a rig camera (K, camera_to_world OpenCV, width, height);
+    depth (H, W) metres along +Z, 0 where nothing was rendered (None: visibility from the image
+    bounds alone). Returns the FIELDS as arrays (see the module docstring)."""
+    points = np.asarray(points, np.float64).reshape(-1, 3)
+    K = np.asarray(cam["K"], np.float64)
+    w, h = int(cam["width"]), int(cam["height"])
+    px, z = project(points, K, np.asarray(cam["camera_to_world"], np.float64))
+    xy = px + 0.5
+    inside = (z > 0) & (xy[:, 0] >= 0) & (xy[:, 0] < w) & (xy[:, 1] >= 0) & (xy[:, 1] < h)
+    visible = inside.copy()
+    if depth is not None and inside.any():
+        col = np.clip(np.floor(xy[inside, 0]).astype(int), 0, w - 1)
+        row = np.clip(np.floor(xy[inside, 1]).astype(int), 0, h - 1)
+        seen = np.asarray(depth, np.float64)[row, col]
+        zi = z[inside]
+        visible[inside] = (seen <= 0) | (zi <= seen + tolerance(zi, K[0, 0]))
+    return {"landmarks_2d": xy, "landmarks_depth": z, "landmarks_visible": visible, "landmarks_3d": points}
+
+
+def as_json(result: dict) -> dict:
+    """The FIELDS as JSON lists (booleans for visibility)."""
+    return {
+        "landmarks_2d": np.asarray(result["landmarks_2d"], np.float64).tolist(),
+        "landmarks_depth": np.asarray(result["landmarks_depth"], np.float64).tolist(),
+        "landmarks_visible": [bool(v) for v in result["landmarks_visible"]],
+        "landmarks_3d": np.asarray(result["landmarks_3d"], np.float64).tolist(),
+    }
+
+
+def write_landmarks(path: Path, names: list[str], camera: str, frame: int, result: dict) -> Path:
+    doc = {
+        "format": "headtake.landmarks",
+        "format_version": 1,
+        "camera": camera,
+        "frame": int(frame),
+        "pixel_convention": PIXEL_CONVENTION,
+        "names": list(names),
+        **as_json(result),
+    }
+    return atomic.write_json(path, doc, indent=None)
