@@ -466,8 +466,9 @@ def _write_calibrations(
                 mask_path=f"masks/{cam['name']}/{rel}.png" if "masks" in cs.outputs else None,
                 depth_path=f"depth/{cam['name']}/{rel}.exr" if "depth" in cs.outputs else None,
             )
-            if "landmarks" in cs.outputs:
-                marks = read_json(out / "landmarks" / cam["name"] / f"{rel}.json")
+            marks_file = out / "landmarks" / cam["name"] / f"{rel}.json"
+            if "landmarks" in cs.outputs and marks_file.is_file():  # a shard's own, or all once all are done
+                marks = read_json(marks_file)
                 entry["landmarks_path"] = f"landmarks/{cam['name']}/{rel}.json"
                 entry.update({k: marks[k] for k in landmarks.FIELDS})
             by_split["test" if cam["name"] in cs.test_cameras else "train"].append(entry)

@@ -448,7 +448,7 @@ def test_a_capture_with_a_camera_pointed_away_says_so(blender, small_take, tmp_p
     assert "frame 0 camera cam01, frame 3 camera cam01" in report
     want = [{"frame": 0, "camera": "cam01"}, {"frame": 3, "camera": "cam01"}]
     manifest = json.loads((out / "manifest.json").read_text())
-    assert manifest["empty_views"] == want and len(manifest["files"]) == 6 * 6 + 6
+    assert manifest["empty_views"] == want and len(manifest["files"]) == 7 * 6 + 6  # landmarks too
     # a rerun finds every view done and reads the empty ones from their mattes
     assert bpy.ops.headtake.capture(**options) == {"FINISHED"}
     assert "Warning: 2 of 6 views" in capfd.readouterr().out
