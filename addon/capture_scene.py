@@ -320,11 +320,15 @@ def capture_steps(
             cs.outputs = tuple(cs.outputs) + ("landmarks",)
         cam_of = {c["name"]: c for c in rig["cameras"]}
         lit_frame = None
+        frame_files: dict[int, list[Path]] = {}  # the head's mesh and pose, once per frame
         tmp.mkdir(exist_ok=True)
         for n, (frame, cam_name) in enumerate(todo):
             paths = capture.output_paths(out, frame, cam_name, cs)
             if capture.job_done(paths):
                 files += paths.values()
+                geometry = capture.frame_geometry_paths(out, frame)
+                if frame not in frame_files and all(p.is_file() for p in geometry):
+                    frame_files[frame] = geometry
                 skipped += 1
                 if capture.written_view_is_empty(paths):
                     empty.append((frame, cam_name))
@@ -334,6 +338,8 @@ def capture_steps(
                 add_lighting(scene, cs.lighting, cs.seed, frame, lighting, around)
                 lit_frame = frame
             scene.frame_set(settings.first_frame + frame)
+            if frame not in frame_files:
+                frame_files[frame] = _write_frame_geometry(context, settings, out, frame)
             scene.camera = by_name[cam_name]
             scene.cycles.seed = capture.job_seed(cs.seed, frame, cam_name)
             exr = tmp / f"{frame:05d}_{cam_name}.exr"
@@ -373,6 +379,7 @@ def capture_steps(
         for f in writing:
             f.result()
         writing.clear()
+        files += [p for f in sorted(frame_files) for p in frame_files[f]]
         complete = all(capture.job_done(capture.output_paths(out, f, c, cs)) for f, c in todo)
         if complete:
             _write_calibrations(out, rig, cs, settings.frame_count, head.data.get("headtake_parts"))
@@ -436,6 +443,21 @@ def _remove(blocks: list) -> None:
     blocks.clear()
 
 
+def _write_frame_geometry(context, settings, out: Path, frame: int) -> list[Path]:
+    """The head as this frame renders it, meshes/<f>.npy (N, 3) float32 world metres, and its pose,
+    head_pose/<f>.npy (4, 4) float64 world from head (the head-pose empty, rest frame identity)."""
+    from .take_export import frame_positions
+
+    mesh_path, pose_path = capture.frame_geometry_paths(out, frame)
+    positions = np.empty((settings.vertex_count, 3), np.float32)
+    frame_positions(settings.head, context.evaluated_depsgraph_get(), positions)
+    pose = np.array(settings.head_pose.matrix_world, np.float64) if settings.head_pose else np.eye(4)
+    for path, array in ((mesh_path, positions), (pose_path, pose)):
+        path.parent.mkdir(parents=True, exist_ok=True)
+        atomic.write_npy(path, array)
+    return [mesh_path, pose_path]
+
+
 def landmark_points(marks, use_edits: bool) -> np.ndarray:
     """(K, 3) float64 world positions of the control points on the current frame: where they are
     (live offsets included) for an edited capture, on their tracks for the original take."""
@@ -456,8 +478,8 @@ def _write_calibrations(
     calibration.write_opencv(rig, out / "cameras.yaml")
     span = max(frame_count - 1, 1)
     by_split = {"train": [], "test": []}
-    for frame in cs.frames:
-        for cam in rig["cameras"]:
+    for timestep, frame in enumerate(cs.frames):
+        for camera_index, cam in enumerate(rig["cameras"]):
             rel = f"{frame:05d}"
             entry = calibration.transforms_frame(
                 cam,
@@ -466,6 +488,15 @@ def _write_calibrations(
                 mask_path=f"masks/{cam['name']}/{rel}.png" if "masks" in cs.outputs else None,
                 depth_path=f"depth/{cam['name']}/{rel}.exr" if "depth" in cs.outputs else None,
             )
+            entry["timestep_index"], entry["camera_index"], entry["take_frame"] = (
+                timestep,
+                camera_index,
+                frame,
+            )
+            mesh_path, pose_path = capture.frame_geometry_paths(out, frame)
+            if mesh_path.is_file() and pose_path.is_file():
+                entry["mesh_path"] = mesh_path.relative_to(out).as_posix()
+                entry["head_pose_path"] = pose_path.relative_to(out).as_posix()
             marks_file = out / "landmarks" / cam["name"] / f"{rel}.json"
             if "landmarks" in cs.outputs and marks_file.is_file():  # a shard's own, or all once all are done
                 marks = read_json(marks_file)

@@ -9,6 +9,8 @@ Layout of a capture folder (take frame f as five digits, camera by name):
     normals/<camera>/<f>.exr     world-space unit normals, half float; 0 where empty
     uv/<camera>/<f>.exr          the head's active UV layout (u, v, alpha), float32
     parts/<camera>/<f>.png       when the take has parts: 0 background, 1 + part index (parts.json)
+    meshes/<f>.npy               the head as rendered (edited unless original), (N, 3) float32 world m
+    head_pose/<f>.npy            the head pose, (4, 4) float64 world from head (rest frame: identity)
     landmarks/<camera>/<f>.json  when the take has control points: each projected, with its depth
                                  and visibility (core/landmarks.py); also in transforms.json frames
     rig.json, cameras.yaml       the cameras (core/rig.py, OpenCV FileStorage: core/calibration.py)
@@ -98,6 +100,11 @@ def output_paths(root: Path, frame: int, camera: str, settings: CaptureSettings)
     if settings.colour_exr:
         paths["images_exr"] = root / "images_exr" / camera / f"{frame:05d}.exr"
     return paths
+
+
+def frame_geometry_paths(root: Path, frame: int) -> list[Path]:
+    """The head's mesh and pose files of one take frame (written once per frame, for every camera)."""
+    return [root / "meshes" / f"{frame:05d}.npy", root / "head_pose" / f"{frame:05d}.npy"]
 
 
 def job_done(paths: dict[str, Path]) -> bool:

@@ -127,7 +127,8 @@ def test_capture_writes_every_output_and_leaves_the_scene(captured):
         assert (out / name).is_file(), name
     manifest = json.loads((out / "manifest.json").read_text())
     # 7 outputs per view (landmarks too), and rig.json, cameras.yaml, the 3 transforms, parts.json
-    assert manifest["seed"] == 7 and len(manifest["files"]) == 7 * 6 + 6
+    # and per frame the head's mesh and pose
+    assert manifest["seed"] == 7 and len(manifest["files"]) == 7 * 6 + 6 + 2 * 2
     from headtake.core.texture_io import read_texture
 
     names = json.loads((out / "parts.json").read_text())
@@ -448,7 +449,9 @@ def test_a_capture_with_a_camera_pointed_away_says_so(blender, small_take, tmp_p
     assert "frame 0 camera cam01, frame 3 camera cam01" in report
     want = [{"frame": 0, "camera": "cam01"}, {"frame": 3, "camera": "cam01"}]
     manifest = json.loads((out / "manifest.json").read_text())
-    assert manifest["empty_views"] == want and len(manifest["files"]) == 7 * 6 + 6  # landmarks too
+    assert (
+        manifest["empty_views"] == want and len(manifest["files"]) == 7 * 6 + 6 + 4
+    )  # landmarks, meshes, poses
     # a rerun finds every view done and reads the empty ones from their mattes
     assert bpy.ops.headtake.capture(**options) == {"FINISHED"}
     assert "Warning: 2 of 6 views" in capfd.readouterr().out
@@ -596,3 +599,26 @@ def test_a_point_behind_the_nose_is_hidden_from_a_side_camera(blender, ext, smal
     sides = [c["name"] for c in (rig["cameras"][0], rig["cameras"][2])]
     # each side camera loses a nose point (its far ala, behind the nose) that the front camera sees
     assert all(set(hidden_by_nose[c]) - set(hidden_by_nose[front]) for c in sides), hidden_by_nose
+
+
+def test_every_captured_frame_has_the_heads_mesh_and_pose_and_its_indices(captured, ext):
+    bpy, s, take, rig, out, _ = captured
+    from headtake.core import pose
+
+    rotations, translations, _kept = pose.fit_head_pose(take.vertices, take.stable_vertices)
+    doc = json.loads((out / "transforms.json").read_text())
+    for timestep, frame in enumerate((0, 3)):
+        mesh = np.load(out / "meshes" / f"{frame:05d}.npy", allow_pickle=False)
+        assert mesh.shape == (take.vertex_count, 3) and mesh.dtype == np.float32
+        assert np.abs(mesh - take.vertices[frame]).max() < 1e-6
+        head_pose = np.load(out / "head_pose" / f"{frame:05d}.npy", allow_pickle=False)
+        assert np.abs(head_pose[:3, :3] - rotations[frame]).max() < 1e-5
+        assert np.abs(head_pose[:3, 3] - translations[frame]).max() < 1e-6
+        assert np.array_equal(head_pose[3], [0, 0, 0, 1])
+        entries = [f for f in doc["frames"] if f["take_frame"] == frame]
+        assert {f["timestep_index"] for f in entries} == {timestep}
+        assert sorted(f["camera_index"] for f in entries) == list(range(len(rig["cameras"])))
+        for f in entries:
+            assert rig["cameras"][f["camera_index"]]["name"] == f["camera"]
+            assert f["mesh_path"] == f"meshes/{frame:05d}.npy"
+            assert f["head_pose_path"] == f"head_pose/{frame:05d}.npy"
