@@ -258,6 +258,12 @@ def capture_steps(
     """The capture as a generator: yields a summary after each job (a modal operator steps it and
     can stop between jobs); closing it early restores the scene all the same."""
     scene = context.scene
+    frame_splits = {}
+    if cs.frame_split:  # refused before any render, naming what is wrong
+        source = Path(settings.source)
+        take_json = source if source.suffix == ".json" else source / "take.json"
+        segments = read_json(take_json).get("segments") if take_json.is_file() else None
+        frame_splits = capture.frame_splits(list(cs.frames), cs.frame_split, segments)
     out.mkdir(parents=True, exist_ok=True)
     capture.remove_partials(out)
     names = [c["name"] for c in rig["cameras"]]
@@ -382,7 +388,10 @@ def capture_steps(
         files += [p for f in sorted(frame_files) for p in frame_files[f]]
         complete = all(capture.job_done(capture.output_paths(out, f, c, cs)) for f, c in todo)
         if complete:
-            _write_calibrations(out, rig, cs, settings.frame_count, head.data.get("headtake_parts"))
+            _write_calibrations(
+                out, rig, cs, settings.frame_count, head.data.get("headtake_parts"), frame_splits
+            )
+            files += [out / f"transforms_frames_{split}.json" for split in frame_splits]
             files += [
                 out / "rig.json",
                 out / "cameras.yaml",
@@ -469,7 +478,12 @@ def landmark_points(marks, use_edits: bool) -> np.ndarray:
 
 
 def _write_calibrations(
-    out: Path, rig: dict, cs: capture.CaptureSettings, frame_count: int, part_names: str | None = None
+    out: Path,
+    rig: dict,
+    cs: capture.CaptureSettings,
+    frame_count: int,
+    part_names: str | None = None,
+    frame_splits: dict | None = None,
 ) -> None:
     write_rig(rig, out / "rig.json")
     if part_names and "parts" in cs.outputs:
@@ -507,6 +521,9 @@ def _write_calibrations(
     calibration.write_transforms(by_split["train"] + by_split["test"], out / "transforms.json", extra)
     calibration.write_transforms(by_split["train"], out / "transforms_train.json", extra)
     calibration.write_transforms(by_split["test"], out / "transforms_test.json", extra)
+    for split, frames in (frame_splits or {}).items():  # by frame: every camera of the split's frames
+        entries = [e for e in by_split["train"] + by_split["test"] if e["take_frame"] in set(frames)]
+        calibration.write_transforms(entries, out / f"transforms_frames_{split}.json", extra)
 
 
 def versions() -> dict:

@@ -15,6 +15,7 @@ Layout of a capture folder (take frame f as five digits, camera by name):
                                  and visibility (core/landmarks.py); also in transforms.json frames
     rig.json, cameras.yaml       the cameras (core/rig.py, OpenCV FileStorage: core/calibration.py)
     transforms.json              NeRF-family, all frames; transforms_train.json, transforms_test.json
+                                 by camera; transforms_frames_<split>.json by frame (frame_split)
     manifest.json                settings, seed, versions, a SHA-256 per file (one per shard), and
                                  empty_views: [{"frame": f, "camera": name}] whose matte is empty
 
@@ -50,6 +51,7 @@ class CaptureSettings:
     use_edits: bool = True  # the edited take (warp on) or the original
     deterministic: bool = False  # True: one render thread per process, for bit-exact passes
     test_cameras: tuple = ()  # camera names held out; default: NeP's (index 4)
+    frame_split: str = ""  # "", "every:K", "last:N" or "segments:train=a,b;val=c;test=d" (frame_splits)
     extra: dict = field(default_factory=dict)
 
 
@@ -66,6 +68,50 @@ def frame_list(spec: str, frame_count: int) -> list[int]:
     if bad or not frames:
         raise ValueError(f"frames {spec!r}: {bad or 'none'} outside the take's 0..{frame_count - 1}")
     return frames
+
+
+def frame_splits(frames: list[int], spec: str, segments: list | None = None) -> dict[str, list[int]]:
+    """Captured take frames split for training, {split: frames}: "every:K" holds out every K-th
+    frame as test (the K-th, 2K-th, ...), "last:N" the last N; "segments:train=a,b;val=c;test=d"
+    takes each split's frames from the named segments ({"name", "first", "last"} take frames, both
+    included, as take.json's `segments` lists them). Each frame lands in one split at most."""
+    kind, _, arg = spec.partition(":")
+    if kind in ("every", "last"):
+        try:
+            k = int(arg)
+        except ValueError:
+            raise ValueError(f"frame split {spec!r}: {kind} needs a whole number, as {kind}:10") from None
+        if k < 1 or (kind == "last" and k >= len(frames)) or (kind == "every" and k > len(frames)):
+            raise ValueError(f"frame split {spec!r}: {k} does not split {len(frames)} frames")
+        test = frames[k - 1 :: k] if kind == "every" else frames[-k:]
+        return {"train": [f for f in frames if f not in set(test)], "test": test}
+    if kind != "segments":
+        raise ValueError(f"frame split {spec!r}: use every:K, last:N or segments:train=a;test=b")
+    by_name = {}
+    for seg in segments or []:
+        by_name[str(seg["name"])] = (int(seg["first"]), int(seg["last"]))
+    out: dict[str, list[int]] = {}
+    owner: dict[int, str] = {}
+    for part in filter(None, arg.split(";")):
+        split, _, names = part.partition("=")
+        if split not in ("train", "val", "test") or not names:
+            raise ValueError(f"frame split {spec!r}: {part!r} must read train=..., val=... or test=...")
+        chosen = out.setdefault(split, [])
+        for name in names.split(","):
+            if name not in by_name:
+                known = ", ".join(sorted(by_name)) or "none"
+                raise ValueError(
+                    f"frame split {spec!r}: no segment {name!r} in take.json (segments: {known})"
+                )
+            first, last = by_name[name]
+            for f in frames:
+                if first <= f <= last:
+                    if owner.get(f, split) != split:
+                        raise ValueError(f"frame split {spec!r}: frame {f} is in both {owner[f]} and {split}")
+                    owner[f] = split
+                    if f not in chosen:
+                        chosen.append(f)
+    return {k: sorted(v) for k, v in out.items()}
 
 
 def parse_shard(spec: str) -> tuple[int, int]:

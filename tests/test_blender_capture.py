@@ -622,3 +622,27 @@ def test_every_captured_frame_has_the_heads_mesh_and_pose_and_its_indices(captur
             assert rig["cameras"][f["camera_index"]]["name"] == f["camera"]
             assert f["mesh_path"] == f"meshes/{frame:05d}.npy"
             assert f["head_pose_path"] == f"head_pose/{frame:05d}.npy"
+
+
+def test_frame_and_segment_splits_are_written_with_the_frames_they_name(blender, ext, small_take, tmp_path):
+    bpy = blender
+    folder, take = small_take
+    meta = json.loads((folder / "take.json").read_text())
+    meta["segments"] = [{"name": "calm", "first": 0, "last": 2}, {"name": "smile", "first": 3, "last": 5}]
+    (folder / "take.json").write_text(json.dumps(meta))
+    import_take(bpy, folder)
+    s = take_settings(bpy)
+    capture_scene = importlib.import_module(f"{ext.__name__}.addon.capture_scene")
+    core_capture = importlib.import_module(f"{ext.__name__}.core.capture")
+    cs = core_capture.CaptureSettings(frames=[0, 1, 4, 5], samples=1, frame_split="segments:test=nope")
+    with pytest.raises(ValueError, match="no segment 'nope' in take.json \\(segments: calm, smile\\)"):
+        capture_scene.run_capture(bpy.context, s, tiny_rig(), tmp_path / "refused", cs)
+    assert not (tmp_path / "refused").exists()
+    rig = tiny_rig()
+    splits = core_capture.frame_splits(cs.frames, "segments:train=calm;test=smile", meta["segments"])
+    (tmp_path / "cal").mkdir()
+    capture_scene._write_calibrations(tmp_path / "cal", rig, cs, take.frame_count, None, splits)
+    for split, frames in (("train", [0, 1]), ("test", [4, 5])):
+        doc = json.loads((tmp_path / "cal" / f"transforms_frames_{split}.json").read_text())
+        assert sorted({f["take_frame"] for f in doc["frames"]}) == frames
+        assert len(doc["frames"]) == len(frames) * len(rig["cameras"])

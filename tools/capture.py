@@ -4,6 +4,7 @@
         [--blend FILE] [--frames all|start:stop:step|a,b,c] [--samples 16] [--denoise]
         [--lighting STUDIO|ENVIRONMENT|RANDOM|ALBEDO] [--seed 0] [--colour-bits 8|16] [--colour-exr]
         [--original] [--shard i/N] [--deterministic] [--rig-frame N]
+        [--frame-split every:K|last:N|segments:train=a,b;val=c;test=d]
 
 TAKE_DIR is a take folder (take.json); with --blend, a .blend holding an imported (and maybe edited)
 take is opened instead. The rig is a rig.json, an OpenCV calibration (cameras.yaml) or a
@@ -42,6 +43,11 @@ def main(argv=None) -> int:
     parser.add_argument("--shard", default="0/1")
     parser.add_argument("--deterministic", action="store_true", help="one render thread: bit-exact passes")
     parser.add_argument("--rig-frame", type=int, help="take frame whose head the preset is placed around")
+    parser.add_argument(
+        "--frame-split",
+        default="",
+        help="also split by frame: every:K, last:N, or segments:train=a,b;val=c;test=d (take.json segments)",
+    )
     args = parser.parse_args(argv)
 
     import package
@@ -91,6 +97,7 @@ def main(argv=None) -> int:
             colour_exr=args.colour_exr,
             use_edits=not args.original,
             deterministic=args.deterministic,
+            frame_split=args.frame_split,
         )
         shard = capture.parse_shard(args.shard)
         started = time.perf_counter()
