@@ -16,10 +16,11 @@ from pathlib import Path
 import bpy
 import numpy as np
 
-from ..core import atomic, calibration, capture
+from ..core import atomic, calibration, capture, landmarks
 from ..core.cameras import HEAD_CENTRE
+from ..core.json_file import read_json
 from ..core.rig import write_rig
-from . import rig_objects
+from . import rig_objects, take_edits
 from .take_objects import PART_ATTRIBUTE
 
 TMP = ".capture_tmp"
@@ -273,6 +274,12 @@ def capture_steps(
     """The capture as a generator: yields a summary after each job (a modal operator steps it and
     can stop between jobs); closing it early restores the scene all the same."""
     scene = context.scene
+    frame_splits = {}
+    if cs.frame_split:  # refused before any render, naming what is wrong
+        source = Path(settings.source)
+        take_json = source if source.suffix == ".json" else source / "take.json"
+        segments = read_json(take_json).get("segments") if take_json.is_file() else None
+        frame_splits = capture.frame_splits(list(cs.frames), cs.frame_split, segments)
     out.mkdir(parents=True, exist_ok=True)
     if only is None:  # a farm task leaves the partials of the tasks beside it alone
         capture.remove_partials(out)
@@ -332,12 +339,20 @@ def capture_steps(
         include_parts(settings, cs)
         if "parts" in cs.outputs:
             part_undo = add_part_output(scene, head)
+        marks = take_edits.control_points(settings) if settings.control_tracks is not None else []
+        if marks and "landmarks" not in cs.outputs:
+            cs.outputs = tuple(cs.outputs) + ("landmarks",)
+        cam_of = {c["name"]: c for c in rig["cameras"]}
         lit_frame = None
+        frame_files: dict[int, list[Path]] = {}  # the head's mesh and pose, once per frame
         tmp.mkdir(exist_ok=True)
         for n, (frame, cam_name) in enumerate(todo):
             paths = capture.output_paths(out, frame, cam_name, cs)
             if capture.job_done(paths):
                 files += paths.values()
+                geometry = capture.frame_geometry_paths(out, frame)
+                if frame not in frame_files and all(p.is_file() for p in geometry):
+                    frame_files[frame] = geometry
                 skipped += 1
                 if capture.written_view_is_empty(paths):
                     empty.append((frame, cam_name))
@@ -347,6 +362,8 @@ def capture_steps(
                 add_lighting(scene, cs.lighting, cs.seed, frame, lighting, around)
                 lit_frame = frame
             scene.frame_set(settings.first_frame + frame)
+            if frame not in frame_files:
+                frame_files[frame] = _write_frame_geometry(context, settings, out, frame)
             scene.camera = by_name[cam_name]
             scene.cycles.seed = capture.job_seed(cs.seed, frame, cam_name)
             exr = tmp / f"{frame:05d}_{cam_name}.exr"
@@ -358,6 +375,13 @@ def capture_steps(
             exr.unlink()
             if capture.matte_is_empty(passes["combined"][..., 3]):
                 empty.append((frame, cam_name))
+            if "landmarks" in paths:
+                passes["landmarks"] = {
+                    "names": [o.name.removeprefix("CP ") for o in marks],
+                    "points": landmark_points(marks, cs.use_edits),
+                    "camera": cam_of[cam_name],
+                    "frame": frame,
+                }
             for done in [f for f in writing if f.done()]:
                 done.result()  # raise a writer's error here, not later
                 writing.remove(done)
@@ -379,9 +403,13 @@ def capture_steps(
         for f in writing:
             f.result()
         writing.clear()
+        files += [p for f in sorted(frame_files) for p in frame_files[f]]
         complete = all(capture.job_done(capture.output_paths(out, f, c, cs)) for f, c in todo)
         if complete and finish:
-            _write_calibrations(out, rig, cs, settings.frame_count, head.data.get("headtake_parts"))
+            _write_calibrations(
+                out, rig, cs, settings.frame_count, head.data.get("headtake_parts"), frame_splits
+            )
+            files += [out / f"transforms_frames_{split}.json" for split in frame_splits]
             files += [
                 out / "rig.json",
                 out / "cameras.yaml",
@@ -442,8 +470,38 @@ def _remove(blocks: list) -> None:
     blocks.clear()
 
 
+def _write_frame_geometry(context, settings, out: Path, frame: int) -> list[Path]:
+    """The head as this frame renders it, meshes/<f>.npy (N, 3) float32 world metres, and its pose,
+    head_pose/<f>.npy (4, 4) float64 world from head (the head-pose empty, rest frame identity)."""
+    from .take_export import frame_positions
+
+    mesh_path, pose_path = capture.frame_geometry_paths(out, frame)
+    positions = np.empty((settings.vertex_count, 3), np.float32)
+    frame_positions(settings.head, context.evaluated_depsgraph_get(), positions)
+    pose = np.array(settings.head_pose.matrix_world, np.float64) if settings.head_pose else np.eye(4)
+    for path, array in ((mesh_path, positions), (pose_path, pose)):
+        path.parent.mkdir(parents=True, exist_ok=True)
+        atomic.write_npy(path, array)
+    return [mesh_path, pose_path]
+
+
+def landmark_points(marks, use_edits: bool) -> np.ndarray:
+    """(K, 3) float64 world positions of the control points on the current frame: where they are
+    (live offsets included) for an edited capture, on their tracks for the original take."""
+    out = np.empty((len(marks), 3))
+    for k, obj in enumerate(marks):
+        world = np.array(obj.matrix_world.translation)
+        out[k] = world if use_edits else world - np.array(obj.location)
+    return out
+
+
 def _write_calibrations(
-    out: Path, rig: dict, cs: capture.CaptureSettings, frame_count: int, part_names: str | None = None
+    out: Path,
+    rig: dict,
+    cs: capture.CaptureSettings,
+    frame_count: int,
+    part_names: str | None = None,
+    frame_splits: dict | None = None,
 ) -> None:
     write_rig(rig, out / "rig.json")
     if part_names and "parts" in cs.outputs:
@@ -452,8 +510,8 @@ def _write_calibrations(
     calibration.write_opencv(rig, out / "cameras.yaml")
     span = max(frame_count - 1, 1)
     by_split = {"train": [], "test": []}
-    for frame in cs.frames:
-        for cam in rig["cameras"]:
+    for timestep, frame in enumerate(cs.frames):
+        for camera_index, cam in enumerate(rig["cameras"]):
             rel = f"{frame:05d}"
             entry = calibration.transforms_frame(
                 cam,
@@ -462,11 +520,28 @@ def _write_calibrations(
                 mask_path=f"masks/{cam['name']}/{rel}.png" if "masks" in cs.outputs else None,
                 depth_path=f"depth/{cam['name']}/{rel}.exr" if "depth" in cs.outputs else None,
             )
+            entry["timestep_index"], entry["camera_index"], entry["take_frame"] = (
+                timestep,
+                camera_index,
+                frame,
+            )
+            mesh_path, pose_path = capture.frame_geometry_paths(out, frame)
+            if mesh_path.is_file() and pose_path.is_file():
+                entry["mesh_path"] = mesh_path.relative_to(out).as_posix()
+                entry["head_pose_path"] = pose_path.relative_to(out).as_posix()
+            marks_file = out / "landmarks" / cam["name"] / f"{rel}.json"
+            if "landmarks" in cs.outputs and marks_file.is_file():  # a shard's own, or all once all are done
+                marks = read_json(marks_file)
+                entry["landmarks_path"] = f"landmarks/{cam['name']}/{rel}.json"
+                entry.update({k: marks[k] for k in landmarks.FIELDS})
             by_split["test" if cam["name"] in cs.test_cameras else "train"].append(entry)
     extra = {"test_cameras": list(cs.test_cameras), "depth_unit_scale_factor": 1.0}
     calibration.write_transforms(by_split["train"] + by_split["test"], out / "transforms.json", extra)
     calibration.write_transforms(by_split["train"], out / "transforms_train.json", extra)
     calibration.write_transforms(by_split["test"], out / "transforms_test.json", extra)
+    for split, frames in (frame_splits or {}).items():  # by frame: every camera of the split's frames
+        entries = [e for e in by_split["train"] + by_split["test"] if e["take_frame"] in set(frames)]
+        calibration.write_transforms(entries, out / f"transforms_frames_{split}.json", extra)
 
 
 def versions() -> dict:

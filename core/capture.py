@@ -9,8 +9,13 @@ Layout of a capture folder (take frame f as five digits, camera by name):
     normals/<camera>/<f>.exr     world-space unit normals, half float; 0 where empty
     uv/<camera>/<f>.exr          the head's active UV layout (u, v, alpha), float32
     parts/<camera>/<f>.png       when the take has parts: 0 background, 1 + part index (parts.json)
+    meshes/<f>.npy               the head as rendered (edited unless original), (N, 3) float32 world m
+    head_pose/<f>.npy            the head pose, (4, 4) float64 world from head (rest frame: identity)
+    landmarks/<camera>/<f>.json  when the take has control points: each projected, with its depth
+                                 and visibility (core/landmarks.py); also in transforms.json frames
     rig.json, cameras.yaml       the cameras (core/rig.py, OpenCV FileStorage: core/calibration.py)
     transforms.json              NeRF-family, all frames; transforms_train.json, transforms_test.json
+                                 by camera; transforms_frames_<split>.json by frame (frame_split)
     manifest.json                settings, seed, versions, a SHA-256 per file (one per shard), and
                                  empty_views: [{"frame": f, "camera": name}] whose matte is empty
 
@@ -46,6 +51,7 @@ class CaptureSettings:
     use_edits: bool = True  # the edited take (warp on) or the original
     deterministic: bool = False  # True: one render thread per process, for bit-exact passes
     test_cameras: tuple = ()  # camera names held out; default: NeP's (index 4)
+    frame_split: str = ""  # "", "every:K", "last:N" or "segments:train=a,b;val=c;test=d" (frame_splits)
     extra: dict = field(default_factory=dict)
 
 
@@ -62,6 +68,50 @@ def frame_list(spec: str, frame_count: int) -> list[int]:
     if bad or not frames:
         raise ValueError(f"frames {spec!r}: {bad or 'none'} outside the take's 0..{frame_count - 1}")
     return frames
+
+
+def frame_splits(frames: list[int], spec: str, segments: list | None = None) -> dict[str, list[int]]:
+    """Captured take frames split for training, {split: frames}: "every:K" holds out every K-th
+    frame as test (the K-th, 2K-th, ...), "last:N" the last N; "segments:train=a,b;val=c;test=d"
+    takes each split's frames from the named segments ({"name", "first", "last"} take frames, both
+    included, as take.json's `segments` lists them). Each frame lands in one split at most."""
+    kind, _, arg = spec.partition(":")
+    if kind in ("every", "last"):
+        try:
+            k = int(arg)
+        except ValueError:
+            raise ValueError(f"frame split {spec!r}: {kind} needs a whole number, as {kind}:10") from None
+        if k < 1 or (kind == "last" and k >= len(frames)) or (kind == "every" and k > len(frames)):
+            raise ValueError(f"frame split {spec!r}: {k} does not split {len(frames)} frames")
+        test = frames[k - 1 :: k] if kind == "every" else frames[-k:]
+        return {"train": [f for f in frames if f not in set(test)], "test": test}
+    if kind != "segments":
+        raise ValueError(f"frame split {spec!r}: use every:K, last:N or segments:train=a;test=b")
+    by_name = {}
+    for seg in segments or []:
+        by_name[str(seg["name"])] = (int(seg["first"]), int(seg["last"]))
+    out: dict[str, list[int]] = {}
+    owner: dict[int, str] = {}
+    for part in filter(None, arg.split(";")):
+        split, _, names = part.partition("=")
+        if split not in ("train", "val", "test") or not names:
+            raise ValueError(f"frame split {spec!r}: {part!r} must read train=..., val=... or test=...")
+        chosen = out.setdefault(split, [])
+        for name in names.split(","):
+            if name not in by_name:
+                known = ", ".join(sorted(by_name)) or "none"
+                raise ValueError(
+                    f"frame split {spec!r}: no segment {name!r} in take.json (segments: {known})"
+                )
+            first, last = by_name[name]
+            for f in frames:
+                if first <= f <= last:
+                    if owner.get(f, split) != split:
+                        raise ValueError(f"frame split {spec!r}: frame {f} is in both {owner[f]} and {split}")
+                    owner[f] = split
+                    if f not in chosen:
+                        chosen.append(f)
+    return {k: sorted(v) for k, v in out.items()}
 
 
 def parse_shard(spec: str) -> tuple[int, int]:
@@ -83,11 +133,24 @@ def jobs(frames: list[int], cameras: list[str], shard: tuple[int, int] = (0, 1))
 
 
 def output_paths(root: Path, frame: int, camera: str, settings: CaptureSettings) -> dict[str, Path]:
-    ext = {"images": "png", "masks": "png", "depth": "exr", "normals": "exr", "uv": "exr", "parts": "png"}
+    ext = {
+        "images": "png",
+        "masks": "png",
+        "depth": "exr",
+        "normals": "exr",
+        "uv": "exr",
+        "parts": "png",
+        "landmarks": "json",
+    }
     paths = {o: root / o / camera / f"{frame:05d}.{ext[o]}" for o in settings.outputs}
     if settings.colour_exr:
         paths["images_exr"] = root / "images_exr" / camera / f"{frame:05d}.exr"
     return paths
+
+
+def frame_geometry_paths(root: Path, frame: int) -> list[Path]:
+    """The head's mesh and pose files of one take frame (written once per frame, for every camera)."""
+    return [root / "meshes" / f"{frame:05d}.npy", root / "head_pose" / f"{frame:05d}.npy"]
 
 
 def job_done(paths: dict[str, Path]) -> bool:
@@ -113,7 +176,8 @@ def linear_to_srgb(x: np.ndarray) -> np.ndarray:
 
 def write_outputs(passes: dict[str, np.ndarray], paths: dict[str, Path], settings: CaptureSettings) -> None:
     """Write one job's outputs from its render passes: combined (H, W, 4) linear premultiplied,
-    depth (H, W), normal (H, W, 3), uv (H, W, 3) as (A, U, V) from Blender."""
+    depth (H, W), normal (H, W, 3), uv (H, W, 3) as (A, U, V) from Blender; with a landmarks output,
+    passes["landmarks"] holds the view's control points: names, points (K, 3) world, camera, frame."""
     from .texture_io import write_texture
 
     for p in paths.values():
@@ -127,11 +191,15 @@ def write_outputs(passes: dict[str, np.ndarray], paths: dict[str, Path], setting
         write_texture(paths["images_exr"], rgba, 32)
     if "masks" in paths:
         write_texture(paths["masks"], alpha, 8)
+    depth = np.where(empty | ~np.isfinite(passes["depth"]) | (passes["depth"] > 1e9), 0.0, passes["depth"])
     if "depth" in paths:
-        depth = np.where(
-            empty | ~np.isfinite(passes["depth"]) | (passes["depth"] > 1e9), 0.0, passes["depth"]
-        )
         write_texture(paths["depth"], depth.astype(np.float32), 32)
+    if "landmarks" in paths:  # tested against the depth as written, so a reader can check it
+        from .landmarks import landmarks_in_view, write_landmarks
+
+        mark = passes["landmarks"]
+        found = landmarks_in_view(mark["points"], mark["camera"], depth.astype(np.float32))
+        write_landmarks(paths["landmarks"], mark["names"], mark["camera"]["name"], mark["frame"], found)
     if "normals" in paths:
         n = np.where(empty[..., None], 0.0, passes["normal"])
         write_texture(paths["normals"], n.astype(np.float32), 16)

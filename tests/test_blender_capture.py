@@ -113,6 +113,7 @@ def test_capture_writes_every_output_and_leaves_the_scene(captured):
         ("normals", "exr"),
         ("uv", "exr"),
         ("parts", "png"),
+        ("landmarks", "json"),
     ):
         assert len(list((out / kind).glob(f"*/*.{ext}"))) == 6, kind
     for name in (
@@ -125,7 +126,9 @@ def test_capture_writes_every_output_and_leaves_the_scene(captured):
     ):
         assert (out / name).is_file(), name
     manifest = json.loads((out / "manifest.json").read_text())
-    assert manifest["seed"] == 7 and len(manifest["files"]) == 6 * 6 + 6  # 6 outputs per view, parts.json
+    # 7 outputs per view (landmarks too), and rig.json, cameras.yaml, the 3 transforms, parts.json
+    # and per frame the head's mesh and pose
+    assert manifest["seed"] == 7 and len(manifest["files"]) == 7 * 6 + 6 + 2 * 2
     from headtake.core.texture_io import read_texture
 
     names = json.loads((out / "parts.json").read_text())
@@ -450,7 +453,9 @@ def test_a_capture_with_a_camera_pointed_away_says_so(blender, small_take, tmp_p
     assert "frame 0 camera cam01, frame 3 camera cam01" in report
     want = [{"frame": 0, "camera": "cam01"}, {"frame": 3, "camera": "cam01"}]
     manifest = json.loads((out / "manifest.json").read_text())
-    assert manifest["empty_views"] == want and len(manifest["files"]) == 6 * 6 + 6
+    assert (
+        manifest["empty_views"] == want and len(manifest["files"]) == 7 * 6 + 6 + 4
+    )  # landmarks, meshes, poses
     # a rerun finds every view done and reads the empty ones from their mattes
     assert bpy.ops.headtake.capture(**options) == {"FINISHED"}
     assert "Warning: 2 of 6 views" in capfd.readouterr().out
@@ -499,3 +504,149 @@ def test_add_camera_rig_places_the_preset_around_the_head_on_the_rig_frame(
         assert -middle / np.linalg.norm(middle) @ facing > np.cos(np.radians(4.0)), frame
     with pytest.raises(RuntimeError, match="rig frame 6 is outside"):
         bpy.ops.headtake.add_rig(rig_kind="NEP", rig_frame=6)
+
+
+def blender_view(bpy, rig, points, depsgraph):
+    """Each camera's Blender projection of `points` (K, 3) world: pixels (transforms.json convention,
+    from world_to_camera_view), depths, and whether a ray from the camera reaches the point before
+    the head (scene.ray_cast), with the gap between the first hit and the point in metres."""
+    from bpy_extras.object_utils import world_to_camera_view
+    from mathutils import Vector
+
+    from headtake.addon import rig_objects
+
+    coll = bpy.data.collections.new("check")
+    bpy.context.scene.collection.children.link(coll)
+    cams = rig_objects.create_rig(rig, coll, bpy.context.scene)
+    out = {}
+    for cam_obj, cam in zip(cams, rig["cameras"]):
+        px, depth, seen, gap = [], [], [], []
+        origin = Vector(np.asarray(cam["camera_to_world"])[:3, 3])
+        for p in points:
+            ndc = world_to_camera_view(bpy.context.scene, cam_obj, Vector(p))
+            px.append((ndc.x * cam["width"], (1 - ndc.y) * cam["height"]))
+            depth.append(ndc.z)  # distance along the view axis
+            to = Vector(p) - origin
+            hit, where, *_ = bpy.context.scene.ray_cast(
+                depsgraph, origin, to.normalized(), distance=to.length
+            )
+            g = (to.length - (where - origin).length) if hit else 0.0
+            seen.append(g < 1e-3)
+            gap.append(g)
+        out[cam["name"]] = np.array(px), np.array(depth), np.array(seen), np.array(gap)
+    bpy.data.batch_remove(cams)
+    bpy.data.collections.remove(coll)
+    return out
+
+
+def test_landmarks_reproject_onto_blenders_camera_with_depth_and_visibility(captured, ext):
+    bpy, s, take, rig, out, _ = captured
+    from headtake.core import landmarks
+    from headtake.core.texture_io import read_texture
+
+    doc = json.loads((out / "transforms.json").read_text())
+    names = [cp.name for cp in take.control_points]
+    frame = 3
+    bpy.context.scene.frame_set(s.first_frame + frame)
+    points = take.control_point_positions()[frame].astype(np.float64)
+    views = blender_view(bpy, rig, points, bpy.context.evaluated_depsgraph_get())
+    for cam in rig["cameras"]:
+        entry = next(f for f in doc["frames"] if f["camera"] == cam["name"] and f["time"] > 0)
+        per_view = json.loads((out / entry["landmarks_path"]).read_text())
+        assert per_view["names"] == names and per_view["frame"] == frame
+        for key in landmarks.FIELDS:
+            assert per_view[key] == entry[key], key
+        px, depth, _seen, _gap = views[cam["name"]]
+        assert np.abs(np.array(entry["landmarks_2d"]) - px).max() < 0.01
+        assert np.abs(np.array(entry["landmarks_depth"]) - depth).max() < 1e-6
+        assert np.abs(np.array(entry["landmarks_3d"]) - points).max() < 1e-6
+        # visibility as the written depth pass says: hidden points have a nearer surface at their pixel
+        pass_depth = read_texture(out / entry["depth_file_path"])[..., 0]
+        xy = np.array(entry["landmarks_2d"])
+        inside = (xy[:, 0] >= 0) & (xy[:, 0] < W) & (xy[:, 1] >= 0) & (xy[:, 1] < H)
+        col, row = np.floor(xy[inside]).astype(int).T
+        seen = pass_depth[row, col]
+        z = np.array(entry["landmarks_depth"])[inside]
+        nearer = (seen > 0) & (seen < z - landmarks.tolerance(z, cam["K"][0][0]))
+        assert np.array_equal(np.array(entry["landmarks_visible"])[inside], ~nearer)
+        assert not np.array(entry["landmarks_visible"])[~inside].any()
+
+
+def test_a_point_behind_the_nose_is_hidden_from_a_side_camera(blender, ext, small_take, tmp_path):
+    from headtake.core.cameras import arc_rig
+
+    bpy = blender
+    folder, take = small_take
+    import_take(bpy, folder)
+    s = take_settings(bpy)
+    rig = arc_rig(count=3, arc_degrees=150, distance=0.6, width=160, height=120, fov_degrees=30)
+    capture(bpy, ext, s, tmp_path / "cap", rig, frames=(0,))
+    doc = json.loads((tmp_path / "cap" / "transforms.json").read_text())
+    bpy.context.scene.frame_set(s.first_frame)
+    points = take.control_point_positions()[0].astype(np.float64)
+    views = blender_view(bpy, rig, points, bpy.context.evaluated_depsgraph_get())
+    names = [cp.name for cp in take.control_points]
+    nose = np.array([cp.group == "nose" for cp in take.control_points])
+    hidden_by_nose = {}
+    for cam in rig["cameras"]:
+        entry = next(f for f in doc["frames"] if f["camera"] == cam["name"])
+        flags = np.array(entry["landmarks_visible"])
+        px, _depth, seen, gap = views[cam["name"]]
+        inside = (px[:, 0] >= 0) & (px[:, 0] < 160) & (px[:, 1] >= 0) & (px[:, 1] < 120)
+        clear = (gap < 1e-3) | (gap > 0.02)  # away from grazing hits, where a pixel decides
+        wrong = [names[k] for k in np.flatnonzero(inside & clear & (flags != seen))]
+        assert wrong == [], f"{cam['name']}: flags disagree with ray casts for {wrong}"
+        hidden_by_nose[cam["name"]] = [
+            names[k] for k in np.flatnonzero(nose & inside & ~flags & (gap > 0.005))
+        ]
+    front = rig["cameras"][1]["name"]
+    sides = [c["name"] for c in (rig["cameras"][0], rig["cameras"][2])]
+    # each side camera loses a nose point (its far ala, behind the nose) that the front camera sees
+    assert all(set(hidden_by_nose[c]) - set(hidden_by_nose[front]) for c in sides), hidden_by_nose
+
+
+def test_every_captured_frame_has_the_heads_mesh_and_pose_and_its_indices(captured, ext):
+    bpy, s, take, rig, out, _ = captured
+    from headtake.core import pose
+
+    rotations, translations, _kept = pose.fit_head_pose(take.vertices, take.stable_vertices)
+    doc = json.loads((out / "transforms.json").read_text())
+    for timestep, frame in enumerate((0, 3)):
+        mesh = np.load(out / "meshes" / f"{frame:05d}.npy", allow_pickle=False)
+        assert mesh.shape == (take.vertex_count, 3) and mesh.dtype == np.float32
+        assert np.abs(mesh - take.vertices[frame]).max() < 1e-6
+        head_pose = np.load(out / "head_pose" / f"{frame:05d}.npy", allow_pickle=False)
+        assert np.abs(head_pose[:3, :3] - rotations[frame]).max() < 1e-5
+        assert np.abs(head_pose[:3, 3] - translations[frame]).max() < 1e-6
+        assert np.array_equal(head_pose[3], [0, 0, 0, 1])
+        entries = [f for f in doc["frames"] if f["take_frame"] == frame]
+        assert {f["timestep_index"] for f in entries} == {timestep}
+        assert sorted(f["camera_index"] for f in entries) == list(range(len(rig["cameras"])))
+        for f in entries:
+            assert rig["cameras"][f["camera_index"]]["name"] == f["camera"]
+            assert f["mesh_path"] == f"meshes/{frame:05d}.npy"
+            assert f["head_pose_path"] == f"head_pose/{frame:05d}.npy"
+
+
+def test_frame_and_segment_splits_are_written_with_the_frames_they_name(blender, ext, small_take, tmp_path):
+    bpy = blender
+    folder, take = small_take
+    meta = json.loads((folder / "take.json").read_text())
+    meta["segments"] = [{"name": "calm", "first": 0, "last": 2}, {"name": "smile", "first": 3, "last": 5}]
+    (folder / "take.json").write_text(json.dumps(meta))
+    import_take(bpy, folder)
+    s = take_settings(bpy)
+    capture_scene = importlib.import_module(f"{ext.__name__}.addon.capture_scene")
+    core_capture = importlib.import_module(f"{ext.__name__}.core.capture")
+    cs = core_capture.CaptureSettings(frames=[0, 1, 4, 5], samples=1, frame_split="segments:test=nope")
+    with pytest.raises(ValueError, match="no segment 'nope' in take.json \\(segments: calm, smile\\)"):
+        capture_scene.run_capture(bpy.context, s, tiny_rig(), tmp_path / "refused", cs)
+    assert not (tmp_path / "refused").exists()
+    rig = tiny_rig()
+    splits = core_capture.frame_splits(cs.frames, "segments:train=calm;test=smile", meta["segments"])
+    (tmp_path / "cal").mkdir()
+    capture_scene._write_calibrations(tmp_path / "cal", rig, cs, take.frame_count, None, splits)
+    for split, frames in (("train", [0, 1]), ("test", [4, 5])):
+        doc = json.loads((tmp_path / "cal" / f"transforms_frames_{split}.json").read_text())
+        assert sorted({f["take_frame"] for f in doc["frames"]}) == frames
+        assert len(doc["frames"]) == len(frames) * len(rig["cameras"])

@@ -5,6 +5,7 @@
         [--lighting STUDIO|ENVIRONMENT|RANDOM|ALBEDO] [--seed 0] [--colour-bits 8|16] [--colour-exr]
         [--original] [--shard i/N] [--deterministic] [--rig-frame N]
         [--dask [ADDRESS]] [--workers N] [--retries N] [--missing]
+        [--frame-split every:K|last:N|segments:train=a,b;val=c;test=d]
 
 TAKE_DIR is a take folder (take.json); with --blend, a .blend holding an imported (and maybe edited)
 take is opened instead. The rig is a rig.json, an OpenCV calibration (cameras.yaml) or a
@@ -57,6 +58,11 @@ def main(argv=None) -> int:
     )
     parser.add_argument("--jobs", help=argparse.SUPPRESS)  # a farm task's [[frame, camera], ...]
     parser.add_argument("--no-finish", action="store_true", help=argparse.SUPPRESS)  # farm task: no manifest
+    parser.add_argument(
+        "--frame-split",
+        default="",
+        help="also split by frame: every:K, last:N, or segments:train=a,b;val=c;test=d (take.json segments)",
+    )
     args = parser.parse_args(argv)
     for name in ("take", "out", "rig", "blend"):  # absolute, as a farm's workers get them
         if getattr(args, name) is not None:
@@ -109,6 +115,7 @@ def main(argv=None) -> int:
             colour_exr=args.colour_exr,
             use_edits=not args.original,
             deterministic=args.deterministic,
+            frame_split=args.frame_split,
         )
         shard = capture.parse_shard(args.shard)
         started = time.perf_counter()
@@ -175,6 +182,8 @@ def worker_argv(args) -> list[str]:
     for flag in ("denoise", "colour_exr", "original", "deterministic"):
         if getattr(args, flag):
             argv.append("--" + flag.replace("_", "-"))
+    if args.frame_split:
+        argv += ["--frame-split", args.frame_split]
     for name in ("rig", "blend", "rig_frame"):
         if getattr(args, name) is not None:
             argv += ["--" + name.replace("_", "-"), str(getattr(args, name))]
