@@ -233,3 +233,53 @@ class WarpGrid:
         if not inside.all():
             out[~inside] = warp_displacement(p[~inside], *self.args)
         return out
+
+
+# ----------------------------------------------------------------------------- NeP's code
+
+NEP_CODE_NEIGHBOURS = 32  # control points each point blends in the public NeP code
+NEP_CODE_FLOOR = 1e-10  # its floor on every per-axis weight: a far point still averages its 32
+
+
+def nep_code_warp(
+    points: np.ndarray,
+    controls: np.ndarray,
+    targets: np.ndarray,
+    inverse_widths: np.ndarray,
+    k: int = NEP_CODE_NEIGHBOURS,
+    floor: float = NEP_CODE_FLOOR,
+    chunk: int = 4096,
+) -> np.ndarray:
+    """Warped points (N, 3) float64, as the public NeP code warps them (REFERENCE.md section 2).
+
+    points (N, 3), controls c (K, 3) and their targets c_hat (K, 3) in one space (NeP's A-space);
+    inverse_widths s (K, 3) per axis (or (K,), the same on every axis), in 1 / that space's unit.
+    Each point blends its k nearest control points (Euclidean; equidistant ones in order of index,
+    lower first), with per-axis weights w_ka = max(exp(-(d_k s_ka)^2), floor):
+        x + sum_k w_ka (c_hat_ka - c_ka) / sum_k w_ka.
+    """
+    points = np.asarray(points, np.float64)
+    controls = np.asarray(controls, np.float64)
+    moves = np.asarray(targets, np.float64) - controls  # (K, 3)
+    s = np.asarray(inverse_widths, np.float64)
+    if s.ndim == 1:
+        s = np.repeat(s[:, None], 3, axis=1)
+    if s.shape != controls.shape or moves.shape != controls.shape:
+        raise ValueError(
+            f"controls {controls.shape}, targets {np.shape(targets)} and inverse widths "
+            f"{np.shape(inverse_widths)} must all be (K, 3)"
+        )
+    if not np.isfinite(s).all() or (s < 0).any():
+        raise ValueError("inverse widths must be finite and >= 0")
+    k = min(int(k), len(controls))
+    out = points.copy()
+    if k < 1:
+        return out
+    for start in range(0, len(points), chunk):
+        p = points[start : start + chunk]
+        d2 = np.sum((p[:, None, :] - controls[None, :, :]) ** 2, axis=-1)  # (n, K)
+        near = np.argsort(d2, axis=1, kind="stable")[:, :k]  # stable: ties go to the lower index
+        d2k = np.take_along_axis(d2, near, axis=1)  # (n, k)
+        w = np.maximum(np.exp(-d2k[:, :, None] * s[near] ** 2), floor)  # (n, k, 3)
+        out[start : start + chunk] += np.sum(w * moves[near], axis=1) / np.sum(w, axis=1)
+    return out
