@@ -11,6 +11,7 @@ from ..operators import (
     import_multiface,
     import_take,
     make_take_ops,
+    nep_ops,
     pose_ops,
     radiance_ops,
     texture_ops,
@@ -22,6 +23,7 @@ classes = (
     *properties.classes,
     *import_take.classes,
     *import_multiface.classes,
+    *nep_ops.classes,
     *make_take_ops.classes,
     *edit_ops.classes,
     *pose_ops.classes,
@@ -42,11 +44,15 @@ def register():
     bpy.types.TOPBAR_MT_file_import.append(import_take.menu_import)
     bpy.types.TOPBAR_MT_file_import.append(import_multiface.menu_import)
     bpy.types.TOPBAR_MT_file_import.append(make_take_ops.menu_import)
+    bpy.types.TOPBAR_MT_file_import.append(nep_ops.menu_import)
+    bpy.types.TOPBAR_MT_file_export.append(nep_ops.menu_export)
     bpy.types.VIEW3D_MT_object.append(make_take_ops.menu_object)
 
 
 def unregister():
     bpy.types.VIEW3D_MT_object.remove(make_take_ops.menu_object)
+    bpy.types.TOPBAR_MT_file_export.remove(nep_ops.menu_export)
+    bpy.types.TOPBAR_MT_file_import.remove(nep_ops.menu_import)
     bpy.types.TOPBAR_MT_file_import.remove(make_take_ops.menu_import)
     bpy.types.TOPBAR_MT_file_import.remove(import_multiface.menu_import)
     bpy.types.TOPBAR_MT_file_import.remove(import_take.menu_import)

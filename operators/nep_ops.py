@@ -1,0 +1,193 @@
+"""NeP's files in Blender: File > Import > NeP Edit Bundle (as a take), and Export NeP Edit (the
+moved control points of the current frame, a camera, the take's texture) for NeP's renderer."""
+
+from __future__ import annotations
+
+import os
+import shutil
+import time
+from pathlib import Path
+
+import bpy
+from bpy.props import BoolProperty, FloatProperty, IntProperty, StringProperty
+
+from ._run import Work
+
+
+class HEADTAKE_OT_import_nep_bundle(Work, bpy.types.Operator):
+    """Import a NeP edit bundle (mesh_canonical.obj, texture.png, cpoint.npz) as a take: one frame per entry of cpts, its control points and texture"""
+
+    bl_idname = "headtake.import_nep_bundle"
+    bl_label = "Import NeP Edit Bundle"
+    bl_options = {"REGISTER", "UNDO"}
+
+    directory: StringProperty(name="Bundle Folder", subtype="DIR_PATH")
+    filter_folder: BoolProperty(default=True, options={"HIDDEN"})
+    output: StringProperty(
+        name="Take Folder",
+        subtype="DIR_PATH",
+        description="Where the take is written (must be new or empty). Empty: headtake_take in the "
+        "bundle folder, or the extension's user folder",
+    )
+    scale: FloatProperty(
+        name="Scale",
+        default=1.0,
+        min=1e-6,
+        description="Metres per NeP unit (NeP's box is about 1.3 units wide)",
+    )
+    fps: FloatProperty(name="FPS", default=30.0, min=1.0)
+    first_frame: IntProperty(name="First Frame", default=1, min=0)
+
+    @classmethod
+    def poll(cls, context):
+        return context.scene is not None
+
+    browse = True
+
+    def work(self, context):
+        from ..addon import take_objects
+        from ..core import nep
+        from ..core.take import load_take
+
+        root = Path(bpy.path.abspath(self.directory))
+        started = time.perf_counter()
+        wm = context.window_manager
+        out = self._output(root)
+        existed = out.is_dir()
+        take_json, summary = nep.write_bundle_take(
+            root, out, scale=self.scale, fps=self.fps, progress=lambda f: wm.progress_update(0.7 * f)
+        )
+        try:
+            take = load_take(take_json)
+            take_objects.import_take(context, take, first_frame=self.first_frame)
+        except BaseException:  # the take folder is undone too (import_take removed what it made)
+            shutil.rmtree(out, ignore_errors=True)
+            if existed:
+                out.mkdir()
+            raise
+        return (
+            f"Imported NeP bundle '{root.name}': {take.frame_count} frames, {take.vertex_count} vertices, "
+            f"{len(take.control_points)} control points (inverse residual {summary['residual']:.1e}; radii "
+            f"from mean inverse widths, spread up to {100 * summary['width_spread']:.0f}%) "
+            f"in {time.perf_counter() - started:.1f} s"
+        )
+
+    def _output(self, root: Path) -> Path:
+        if self.output:
+            return Path(bpy.path.abspath(self.output))
+        if os.access(root, os.W_OK):
+            return root / "headtake_take"
+        user = bpy.utils.extension_path_user(__package__.rpartition(".")[0], path="nep", create=True)
+        return Path(user) / root.name
+
+
+def _take(context):
+    from ..addon.properties import take_collection_of
+
+    return take_collection_of(context.active_object)
+
+
+def moved_control_points(context, settings, take) -> tuple[int, object]:
+    """(take frame, positions (K, 3) metres): the control points of the current frame as the warp
+    moves them: tracked, plus every edit's weighted head-space delta turned by the head pose, plus
+    the empties' offsets not yet propagated."""
+    import numpy as np
+
+    from ..addon import take_edits
+
+    frame = take_edits.take_frame(settings, context.scene)
+    if not 0 <= frame < take.frame_count:
+        raise ValueError(f"frame {context.scene.frame_current} is outside the take")
+    positions = take.control_point_positions(slice(frame, frame + 1))[0].astype(np.float64)
+    positions += take_edits.live_offsets(settings)
+    rotation = take_edits.head_rotation(settings, context.evaluated_depsgraph_get())
+    for edit in take_edits.core_edit_list(settings):
+        if not edit.muted:
+            positions += edit.weights[frame] * (np.asarray(edit.deltas) @ rotation.T)
+    return frame, positions
+
+
+def _texture_image(settings):
+    mat = settings.head.active_material
+    if mat is None or mat.node_tree is None:
+        return None
+    node = next((n for n in mat.node_tree.nodes if n.type == "TEX_IMAGE" and n.image is not None), None)
+    return None if node is None else node.image
+
+
+class HEADTAKE_OT_export_nep_edit(Work, bpy.types.Operator):
+    """Write the current frame's control points (moved by the edits) as NeP's cpoint_edit_N.npz, with a camera's pose and intrinsics and the take's texture at 1024 x 1024"""
+
+    bl_idname = "headtake.export_nep_edit"
+    bl_label = "Export NeP Edit"
+    bl_options = {"REGISTER"}
+
+    directory: StringProperty(name="Folder", subtype="DIR_PATH")
+    filter_folder: BoolProperty(default=True, options={"HIDDEN"})
+    number: IntProperty(
+        name="Edit Number", default=-1, min=-1, description="N of cpoint_edit_N; -1: the next free"
+    )
+    camera: StringProperty(
+        name="Camera", description="A camera object whose pose and intrinsics go in the file; empty: none"
+    )
+    use_texture: BoolProperty(
+        name="Texture", default=True, description="Write the take's texture as texture_edit_N.png"
+    )
+
+    @classmethod
+    def poll(cls, context):
+        coll = _take(context)
+        if coll is None:
+            cls.poll_message_set("Select a take's head or one of its control points")
+            return False
+        return True
+
+    browse = True
+
+    def work(self, context):
+        import numpy as np
+
+        from ..addon import texture_objects
+        from ..addon.rig_objects import rig_from_cameras
+        from ..core import nep
+        from ..core.take import load_take
+
+        settings = _take(context).headtake
+        take = load_take(settings.source, check_finite=False)
+        meta = nep.nep_meta(take)
+        frame, positions = moved_control_points(context, settings, take)
+        camera = None
+        if self.camera:
+            obj = bpy.data.objects.get(self.camera)
+            if obj is None or obj.type != "CAMERA":
+                raise ValueError(f"'{self.camera}' is not a camera object")
+            cam = rig_from_cameras([obj], context.scene)["cameras"][0]
+            camera = {"K": cam["K"], "camera_to_world": cam["camera_to_world"], "width": cam["width"]}
+        texture = None
+        if self.use_texture:
+            image = _texture_image(settings)
+            if image is None:
+                raise ValueError(f"the head '{settings.head.name}' shows no image texture to export")
+            texture = texture_objects.image_pixels(image)[..., :3]
+        folder = Path(bpy.path.abspath(self.directory))
+        written = nep.write_edit(
+            folder,
+            positions,
+            frame,
+            scale=float(meta["scale"]),
+            number=None if self.number < 0 else self.number,
+            camera=camera,
+            texture=None if texture is None else np.asarray(texture),
+        )
+        return f"Wrote {', '.join(p.name for p in written)} (frame {frame}) in {folder}"
+
+
+def menu_import(self, context):
+    self.layout.operator(HEADTAKE_OT_import_nep_bundle.bl_idname, text="NeP Edit Bundle (folder)")
+
+
+def menu_export(self, context):
+    self.layout.operator(HEADTAKE_OT_export_nep_edit.bl_idname, text="NeP Edit (cpoint_edit_N.npz)")
+
+
+classes = (HEADTAKE_OT_import_nep_bundle, HEADTAKE_OT_export_nep_edit)
