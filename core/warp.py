@@ -23,7 +23,8 @@ from __future__ import annotations
 
 import numpy as np
 
-MODES = ("NEP", "LOCAL")
+MODES = ("NEP", "LOCAL", "NEP_CODE")  # NEP_CODE: the public NeP code's warp, nep_code_warp
+BOUND_MODES = ("NEP", "LOCAL")  # the modes bind_weights fixes on one frame
 DEFAULT_MODE = "LOCAL"
 DEFAULT_BACKGROUND = 0.1
 _Q_FLOOR = 1e-12  # |x - s|^2 / r^2 below this counts as "on the control point"
@@ -75,6 +76,9 @@ def warp_displacement(
     out = np.zeros((len(points), 3))
     if len(controls) == 0:
         return out
+    if mode == "NEP_CODE":  # inverse widths 1 / r on every axis
+        widths = np.broadcast_to(1.0 / r, controls.shape)
+        return nep_code_warp(points, controls, controls + disp, widths, chunk=chunk) - points
     log_b = np.log(background) if mode == "LOCAL" else None
     for start in range(0, len(points), chunk):
         lw = _log_weights(points[start : start + chunk], controls, r, mode)  # (n, K, A)
@@ -122,6 +126,8 @@ def bind_weights(
     r = check_radii(radii, len(controls))
     if r.shape[1] != 1:
         raise ValueError("bound weights need one radius per control point")
+    if mode == "NEP_CODE":
+        raise ValueError("the NeP code warp is evaluated spatially only (its 32 nearest change per frame)")
     keep = min(keep, len(controls))
     idx = np.empty((len(points), keep), np.int32)
     wts = np.empty((len(points), keep), np.float32)
@@ -283,3 +289,16 @@ def nep_code_warp(
         w = np.maximum(np.exp(-d2k[:, :, None] * s[near] ** 2), floor)  # (n, k, 3)
         out[start : start + chunk] += np.sum(w * moves[near], axis=1) / np.sum(w, axis=1)
     return out
+
+
+def nep_code_reach(points: np.ndarray, controls: np.ndarray, k: int = NEP_CODE_NEIGHBOURS) -> np.ndarray:
+    """(N,) float64 squared distance between each point's k-th and (k+1)-th nearest control point
+    (their midpoint): the points nearer than this are the k nep_code_warp blends. With K <= k, twice
+    the farthest one's plus 1, so every control point is in and nothing 1e4 m away is."""
+    points = np.asarray(points, np.float64)
+    controls = np.asarray(controls, np.float64)
+    d2 = np.sum((points[:, None, :] - controls[None, :, :]) ** 2, axis=-1)
+    if len(controls) <= k:
+        return 2.0 * d2.max(axis=1) + 1.0
+    part = np.partition(d2, (k - 1, k), axis=1)
+    return 0.5 * (part[:, k - 1] + part[:, k])

@@ -97,3 +97,26 @@ def test_tie_at_the_32nd_goes_to_the_lower_index():
 def test_bad_shapes_are_refused():
     with pytest.raises(ValueError, match="inverse widths"):
         W.nep_code_warp(np.zeros((1, 3)), np.zeros((4, 3)), np.zeros((4, 3)), np.ones((3, 3)))
+
+
+def test_the_edit_modes_nep_code_is_nep_code_warp_with_inverse_radii():
+    rng = np.random.default_rng(11)
+    controls = rng.normal(scale=0.05, size=(96, 3))
+    moves = rng.normal(scale=0.004, size=(96, 3))
+    radii = rng.uniform(0.01, 0.03, size=96)
+    points = rng.normal(scale=0.08, size=(30, 3))
+    d = W.warp_displacement(points, controls, moves, radii, "NEP_CODE")
+    widths = np.repeat(1.0 / radii[:, None], 3, axis=1)
+    assert np.abs(points + d - brute_force(points, controls, controls + moves, widths)).max() < 1e-9
+    with pytest.raises(ValueError, match="spatially"):
+        W.bind_weights(points, controls, radii, "NEP_CODE")
+
+
+def test_reach_separates_the_32_nearest():
+    rng = np.random.default_rng(12)
+    controls = rng.normal(size=(96, 3))
+    points = rng.normal(size=(50, 3))
+    reach = W.nep_code_reach(points, controls)
+    d2 = ((points[:, None] - controls[None]) ** 2).sum(-1)
+    assert ((d2 < reach[:, None]).sum(1) == 32).all()
+    assert (W.nep_code_reach(points, controls[:20])[:, None] > d2[:, :20]).all()

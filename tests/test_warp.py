@@ -76,7 +76,7 @@ def test_bound_weights_keeping_all_points_equal_spatial():
     rng = np.random.default_rng(4)
     s, D, pts = rng.normal(size=(10, 3)), rng.normal(size=(10, 3)), rng.normal(size=(100, 3))
     r = rng.uniform(0.5, 2.0, 10)
-    for mode in W.MODES:
+    for mode in W.BOUND_MODES:
         idx, w = W.bind_weights(pts, s, r, mode, keep=10)
         assert np.allclose(
             W.bound_displacement(idx, w, D), W.warp_displacement(pts, s, D, r, mode), atol=1e-6
