@@ -38,6 +38,8 @@ def _warp_changed(self, context):
     from . import take_edits
 
     if self.head is not None:
+        if self.warp_mode == "NEP_CODE" and self.nep_reach is None:
+            take_edits.ensure_nep_reach(self)
         take_edits.sync_modifier_inputs(self)
 
 
@@ -103,6 +105,11 @@ WARP_MODES = (
         "(Gaussian weights times r^2/d^2, with a background weight)",
     ),
     ("NEP", "NeP", "NeP's normalized Gaussian blend (eqs. 3-4), as published"),
+    (
+        "NEP_CODE",
+        "NeP Code",
+        "The public NeP code's warp: each vertex blends its 32 nearest control points, weights floored at 1e-10",
+    ),
 )
 EVALUATIONS = (
     ("SPATIAL", "Spatial", "Weights from each frame's positions (NeP eq. 3): exact, costlier"),
@@ -126,6 +133,9 @@ class HeadTakeCollectionSettings(bpy.types.PropertyGroup):
     head: PointerProperty(name="Head", type=bpy.types.Object)
     head_pose: PointerProperty(name="Head Pose", type=bpy.types.Object)
     control_tracks: PointerProperty(name="Control Tracks", type=bpy.types.Object)
+    nep_reach: PointerProperty(
+        name="NeP Code Reach", type=bpy.types.Object, description="Each vertex's 32-nearest reach, per frame"
+    )
     warp_group: PointerProperty(name="Warp Node Group", type=bpy.types.NodeTree)
     edits: CollectionProperty(name="Edits", type=HeadTakeEdit)
     active_edit: IntProperty(name="Active Edit", default=0)

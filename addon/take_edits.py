@@ -54,9 +54,39 @@ def sync_modifier_inputs(settings) -> None:
         if item.item_type == "SOCKET" and item.in_out == "INPUT"
     }
     mod[ids["Local"]] = settings.warp_mode == "LOCAL"
+    if "NeP Code" in ids:
+        mod[ids["NeP Code"]] = settings.warp_mode == "NEP_CODE"
     mod[ids["Background"]] = settings.background_weight
     mod[ids["Bound"]] = settings.evaluation == "BOUND"
     settings.head.update_tag()
+
+
+def ensure_nep_reach(settings) -> bpy.types.Object:
+    """The take's reach object for the NeP Code warp: one vertex per head vertex holding, on each
+    frame, core.warp.nep_code_reach (the squared distance inside which its 32 nearest control points
+    lie, then the 32nd and 33rd's indices), streamed from nep_code_reach.pc2 beside the vertex cache."""
+    from ..core import pc2
+    from ..core.take import load_take
+    from .take_objects import FRAMES_MODIFIER, _stream_from
+
+    if settings.nep_reach is not None:
+        return settings.nep_reach
+    take = load_take(settings.source, check_finite=False)
+    controls = take.control_point_positions()
+    reach = np.zeros((take.frame_count, take.vertex_count, 3), np.float32)
+    for t in range(take.frame_count):
+        reach[t] = core_warp.nep_code_reach(take.vertices[t], controls[t])
+    cache = Path(settings.vertex_cache).with_name("nep_code_reach.pc2")
+    pc2.write_pc2(cache, reach)
+    mesh = bpy.data.meshes.new(f"{settings.take_name} NeP code reach")
+    mesh.vertices.add(take.vertex_count)
+    obj = bpy.data.objects.new(mesh.name, mesh)
+    obj.hide_render = obj.hide_select = True
+    _stream_from(obj.modifiers.new(FRAMES_MODIFIER, "MESH_CACHE"), cache, settings.first_frame)
+    settings.head.users_collection[0].objects.link(obj)
+    settings.nep_reach = obj
+    ensure_warp(settings)
+    return obj
 
 
 def radii(settings) -> np.ndarray:

@@ -19,11 +19,12 @@ import bpy
 CORE_NAME = "Head Take Warp Core"
 ASSET_FILE = "assets/warp_nodes.blend"  # built by tools/build_node_assets.py, shipped in the zip
 PREBUILT_LIVE_COUNTS = (96,)
-CORE_VERSION = 6
+CORE_VERSION = 7
 LOCAL_REACH = 4.5  # radii: beyond, a LOCAL edit moves a vertex by < 1e-9 of its size
 BOUND_KEEP = 8
 MODIFIER = "Head Take Warp"
 EPSILON_Q = 1e-12  # as core.warp._Q_FLOOR
+NEP_CODE_FLOOR = 1e-10  # as core.warp.NEP_CODE_FLOOR
 
 
 class Builder:
@@ -130,7 +131,7 @@ def _accumulate(b, geometry, controls, count, weight_of, selection=None, online_
     """Repeat zone over the control points: acc = (sum w D, sum w) in one colour attribute.
 
     `count` must be a multiple of UNROLL (the take group pads the cloud with inert points).
-    weight_of(q) gives the weight field from q = |x - s_k|^2 / r_k^2. With online_max the weight
+    weight_of(q, d2, k) gives the weight field from q = |x - s_k|^2 / r_k^2, d2 = |x - s_k|^2 and k. With online_max the weight
     is exp(-q) taken relative to a running maximum kept in `ht_max` (the sums are rescaled as it
     grows), which keeps NEP's normalized blend finite everywhere.
     """
@@ -149,14 +150,16 @@ def _accumulate(b, geometry, controls, count, weight_of, selection=None, online_
     for i in range(3):
         b.set(old.inputs[i], acc.outputs[i])
     vec, total = old.outputs[0], acc.outputs[3]
-    qs, ds = [], []
+    qs, ds, d2s, ks = [], [], [], []
     for j in range(UNROLL):
         k = b.math("ADD", first, float(j))
+        ks.append(k)
         s_k = b.sample(controls, b.position(), k, "FLOAT_VECTOR")
         ds.append(b.sample(controls, b.named("ht_delta", "FLOAT_VECTOR"), k, "FLOAT_VECTOR"))
         inv_r2 = b.sample(controls, b.named("ht_inv_r2", "FLOAT"), k, "FLOAT")
         diff = b.vmath("SUBTRACT", b.position(), s_k)
-        qs.append(b.math("MULTIPLY", b.vmath("DOT_PRODUCT", diff, diff), inv_r2))
+        d2s.append(b.vmath("DOT_PRODUCT", diff, diff))
+        qs.append(b.math("MULTIPLY", d2s[-1], inv_r2))
     if online_max:
         old_max = b.named("ht_max", "FLOAT")
         new_max = old_max
@@ -167,7 +170,7 @@ def _accumulate(b, geometry, controls, count, weight_of, selection=None, online_
         total = b.math("MULTIPLY", total, rescale)
         weights = [b.math("EXPONENT", b.math("SUBTRACT", b.math("MULTIPLY", q, -1.0), new_max)) for q in qs]
     else:
-        weights = [weight_of(q) for q in qs]
+        weights = [weight_of(q, d2, k) for q, d2, k in zip(qs, d2s, ks)]
     for w, d in zip(weights, ds):
         vec = b.vmath("ADD", vec, b.vmath("SCALE", d, scale=w))
         total = b.math("ADD", total, w)
@@ -243,6 +246,8 @@ def core_group(fresh: bool = False) -> bpy.types.GeometryNodeTree:
     _socket(tree, "Local", "NodeSocketBool", default=True)
     _socket(tree, "Background", "NodeSocketFloat", default=0.1, minimum=1e-6)
     _socket(tree, "Bound", "NodeSocketBool", default=False)
+    _socket(tree, "NeP Code", "NodeSocketBool", default=False)
+    _socket(tree, "Reach", "NodeSocketGeometry")
     _socket(tree, "Geometry", "NodeSocketGeometry", in_out="OUTPUT")
     b = Builder(tree)
     gin = b.node("NodeGroupInput")
@@ -270,7 +275,7 @@ def core_group(fresh: bool = False) -> bpy.types.GeometryNodeTree:
         marked,
         controls,
         count,
-        lambda q: b.math(
+        lambda q, _d2, _k: b.math(
             "DIVIDE", b.math("EXPONENT", b.math("MULTIPLY", q, -1.0)), b.math("MAXIMUM", q, EPSILON_Q)
         ),
         selection=in_reach,
@@ -288,6 +293,36 @@ def core_group(fresh: bool = False) -> bpy.types.GeometryNodeTree:
     nep = b.remove(_offset(b, nep_geo, b.vmath("DIVIDE", nep_wd, nep_w)), "ht_max")
 
     spatial = b.switch("GEOMETRY", gin.outputs["Local"], nep, local)
+
+    # NEP_CODE: w = max(exp(-q), 1e-10) for the 32 nearest (nearer than the vertex's reach, streamed
+    # per frame from the take's reach object, the 32nd in and the 33rd out by index so a near tie
+    # is settled as in float64), 0 for the rest; d = sum w D / sum w.
+    reach = b.node("ShaderNodeSeparateXYZ")
+    b.set(reach.inputs[0], b.sample(gin.outputs["Reach"], b.position(), b.index(), "FLOAT_VECTOR"))
+    reached = b.store(geo, "ht_reach", reach.outputs[0], "FLOAT")
+    reached = b.store(reached, "ht_k32", reach.outputs[1], "FLOAT")
+    reached = b.store(reached, "ht_k33", reach.outputs[2], "FLOAT")
+
+    def same(k, name):  # indices are whole numbers: within 0.25 is equal
+        return b.node("ShaderNodeMath", (k, b.named(name, "FLOAT"), 0.25), operation="COMPARE").outputs[0]
+
+    def chosen(d2, k):
+        near = b.math("MAXIMUM", b.math("LESS_THAN", d2, b.named("ht_reach", "FLOAT")), same(k, "ht_k32"))
+        return b.math("MULTIPLY", near, b.math("SUBTRACT", 1.0, same(k, "ht_k33")))
+
+    code_geo, code_wd, code_w = _accumulate(
+        b,
+        reached,
+        controls,
+        count,
+        lambda q, d2, k: b.math(
+            "MULTIPLY",
+            chosen(d2, k),
+            b.math("MAXIMUM", b.math("EXPONENT", b.math("MULTIPLY", q, -1.0)), NEP_CODE_FLOOR),
+        ),
+    )
+    code = b.remove(_offset(b, code_geo, b.vmath("DIVIDE", code_wd, code_w)), "ht_reach", "ht_k32", "ht_k33")
+    spatial = b.switch("GEOMETRY", gin.outputs["NeP Code"], spatial, code)
 
     # Bound: weights stored on the mesh when the edit was bound.
     total = None
@@ -358,6 +393,8 @@ def take_group(settings, edits) -> bpy.types.GeometryNodeTree:
         _socket(tree, "Background", "NodeSocketFloat", default=0.1, minimum=1e-6)
         _socket(tree, "Bound", "NodeSocketBool", default=False)
         existing = {item.name: item for item in tree.interface.items_tree if item.item_type == "SOCKET"}
+    if "NeP Code" not in existing:  # groups built before the mode existed get it too
+        existing["NeP Code"] = _socket(tree, "NeP Code", "NodeSocketBool", default=False)
     for edit in edits:
         sock_name = f"Edit: {edit.name}"
         if sock_name not in existing:
@@ -365,7 +402,7 @@ def take_group(settings, edits) -> bpy.types.GeometryNodeTree:
             s.min_value, s.max_value = 0.0, 1.0
             existing[sock_name] = s
         edit.socket = existing[sock_name].identifier
-    keep = {f"Edit: {e.name}" for e in edits} | {"Geometry", "Local", "Background", "Bound"}
+    keep = {f"Edit: {e.name}" for e in edits} | {"Geometry", "Local", "Background", "Bound", "NeP Code"}
     for item_name, item in list(existing.items()):
         if item_name not in keep:
             tree.interface.remove(item)
@@ -430,8 +467,12 @@ def take_group(settings, edits) -> bpy.types.GeometryNodeTree:
     b.set(core.inputs["Geometry"], gin.outputs["Geometry"])
     b.set(core.inputs["Controls"], controls)
     b.set(core.inputs["Control Count"], padded)
-    for key in ("Local", "Background", "Bound"):
+    for key in ("Local", "Background", "Bound", "NeP Code"):
         b.set(core.inputs[key], gin.outputs[key])
+    if settings.nep_reach is not None:
+        reach = b.node("GeometryNodeObjectInfo", transform_space="ORIGINAL")
+        reach.inputs["Object"].default_value = settings.nep_reach
+        b.set(core.inputs["Reach"], reach.outputs["Geometry"])
     # Nothing moved on this frame: pass the mesh through untouched (playback stays at full speed).
     stat = b.node("GeometryNodeAttributeStatistic", data_type="FLOAT", domain="POINT")
     b.set(stat.inputs["Geometry"], controls)

@@ -292,13 +292,20 @@ def nep_code_warp(
 
 
 def nep_code_reach(points: np.ndarray, controls: np.ndarray, k: int = NEP_CODE_NEIGHBOURS) -> np.ndarray:
-    """(N,) float64 squared distance between each point's k-th and (k+1)-th nearest control point
-    (their midpoint): the points nearer than this are the k nep_code_warp blends. With K <= k, twice
-    the farthest one's plus 1, so every control point is in and nothing 1e4 m away is."""
+    """(N, 3) float64 per point: the squared distance midway between its k-th and (k+1)-th nearest
+    control point (the k nearer are those nep_code_warp blends), and the indices of those two
+    (ties in index order, as nep_code_warp), so a float32 evaluation can settle a near tie exactly.
+    With K <= k: twice the farthest squared distance plus 1 (all in, nothing 1e4 m away) and -1, -1."""
     points = np.asarray(points, np.float64)
     controls = np.asarray(controls, np.float64)
     d2 = np.sum((points[:, None, :] - controls[None, :, :]) ** 2, axis=-1)
+    out = np.empty((len(points), 3))
     if len(controls) <= k:
-        return 2.0 * d2.max(axis=1) + 1.0
-    part = np.partition(d2, (k - 1, k), axis=1)
-    return 0.5 * (part[:, k - 1] + part[:, k])
+        out[:, 0] = 2.0 * d2.max(axis=1) + 1.0
+        out[:, 1:] = -1.0
+        return out
+    order = np.argsort(d2, axis=1, kind="stable")[:, k - 1 : k + 1]  # the k-th and (k+1)-th
+    pair = np.take_along_axis(d2, order, axis=1)
+    out[:, 0] = pair.mean(axis=1)
+    out[:, 1:] = order
+    return out

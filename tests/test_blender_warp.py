@@ -59,7 +59,7 @@ def edited(blender, ext, sample_take_dir):
     return bpy, s, take
 
 
-@pytest.mark.parametrize("mode", ["LOCAL", "NEP"])
+@pytest.mark.parametrize("mode", ["LOCAL", "NEP", "NEP_CODE"])
 def test_modifier_equals_core_on_every_frame(edited, ext, mode):
     bpy, s, take = edited
     s.warp_mode = mode
