@@ -10,7 +10,9 @@ An edit bundle is a folder (REFERENCE.md section 2):
 
 Frame t of the take is the canonical mesh taken through the inverse of that frame's warp
 (core.warp.nep_code_warp, solved to 1e-9 by fixed-point iteration, not the preview shader's
-one-step approximation) and then through A_t^-1. K = 96 in NeP's code; any K >= 1 is read.
+one-step approximation) and then through A_t^-1. Where that warp folds or jumps (its 32 nearest
+change) a canonical vertex may have no exact preimage: it keeps its best one, and the import
+reports how many vertices are off by more than 1e-6 NeP units and the largest residual. K = 96 in NeP's code; any K >= 1 is read.
 
 Axes and units: NeP's world is y-down with the face toward -z; ours is z-up with the face toward -y:
 
@@ -204,38 +206,51 @@ def from_a_space(points: np.ndarray, trans: np.ndarray) -> np.ndarray:
 
 
 def inverse_warp(canonical, controls, targets, inverse_widths, k: int = NEP_CODE_NEIGHBOURS):
-    """Points y (N, 3) with nep_code_warp(y) = canonical, and the largest residual (NeP units).
+    """Points y (N, 3) with nep_code_warp(y) = canonical as nearly as can be, and each one's
+    residual |warp(y) - canonical| (N,) (largest axis, NeP units).
 
     Starts from the preview shader's approximation (all points, floor 1e-6, moves reversed) and
-    iterates y <- y + (canonical - warp(y)), which converges while the warp's displacement changes
-    more slowly than the points (always so for NeP's smooth, small moves).
+    iterates y <- y + step (canonical - warp(y)), each point's step halved when it made things
+    worse and grown back when it helped (a damped fixed point: it also converges where the warp
+    stretches the space more than twofold). Where a point's 32 nearest change, the warp jumps and
+    some canonical points have no exact preimage: each point keeps its best iterate.
     """
     canonical = np.asarray(canonical, np.float64)
     y = nep_code_warp(canonical, targets, controls, inverse_widths, k=len(controls), floor=PREVIEW_FLOOR)
-    residual = np.inf
+    best = y.copy()
+    best_error = np.zeros_like(y)
+    best_residual = np.full(len(y), np.inf)
+    step = np.ones(len(y))
+    active = np.arange(len(y))
     for _ in range(INVERSE_ITERATIONS):
-        error = canonical - nep_code_warp(y, controls, targets, inverse_widths, k=k)
-        residual = float(np.abs(error).max()) if len(error) else 0.0
-        if residual <= INVERSE_TOLERANCE:
+        error = canonical[active] - nep_code_warp(y[active], controls, targets, inverse_widths, k=k)
+        residual = np.abs(error).max(axis=1) if len(error) else np.zeros(0)
+        better = residual < best_residual[active]
+        won, lost = active[better], active[~better]
+        best[won], best_error[won], best_residual[won] = y[won], error[better], residual[better]
+        step[won] = np.minimum(1.0, 2.0 * step[won])
+        step[lost] *= 0.5
+        active = active[(best_residual[active] > INVERSE_TOLERANCE) & (step[active] > 1e-6)]
+        if not len(active):
             break
-        y += error
-    return y, residual
+        y[active] = best[active] + step[active, None] * best_error[active]
+    return best, best_residual
 
 
 def bundle_frames(bundle: Bundle, progress=None):
-    """The bundle's frames in NeP world (T, N, 3) float64, and the largest inverse residual."""
+    """The bundle's frames in NeP world (T, N, 3) float64, and each vertex's largest inverse
+    residual over the frames (N,) in NeP units."""
     out = np.empty((bundle.frame_count,) + bundle.canonical.shape)
-    worst = 0.0
+    worst = np.zeros(len(bundle.canonical))
     for t in range(bundle.frame_count):
         a_space, residual = inverse_warp(bundle.canonical, bundle.cpts[t], bundle.cano, bundle.radius[t])
-        if not residual <= 1e3 * INVERSE_TOLERANCE:
+        if not np.isfinite(a_space).all():
+            v = int(np.argwhere(~np.isfinite(a_space))[0, 0])
             raise TakeError(
-                f"the warp of this frame cannot be inverted (residual {residual:.3g} NeP units)",
-                bundle.folder / CONTROL_FILE,
-                t,
+                f"the warp of this frame sends vertex {v} to NaN", bundle.folder / CONTROL_FILE, t
             )
         out[t] = from_a_space(a_space, bundle.trans[t])
-        worst = max(worst, residual)
+        worst = np.maximum(worst, residual)
         if progress is not None:
             progress((t + 1) / bundle.frame_count)
     return out, worst
@@ -271,9 +286,10 @@ def bundle_arrays(meta: dict) -> dict:
 def bundle_take(
     bundle: Bundle, name: str | None = None, scale: float = 1.0, fps: float = 30.0, progress=None
 ):
-    """The bundle as a take (metres, our axes) and a summary {"residual", "width_spread"}.
-
-    width_spread is the largest |s - mean s| / mean s over frames and axes: how far the per-point
+    """The bundle as a take (metres, our axes) and a summary {"residual", "inexact", "width_spread"}:
+    the largest inverse residual (NeP units), the vertices whose is over 1e-6 on some frame (where
+    the warp jumps as a vertex's 32 nearest change, so no exact preimage exists), and width_spread,
+    the largest |s - mean s| / mean s over frames and axes: how far the per-point
     radius (what LOCAL and NEP use) is from the per-frame, per-axis widths NeP's code uses.
     """
     if not (np.isfinite(scale) and scale > 0):
@@ -305,7 +321,12 @@ def bundle_take(
         texture=bundle.texture,
         extra={"nep": meta},
     )
-    return take, {"residual": residual, "width_spread": spread}
+    summary = {
+        "residual": float(residual.max()) if len(residual) else 0.0,
+        "inexact": int((residual > 1e-6).sum()),
+        "width_spread": spread,
+    }
+    return take, summary
 
 
 # ----------------------------------------------------------------------------- writing

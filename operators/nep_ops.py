@@ -67,7 +67,7 @@ class HEADTAKE_OT_import_nep_bundle(Work, bpy.types.Operator):
             raise
         return (
             f"Imported NeP bundle '{root.name}': {take.frame_count} frames, {take.vertex_count} vertices, "
-            f"{len(take.control_points)} control points (inverse residual {summary['residual']:.1e}; radii "
+            f"{len(take.control_points)} control points (inverse residual {summary['residual']:.1e}, {summary['inexact']} vertices over 1e-6 where the warp jumps; radii "
             f"from mean inverse widths, spread up to {100 * summary['width_spread']:.0f}%) "
             f"in {time.perf_counter() - started:.1f} s"
         )

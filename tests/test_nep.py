@@ -52,7 +52,7 @@ def test_import_gives_frames_the_warp_takes_to_the_canonical_mesh(bundle_folder,
         cp = np.linalg.inv(a[:, :3]) @ (arrays["cpts"][t] - a[:, 3]).T
         assert np.abs(take.control_point_positions()[t] - ours_from_nep(cp.T)).max() < 1e-6
     assert np.abs(take.vertices[1] - take.vertices[0]).max() > 1e-3, "frames differ"
-    assert summary["residual"] < 1e-8
+    assert summary["residual"] < 1e-8 and summary["inexact"] == 0
     # UVs: vt = ((u+1)/2, (1-v)/2) of each corner's vertex
     expected = np.stack([(uvs[:, 0] + 1) / 2, (1 - uvs[:, 1]) / 2], axis=1)[faces]
     assert np.abs(take.uvs - expected).max() < 1e-6
@@ -200,3 +200,21 @@ def test_missing_files_are_named(bundle_folder, tmp_path, missing):
     with pytest.raises(TakeError, match=f"{missing}: is missing"):
         nep.write_bundle_take(tmp_path / "bad", tmp_path / "take")
     assert not (tmp_path / "take").exists()
+
+
+def test_sample_bundle_imports_back_to_the_sample_take(tmp_path):
+    from headtake.sample_scenes.nep_bundle import write_sample_bundle
+    from headtake.sample_scenes.sample_take import build_sample_take
+
+    take, texture, truth = build_sample_take(vertex_count=2500, frame_count=4, texture_size=64)
+    folder = write_sample_bundle(tmp_path / "bundle", take, texture, truth)
+    bundle = nep.read_bundle(folder)
+    assert bundle.cpts.shape == (4, 96, 3) and bundle.canonical.shape == (take.vertex_count, 3)
+    imported = load_take(nep.write_bundle_take(folder, tmp_path / "take", scale=0.25)[0])
+    # frame 0 was the canonical mesh's source; control points are the take's on every frame
+    assert np.abs(imported.vertices[0] - take.vertices[0]).max() < 1e-5
+    assert np.abs(imported.control_point_positions() - take.control_point_positions()).max() < 1e-5
+    # canonical within NeP's canonical box [[-0.65, -1, -0.8], [0.65, 0.7, 0.45]]
+    assert (bundle.canonical.min(0) > [-0.65, -1, -0.8]).all() and (
+        bundle.canonical.max(0) < [0.65, 0.7, 0.45]
+    ).all()
