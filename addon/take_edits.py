@@ -67,7 +67,6 @@ def ensure_nep_reach(settings) -> bpy.types.Object:
     lie, then the 32nd and 33rd's indices), streamed from nep_code_reach.pc2 beside the vertex cache."""
     from ..core import pc2
     from ..core.take import load_take
-    from .take_objects import FRAMES_MODIFIER, _stream_from
 
     if settings.nep_reach is not None:
         return settings.nep_reach
@@ -82,7 +81,9 @@ def ensure_nep_reach(settings) -> bpy.types.Object:
     mesh.vertices.add(take.vertex_count)
     obj = bpy.data.objects.new(mesh.name, mesh)
     obj.hide_render = obj.hide_select = True
-    _stream_from(obj.modifiers.new(FRAMES_MODIFIER, "MESH_CACHE"), cache, settings.first_frame)
+    stream = obj.modifiers.new("Head Take Frames", "MESH_CACHE")  # as take_objects streams the head
+    stream.cache_format, stream.filepath, stream.frame_start = "PC2", str(cache), settings.first_frame
+    stream.interpolation = "NONE"
     settings.head.users_collection[0].objects.link(obj)
     settings.nep_reach = obj
     ensure_warp(settings)
