@@ -5,7 +5,8 @@ then unwrap the take into one shared UV layout and render out/demo/uv_checker.pn
 same three frames), and capture the edited take from NeP's 12-camera rig on those frames into
 out/demo/capture/ (colour, mattes, depth, normals, UV, calibrations), with an overview picture
 out/demo/capture_preview.png, and render the edited take with the radiance core from NeP's held-out
-camera beside Cycles into out/demo/radiance.png.
+camera beside Cycles into out/demo/radiance.png. out/demo/nep_bundle/ is a NeP edit bundle of the
+sample take (sample_scenes/nep_bundle.py).
 
     .venv/bin/python tools/demo.py [--vertices 10000] [--frames 90] [--out out/demo]
 """
@@ -204,6 +205,14 @@ def main() -> None:
         f"sample take: {take.frame_count} frames x {take.vertex_count} vertices -> {take_dir} "
         f"({time.perf_counter() - started:.1f} s)"
     )
+
+    from headtake.sample_scenes.nep_bundle import write_sample_bundle
+
+    bundle_dir = out / "nep_bundle"
+    if bundle_dir.exists():
+        shutil.rmtree(bundle_dir)
+    write_sample_bundle(bundle_dir, take, texture, _truth)
+    log(f"NeP edit bundle of the sample take -> {bundle_dir}")
 
     import build_extension
 
