@@ -38,6 +38,7 @@ def handler_counts():
 bpy.ops.wm.read_factory_settings(use_empty=True)
 handlers_before = handler_counts()
 import_menu_before = len(bpy.types.TOPBAR_MT_file_import._dyn_ui_initialize())
+export_menu_before = len(bpy.types.TOPBAR_MT_file_export._dyn_ui_initialize())
 
 result = bpy.ops.extensions.package_install_files(
     filepath=str(zip_path), repo="user_default", enable_on_install=True
@@ -46,10 +47,13 @@ check(result == {"FINISHED"}, "install")
 check(MODULE in bpy.context.preferences.addons, "enabled after install")
 check(hasattr(bpy.types, "HEADTAKE_PT_take"), "panel registered")
 check(hasattr(bpy.types, "HEADTAKE_OT_import_take"), "import operator registered")
-# one entry per Head Take import menu function: take.json, Multiface, Alembic and mesh frames
+# one entry per Head Take import menu function: take.json, Multiface, Alembic and mesh frames, NeP
 check(
-    len(bpy.types.TOPBAR_MT_file_import._dyn_ui_initialize()) == import_menu_before + 3,
+    len(bpy.types.TOPBAR_MT_file_import._dyn_ui_initialize()) == import_menu_before + 4,
     "import menu entries",
+)
+check(
+    len(bpy.types.TOPBAR_MT_file_export._dyn_ui_initialize()) == export_menu_before + 1, "export menu entry"
 )
 
 heavy = [m for m in ("cv2", "trimesh", "xatlas", "OpenImageIO") if m in sys.modules]
@@ -103,6 +107,10 @@ check(
     "classes unregistered on disable",
 )
 check(len(bpy.types.TOPBAR_MT_file_import._dyn_ui_initialize()) == import_menu_before, "menu entry removed")
+check(
+    len(bpy.types.TOPBAR_MT_file_export._dyn_ui_initialize()) == export_menu_before,
+    "export menu entry removed",
+)
 check(handler_counts() == handlers_before, "no handler left behind")
 
 repos = list(bpy.context.preferences.extensions.repos)
