@@ -23,7 +23,8 @@ from __future__ import annotations
 
 import numpy as np
 
-MODES = ("NEP", "LOCAL")
+MODES = ("NEP", "LOCAL", "NEP_CODE")  # NEP_CODE: the public NeP code's warp, nep_code_warp
+BOUND_MODES = ("NEP", "LOCAL")  # the modes bind_weights fixes on one frame
 DEFAULT_MODE = "LOCAL"
 DEFAULT_BACKGROUND = 0.1
 _Q_FLOOR = 1e-12  # |x - s|^2 / r^2 below this counts as "on the control point"
@@ -75,6 +76,9 @@ def warp_displacement(
     out = np.zeros((len(points), 3))
     if len(controls) == 0:
         return out
+    if mode == "NEP_CODE":  # inverse widths 1 / r on every axis
+        widths = np.broadcast_to(1.0 / r, controls.shape)
+        return nep_code_warp(points, controls, controls + disp, widths, chunk=chunk) - points
     log_b = np.log(background) if mode == "LOCAL" else None
     for start in range(0, len(points), chunk):
         lw = _log_weights(points[start : start + chunk], controls, r, mode)  # (n, K, A)
@@ -122,6 +126,8 @@ def bind_weights(
     r = check_radii(radii, len(controls))
     if r.shape[1] != 1:
         raise ValueError("bound weights need one radius per control point")
+    if mode == "NEP_CODE":
+        raise ValueError("the NeP code warp is evaluated spatially only (its 32 nearest change per frame)")
     keep = min(keep, len(controls))
     idx = np.empty((len(points), keep), np.int32)
     wts = np.empty((len(points), keep), np.float32)
@@ -233,3 +239,73 @@ class WarpGrid:
         if not inside.all():
             out[~inside] = warp_displacement(p[~inside], *self.args)
         return out
+
+
+# ----------------------------------------------------------------------------- NeP's code
+
+NEP_CODE_NEIGHBOURS = 32  # control points each point blends in the public NeP code
+NEP_CODE_FLOOR = 1e-10  # its floor on every per-axis weight: a far point still averages its 32
+
+
+def nep_code_warp(
+    points: np.ndarray,
+    controls: np.ndarray,
+    targets: np.ndarray,
+    inverse_widths: np.ndarray,
+    k: int = NEP_CODE_NEIGHBOURS,
+    floor: float = NEP_CODE_FLOOR,
+    chunk: int = 4096,
+) -> np.ndarray:
+    """Warped points (N, 3) float64, as the public NeP code warps them (REFERENCE.md section 2).
+
+    points (N, 3), controls c (K, 3) and their targets c_hat (K, 3) in one space (NeP's A-space);
+    inverse_widths s (K, 3) per axis (or (K,), the same on every axis), in 1 / that space's unit.
+    Each point blends its k nearest control points (Euclidean; equidistant ones in order of index,
+    lower first), with per-axis weights w_ka = max(exp(-(d_k s_ka)^2), floor):
+        x + sum_k w_ka (c_hat_ka - c_ka) / sum_k w_ka.
+    """
+    points = np.asarray(points, np.float64)
+    controls = np.asarray(controls, np.float64)
+    moves = np.asarray(targets, np.float64) - controls  # (K, 3)
+    s = np.asarray(inverse_widths, np.float64)
+    if s.ndim == 1:
+        s = np.repeat(s[:, None], 3, axis=1)
+    if s.shape != controls.shape or moves.shape != controls.shape:
+        raise ValueError(
+            f"controls {controls.shape}, targets {np.shape(targets)} and inverse widths "
+            f"{np.shape(inverse_widths)} must all be (K, 3)"
+        )
+    if not np.isfinite(s).all() or (s < 0).any():
+        raise ValueError("inverse widths must be finite and >= 0")
+    k = min(int(k), len(controls))
+    out = points.copy()
+    if k < 1:
+        return out
+    for start in range(0, len(points), chunk):
+        p = points[start : start + chunk]
+        d2 = np.sum((p[:, None, :] - controls[None, :, :]) ** 2, axis=-1)  # (n, K)
+        near = np.argsort(d2, axis=1, kind="stable")[:, :k]  # stable: ties go to the lower index
+        d2k = np.take_along_axis(d2, near, axis=1)  # (n, k)
+        w = np.maximum(np.exp(-d2k[:, :, None] * s[near] ** 2), floor)  # (n, k, 3)
+        out[start : start + chunk] += np.sum(w * moves[near], axis=1) / np.sum(w, axis=1)
+    return out
+
+
+def nep_code_reach(points: np.ndarray, controls: np.ndarray, k: int = NEP_CODE_NEIGHBOURS) -> np.ndarray:
+    """(N, 3) float64 per point: the squared distance midway between its k-th and (k+1)-th nearest
+    control point (the k nearer are those nep_code_warp blends), and the indices of those two
+    (ties in index order, as nep_code_warp), so a float32 evaluation can settle a near tie exactly.
+    With K <= k: twice the farthest squared distance plus 1 (all in, nothing 1e4 m away) and -1, -1."""
+    points = np.asarray(points, np.float64)
+    controls = np.asarray(controls, np.float64)
+    d2 = np.sum((points[:, None, :] - controls[None, :, :]) ** 2, axis=-1)
+    out = np.empty((len(points), 3))
+    if len(controls) <= k:
+        out[:, 0] = 2.0 * d2.max(axis=1) + 1.0
+        out[:, 1:] = -1.0
+        return out
+    order = np.argsort(d2, axis=1, kind="stable")[:, k - 1 : k + 1]  # the k-th and (k+1)-th
+    pair = np.take_along_axis(d2, order, axis=1)
+    out[:, 0] = pair.mean(axis=1)
+    out[:, 1:] = order
+    return out
