@@ -295,15 +295,24 @@ def merge_manifests(root: Path) -> Path:
     if absent:
         raise ValueError(f"{root}: {', '.join(absent)} missing (that shard has not finished)")
     first = docs[(0, n)][1]
-    files, empty = {}, set()
+    files, differ, empty = {}, {}, set()
     for path, doc in docs.values():
         for key in ("format_version", "settings", "seed", "versions"):
             if doc.get(key) != first.get(key):
                 raise ValueError(f"{path}: its {key} differ from shard 0's; not one capture")
         for rel, digest in doc["files"].items():
             if files.setdefault(rel, digest) != digest:
-                raise ValueError(f"{path}: {rel} has another checksum in another shard")
+                differ.setdefault(rel, {files[rel]}).add(digest)
         empty |= {(int(v["frame"]), v["camera"]) for v in doc["empty_views"]}
+    # Every shard rewrites transforms*.json as it finishes (their landmarks cover the
+    # views on disk by then), so they may differ: the file on disk, as the last shard wrote it, is
+    # the capture's when it is one of theirs. Any other disagreement is two captures mixed.
+    for rel, digests in differ.items():
+        rewritten = PurePosixPath(rel).name.startswith("transforms")  # the ones holding landmarks
+        on_disk = sha256(root / rel) if rewritten and (root / rel).is_file() else None
+        if on_disk not in digests:
+            raise ValueError(f"{root}: {rel} has another checksum in another shard, and the file is neither")
+        files[rel] = on_disk
     cameras = [c["name"] for c in read_json(root / "rig.json")["cameras"]]
     frames = first["settings"]["frames"]
     order = {job: k for k, job in enumerate((f, c) for f in frames for c in cameras)}  # capture order

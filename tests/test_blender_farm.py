@@ -76,7 +76,11 @@ def _running_tasks(tool_pid: int) -> list:
     import psutil
 
     found = []
-    for child in psutil.Process(tool_pid).children(recursive=True):
+    try:
+        children = psutil.Process(tool_pid).children(recursive=True)
+    except psutil.NoSuchProcess:  # the tool ended (or is a zombie) between two polls
+        return found
+    for child in children:
         try:
             if "--no-finish" in child.cmdline():
                 found.append((child.parent(), child))

@@ -51,3 +51,21 @@ def test_a_missing_or_disagreeing_shard_is_named_and_nothing_written(tmp_path):
     with pytest.raises(ValueError, match="rig.json has another checksum"):
         capture.merge_manifests(tmp_path)
     assert not (tmp_path / "manifest.json").exists()
+
+
+def test_calibrations_each_shard_rewrote_are_taken_as_the_last_shard_left_them(tmp_path):
+    """Each shard rewrites transforms.json as it finishes (its landmarks cover the views on disk by
+    then): the merged manifest records the file as it is on disk, when it is one of theirs."""
+    for i in range(2):
+        atomic.write_bytes(tmp_path / "transforms.json", f"shard {i}'s view of the capture".encode())
+        path = fake_capture(tmp_path, (i, 2), capture.jobs([0, 2], CAMERAS, (i, 2)), [])
+        doc = json.loads(path.read_text())
+        doc["files"]["transforms.json"] = capture.sha256(tmp_path / "transforms.json")
+        atomic.write_json(path, doc)
+    merged = json.loads(capture.merge_manifests(tmp_path).read_text())
+    assert merged["files"]["transforms.json"] == capture.sha256(tmp_path / "transforms.json")
+    atomic.write_bytes(tmp_path / "transforms.json", b"neither shard's")
+    (tmp_path / "manifest.json").unlink()
+    with pytest.raises(ValueError, match="transforms.json has another checksum"):
+        capture.merge_manifests(tmp_path)
+    assert not (tmp_path / "manifest.json").exists()
