@@ -40,6 +40,9 @@ SLOW_TESTS = {
     "test_core_depth_of_non_planar_quads_matches_cycles",
     "test_placed_points_land_within_2_mm_on_average_from_five_landmarks",
     "test_estimated_landmarks_place_the_points_as_well",
+    "test_closest_points_agree_with_trimesh_on_the_sample_head",
+    "test_pp_metrics_remove_a_similarity",
+    "test_a_nose_push_tells_the_per_part_story",
 }
 
 

@@ -1,0 +1,315 @@
+"""Geometric metrics between two heads, as ToFu and the parts-based head model report them.
+
+    surface = Surface(vertices, faces)                  # exact closest points, any distance
+    d = s2m(reference_vertices, surface)                # (n,) metres, scan-to-mesh
+    d = v2v(a, b)                                       # (n,) metres, same topology
+    s, R, t = similarity_fit(source, target)            # target ~ s R source + t (Umeyama)
+    c = chamfer_fscore(samples_a, surface_a, samples_b, surface_b, threshold)
+    report = compare_meshes(ref_vertices, ref_faces, other_vertices, other_faces, ...)
+
+Closest points come from core/field/closest.py's tested TriangleGrid (exact within its radius),
+grids of growing radius for the farther points, and the same tested closest_on_triangles over
+every triangle for the few still beyond. Distances are in metres here; reports are in mm.
+Symmetric Chamfer is the mean of the two directions' mean distances; F-score is the harmonic
+mean of precision (other's samples within the threshold of the reference) and recall
+(reference's samples within it of the other). The Parts paper's normalised threshold 0.01 is
+taken relative to the reference's bounding-box diagonal.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .field.closest import TriangleGrid, closest_on_triangles
+
+DEFAULT_SAMPLES = 150_000
+DEFAULT_THRESHOLD = 1e-3  # metres: F-score at 1 mm
+NORMALISED_THRESHOLD = 0.01  # in parts of the reference's bounding-box diagonal (Parts paper)
+METRIC_KEYS = (
+    "s2m_median_mm",
+    "s2m_mean_mm",
+    "v2v_median_mm",
+    "v2v_mean_mm",
+    "chamfer_mm",
+    "fscore",
+    "under_1mm",
+)
+
+
+class Surface:
+    """A triangle mesh (vertices (N, 3) metres, faces (F, 3)) that answers exact closest points."""
+
+    GROWTH = 2.0  # each next grid reaches this much farther
+    GRIDS = 7
+    CHUNK = 2048  # points per grid query: bounds the point-triangle pairs held at once
+    BRUTE_PAIRS = 1 << 19  # point-triangle pairs per block of the last resort
+
+    def __init__(self, vertices: np.ndarray, faces: np.ndarray):
+        self.vertices = np.asarray(vertices, np.float64)
+        self.faces = np.asarray(faces, np.int64)
+        if not len(self.faces):
+            raise ValueError("the surface has no triangles")
+        self.tri = self.vertices[self.faces]
+        edges = np.linalg.norm(self.tri - np.roll(self.tri, 1, axis=1), axis=2)
+        diagonal = float(np.linalg.norm(self.tri.reshape(-1, 3).ptp(0)))
+        self.radius = max(float(np.median(edges)), 1e-9 * max(diagonal, 1.0))
+        self.lo, self.hi = self.tri.reshape(-1, 3).min(0), self.tri.reshape(-1, 3).max(0)
+        self._grids: list[TriangleGrid] = []
+
+    def _grid(self, level: int) -> TriangleGrid:
+        while len(self._grids) <= level:
+            r = self.radius * self.GROWTH ** len(self._grids)
+            self._grids.append(TriangleGrid(self.tri, self.lo - r, self.hi + r, cell=0.7 * r, radius=r))
+        return self._grids[level]
+
+    def closest(self, points: np.ndarray):
+        """Distance (n,) metres from each point (n, 3) to the surface, the closest points (n, 3)
+        and their triangles (n,)."""
+        p = np.asarray(points, np.float64).reshape(-1, 3)
+        dist = np.full(len(p), np.inf)
+        face = np.zeros(len(p), np.int64)
+        bary = np.zeros((len(p), 3))
+        todo = np.arange(len(p))
+        for level in range(self.GRIDS):
+            if not len(todo):
+                break
+            grid, left = self._grid(level), []
+            for s in range(0, len(todo), self.CHUNK):
+                idx = todo[s : s + self.CHUNK]
+                d, f, b = grid.closest(p[idx])
+                found = np.isfinite(d)
+                dist[idx[found]], face[idx[found]], bary[idx[found]] = d[found], f[found], b[found]
+                left.append(idx[~found])
+            todo = np.concatenate(left)
+        block = max(1, self.BRUTE_PAIRS // len(self.tri))
+        for s in range(0, len(todo), block):  # far points: every triangle, by the same tested function
+            idx = todo[s : s + block]
+            q = np.repeat(p[idx], len(self.tri), axis=0)
+            t = np.tile(self.tri, (len(idx), 1, 1))
+            bc = closest_on_triangles(q, t[:, 0], t[:, 1], t[:, 2])
+            d2 = ((np.einsum("nk,nkc->nc", bc, t) - q) ** 2).sum(1).reshape(len(idx), len(self.tri))
+            best = d2.argmin(1)
+            dist[idx] = np.sqrt(d2[np.arange(len(idx)), best])
+            face[idx] = best
+            bary[idx] = bc.reshape(len(idx), len(self.tri), 3)[np.arange(len(idx)), best]
+        return dist, np.einsum("nk,nkc->nc", bary, self.tri[face]), face
+
+
+def s2m(reference_vertices: np.ndarray, surface: Surface) -> np.ndarray:
+    """Scan-to-mesh distance (n,) metres: each reference vertex (n, 3) to the other surface."""
+    return surface.closest(reference_vertices)[0]
+
+
+def v2v(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Vertex-to-vertex distance (n,) metres between same-topology vertices (n, 3)."""
+    a, b = np.asarray(a, np.float64), np.asarray(b, np.float64)
+    if a.shape != b.shape:
+        raise ValueError(f"vertex-to-vertex needs the same topology: {a.shape[0]} and {b.shape[0]} vertices")
+    return np.linalg.norm(a - b, axis=-1)
+
+
+def similarity_fit(source: np.ndarray, target: np.ndarray):
+    """Scale s, rotation R (3, 3) and translation t (3,) minimising |s R source + t - target|^2
+    over corresponding points (n, 3) (Umeyama 1991; a reflection is never returned)."""
+    x, y = np.asarray(source, np.float64), np.asarray(target, np.float64)
+    if x.shape != y.shape or x.ndim != 2 or len(x) < 3:
+        raise ValueError(
+            f"a similarity fit needs at least 3 corresponding points, got {x.shape} and {y.shape}"
+        )
+    mx, my = x.mean(0), y.mean(0)
+    xc, yc = x - mx, y - my
+    var = (xc**2).sum() / len(x)
+    if var <= 0:
+        raise ValueError("a similarity fit needs points that are not all at one place")
+    u, sig, vt = np.linalg.svd(yc.T @ xc / len(x))
+    d = np.ones(3)
+    d[2] = np.sign(np.linalg.det(u) * np.linalg.det(vt)) or 1.0
+    rot = u @ np.diag(d) @ vt
+    scale = float((sig * d).sum() / var)
+    return scale, rot, my - scale * rot @ mx
+
+
+def apply_similarity(points: np.ndarray, fit) -> np.ndarray:
+    """s R p + t for points (n, 3)."""
+    s, r, t = fit
+    return s * np.asarray(points, np.float64) @ r.T + t
+
+
+def sample_surface(vertices: np.ndarray, faces: np.ndarray, count: int, seed: int = 0) -> np.ndarray:
+    """count points (count, 3) uniform by area on the triangles."""
+    tri = np.asarray(vertices, np.float64)[np.asarray(faces, np.int64)]
+    area = 0.5 * np.linalg.norm(np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]), axis=1)
+    if not len(tri) or area.sum() <= 0:
+        raise ValueError("cannot sample a surface with no area")
+    rng = np.random.default_rng(seed)
+    f = rng.choice(len(tri), size=count, p=area / area.sum())
+    u, v = rng.random(count), rng.random(count)
+    flip = u + v > 1  # fold the square onto the triangle: uniform
+    u, v = np.where(flip, 1 - u, u), np.where(flip, 1 - v, v)
+    t = tri[f]
+    return t[:, 0] + u[:, None] * (t[:, 1] - t[:, 0]) + v[:, None] * (t[:, 2] - t[:, 0])
+
+
+def chamfer_fscore(samples_ref, surface_ref: Surface, samples_other, surface_other: Surface, thresholds):
+    """Symmetric Chamfer distance (metres) and F-score at each threshold (metres) between two
+    surfaces from their samples (n, 3) and (m, 3). Returns (chamfer, [fscore per threshold])."""
+    to_other = surface_other.closest(samples_ref)[0]
+    to_ref = surface_ref.closest(samples_other)[0]
+    chamfer = 0.5 * (to_other.mean() + to_ref.mean())
+    scores = []
+    for tau in np.atleast_1d(thresholds):
+        recall, precision = (to_other <= tau).mean(), (to_ref <= tau).mean()
+        scores.append(
+            0.0 if recall + precision == 0 else float(2 * recall * precision / (recall + precision))
+        )
+    return float(chamfer), scores
+
+
+def face_labels(faces: np.ndarray, labels: np.ndarray) -> np.ndarray:
+    """Part (F,) of each triangle: the label two or three of its corners share, else its first's."""
+    lab = np.asarray(labels)[np.asarray(faces, np.int64)]
+    return np.where(lab[:, 1] == lab[:, 2], lab[:, 1], lab[:, 0])
+
+
+def _summary(s2m_d, v2v_d, chamfer, fscores) -> dict:
+    mm = 1000.0
+    out = {
+        "s2m_median_mm": float(np.median(s2m_d) * mm),
+        "s2m_mean_mm": float(np.mean(s2m_d) * mm),
+        "v2v_median_mm": None if v2v_d is None else float(np.median(v2v_d) * mm),
+        "v2v_mean_mm": None if v2v_d is None else float(np.mean(v2v_d) * mm),
+        "chamfer_mm": None if chamfer is None else chamfer * mm,
+        "fscore": None if fscores is None else fscores[0],
+        "fscore_normalised": None if fscores is None else fscores[1],
+        "under_1mm": float((s2m_d < 1e-3).mean()),
+    }
+    return out
+
+
+def compare_meshes(
+    ref_vertices: np.ndarray,
+    ref_faces: np.ndarray,
+    other_vertices: np.ndarray,
+    other_faces: np.ndarray,
+    labels: np.ndarray | None = None,
+    part_names: list[str] | None = None,
+    ref_landmarks: np.ndarray | None = None,
+    other_landmarks: np.ndarray | None = None,
+    procrustes: bool = False,
+    samples: int = DEFAULT_SAMPLES,
+    threshold: float = DEFAULT_THRESHOLD,
+    seed: int = 0,
+) -> dict:
+    """The metrics of one frame, in mm, whole face and per part (labels (N,) of the reference's
+    vertices, shared by the other when it has the same vertex count). With procrustes ("PP"),
+    the other is first moved by the similarity that best fits it onto the reference: on all
+    vertices for the same topology, else on the landmarks. Keeps per-vertex `s2m` and `v2v` (N,)
+    metres (None without the same topology); `public()` drops them."""
+    ref = np.asarray(ref_vertices, np.float64)
+    other = np.asarray(other_vertices, np.float64)
+    same = other.shape == ref.shape and np.array_equal(ref_faces, other_faces)
+    fit = None
+    if procrustes:
+        if same:
+            fit = similarity_fit(other, ref)
+        elif ref_landmarks is not None and other_landmarks is not None:
+            fit = similarity_fit(other_landmarks, ref_landmarks)
+        else:
+            raise ValueError("a Procrustes fit between different topologies needs control points on both")
+        other = apply_similarity(other, fit)
+        if other_landmarks is not None:
+            other_landmarks = apply_similarity(other_landmarks, fit)
+    surface_ref, surface_other = Surface(ref, ref_faces), Surface(other, other_faces)
+    s2m_d = s2m(ref, surface_other)
+    v2v_d = v2v(ref, other) if same else None
+    diagonal = float(np.linalg.norm(ref.ptp(0)))
+    taus = [threshold, NORMALISED_THRESHOLD * diagonal]
+    chamfer = fscores = None
+    if samples > 0:
+        chamfer, fscores = chamfer_fscore(
+            sample_surface(ref, ref_faces, samples, seed),
+            surface_ref,
+            sample_surface(other, other_faces, samples, seed + 1),
+            surface_other,
+            taus,
+        )
+    report = _summary(s2m_d, v2v_d, chamfer, fscores)
+    if ref_landmarks is not None and other_landmarks is not None:
+        err = v2v(ref_landmarks, other_landmarks)
+        report["landmark_median_mm"], report["landmark_mean_mm"] = (
+            float(np.median(err) * 1e3),
+            float(err.mean() * 1e3),
+        )
+    if fit is not None:
+        report["procrustes"] = {
+            "scale": fit[0],
+            "rotation": fit[1].tolist(),
+            "translation_mm": (fit[2] * 1e3).tolist(),
+        }
+    report["parts"] = {}
+    if labels is not None:
+        labels = np.asarray(labels)
+        names = part_names or [str(i) for i in range(int(labels.max()) + 1)]
+        ref_part_faces = face_labels(ref_faces, labels)
+        other_part_faces = face_labels(other_faces, labels) if same else None
+        total_area = _area(ref, ref_faces).sum()
+        for p, name in enumerate(names):
+            mine = labels == p
+            if not mine.any():
+                continue
+            pv = v2v_d[mine] if v2v_d is not None else None
+            pc = pf = None
+            fa = ref_faces[ref_part_faces == p]
+            if samples > 0 and same and len(fa):
+                fb = other_faces[other_part_faces == p]
+                share = _area(ref, fa).sum() / total_area
+                n = max(int(round(samples * share)), 1000)  # the Parts paper: 6,000-10,000 per part
+                pc, pf = chamfer_fscore(
+                    sample_surface(ref, fa, n, seed + 2 + p),
+                    Surface(ref, fa),
+                    sample_surface(other, fb, n, seed + 102 + p),
+                    Surface(other, fb),
+                    taus,
+                )
+            report["parts"][name] = _summary(s2m_d[mine], pv, pc, pf)
+            report["parts"][name]["_vertices"] = np.flatnonzero(mine)
+    report["s2m"], report["v2v"] = s2m_d, v2v_d
+    return report
+
+
+def _area(vertices, faces):
+    tri = vertices[np.asarray(faces, np.int64)]
+    return 0.5 * np.linalg.norm(np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]), axis=1)
+
+
+def combine_frames(reports: list[dict], labels: np.ndarray | None = None) -> dict:
+    """One report over the take from per-frame reports of compare_meshes: s2m and v2v medians,
+    means and the share under 1 mm over every vertex of every frame, Chamfer and F-scores
+    averaged over the frames; the same per part (labels (N,) as given to compare_meshes)."""
+    if not reports:
+        raise ValueError("no frames to combine")
+
+    def one(select, parts):
+        s = np.concatenate([r["s2m"][select] for r in reports])
+        v = None if reports[0]["v2v"] is None else np.concatenate([r["v2v"][select] for r in reports])
+        out = _summary(s, v, None, None)
+        for k in ("chamfer_mm", "fscore", "fscore_normalised", "landmark_median_mm", "landmark_mean_mm"):
+            vals = [p.get(k) for p in parts]
+            out[k] = None if any(x is None for x in vals) else float(np.mean(vals))
+        return out
+
+    every = slice(None)
+    out = one(every, reports)
+    out["parts"] = {}
+    for name in reports[0]["parts"]:
+        idx = reports[0]["parts"][name]["_vertices"]
+        out["parts"][name] = one(idx, [r["parts"][name] for r in reports])
+    return out
+
+
+def public(report: dict) -> dict:
+    """The report without its per-vertex arrays: what --json prints."""
+    out = {k: v for k, v in report.items() if k not in ("s2m", "v2v", "_vertices", "parts")}
+    if "parts" in report:
+        out["parts"] = {n: public(p) for n, p in report["parts"].items()}
+    return out
