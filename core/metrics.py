@@ -309,7 +309,69 @@ def combine_frames(reports: list[dict], labels: np.ndarray | None = None) -> dic
 
 def public(report: dict) -> dict:
     """The report without its per-vertex arrays: what --json prints."""
-    out = {k: v for k, v in report.items() if k not in ("s2m", "v2v", "_vertices", "parts")}
+    out = {k: v for k, v in report.items() if k not in ("s2m", "v2v", "_vertices", "parts", "last_s2m")}
     if "parts" in report:
         out["parts"] = {n: public(p) for n, p in report["parts"].items()}
     return out
+
+
+def compare_takes(
+    reference,
+    other,
+    frames=None,
+    procrustes: bool = False,
+    samples: int = DEFAULT_SAMPLES,
+    threshold: float = DEFAULT_THRESHOLD,
+    progress=None,
+) -> dict:
+    """The metrics of take `other` against take `reference` (core.take.Take) on the chosen frames
+    (default: every frame both have), each frame and over them all; parts from the reference.
+    progress(fraction) is called after each frame."""
+    count = min(reference.frame_count, other.frame_count)
+    frames = list(range(count)) if frames is None else [int(t) for t in frames]
+    for t in frames:
+        if not 0 <= t < count:
+            raise ValueError(f"frame {t} is outside 0..{count - 1} (the frames both takes have)")
+    labels = names = None
+    if reference.parts is not None:
+        labels, names = reference.parts["labels"], reference.parts["names"]
+    shared = _shared_landmarks(reference, other)
+    reports = []
+    for i, t in enumerate(frames):
+        ref_lm = other_lm = None
+        if shared:
+            ref_lm = reference.control_point_positions(slice(t, t + 1))[0][shared[0]].astype(np.float64)
+            other_lm = other.control_point_positions(slice(t, t + 1))[0][shared[1]].astype(np.float64)
+        same = other.vertex_count == reference.vertex_count
+        r = compare_meshes(
+            reference.vertices[t],
+            reference.faces,
+            other.vertices[t],
+            other.faces,
+            labels=labels if same else None,
+            part_names=names,
+            ref_landmarks=ref_lm,
+            other_landmarks=other_lm,
+            procrustes=procrustes,
+            samples=samples,
+            threshold=threshold,
+            seed=t,
+        )
+        r["frame"] = t
+        reports.append(r)
+        if progress is not None:
+            progress((i + 1) / len(frames))
+    total = combine_frames(reports, labels)
+    total["frames"] = [public(r) for r in reports]
+    total["last_s2m"] = reports[-1]["s2m"]
+    return total
+
+
+def _shared_landmarks(reference, other):
+    """Indices into each take's control points of the names both have, or None."""
+    theirs = {cp.name: i for i, cp in enumerate(other.control_points)}
+    pairs = [(i, theirs[cp.name]) for i, cp in enumerate(reference.control_points) if cp.name in theirs]
+    if len(pairs) < 3:
+        return None
+    a, b = zip(*pairs)
+    return list(a), list(b)

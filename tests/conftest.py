@@ -43,6 +43,7 @@ SLOW_TESTS = {
     "test_closest_points_agree_with_trimesh_on_the_sample_head",
     "test_pp_metrics_remove_a_similarity",
     "test_a_nose_push_tells_the_per_part_story",
+    "test_compare_takes_tool_prints_one_json_object",
 }
 
 

@@ -136,3 +136,57 @@ def test_different_topologies_measure_s2m_but_not_v2v():
     assert r["v2v_mean_mm"] is None and r["s2m_mean_mm"] == pytest.approx(1.0)
     with pytest.raises(ValueError, match="control points"):
         M.compare_meshes(v, f, w, g, samples=0, procrustes=True)
+
+
+def test_compare_takes_tool_prints_one_json_object(small_take, tmp_path):
+    import dataclasses
+    import json
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    from headtake.core.take import write_take
+
+    folder, take = small_take
+    lifted = take.vertices.copy()
+    lifted[:, take.parts["labels"] == take.parts["names"].index("nose")] += np.float32([0, -0.002, 0])
+    other = tmp_path / "pushed"
+    write_take(dataclasses.replace(take, vertices=lifted), other)
+    tool = Path(__file__).resolve().parent.parent / "tools" / "compare_takes.py"
+    run = subprocess.run(
+        [
+            sys.executable,
+            str(tool),
+            str(folder),
+            str(other),
+            "--json",
+            "--samples",
+            "3000",
+            "--frames",
+            "0",
+            "3",
+        ],
+        capture_output=True,
+        text=True,
+    )
+    assert run.returncode == 0, run.stderr
+    out = json.loads(run.stdout)
+    assert set(M.METRIC_KEYS) <= set(out) and len(out["frames"]) == 2
+    # the nose moved 2 mm as one: its v2v is exactly that, the rest none
+    assert out["parts"]["nose"]["v2v_median_mm"] == pytest.approx(2.0, abs=1e-4)
+    assert out["parts"]["mouth"]["v2v_mean_mm"] == 0.0 and out["parts"]["mouth"]["s2m_mean_mm"] < 1e-9
+    assert out["landmark_mean_mm"] > 0
+    direct = M.compare_meshes(
+        take.vertices[3],
+        take.faces,
+        lifted[3],
+        take.faces,
+        take.parts["labels"],
+        take.parts["names"],
+        samples=0,
+    )
+    assert out["frames"][1]["s2m_mean_mm"] == pytest.approx(direct["s2m_mean_mm"], rel=1e-6)
+    bad = subprocess.run(
+        [sys.executable, str(tool), str(folder), str(tmp_path / "none")], capture_output=True, text=True
+    )
+    assert bad.returncode == 1 and "none" in bad.stderr
