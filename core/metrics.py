@@ -375,3 +375,23 @@ def _shared_landmarks(reference, other):
         return None
     a, b = zip(*pairs)
     return list(a), list(b)
+
+
+HEAT_CLAMP = 5e-3  # metres: heat maps saturate at 5 mm, as ToFu's do
+# the colour bar, from 0 to the clamp: blue, cyan, green, yellow, red (linear RGB)
+HEAT_STOPS = np.array([[0.0, 0.0, 1.0], [0.0, 1.0, 1.0], [0.0, 1.0, 0.0], [1.0, 1.0, 0.0], [1.0, 0.0, 0.0]])
+
+
+def heat_colours(distances: np.ndarray, clamp: float = HEAT_CLAMP) -> np.ndarray:
+    """RGBA (n, 4) float32 of distances (n,) metres on the colour bar, clamped at `clamp`."""
+    u = np.clip(np.asarray(distances, np.float64) / clamp, 0.0, 1.0) * (len(HEAT_STOPS) - 1)
+    i = np.minimum(u.astype(np.int64), len(HEAT_STOPS) - 2)
+    f = (u - i)[:, None]
+    rgb = HEAT_STOPS[i] * (1 - f) + HEAT_STOPS[i + 1] * f
+    return np.concatenate([rgb, np.ones((len(rgb), 1))], 1).astype(np.float32)
+
+
+def legend(clamp: float = HEAT_CLAMP, steps: int = 5) -> list[tuple[float, tuple]]:
+    """The colour bar's ticks: (mm, (r, g, b)) from 0 to the clamp."""
+    mm = np.linspace(0.0, clamp, steps)
+    return [(float(d * 1e3), tuple(float(c) for c in heat_colours([d], clamp)[0, :3])) for d in mm]

@@ -1,0 +1,53 @@
+"""Compare to Take in Blender: the metrics of the core on the current frame, and the heat map on
+the head as a colour attribute."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+from test_blender_import import import_take
+from test_blender_warp import take_settings
+
+
+def test_compare_to_take_paints_the_error_the_core_measures(blender, small_take, tmp_path):
+    bpy = blender
+    from headtake.core import metrics as M
+    from headtake.core.take import write_take
+
+    folder, take = small_take
+    moved = take.vertices.copy()
+    nose = take.parts["labels"] == take.parts["names"].index("nose")
+    moved[:, nose] += np.float32([0, -0.003, 0])
+    other = tmp_path / "pushed"
+    write_take(dataclasses.replace(take, vertices=moved), other)
+    assert import_take(bpy, folder) == {"FINISHED"}
+    s = take_settings(bpy)
+    bpy.context.view_layer.objects.active = s.head
+    bpy.context.scene.frame_set(s.first_frame + 2)
+    assert bpy.ops.headtake.compare_takes(directory=str(other), samples=2000) == {"FINISHED"}
+    mesh = s.head.data
+    colours = np.empty(len(mesh.vertices) * 4, np.float32)
+    mesh.attributes["Head Take Error"].data.foreach_get("color", colours)
+    mm = np.empty(len(mesh.vertices), np.float32)
+    mesh.attributes["Head Take Error mm"].data.foreach_get("value", mm)
+    direct = M.compare_meshes(take.vertices[2], take.faces, moved[2], take.faces, samples=0)["s2m"]
+    assert np.abs(mm - direct * 1e3).max() < 1e-3
+    assert np.allclose(colours.reshape(-1, 4), M.heat_colours(direct), atol=1e-6)
+    assert mesh.color_attributes.active_color.name == "Head Take Error"
+    assert s.head["headtake_metrics"]["parts"]["nose"]["v2v_median_mm"] == pytest.approx(3.0, abs=1e-3)
+    # a folder that is no take: refused, the head as it was
+    before = mm.copy()
+    with pytest.raises(RuntimeError, match="take.json"):
+        bpy.ops.headtake.compare_takes(directory=str(tmp_path / "nothing"), samples=0)
+    mesh.attributes["Head Take Error mm"].data.foreach_get("value", mm)
+    assert np.array_equal(mm, before)
+
+
+def test_heat_colours_follow_the_colour_bar():
+    from headtake.core import metrics as M
+
+    c = M.heat_colours(np.array([0.0, 0.00125, 0.0025, 0.005, 0.02]))
+    assert np.allclose(c[:, :3], [[0, 0, 1], [0, 1, 1], [0, 1, 0], [1, 0, 0], [1, 0, 0]])
+    assert [t[0] for t in M.legend()] == [0.0, 1.25, 2.5, 3.75, 5.0]
