@@ -51,3 +51,36 @@ def test_heat_colours_follow_the_colour_bar():
     c = M.heat_colours(np.array([0.0, 0.00125, 0.0025, 0.005, 0.02]))
     assert np.allclose(c[:, :3], [[0, 0, 1], [0, 1, 1], [0, 1, 0], [1, 0, 0], [1, 0, 0]])
     assert [t[0] for t in M.legend()] == [0.0, 1.25, 2.5, 3.75, 5.0]
+
+
+def test_the_heat_map_renders_headless_with_cycles(blender, ext, small_take, tmp_path):
+    bpy = blender
+    import cv2
+
+    from headtake.core.take import write_take
+
+    folder, take = small_take
+    moved = take.vertices.copy()
+    moved[:, take.parts["labels"] == take.parts["names"].index("nose")] += np.float32([0, -0.004, 0])
+    other = tmp_path / "pushed"
+    write_take(dataclasses.replace(take, vertices=moved), other)
+    assert import_take(bpy, folder) == {"FINISHED"}
+    s = take_settings(bpy)
+    bpy.context.view_layer.objects.active = s.head
+    assert bpy.ops.headtake.compare_takes(directory=str(other), samples=0) == {"FINISHED"}
+    scenes, meshes = len(bpy.data.scenes), len(bpy.data.meshes)
+    from importlib import import_module
+
+    heat_map = import_module(ext.__name__ + ".addon.heat_map")
+    path = heat_map.render_heat_map(
+        s.head, tmp_path / "heat.png", "Head Take Error", size=(48, 48), samples=1
+    )
+    image = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
+    assert image.shape == (48, 48, 4)
+    bgr, alpha = image[..., :3].astype(float) / 255, image[..., 3]
+    seen = bgr[alpha > 250]
+    assert len(seen) > 200 and (alpha == 0).any()  # the head, and background around it
+    # the still face is blue (0 mm); the moved nose (4 mm: between yellow and red) is warm
+    assert ((seen[:, 0] > 0.8) & (seen[:, 2] < 0.2)).mean() > 0.3
+    assert ((seen[:, 2] > 0.8) & (seen[:, 0] < 0.2)).any()
+    assert (len(bpy.data.scenes), len(bpy.data.meshes)) == (scenes, meshes)

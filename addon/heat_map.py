@@ -1,0 +1,84 @@
+"""The heat map of a head's per-vertex error rendered headless with Cycles, for reports: the head
+alone in a scene of its own, seen from the front, its colour attribute shown unlit."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import bpy
+import numpy as np
+
+from ..core.atomic import temporary_path
+
+
+def render_heat_map(head, path: str | Path, attribute: str, size=(256, 256), samples: int = 4) -> Path:
+    """Render `head` (its evaluated mesh, coloured by `attribute`) from the front (-Y) into the PNG
+    `path`. Everything made for it is removed after, so the artist's scene is as it was."""
+    if head.data.color_attributes.get(attribute) is None:
+        raise ValueError(f"{head.name}: no colour attribute '{attribute}' (run Compare to Take first)")
+    scene = bpy.data.scenes.new("Head Take Heat Map")
+    made = []
+    try:
+        depsgraph = bpy.context.evaluated_depsgraph_get()
+        mesh = bpy.data.meshes.new_from_object(
+            head.evaluated_get(depsgraph), preserve_all_data_layers=True, depsgraph=depsgraph
+        )
+        made.append(mesh)
+        obj = bpy.data.objects.new("Heat Map Head", mesh)
+        obj.matrix_world = head.matrix_world
+        scene.collection.objects.link(obj)
+        material = bpy.data.materials.new("Head Take Heat Map")
+        made.append(material)
+        if material.node_tree is None:  # Blender 5.0 gives a new material its nodes
+            material.use_nodes = True
+        nodes, links = material.node_tree.nodes, material.node_tree.links
+        nodes.clear()
+        colour = nodes.new("ShaderNodeAttribute")
+        colour.attribute_name = attribute
+        emit = nodes.new("ShaderNodeEmission")
+        out = nodes.new("ShaderNodeOutputMaterial")
+        links.new(colour.outputs["Color"], emit.inputs["Color"])
+        links.new(emit.outputs["Emission"], out.inputs["Surface"])
+        mesh.materials.clear()
+        mesh.materials.append(material)
+        co = np.empty(len(mesh.vertices) * 3, np.float32)
+        mesh.vertices.foreach_get("co", co)
+        world = co.reshape(-1, 3) @ np.array(head.matrix_world)[:3, :3].T + np.array(head.matrix_world)[:3, 3]
+        lo, hi = world.min(0), world.max(0)
+        centre, extent = (lo + hi) / 2, float((hi - lo)[[0, 2]].max())
+        cam_data = bpy.data.cameras.new("Heat Map Camera")
+        made.append(cam_data)
+        cam_data.type = "ORTHO"
+        cam_data.ortho_scale = 1.1 * extent
+        cam = bpy.data.objects.new("Heat Map Camera", cam_data)
+        cam.location = (centre[0], lo[1] - extent, centre[2])
+        cam.rotation_euler = (np.pi / 2, 0.0, 0.0)  # looking down +Y at the face
+        scene.collection.objects.link(cam)
+        scene.camera = cam
+        scene.world = None
+        r = scene.render
+        r.engine = "CYCLES"
+        scene.cycles.samples = samples
+        scene.cycles.device = "CPU"
+        r.resolution_x, r.resolution_y, r.resolution_percentage = size[0], size[1], 100
+        r.film_transparent = True
+        r.image_settings.file_format = "PNG"
+        r.image_settings.color_mode = "RGBA"
+        scene.view_settings.view_transform = "Standard"  # the colour bar as it is
+        path = Path(path)
+        with temporary_path(path) as tmp:
+            r.filepath = str(tmp)
+            with bpy.context.temp_override(scene=scene):
+                bpy.ops.render.render(write_still=True, scene=scene.name)
+        return path
+    finally:
+        for o in list(scene.collection.objects):
+            bpy.data.objects.remove(o)
+        bpy.data.scenes.remove(scene)
+        for block in made:
+            collection = {
+                bpy.types.Mesh: bpy.data.meshes,
+                bpy.types.Material: bpy.data.materials,
+                bpy.types.Camera: bpy.data.cameras,
+            }[type(block)]
+            collection.remove(block)
