@@ -1,0 +1,93 @@
+"""Benchmark: the metrics of Compare to Take on a head of NeP's size (core only, no Blender).
+
+    .venv/bin/python benchmarks/metrics.py [--vertices 36942] [--samples 150000] [--peer-points 300]
+
+The reference is the sample head at --vertices; the other is the same head with every vertex
+moved by up to 2 mm (a smooth bump), so distances are what an edit or a fit leaves. Times: s2m of
+every reference vertex (grids built included), symmetric Chamfer and F-score from --samples
+samples a side. Peer in the same run: trimesh's closest_point_naive on --peer-points points
+(trimesh's closest_point needs rtree, which is not installed), per point and extrapolated to
+every vertex, with the largest difference from ours. Prints a table, then one JSON line with
+s2m_36942_ms, chamfer_150k_s and swap_s (null: part swap is not built).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import platform
+import sys
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT / "tools"))
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--vertices", type=int, default=36942)
+    parser.add_argument("--samples", type=int, default=150_000)
+    parser.add_argument("--peer-points", type=int, default=300)
+    args = parser.parse_args(argv)
+    import package
+
+    package.load()
+    import numpy as np
+    import trimesh
+
+    from headtake.core import metrics as M
+    from headtake.sample_scenes import head as H
+
+    head = H.build_head(args.vertices)
+    ref = np.asarray(head.vertices, np.float64)
+    centre = ref.mean(0)
+    bump = 0.002 * np.exp(-((np.linalg.norm(ref - centre - [0, -0.08, 0], axis=1) / 0.05) ** 2))
+    other = ref + bump[:, None] * np.array([0.0, -1.0, 0.0])
+    t0 = time.perf_counter()
+    d = M.s2m(ref, M.Surface(other, head.faces))
+    s2m_s = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    chamfer, fscores = M.chamfer_fscore(
+        M.sample_surface(ref, head.faces, args.samples, 0),
+        M.Surface(ref, head.faces),
+        M.sample_surface(other, head.faces, args.samples, 1),
+        M.Surface(other, head.faces),
+        [1e-3],
+    )
+    chamfer_s = time.perf_counter() - t0
+    pick = np.random.default_rng(0).choice(len(ref), min(args.peer_points, len(ref)), replace=False)
+    mesh = trimesh.Trimesh(other, head.faces, process=False)
+    t0 = time.perf_counter()
+    _p, peer_d, _f = trimesh.proximity.closest_point_naive(mesh, ref[pick])
+    peer_s = time.perf_counter() - t0
+    diff = float(np.abs(peer_d - d[pick]).max())
+    peer_all_ms = 1e3 * peer_s / len(pick) * len(ref)
+    rows = [
+        ("s2m, every vertex (ours)", f"{1e3 * s2m_s:.0f} ms", f"median {1e3 * np.median(d):.3f} mm"),
+        ("s2m (trimesh naive, extrapolated)", f"{peer_all_ms:.0f} ms", f"max diff {diff:.2e} m"),
+        (f"Chamfer + F-score, {args.samples:,} a side", f"{chamfer_s:.1f} s", f"{1e3 * chamfer:.3f} mm"),
+        ("part swap", "not built", ""),
+    ]
+    print(
+        f"{len(ref):,} vertices, {len(head.faces):,} triangles, {platform.processor() or platform.machine()}"
+    )
+    for r in rows:
+        print(f"{r[0]:42}{r[1]:>14}   {r[2]}")
+    out = {
+        "vertices": len(ref),
+        "s2m_36942_ms": round(1e3 * s2m_s, 1) if len(ref) == 36942 else None,
+        "s2m_ms": round(1e3 * s2m_s, 1),
+        "chamfer_150k_s": round(chamfer_s, 2) if args.samples == 150_000 else None,
+        "chamfer_s": round(chamfer_s, 2),
+        "fscore_1mm": fscores[0],
+        "trimesh_naive_s2m_ms": round(peer_all_ms, 1),
+        "max_diff_from_trimesh_m": diff,
+        "swap_s": None,
+    }
+    print(json.dumps(out))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
