@@ -185,3 +185,28 @@ def weight_keys(edit: Edit, frame_count: int):
         if end < frame_count - 1:
             keys.append((end + 1e-3, 0.0, "CONSTANT", "AUTO"))
     return keys
+
+
+def sculpted_displacements(
+    rotations: np.ndarray, sculpts: list[Edit], vertex_count: int, frames
+) -> np.ndarray:
+    """World displacements (len(frames), N, 3) of sculpted edits: Edits whose deltas are (N, 3),
+    one per vertex, in head space (delta_from_world of the sculpted offsets and the sculpted frame's
+    rotation), spread like control-point edits: sum_e w_e(t) R_t delta_e."""
+    frame_count = len(rotations)
+    frames = np.asarray(list(frames), np.int64)
+    out = np.zeros((len(frames), vertex_count, 3))
+    for e in sculpts:
+        d = np.asarray(e.deltas, np.float64)
+        if d.shape != (vertex_count, 3):
+            raise ValueError(
+                f"sculpted edit {e.name!r}: deltas have shape {d.shape}, expected ({vertex_count}, 3)"
+            )
+        bad = np.flatnonzero(~np.isfinite(d).all(axis=1))
+        if len(bad):
+            raise ValueError(f"sculpted edit {e.name!r}: vertex {int(bad[0])} has a NaN or Inf delta")
+        w = edit_weight(e, frames.astype(np.float64), frame_count)
+        for i, t in enumerate(frames):
+            if w[i]:
+                out[i] += w[i] * d @ np.asarray(rotations[t], np.float64).T
+    return out

@@ -172,3 +172,28 @@ def test_the_warp_grid_is_exact_at_nodes_close_between_and_exact_outside():
     )
     outside = np.array([[0.3, 0.0, 0.0]])
     assert np.allclose(grid(outside), W.warp_displacement(outside, controls, disp, radii))
+
+
+def test_a_sculpted_brow_lift_turns_with_the_head(sample):
+    take, rot = sample
+    names = [cp.name for cp in take.control_points]
+    brow = [take.control_points[i].vertex for i, n in enumerate(names) if "brow" in n]
+    v20 = take.vertices[20].astype(np.float64)
+    # the artist lifts the brows 3 mm on frame 20, fading out over 1 cm around the brow points
+    near = np.min(np.linalg.norm(v20[:, None] - v20[brow][None], axis=2), axis=1)
+    falloff = np.clip(1.0 - near / 0.01, 0.0, 1.0)
+    offsets = 0.003 * falloff[:, None] * rot[20][:, 2][None]  # the head's own up on that frame
+    sculpt = E.Edit("brow lift", E.delta_from_world(offsets, rot[20]))
+    frames = range(take.frame_count)
+    disp = E.sculpted_displacements(rot, [sculpt], take.vertex_count, frames)
+    expected = np.einsum("tij,kj,nk->tni", rot, rot[20], offsets)  # R_t R_20^T offset
+    assert np.abs(np.linalg.norm(disp - expected, axis=2)).max() < 5e-5  # 0.05 mm
+    assert np.abs(disp[:, falloff == 0]).max() == 0.0  # nowhere else
+    assert np.allclose(disp[20], offsets)
+    assert falloff.sum() > 10 and np.linalg.norm(offsets, axis=1).max() == pytest.approx(0.003)
+    muted = E.Edit("brow lift", sculpt.deltas, muted=True)
+    assert not E.sculpted_displacements(rot, [muted], take.vertex_count, frames).any()
+    with pytest.raises(ValueError, match="vertex 3"):
+        bad = sculpt.deltas.copy()
+        bad[3] = np.nan
+        E.sculpted_displacements(rot, [E.Edit("b", bad)], take.vertex_count, [0])
