@@ -44,6 +44,10 @@ SLOW_TESTS = {
     "test_placed_points_land_within_2_mm_on_average_from_five_landmarks",
     "test_estimated_landmarks_place_the_points_as_well",
     "test_headless_tool_exports_a_saved_blend_and_a_take_folder",
+    "test_closest_points_agree_with_trimesh_on_the_sample_head",
+    "test_pp_metrics_remove_a_similarity",
+    "test_a_nose_push_tells_the_per_part_story",
+    "test_compare_takes_tool_prints_one_json_object",
 }
 
 
