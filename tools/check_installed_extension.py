@@ -53,7 +53,8 @@ check(
     "import menu entries",
 )
 check(
-    len(bpy.types.TOPBAR_MT_file_export._dyn_ui_initialize()) == export_menu_before + 1, "export menu entry"
+    len(bpy.types.TOPBAR_MT_file_export._dyn_ui_initialize()) == export_menu_before + 2,  # take, NeP edit
+    "export menu entries",
 )
 
 heavy = [m for m in ("cv2", "trimesh", "xatlas", "OpenImageIO") if m in sys.modules]
