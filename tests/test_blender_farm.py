@@ -90,6 +90,8 @@ def _running_tasks(tool_pid: int) -> list:
 
 
 def test_a_worker_killed_mid_job_costs_nothing(serial):
+    import psutil
+
     root, reference = serial
     out_dir = root / "killed"
     proc = run_tool(root / "take", root / "rig.json", out_dir, "--dask", "--workers", "2")
@@ -99,8 +101,12 @@ def test_a_worker_killed_mid_job_costs_nothing(serial):
         # Mid-job: a task's first camera is written, its others still rendering.
         if any((out_dir / "images").rglob("*.png")):
             for worker, task in _running_tasks(proc.pid):
+                try:
+                    command = task.cmdline()  # before the kill: the task dies with its worker
+                except psutil.NoSuchProcess:
+                    continue
                 os.kill(worker.pid, signal.SIGKILL)
-                killed = (worker.pid, task.cmdline())
+                killed = (worker.pid, command)
                 break
         time.sleep(0.02)
     out, err = proc.communicate(timeout=300)
