@@ -96,10 +96,31 @@ _DATA_COLLECTIONS = {
 }
 
 
+def import_new_take(context, take_json: Path, first_frame: int, written: Path, existed=False, then=None):
+    """Load and import the take folder an importer has just written (Make Take, Alembic, mesh
+    frames, Multiface, NeP bundles): returns (take, collection). If loading, importing or
+    `then(collection)` fails, `written` (the folder the importer wrote, holding the take) is removed
+    too, and put back empty when it `existed` before: nothing is left in the scene or on disk."""
+    import shutil
+
+    from ..core.take import load_take
+
+    try:
+        take = load_take(take_json)
+        collection = import_take(context, take, first_frame=first_frame, then=then)
+    except BaseException:  # import_take removed what it made in the scene; the files go too
+        shutil.rmtree(written, ignore_errors=True)
+        if existed:
+            written.mkdir()
+        raise
+    return take, collection
+
+
 def import_take(
-    context, take: Take, cache_folder: Path | None = None, first_frame: int = 1, progress=None
+    context, take: Take, cache_folder: Path | None = None, first_frame: int = 1, progress=None, then=None
 ) -> bpy.types.Collection:
-    """Build the take's collection in `context.scene`. On any failure nothing is left behind."""
+    """Build the take's collection in `context.scene`, then run `then(collection)` (an importer's own
+    last step, optional). On any failure, of either, nothing is left behind."""
     created = _Created()
     step = progress or (lambda _fraction: None)
     try:
@@ -163,6 +184,8 @@ def import_take(
         scene.frame_start, scene.frame_end = first_frame, first_frame + take.frame_count - 1
         scene.frame_set(first_frame)
         step(1.0)
+        if then is not None:
+            then(collection)
         return collection
     except BaseException:
         created.undo()

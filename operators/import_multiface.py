@@ -4,7 +4,6 @@ the take's rig, its photos as a capture folder, the head pose keyed from its tra
 from __future__ import annotations
 
 import os
-import shutil
 import time
 from pathlib import Path
 
@@ -48,7 +47,6 @@ class HEADTAKE_OT_import_multiface(Work, bpy.types.Operator):
     def work(self, context):
         from ..addon import take_objects
         from ..core import multiface
-        from ..core.take import load_take
 
         root = Path(bpy.path.abspath(self.directory))
         started = time.perf_counter()
@@ -61,18 +59,16 @@ class HEADTAKE_OT_import_multiface(Work, bpy.types.Operator):
         take_json, capture = multiface.write_multiface(
             mf, out, progress=lambda f: wm.progress_update(0.4 + 0.3 * f)
         )
-        try:
-            take = load_take(take_json)
-            collection = take_objects.import_take(context, take, first_frame=self.first_frame)
+
+        def key_pose(collection):  # the pose from the transform files, not fitted
             rotations, translations = mf.relative_pose()
             take_objects.key_head_pose(
-                collection.headtake.head_pose, take.name, rotations, translations, self.first_frame
+                collection.headtake.head_pose, mf.take.name, rotations, translations, self.first_frame
             )
-        except BaseException:  # the files are undone too (import_take removed what it made in the scene)
-            shutil.rmtree(out, ignore_errors=True)
-            if existed:
-                out.mkdir()
-            raise
+
+        take, _collection = take_objects.import_new_take(
+            context, take_json, self.first_frame, out, existed, then=key_pose
+        )
         context.scene.frame_set(self.first_frame)
         where = f"; capture folder {capture}" if capture else "; no photos, no capture folder"
         return (

@@ -49,17 +49,9 @@ def _fps(context, fps: float) -> float:
 
 def _import_new_take(op, context, take_json: Path, first_frame: int) -> str:
     """Import a take folder just written; if that fails, remove the folder too."""
-    import shutil
-
     from ..addon import take_objects
-    from ..core.take import load_take
 
-    try:
-        take = load_take(take_json)
-        collection = take_objects.import_take(context, take, first_frame=first_frame)
-    except BaseException:
-        shutil.rmtree(take_json.parent, ignore_errors=True)
-        raise
+    take, collection = take_objects.import_new_take(context, take_json, first_frame, take_json.parent)
     for obj in context.view_layer.objects.selected:
         obj.select_set(False)
     head = collection.headtake.head

@@ -4,7 +4,6 @@ moved control points of the current frame, a camera, the take's texture) for NeP
 from __future__ import annotations
 
 import os
-import shutil
 import time
 from pathlib import Path
 
@@ -47,7 +46,6 @@ class HEADTAKE_OT_import_nep_bundle(Work, bpy.types.Operator):
     def work(self, context):
         from ..addon import take_objects
         from ..core import nep
-        from ..core.take import load_take
 
         root = Path(bpy.path.abspath(self.directory))
         started = time.perf_counter()
@@ -57,14 +55,7 @@ class HEADTAKE_OT_import_nep_bundle(Work, bpy.types.Operator):
         take_json, summary = nep.write_bundle_take(
             root, out, scale=self.scale, fps=self.fps, progress=lambda f: wm.progress_update(0.7 * f)
         )
-        try:
-            take = load_take(take_json)
-            take_objects.import_take(context, take, first_frame=self.first_frame)
-        except BaseException:  # the take folder is undone too (import_take removed what it made)
-            shutil.rmtree(out, ignore_errors=True)
-            if existed:
-                out.mkdir()
-            raise
+        take, _collection = take_objects.import_new_take(context, take_json, self.first_frame, out, existed)
         return (
             f"Imported NeP bundle '{root.name}': {take.frame_count} frames, {take.vertex_count} vertices, "
             f"{len(take.control_points)} control points (inverse residual {summary['residual']:.1e}, {summary['inexact']} vertices over 1e-6 where the warp jumps; radii "

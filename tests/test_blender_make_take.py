@@ -394,3 +394,37 @@ def test_headless_tool_makes_a_take_from_a_saved_blend(blender, tmp_path):
     missing = tool(blend, "nose", tmp_path / "other")
     assert missing.returncode == 2 and "no object 'nose' (meshes: head)" in missing.stderr
     assert not (tmp_path / "other").exists()
+
+
+def test_a_new_take_that_fails_to_import_leaves_no_folder_and_no_datablock(
+    blender, ext, small_take, tmp_path
+):
+    """take_objects.import_new_take, which every importer that writes a take folder uses: when
+    loading, importing or the importer's own last step fails, the folder it wrote goes too (an
+    existing, empty one is put back) and the scene is as it was."""
+    import shutil
+
+    take_objects = importlib.import_module(f"{ext.__name__}.addon.take_objects")
+    source, _take = small_take
+    before = datablock_counts(blender)
+    written = tmp_path / "written"
+    shutil.copytree(source, written / "take")
+
+    def fail(_collection):
+        raise ValueError("the importer's last step fails")
+
+    with pytest.raises(ValueError, match="last step"):
+        take_objects.import_new_take(blender.context, written / "take" / "take.json", 1, written, then=fail)
+    assert not written.exists() and datablock_counts(blender) == before
+    shutil.copytree(source, written / "take")
+    (written / "take" / "take.json").write_text("{")  # not JSON: refused while loading
+    with pytest.raises(ValueError, match="take.json"):
+        take_objects.import_new_take(
+            blender.context, written / "take" / "take.json", 1, written, existed=True
+        )
+    assert written.is_dir() and not any(written.iterdir()) and datablock_counts(blender) == before
+    shutil.copytree(source, written / "take")
+    take, collection = take_objects.import_new_take(
+        blender.context, written / "take" / "take.json", 1, written
+    )
+    assert collection.headtake.head is not None and take.frame_count == _take.frame_count
