@@ -159,9 +159,14 @@ def job_done(paths: dict[str, Path]) -> bool:
 
 def remove_partials(root: Path) -> int:
     """Delete half-written files left by a killed capture; returns how many."""
+    import shutil
+
     count = 0
-    for p in root.rglob("*.partial*"):
-        p.unlink()
+    for p in sorted(root.rglob("*.partial*"), reverse=True):  # a folder's partials before the folder
+        if p.is_dir():  # a folder written whole (atomic.folder_for_write), as the NeP dataset is
+            shutil.rmtree(p)
+        elif p.exists():
+            p.unlink()
         count += 1
     return count
 

@@ -100,6 +100,14 @@ class HEADTAKE_OT_capture(_RigOptions, _TakeOperator, Work, bpy.types.Operator):
         name="Edited Take", default=True, description="Capture with the edits (off: the original)"
     )
     shard: StringProperty(name="Shard", default="0/1", description="i/N: this process's share of the jobs")
+    nep_dataset: BoolProperty(
+        name="NeP Dataset",
+        default=False,
+        description="Also write the finished capture as a NeP training dataset into <folder>/nep_dataset",
+    )
+    nep_factor: IntProperty(
+        name="NeP Factor", default=1, min=1, max=16, description="NeP's images_{F}x: downsampling factor F"
+    )
 
     stepped = True
     cancelled_report = "Capture cancelled: run it again to resume"
@@ -135,7 +143,15 @@ class HEADTAKE_OT_capture(_RigOptions, _TakeOperator, Work, bpy.types.Operator):
 
         if not self.directory:
             raise ValueError("choose a folder to capture into")
+        if self.nep_dataset and self.shard != "0/1":
+            raise ValueError(
+                "a NeP dataset needs the whole capture: run the shards, then tools/nep_dataset.py"
+            )
         s, rig, head, cs, shard = self._prepare(context)
+        if self.nep_dataset:
+            from ..addon.nep_capture import head_topology
+
+            topology = head_topology(s)  # read before the first step, as Work asks
         steps = capture_scene.capture_steps(
             context, s, rig, Path(bpy.path.abspath(self.directory)), cs, shard, around=head
         )
@@ -152,11 +168,31 @@ class HEADTAKE_OT_capture(_RigOptions, _TakeOperator, Work, bpy.types.Operator):
         warning = empty_views_warning(summary["empty_views"], summary["jobs"])
         if warning:
             self.report({"WARNING"}, warning)
-        return (
+        report = (
             f"Captured {summary['rendered']} images, skipped {summary['skipped']} already done, "
             f"in {summary['seconds']:.1f} s"
             + (f"; {len(summary['empty_views'])} views empty" if warning else "")
         )
+        if self.nep_dataset and summary["complete"]:
+            report += "; " + (yield from self._nep_dataset(topology))
+        return report
+
+    def _nep_dataset(self, topology):
+        """Write <folder>/nep_dataset from the finished capture (replacing the one an earlier run wrote)."""
+        from ..core.nep_dataset import dataset_steps
+
+        folder = Path(bpy.path.abspath(self.directory))
+        steps = dataset_steps(folder, folder / "nep_dataset", topology, self.nep_factor, overwrite=True)
+        try:
+            while True:
+                yield next(steps), "writing the NeP dataset"
+        except StopIteration as end:
+            summary = end.value
+        finally:
+            steps.close()
+        for warning in summary["warnings"]:
+            self.report({"WARNING"}, f"NeP dataset: {warning}")
+        return f"NeP dataset of {summary['views']} views in {folder / 'nep_dataset'}"
 
 
 class HEADTAKE_OT_import_rig(Work, bpy.types.Operator):

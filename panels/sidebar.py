@@ -182,6 +182,9 @@ class HEADTAKE_PT_capture(_TakePanel, bpy.types.Panel):
         row.operator("headtake.import_rig", icon="IMPORT")
         row.operator("headtake.export_rig", icon="EXPORT")
         layout.operator("headtake.capture", icon="RENDER_ANIMATION")
+        layout.operator(
+            "headtake.capture", text="Capture NeP Dataset", icon="RENDER_ANIMATION"
+        ).nep_dataset = True
         layout.operator("headtake.preview", icon="SHADING_RENDERED")
         layout.operator("headtake.export_field", icon="EXPORT")
 

@@ -6,6 +6,7 @@
         [--original] [--shard i/N] [--deterministic] [--rig-frame N]
         [--dask [ADDRESS]] [--workers N] [--retries N] [--missing]
         [--frame-split every:K|last:N|segments:train=a,b;val=c;test=d]
+        [--nep-dataset DIR [--nep-factor F]]
 
 TAKE_DIR is a take folder (take.json); with --blend, a .blend holding an imported (and maybe edited)
 take is opened instead. The rig is a rig.json, an OpenCV calibration (cameras.yaml) or a
@@ -15,6 +16,7 @@ is empty are printed and listed in the manifest. Run it again to resume a killed
 shards 0/N .. N-1/N in parallel (processes or machines) to split the work. With --dask, the jobs
 run on a Dask cluster (tools/dask_capture.py): a new local one of --workers processes, or the scheduler at
 ADDRESS; the take, the .blend, the rig file and OUT_DIR must be on storage every worker sees.
+--nep-dataset DIR also writes the finished capture as a NeP training dataset (tools/nep_dataset.py).
 """
 
 from __future__ import annotations
@@ -63,8 +65,14 @@ def main(argv=None) -> int:
         default="",
         help="also split by frame: every:K, last:N, or segments:train=a,b;val=c;test=d (take.json segments)",
     )
+    parser.add_argument("--nep-dataset", type=Path, help="also write a NeP training dataset into this folder")
+    parser.add_argument(
+        "--nep-factor", type=int, default=1, help="NeP dataset: images_{F}x factor (default 1)"
+    )
     args = parser.parse_args(argv)
-    for name in ("take", "out", "rig", "blend"):  # absolute, as a farm's workers get them
+    if args.nep_dataset is not None and (args.shard != "0/1" or args.jobs or args.no_finish):
+        parser.error("--nep-dataset needs the whole capture: run the shards, then tools/nep_dataset.py")
+    for name in ("take", "out", "rig", "blend", "nep_dataset"):  # absolute, as a farm's workers get them
         if getattr(args, name) is not None:
             setattr(args, name, getattr(args, name).resolve())
 
@@ -123,7 +131,10 @@ def main(argv=None) -> int:
         if args.missing:
             return _list_missing(args.out, rig, cs, shard)
         if args.dask is not None:
-            return _on_dask(args, bpy.context, s, rig, cs, shard, head, capture_scene)
+            code = _on_dask(args, bpy.context, s, rig, cs, shard, head, capture_scene)
+            if code == 0 and args.nep_dataset is not None:
+                _write_nep(args, s)
+            return code
 
         def progress(done, total, frame, camera):
             rate = done / max(time.perf_counter() - started, 1e-9) * 60
@@ -145,6 +156,8 @@ def main(argv=None) -> int:
             only=only,
             finish=not args.no_finish,
         )
+        if summary["complete"] and args.nep_dataset is not None:
+            _write_nep(args, s)
     except (TakeError, ValueError, OSError) as exc:
         print(f"capture: {exc}", file=sys.stderr)
         return 1
@@ -159,6 +172,17 @@ def main(argv=None) -> int:
         + (f" ({len(summary['empty_views'])} views empty)" if warning else "")
     )
     return 0
+
+
+def _write_nep(args, s) -> None:
+    """The finished capture in args.out as a NeP dataset in args.nep_dataset (replacing an older one)."""
+    from headtake.addon.nep_capture import head_topology
+    from headtake.core.nep_dataset import write_dataset
+
+    done = write_dataset(args.out, args.nep_dataset, head_topology(s), factor=args.nep_factor, overwrite=True)
+    for warning in done["warnings"]:
+        print(f"capture: NeP dataset: warning: {warning}", file=sys.stderr)
+    print(f"capture: NeP dataset of {done['views']} views -> {args.nep_dataset}")
 
 
 def _list_missing(out: Path, rig: dict, cs, shard) -> int:

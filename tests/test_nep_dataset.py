@@ -1,0 +1,138 @@
+"""NeP's training dataset (core/nep_dataset.py) without Blender: the downsampling that keeps NeP's
+pixel convention, straight alpha as NeP's loader undoes it, position-map columns as its loader
+swaps them, cameras in NeP's world, and a malformed capture refused with nothing written."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from headtake.core import nep_dataset as nd
+from headtake.core.errors import TakeError
+
+
+def test_downsample_by_two_is_the_hand_computed_centred_box():
+    row = np.array([0.0, 4.0, 8.0, 0.0, 0.0, 6.0])[None, :, None]
+    got = nd.downsample(np.repeat(row, 2, axis=0), 2)[0, :, 0]
+    # small pixel j: a[2j - 1] / 4 + a[2j] / 2 + a[2j + 1] / 4, edges repeated
+    assert got.tolist() == [
+        0.0 / 4 + 0.0 / 2 + 4.0 / 4,
+        4.0 / 4 + 8.0 / 2 + 0.0 / 4,
+        0.0 / 4 + 0.0 / 2 + 6.0 / 4,
+    ]
+    assert nd.downsample(np.ones((7, 5, 1)), 3).shape == (3, 2, 1)  # ceil(H / F) x ceil(W / F)
+
+
+@pytest.mark.parametrize("factor", [2, 3, 4])
+def test_downsampled_blob_sits_where_nep_divides_the_intrinsics(factor):
+    # NeP's loader scales K by 1 / F, so a point at full-resolution pixel x (centres at integers)
+    # must appear at x / F; an area resize (cv2.INTER_AREA) puts it at (x - (F - 1) / 2) / F.
+    h, w, centre = 60, 80, np.array([31.3, 22.7])  # x, y in full-resolution pixels
+    ys, xs = np.mgrid[0:h, 0:w]
+    blob = np.exp(-((xs - centre[0]) ** 2 + (ys - centre[1]) ** 2) / (2 * 3.0**2))[..., None]
+    small = nd.downsample(blob, factor)[..., 0]
+    sy, sx = np.mgrid[0 : small.shape[0], 0 : small.shape[1]]
+    got = np.array([(small * sx).sum(), (small * sy).sum()]) / small.sum()
+    assert np.abs(got - centre / factor).max() < 1e-3
+    import cv2
+
+    area = cv2.resize(blob[..., 0], (w // factor, h // factor), interpolation=cv2.INTER_AREA)
+    ay, ax = np.mgrid[0 : area.shape[0], 0 : area.shape[1]]
+    shifted = np.array([(area * ax).sum(), (area * ay).sum()]) / area.sum()
+    assert np.abs(shifted - centre / factor).min() > 0.2  # the half-pixel NeP's loader would miss
+
+
+def test_straight_colour_times_alpha_is_the_capture_image_as_neps_loader_reads_it():
+    rng = np.random.default_rng(3)
+    alpha = rng.uniform(0, 1, (20, 30))
+    alpha[:8] = 1.0
+    alpha[-4:] = 0.0
+    straight_linear = rng.uniform(0, 1, (20, 30, 3))
+    capture = nd.linear_to_srgb(straight_linear * alpha[..., None])  # premultiplied, then encoded
+    capture = np.rint(capture * 255) / 255
+    alpha = np.rint(alpha * 255) / 255
+    images, rgba, clipped = nd.nep_images(capture, alpha, 1)
+    assert images.dtype == np.uint8 and rgba.shape == (20, 30, 4)
+    # NeP's loader: rgba / 255, then rgb *= a
+    loaded = rgba[..., :3] / 255.0 * (rgba[..., 3:] / 255.0)
+    want = images / 255.0
+    solid = alpha == 1.0
+    assert np.array_equal(rgba[solid][:, :3], images[solid]) and (rgba[..., 3] == np.rint(alpha * 255)).all()
+    assert (loaded[alpha == 0] == 0).all()
+    fits = (want / np.where(alpha > 0, alpha, 1)[..., None]).max(axis=2) <= 1.0
+    assert np.abs(loaded - want)[fits].max() <= 0.5 / 255 + 1e-9
+    over = ~fits & (alpha > 0)
+    assert clipped == int(over.sum()) > 0 and (rgba[over][:, :3].max(axis=1) == 255).all()
+
+
+def test_position_map_uv_columns_read_back_as_the_bundle_obj_writes_them():
+    faces = np.array([[0, 1, 2], [2, 1, 3]])
+    uvs = np.array([[[0.1, 0.2], [0.3, 0.4], [0.5, 0.6]], [[0.9, 0.9], [0.7, 0.8], [0.25, 0.75]]])
+    uv = nd.vertex_uvs(faces, uvs, 4)
+    assert uv.tolist() == [[0.1, 0.2], [0.3, 0.4], [0.5, 0.6], [0.25, 0.75]]  # first corner wins
+    with pytest.raises(TakeError, match="vertex 4 is on no face"):
+        nd.vertex_uvs(faces, uvs, 5)
+    verts = np.array([[0.1, 0.2, 0.3], [1.0, 2.0, 3.0], [0.0, 0.0, 1.0], [-1.0, 0.5, 0.0]])
+    rows = nd.position_map(verts, uv, scale=0.5)
+    assert rows.dtype == np.float32 and rows.shape == (4, 5)
+    # ours (x, y, z) -> NeP (x, -z, y) / scale, by hand
+    assert np.allclose(rows[:, :3], np.stack([verts[:, 0], -verts[:, 2], verts[:, 1]], 1) / 0.5)
+    # NeP's loader swaps columns 3 and 4, maps (0, 1) to (-1, 1) (uv_map_face_roi 1); its OBJ export
+    # writes vt = ((u + 1) / 2, (1 - v) / 2): that must give our UVs back
+    swapped = np.concatenate([rows[:, :3], rows[:, 4:5], rows[:, 3:4]], axis=1)
+    u_nep, v_nep = swapped[:, 3] * 2 - 1, swapped[:, 4] * 2 - 1
+    assert np.allclose(np.stack([(u_nep + 1) / 2, (1 - v_nep) / 2], 1), uv, atol=1e-7)
+
+
+def test_cameras_in_neps_world_project_as_ours_do():
+    from headtake.core.cameras import arc_rig, project
+
+    rig = arc_rig(count=5, width=64, height=48)
+    points = np.random.default_rng(0).normal(0, 0.08, (50, 3))
+    scale = 0.25
+    poses, intrinsics = nd.nep_cameras(rig["cameras"], scale)
+    nep_points = np.stack([points[:, 0], -points[:, 2], points[:, 1]], 1) / scale
+    for pose, K, cam in zip(poses, intrinsics, rig["cameras"]):
+        ours, _z = project(points, cam["K"], cam["camera_to_world"])
+        local = (nep_points - pose[:, 3]) @ pose[:, :3]  # R^T (X - C), OpenCV camera axes
+        pixels = local @ K.T
+        assert np.abs(pixels[:, :2] / pixels[:, 2:] - ours).max() < 1e-9
+        assert np.isclose(np.linalg.det(pose[:, :3]), 1.0)
+
+
+def test_canonical_head_sits_in_neps_box_with_its_pose_undone():
+    from headtake.sample_scenes.sample_take import build_sample_take
+
+    take, _texture, truth = build_sample_take(vertex_count=2500, frame_count=12, texture_size=16)
+    t = 7
+    pose = np.eye(4)
+    pose[:3, :3], pose[:3, 3] = truth["rotations"][t], truth["translations"][t]
+    canonical = nd.canonical_vertices(take.vertices[t].astype(np.float64), pose, 0.25)
+    assert ((canonical > nd.CANONICAL_BOX[0]) & (canonical < nd.CANONICAL_BOX[1])).all()
+    assert np.allclose((canonical.min(0) + canonical.max(0)) / 2, nd.CANONICAL_BOX.mean(0))
+    # NeP fits A_t by least squares from a frame's rows to the canonical rows: rigid here, so exact
+    rows = np.c_[take.vertices[t].astype(np.float64), np.ones(take.vertex_count)]
+    affine, *_ = np.linalg.lstsq(rows, canonical, rcond=None)
+    assert np.abs(rows @ affine - canonical).max() < 1e-6
+
+
+def test_an_unfinished_or_broken_capture_is_refused_and_nothing_is_written(tmp_path):
+    topology = nd.Topology(np.array([[0, 1, 2]]), np.zeros((1, 3, 2)), ["a"], [0])
+    capture = tmp_path / "capture"
+    capture.mkdir()
+    with pytest.raises(TakeError, match="manifest.json: is missing"):
+        nd.write_dataset(capture, tmp_path / "nep", topology)
+    (capture / "manifest.json").write_text(
+        json.dumps({"format": "headtake.capture", "settings": {"frames": [0], "test_cameras": []}})
+    )
+    from headtake.core.cameras import arc_rig
+    from headtake.core.rig import write_rig
+
+    write_rig(arc_rig(count=2, width=8, height=6), capture / "rig.json")
+    with pytest.raises(TakeError, match=r"meshes/00000.npy: is missing"):
+        nd.write_dataset(capture, tmp_path / "nep", topology)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["capture"]
+    with pytest.raises(ValueError, match="factor"):
+        nd.write_dataset(capture, tmp_path / "nep", topology, factor=0)
