@@ -136,3 +136,22 @@ def test_an_unfinished_or_broken_capture_is_refused_and_nothing_is_written(tmp_p
     assert sorted(p.name for p in tmp_path.iterdir()) == ["capture"]
     with pytest.raises(ValueError, match="factor"):
         nd.write_dataset(capture, tmp_path / "nep", topology, factor=0)
+
+
+def test_a_killed_dataset_write_inside_a_capture_is_cleaned_up_by_the_next_capture(tmp_path):
+    from headtake.core import atomic, capture
+
+    root = tmp_path / "capture"
+    (root / "images" / "cam00").mkdir(parents=True)
+    atomic.write_bytes(root / "images" / "cam00" / "00000.png", b"kept")
+    (root / "images" / "cam00" / "00001.png.1a2b3c4d.partial.png").write_bytes(b"half")
+    hidden = root / ".nep_dataset.1a2b3c4d.partial"  # what atomic.folder_for_write leaves when killed
+    (hidden / "images_1x" / "cam00").mkdir(parents=True)
+    (hidden / "images_1x" / "cam00" / "00000.png").write_bytes(b"half")
+    (hidden / "kpts.npy.9f8e7d6c.partial.npy").write_bytes(b"half")
+    assert capture.remove_partials(root) == 3
+    assert [p.relative_to(root).as_posix() for p in root.rglob("*")] == [
+        "images",
+        "images/cam00",
+        "images/cam00/00000.png",
+    ]

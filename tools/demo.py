@@ -6,7 +6,8 @@ same three frames), and capture the edited take from NeP's 12-camera rig on thos
 out/demo/capture/ (colour, mattes, depth, normals, UV, calibrations), with an overview picture
 out/demo/capture_preview.png, and render the edited take with the radiance core from NeP's held-out
 camera beside Cycles into out/demo/radiance.png. out/demo/nep_bundle/ is a NeP edit bundle of the
-sample take (sample_scenes/nep_bundle.py).
+sample take (sample_scenes/nep_bundle.py), and out/demo/nep_dataset/ the capture as a NeP training
+dataset (core/nep_dataset.py; with the head's unwrapped UVs).
 
     .venv/bin/python tools/demo.py [--vertices 10000] [--frames 90] [--out out/demo]
 """
@@ -295,6 +296,20 @@ def main() -> None:
     log(
         f"capture: {summary['rendered']} views x outputs -> {cap_dir} ({time.perf_counter() - t0:.1f} s; "
         f"overview {preview.name})"
+    )
+
+    # The capture as NeP's training dataset, with the UVs just unwrapped (the head's, not the folder's).
+    t0 = time.perf_counter()
+    nep_capture = importlib.import_module("bl_ext.user_default.headtake.addon.nep_capture")
+    nep_dataset = importlib.import_module("bl_ext.user_default.headtake.core.nep_dataset")
+    nep_dir = out / "nep_dataset"
+    if nep_dir.exists():
+        shutil.rmtree(nep_dir)
+    done = nep_dataset.write_dataset(cap_dir, nep_dir, nep_capture.head_topology(settings))
+    log(
+        f"NeP dataset: {done['frames']} frames x {done['cameras']} cameras, test_ids {done['test_ids']} "
+        f"-> {nep_dir} ({time.perf_counter() - t0:.1f} s)"
+        + "".join(f"; warning: {w}" for w in done["warnings"])
     )
 
     # The radiance core on the edited take, from NeP's held-out camera, beside Cycles.
