@@ -30,10 +30,12 @@ averages a box F pixels wide centred on full pixel j F (half weights at the ends
 edges repeated), in linear light on premultiplied colour, so what a camera projects to full pixel x
 lands at small pixel x / F exactly, and the images are ceil(W / F) x ceil(H / F).
 
-Straight colour: NeP's loader premultiplies in its 8-bit encoded values (rgb * a), so the straight
-colour written is the premultiplied image over its alpha in those encoded values; where that
-exceeds 1 (soft edges whose sRGB-encoded colour is brighter than their coverage) it is clipped,
-and nep_dataset.json counts those pixels.
+Straight colour: Cycles premultiplies in linear light, so the capture's colour is un-premultiplied
+there (linear / alpha) and then sRGB-encoded: a partly covered pixel carries its surface's own
+colour. NeP's loader multiplies those encoded values by alpha, so where alpha = 1 it reads the
+capture's colour exactly, and at soft edges a = alpha * srgb(c) (its compositing model) where the
+capture holds srgb(alpha * c). Straight colour over 1 (a highlight brighter than white) is clipped at
+1, as the capture clips it where alpha = 1, and counted in nep_dataset.json.
 """
 
 from __future__ import annotations
@@ -128,17 +130,21 @@ def quantize(x: np.ndarray) -> np.ndarray:
 
 def nep_images(colour: np.ndarray, alpha: np.ndarray, factor: int):
     """One view for NeP: colour (H, W, 3) the capture's sRGB-encoded premultiplied colour, alpha
-    (H, W) in [0, 1]. Returns images (h, w, 3) uint8, rgba (h, w, 4) uint8 with straight colour,
-    and how many pixels' straight colour was clipped at 1."""
+    (H, W) in [0, 1]. Returns images (h, w, 3) uint8 (premultiplied, as the capture), rgba (h, w, 4)
+    uint8 with straight colour (un-premultiplied in linear light, then encoded), and how many pixels'
+    straight colour was over 1 and clipped."""
+    linear = srgb_to_linear(colour)
+    a = np.clip(np.asarray(alpha, np.float64), 0.0, 1.0)
     if factor == 1:
-        rgb8, a8 = quantize(colour), quantize(alpha)
+        rgb8, a8 = quantize(colour), quantize(a)
     else:
-        rgb8 = quantize(linear_to_srgb(downsample(srgb_to_linear(colour), factor)))
-        a8 = quantize(downsample(np.asarray(alpha, np.float64)[..., None], factor)[..., 0])
-    a = a8.astype(np.float64)[..., None] / 255.0
-    straight = np.where(a > 0, rgb8 / 255.0 / np.where(a > 0, a, 1.0), 0.0)
-    clipped = int((straight.max(axis=2) > 1.0 + 0.5 / 255.0).sum())
-    rgba = np.concatenate([quantize(straight), a8[..., None]], axis=2)
+        linear = downsample(linear, factor)
+        a = downsample(a[..., None], factor)[..., 0]
+        rgb8, a8 = quantize(linear_to_srgb(linear)), quantize(a)
+    a = a8.astype(np.float64)[..., None] / 255.0  # the alpha NeP reads
+    straight = np.where(a > 0, linear / np.where(a > 0, a, 1.0), 0.0)
+    clipped = int((straight.max(axis=2) > 1.0 + 1e-6).sum())
+    rgba = np.concatenate([quantize(linear_to_srgb(straight)), a8[..., None]], axis=2)
     return rgb8, rgba, clipped
 
 

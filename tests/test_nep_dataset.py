@@ -44,27 +44,28 @@ def test_downsampled_blob_sits_where_nep_divides_the_intrinsics(factor):
     assert np.abs(shifted - centre / factor).min() > 0.2  # the half-pixel NeP's loader would miss
 
 
-def test_straight_colour_times_alpha_is_the_capture_image_as_neps_loader_reads_it():
+def test_straight_colour_is_the_surface_colour_and_neps_loader_gets_the_capture_where_solid():
+    # by hand: alpha 0.2 (51 / 255) over linear premultiplied 0.1 is straight linear 0.5, sRGB
+    # 0.73536 -> 188 (dividing the encoded values, 0.349 / 0.2, would give 1.75: clipped)
+    colour = np.full((1, 1, 3), nd.linear_to_srgb(0.1))
+    _images, rgba, clipped = nd.nep_images(colour, np.full((1, 1), 51 / 255), 1)
+    assert rgba[0, 0].tolist() == [188, 188, 188, 51] and clipped == 0
     rng = np.random.default_rng(3)
-    alpha = rng.uniform(0, 1, (20, 30))
+    alpha = np.rint(rng.uniform(0, 1, (20, 30)) * 255) / 255
     alpha[:8] = 1.0
     alpha[-4:] = 0.0
     straight_linear = rng.uniform(0, 1, (20, 30, 3))
-    capture = nd.linear_to_srgb(straight_linear * alpha[..., None])  # premultiplied, then encoded
-    capture = np.rint(capture * 255) / 255
-    alpha = np.rint(alpha * 255) / 255
+    capture = np.rint(nd.linear_to_srgb(straight_linear * alpha[..., None]) * 255) / 255  # as rendered
     images, rgba, clipped = nd.nep_images(capture, alpha, 1)
-    assert images.dtype == np.uint8 and rgba.shape == (20, 30, 4)
-    # NeP's loader: rgba / 255, then rgb *= a
-    loaded = rgba[..., :3] / 255.0 * (rgba[..., 3:] / 255.0)
-    want = images / 255.0
-    solid = alpha == 1.0
-    assert np.array_equal(rgba[solid][:, :3], images[solid]) and (rgba[..., 3] == np.rint(alpha * 255)).all()
-    assert (loaded[alpha == 0] == 0).all()
-    fits = (want / np.where(alpha > 0, alpha, 1)[..., None]).max(axis=2) <= 1.0
-    assert np.abs(loaded - want)[fits].max() <= 0.5 / 255 + 1e-9
-    over = ~fits & (alpha > 0)
-    assert clipped == int(over.sum()) > 0 and (rgba[over][:, :3].max(axis=1) == 255).all()
+    assert images.dtype == np.uint8 and rgba.shape == (20, 30, 4) and clipped == 0
+    assert (rgba[..., 3] == np.rint(alpha * 255)).all() and (rgba[alpha == 0] == 0).all()
+    solid = alpha == 1.0  # NeP's loader (rgba / 255, rgb *= a) reads the capture there exactly
+    assert np.array_equal(rgba[solid][:, :3], images[solid]) and np.array_equal(images / 255, capture)
+    want = np.rint(nd.linear_to_srgb(straight_linear) * 255)
+    half = alpha >= 0.5  # the 8-bit capture's rounding, divided by alpha, moves a level or two
+    assert np.abs(rgba[..., :3] - want)[half].max() <= 2
+    over = nd.nep_images(np.ones((1, 1, 3)), np.full((1, 1), 0.5), 1)  # brighter than its coverage
+    assert over[2] == 1 and over[1][0, 0].tolist() == [255, 255, 255, 128]
 
 
 def test_position_map_uv_columns_read_back_as_the_bundle_obj_writes_them():
