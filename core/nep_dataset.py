@@ -15,6 +15,8 @@ capture names them: five-digit take frames):
                                        back, to (u, 1 - v): its texture rows run down)
     canonical_vertices.npy             (N, 3) float32, the head in NeP's canonical box (--canonicaldir)
     kpts.npy                           (K,) int64, the control points' vertices (--kptidsdir)
+    uv_weight_map.png                  1024 x 1024 8-bit RGB, white where the head's UV layout has
+                                       triangles, in NeP's texture orientation (--uvweightdir)
     nep_config.txt                     the train.py options that read this folder (datadir, factor,
                                        test_ids, canonicaldir, kptidsdir, uv_map_face_roi)
     nep_dataset.json                   what was written and how (format headtake.nep_dataset 1), with
@@ -59,6 +61,8 @@ NEAREST = 32  # NeP's warp blends each point's 32 nearest control points: it nee
 POSES_FILE = "poses_bounds.npz"
 CANONICAL_FILE = "canonical_vertices.npy"
 KPTS_FILE = "kpts.npy"
+UV_WEIGHT_FILE = "uv_weight_map.png"
+UV_WEIGHT_SIZE = 1024  # NeP's texture_map_resolution
 CONFIG_FILE = "nep_config.txt"
 META_FILE = "nep_dataset.json"
 
@@ -173,6 +177,18 @@ def position_map(vertices: np.ndarray, uv: np.ndarray, scale: float) -> np.ndarr
     out[:, 3] = 1.0 - uv[:, 1]
     out[:, 4] = uv[:, 0]
     return out.astype(np.float32)
+
+
+def uv_weight_map(uvs: np.ndarray, size: int = UV_WEIGHT_SIZE) -> np.ndarray:
+    """(size, size, 3) uint8: 255 on texels (centres) inside the triangles of per-corner uvs
+    (F, 3, 2), else 0. Row 0 is v = 1: NeP samples it with grid_sample at (2 u - 1, 2 (1 - v) - 1),
+    the texel centre of column j and row i at u = (j + 0.5) / size, 1 - v = (i + 0.5) / size."""
+    from .raster import rasterize
+
+    corners = np.asarray(uvs, np.float64).reshape(-1, 2)
+    points = np.stack([corners[:, 0] * size - 0.5, (1.0 - corners[:, 1]) * size - 0.5], axis=1)
+    face, _bary, _z = rasterize(points, np.arange(len(corners)).reshape(-1, 3), size, size)
+    return np.repeat(np.where(face >= 0, 255, 0).astype(np.uint8)[..., None], 3, axis=2)  # NeP reads [..., 0]
 
 
 def canonical_vertices(vertices: np.ndarray, pose: np.ndarray, canonical_scale: float) -> np.ndarray:
@@ -385,6 +401,7 @@ def dataset_steps(
         write_npz(tmp / POSES_FILE, {k: v.astype(np.float32) for k, v in arrays.items()})  # NeP: float32
         atomic.write_npy(tmp / CANONICAL_FILE, canonical.astype(np.float32))
         atomic.write_npy(tmp / KPTS_FILE, np.asarray(kpts, np.int64))
+        write_texture(tmp / UV_WEIGHT_FILE, uv_weight_map(topology.uvs), 8)
         atomic.write_text(tmp / CONFIG_FILE, _config(out.resolve(), factor, test_ids))
         meta = {
             "format": FORMAT,
@@ -435,6 +452,7 @@ def _config(folder: Path, factor: int, test_ids: list[int]) -> str:
         "frm_num = -1",
         f"canonicaldir = {folder / CANONICAL_FILE}",
         f"kptidsdir = {folder / KPTS_FILE}",
+        f"uvweightdir = {folder / UV_WEIGHT_FILE}",
         "# our UVs span the whole texture (NeP's default 0.64 puts them in its middle 64 %)",
         "uv_map_face_roi = 1.0",
     ]

@@ -102,6 +102,7 @@ def test_capture_writes_a_dataset_neps_loader_reads(dataset, ext):
     manifest = json.loads((out / "manifest.json").read_text())
     assert config["test_ids"] == "4" and cams[4] == manifest["settings"]["test_cameras"][0]
     assert config["factor"] == "1" and config["datadir"] == str(nep)
+    assert read_texture(config["uvweightdir"]).shape == (1024, 1024, 3)  # NeP reads channel 0
     assert poses.shape == (6, 3, 4) and intrinsics.shape == (6, 3, 3)
     assert data["poses"].dtype == np.float32 and data["box_min"].shape == (3,)
 
@@ -216,7 +217,7 @@ def test_downsampled_dataset_keeps_neps_pixel_convention(dataset, ext, small_tak
     )
     assert done.returncode == 0, done.stderr
     for rel in (
-        ["poses_bounds.npz", "canonical_vertices.npy", "kpts.npy"]
+        ["poses_bounds.npz", "canonical_vertices.npy", "kpts.npy", "uv_weight_map.png"]
         + [
             f"{kind}/{cam}/{name}"
             for kind in ("images_2x", "images_rgba_2x")

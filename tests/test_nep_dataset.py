@@ -156,3 +156,20 @@ def test_a_killed_dataset_write_inside_a_capture_is_cleaned_up_by_the_next_captu
         "images/cam00",
         "images/cam00/00000.png",
     ]
+
+
+def test_uv_weight_map_is_white_where_nep_samples_the_layout():
+    uvs = np.array([[[0.1, 0.9], [0.4, 0.9], [0.1, 0.6]]])  # one triangle near the top of UV space
+    image = nd.uv_weight_map(uvs, size=64)
+    assert image.shape == (64, 64, 3) and image.dtype == np.uint8 and (image[..., 0] == image[..., 2]).all()
+    rng = np.random.default_rng(1)
+    bary = rng.dirichlet((1, 1, 1), 500)
+    points = bary @ uvs[0]
+    inner = (bary > 0.1).all(axis=1)  # away from the edges, where texel centres decide
+    # NeP: grid_sample(map, (2 u - 1, 2 (1 - v) - 1)), align_corners False -> column u W - 0.5,
+    # row (1 - v) H - 0.5, coded here from its formula
+    col = np.rint(((2 * points[:, 0] - 1) + 1) / 2 * 64 - 0.5).astype(int)
+    row = np.rint(((2 * (1 - points[:, 1]) - 1) + 1) / 2 * 64 - 0.5).astype(int)
+    assert (image[row[inner], col[inner], 0] == 255).all()
+    assert image[..., 0].mean() / 255 == pytest.approx(0.5 * 0.3 * 0.3, abs=0.01)  # its area
+    assert (image[40:, :, 0] == 0).all()  # the bottom of the image is v near 0: nothing there
