@@ -350,7 +350,7 @@ def capture_steps(
             paths = capture.output_paths(out, frame, cam_name, cs)
             if capture.job_done(paths):
                 files += paths.values()
-                geometry = capture.frame_geometry_paths(out, frame)
+                geometry = capture.frame_geometry_paths(out, frame, cs.mesh_files)
                 if frame not in frame_files and all(p.is_file() for p in geometry):
                     frame_files[frame] = geometry
                 skipped += 1
@@ -363,7 +363,7 @@ def capture_steps(
                 lit_frame = frame
             scene.frame_set(settings.first_frame + frame)
             if frame not in frame_files:
-                frame_files[frame] = _write_frame_geometry(context, settings, out, frame)
+                frame_files[frame] = _write_frame_geometry(context, settings, out, frame, cs.mesh_files)
             scene.camera = by_name[cam_name]
             scene.cycles.seed = capture.job_seed(cs.seed, frame, cam_name)
             exr = tmp / f"{frame:05d}_{cam_name}.exr"
@@ -470,19 +470,27 @@ def _remove(blocks: list) -> None:
     blocks.clear()
 
 
-def _write_frame_geometry(context, settings, out: Path, frame: int) -> list[Path]:
-    """The head as this frame renders it, meshes/<f>.npy (N, 3) float32 world metres, and its pose,
-    head_pose/<f>.npy (4, 4) float64 world from head (the head-pose empty, rest frame identity)."""
-    from .take_export import frame_positions
+def _write_frame_geometry(context, settings, out: Path, frame: int, mesh_files=("npy",)) -> list[Path]:
+    """The head as this frame renders it, meshes/<f>.npy (N, 3) float32 world metres and/or
+    meshes/<f>.ply (the take's polygons and UVs), and its pose, head_pose/<f>.npy (4, 4) float64
+    world from head (the head-pose empty, rest frame identity)."""
+    from ..core.mesh_export import MeshFrames
+    from .take_export import frame_positions, head_polygons
 
-    mesh_path, pose_path = capture.frame_geometry_paths(out, frame)
+    *mesh_paths, pose_path = capture.frame_geometry_paths(out, frame, mesh_files)
     positions = np.empty((settings.vertex_count, 3), np.float32)
     frame_positions(settings.head, context.evaluated_depsgraph_get(), positions)
     pose = np.array(settings.head_pose.matrix_world, np.float64) if settings.head_pose else np.eye(4)
-    for path, array in ((mesh_path, positions), (pose_path, pose)):
+    pose_path.parent.mkdir(parents=True, exist_ok=True)
+    atomic.write_npy(pose_path, pose)
+    for path in mesh_paths:
         path.parent.mkdir(parents=True, exist_ok=True)
-        atomic.write_npy(path, array)
-    return [mesh_path, pose_path]
+        if path.suffix == ".npy":
+            atomic.write_npy(path, positions)
+        else:
+            frames = MeshFrames(len(positions), *head_polygons(settings.head.data))
+            atomic.write_bytes(path, frames.ply_bytes(positions))
+    return [*mesh_paths, pose_path]
 
 
 def landmark_points(marks, use_edits: bool) -> np.ndarray:
@@ -525,9 +533,12 @@ def _write_calibrations(
                 camera_index,
                 frame,
             )
-            mesh_path, pose_path = capture.frame_geometry_paths(out, frame)
-            if mesh_path.is_file() and pose_path.is_file():
-                entry["mesh_path"] = mesh_path.relative_to(out).as_posix()
+            *mesh_paths, pose_path = capture.frame_geometry_paths(out, frame, cs.mesh_files)
+            if all(p.is_file() for p in (*mesh_paths, pose_path)):
+                rel_of = {p.suffix: p.relative_to(out).as_posix() for p in mesh_paths}
+                entry["mesh_path"] = rel_of.get(".npy", rel_of.get(".ply"))  # the array, when written
+                if ".ply" in rel_of:
+                    entry["mesh_ply_path"] = rel_of[".ply"]
                 entry["head_pose_path"] = pose_path.relative_to(out).as_posix()
             marks_file = out / "landmarks" / cam["name"] / f"{rel}.json"
             if "landmarks" in cs.outputs and marks_file.is_file():  # a shard's own, or all once all are done

@@ -10,6 +10,8 @@ Layout of a capture folder (take frame f as five digits, camera by name):
     uv/<camera>/<f>.exr          the head's active UV layout (u, v, alpha), float32
     parts/<camera>/<f>.png       when the take has parts: 0 background, 1 + part index (parts.json)
     meshes/<f>.npy               the head as rendered (edited unless original), (N, 3) float32 world m
+    meshes/<f>.ply               the same frame as a binary PLY (mesh_files "ply"): the take's polygons,
+                                 per-corner UVs (core/mesh_export.py), float32 world metres
     head_pose/<f>.npy            the head pose, (4, 4) float64 world from head (rest frame: identity)
     landmarks/<camera>/<f>.json  when the take has control points: each projected, with its depth
                                  and visibility (core/landmarks.py); also in transforms.json frames
@@ -35,6 +37,7 @@ import numpy as np
 from . import atomic
 
 OUTPUTS = ("images", "masks", "depth", "normals", "uv")
+MESH_FILES = ("npy", "ply")
 FORMAT = "headtake.capture"
 
 
@@ -52,6 +55,7 @@ class CaptureSettings:
     deterministic: bool = False  # True: one render thread per process, for bit-exact passes
     test_cameras: tuple = ()  # camera names held out; default: NeP's (index 4)
     frame_split: str = ""  # "", "every:K", "last:N" or "segments:train=a,b;val=c;test=d" (frame_splits)
+    mesh_files: tuple = ("npy",)  # per-frame meshes written: "npy", "ply" or both (MESH_FILES)
     extra: dict = field(default_factory=dict)
 
 
@@ -148,9 +152,20 @@ def output_paths(root: Path, frame: int, camera: str, settings: CaptureSettings)
     return paths
 
 
-def frame_geometry_paths(root: Path, frame: int) -> list[Path]:
-    """The head's mesh and pose files of one take frame (written once per frame, for every camera)."""
-    return [root / "meshes" / f"{frame:05d}.npy", root / "head_pose" / f"{frame:05d}.npy"]
+def mesh_file_list(spec) -> tuple[str, ...]:
+    """'npy', 'ply', 'npy,ply' (or a sequence of them) -> the per-frame mesh files, in MESH_FILES order."""
+    names = [n.strip().lower() for n in (spec.split(",") if isinstance(spec, str) else spec) if n.strip()]
+    bad = [n for n in names if n not in MESH_FILES]
+    if bad or not names:
+        raise ValueError(f"mesh files {spec!r}: choose npy, ply or npy,ply")
+    return tuple(n for n in MESH_FILES if n in names)
+
+
+def frame_geometry_paths(root: Path, frame: int, mesh_files=("npy",)) -> list[Path]:
+    """The head's mesh files (one per `mesh_files` entry, MESH_FILES order) and, last, its pose file
+    of one take frame (written once per frame, for every camera)."""
+    meshes = [root / "meshes" / f"{frame:05d}.{kind}" for kind in mesh_file_list(mesh_files)]
+    return [*meshes, root / "head_pose" / f"{frame:05d}.npy"]
 
 
 def job_done(paths: dict[str, Path]) -> bool:

@@ -650,3 +650,74 @@ def test_frame_and_segment_splits_are_written_with_the_frames_they_name(blender,
         doc = json.loads((tmp_path / "cal" / f"transforms_frames_{split}.json").read_text())
         assert sorted({f["take_frame"] for f in doc["frames"]}) == frames
         assert len(doc["frames"]) == len(frames) * len(rig["cameras"])
+
+
+def ply_polygons_and_uvs(path):
+    """A binary PLY's polygons (as vertex lists) and per-corner UVs, read record by record from its
+    header's layout (not by the writer's code)."""
+    data = path.read_bytes()
+    head, body = data.split(b"end_header\n", 1)
+    lines = head.decode().splitlines()
+    n = next(int(line.split()[2]) for line in lines if line.startswith("element vertex"))
+    faces = next(int(line.split()[2]) for line in lines if line.startswith("element face"))
+    at, rings, uvs = 12 * n, [], []
+    for _ in range(faces):
+        k = body[at]
+        rings.append(list(np.frombuffer(body, "<i4", k, at + 1)))
+        at += 1 + 4 * k
+        assert body[at] == 2 * k
+        uvs.append(np.frombuffer(body, "<f4", 2 * k, at + 1).reshape(k, 2))
+        at += 1 + 8 * k
+    assert at == len(body)
+    return rings, np.concatenate(uvs)
+
+
+def test_an_edited_captures_meshes_are_the_warped_frames_as_npy_and_ply(blender, ext, small_take, tmp_path):
+    import trimesh
+    from test_blender_warp import core_reference, cp_object
+
+    bpy = blender
+    folder, take = small_take
+    assert import_take(bpy, folder) == {"FINISHED"}
+    s = take_settings(bpy)
+    bpy.context.scene.frame_set(s.first_frame + 1)
+    cp_object(s, "nose_tip").location = (0.0, -0.008, 0.002)
+    assert bpy.ops.headtake.propagate_edit(name="push") == {"FINISHED"}
+    reference = core_reference(ext, take, s, s.warp_mode, s.background_weight)  # core/edits.py's warp
+    assert np.abs(reference - take.vertices).max() > 1e-3, "the edit moves the head"
+    capture_scene = importlib.import_module(f"{ext.__name__}.addon.capture_scene")
+    core_capture = importlib.import_module(f"{ext.__name__}.core.capture")
+    cs = core_capture.CaptureSettings(
+        frames=[0, 2, 4], samples=1, outputs=("masks",), mesh_files=("npy", "ply")
+    )
+    rig = tiny_rig()
+    rig["cameras"] = rig["cameras"][1:2]
+    out = tmp_path / "cap"
+    assert capture_scene.run_capture(bpy.context, s, rig, out, cs)["complete"]
+    rings = take.faces.tolist()  # a triangle take: its polygons are its triangles
+    corner_uvs = np.array([tuple(d.uv) for d in s.head.data.uv_layers.active.data], np.float32)
+    doc = json.loads((out / "transforms.json").read_text())
+    for frame in cs.frames:
+        mesh = np.load(out / "meshes" / f"{frame:05d}.npy", allow_pickle=False)
+        assert np.abs(mesh - reference[frame]).max() < 1e-6, f"frame {frame}"
+        ply = out / "meshes" / f"{frame:05d}.ply"
+        read = trimesh.load(ply, process=False, fix_texture=False)  # another reader
+        assert np.abs(np.asarray(read.vertices) - reference[frame]).max() < 1e-6, f"frame {frame}"
+        got_rings, got_uvs = ply_polygons_and_uvs(ply)
+        assert [list(map(int, r)) for r in got_rings] == rings, f"frame {frame}"
+        assert np.array_equal(got_uvs, corner_uvs), f"frame {frame}"
+        (entry,) = [f for f in doc["frames"] if f["take_frame"] == frame]
+        assert (entry["mesh_path"], entry["mesh_ply_path"]) == (
+            f"meshes/{frame:05d}.npy",
+            f"meshes/{frame:05d}.ply",
+        )
+    unedited = tmp_path / "original"
+    cs = core_capture.CaptureSettings(
+        frames=[4], samples=1, outputs=("masks",), mesh_files=("ply",), use_edits=False
+    )
+    assert capture_scene.run_capture(bpy.context, s, rig, unedited, cs)["complete"]
+    assert sorted(p.name for p in (unedited / "meshes").iterdir()) == ["00004.ply"]
+    read = trimesh.load(unedited / "meshes" / "00004.ply", process=False, fix_texture=False)
+    assert np.abs(np.asarray(read.vertices) - take.vertices[4]).max() < 1e-6
+    (entry,) = json.loads((unedited / "transforms.json").read_text())["frames"]
+    assert entry["mesh_path"] == entry["mesh_ply_path"] == "meshes/00004.ply"

@@ -5,7 +5,7 @@
         [--lighting STUDIO|ENVIRONMENT|RANDOM|ALBEDO] [--seed 0] [--colour-bits 8|16] [--colour-exr]
         [--original] [--shard i/N] [--deterministic] [--rig-frame N]
         [--dask [ADDRESS]] [--workers N] [--retries N] [--missing]
-        [--frame-split every:K|last:N|segments:train=a,b;val=c;test=d]
+        [--frame-split every:K|last:N|segments:train=a,b;val=c;test=d] [--mesh-files npy|ply|npy,ply]
 
 TAKE_DIR is a take folder (take.json); with --blend, a .blend holding an imported (and maybe edited)
 take is opened instead. The rig is a rig.json, an OpenCV calibration (cameras.yaml) or a
@@ -63,6 +63,9 @@ def main(argv=None) -> int:
         default="",
         help="also split by frame: every:K, last:N, or segments:train=a,b;val=c;test=d (take.json segments)",
     )
+    parser.add_argument(
+        "--mesh-files", default="npy", help="per-frame meshes: npy, ply (binary, polygons and UVs) or npy,ply"
+    )
     args = parser.parse_args(argv)
     for name in ("take", "out", "rig", "blend"):  # absolute, as a farm's workers get them
         if getattr(args, name) is not None:
@@ -116,6 +119,7 @@ def main(argv=None) -> int:
             use_edits=not args.original,
             deterministic=args.deterministic,
             frame_split=args.frame_split,
+            mesh_files=capture.mesh_file_list(args.mesh_files),
         )
         shard = capture.parse_shard(args.shard)
         started = time.perf_counter()
@@ -184,6 +188,7 @@ def worker_argv(args) -> list[str]:
             argv.append("--" + flag.replace("_", "-"))
     if args.frame_split:
         argv += ["--frame-split", args.frame_split]
+    argv += ["--mesh-files", args.mesh_files]
     for name in ("rig", "blend", "rig_frame"):
         if getattr(args, name) is not None:
             argv += ["--" + name.replace("_", "-"), str(getattr(args, name))]
