@@ -18,6 +18,12 @@ LIGHTING = (
     ("ALBEDO", "Albedo", "The texture itself as emission: images equal the albedo"),
 )
 
+MESH_FILES = (
+    ("NPY", "NumPy", "meshes/<frame>.npy: (N, 3) float32 world metres"),
+    ("PLY", "PLY", "meshes/<frame>.ply: binary, the take's polygons and UVs"),
+    ("BOTH", "Both", "NumPy and PLY"),
+)
+
 
 class _RigOptions:
     rig_kind: EnumProperty(name="Rig", items=RIG_KINDS, default="NEP")
@@ -100,6 +106,18 @@ class HEADTAKE_OT_capture(_RigOptions, _TakeOperator, Work, bpy.types.Operator):
         name="Edited Take", default=True, description="Capture with the edits (off: the original)"
     )
     shard: StringProperty(name="Shard", default="0/1", description="i/N: this process's share of the jobs")
+    frame_split: StringProperty(
+        name="Frame Split",
+        default="",
+        description="Also split by frame: every:K, last:N or segments:train=a,b;val=c;test=d "
+        "(take.json segments); empty: by camera only",
+    )
+    mesh_files: EnumProperty(
+        name="Per-Frame Meshes",
+        items=MESH_FILES,
+        default="NPY",
+        description="The head of every captured frame as a NumPy array, a PLY with polygons and UVs, or both",
+    )
 
     stepped = True
     cancelled_report = "Capture cancelled: run it again to resume"
@@ -123,6 +141,8 @@ class HEADTAKE_OT_capture(_RigOptions, _TakeOperator, Work, bpy.types.Operator):
             colour_bits=int(self.colour_bits),
             colour_exr=self.colour_exr,
             use_edits=self.use_edits,
+            frame_split=self.frame_split.strip(),
+            mesh_files=capture.mesh_file_list(self.mesh_files.replace("BOTH", "npy,ply")),
         )
         return s, rig, head, cs, capture.parse_shard(self.shard)
 

@@ -305,6 +305,26 @@ def test_capture_operator_with_a_custom_rig(blender, small_take, tmp_path):
         bpy.ops.headtake.capture(directory=str(out), frames="2,7")
 
 
+def test_capture_operator_splits_by_frame_and_writes_ply_meshes(blender, small_take, tmp_path):
+    bpy = blender
+    folder, _take = small_take
+    import_take(bpy, folder)
+    out = tmp_path / "op"
+    options = dict(rig_kind="SPHERE", count=2, width=16, height=12, samples=1, frames="0:6")
+    done = bpy.ops.headtake.capture(**options, directory=str(out), frame_split="every:3", mesh_files="BOTH")
+    assert done == {"FINISHED"}
+    for split, frames in (("train", [0, 1, 3, 4]), ("test", [2, 5])):
+        doc = json.loads((out / f"transforms_frames_{split}.json").read_text())
+        assert sorted({f["take_frame"] for f in doc["frames"]}) == frames
+        assert len(doc["frames"]) == 2 * len(frames)
+    assert sorted(p.name for p in (out / "meshes").iterdir())[:2] == ["00000.npy", "00000.ply"]
+    with pytest.raises(RuntimeError, match="no segment 'calm' in take.json"):
+        bpy.ops.headtake.capture(
+            **options, directory=str(tmp_path / "refused"), frame_split="segments:test=calm"
+        )
+    assert not (tmp_path / "refused").exists()
+
+
 def scene_state(bpy):
     """What a capture may touch: datablocks by kind, the render settings it changes, the view layer."""
     scene = bpy.context.scene
