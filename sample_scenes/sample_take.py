@@ -280,7 +280,7 @@ def control_points(head: H.Head) -> list[ControlPoint]:
         add(f"{name}_eye_outer_corner", grp, head.grid_id(slit.row, a), 0.008)
         add(f"{name}_eye_inner_corner", grp, head.grid_id(slit.row, b), 0.008)
         cols = list(range(slit.first + 1, slit.last))
-        for tag, frac in (("inner", 0.33), ("outer", 0.67)):
+        for tag, frac in (("outer", 0.33), ("inner", 0.67)):  # the lid point nearer each corner
             f = frac if side < 0 else 1 - frac
             k = int(round(f * (len(cols) - 1)))
             add(f"{name}_upper_lid_{tag}", grp, head.grid_id(slit.row, cols[k]), 0.007)
