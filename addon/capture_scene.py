@@ -16,11 +16,12 @@ from pathlib import Path
 import bpy
 import numpy as np
 
-from ..core import atomic, calibration, capture, landmarks
+from ..core import atomic, calibration, capture, ibug68, landmarks
 from ..core.cameras import HEAD_CENTRE
 from ..core.json_file import read_json
 from ..core.rig import write_rig
 from . import rig_objects, take_edits
+from .take_export import frame_positions
 from .take_objects import PART_ATTRIBUTE
 
 TMP = ".capture_tmp"
@@ -275,11 +276,15 @@ def capture_steps(
     can stop between jobs); closing it early restores the scene all the same."""
     scene = context.scene
     frame_splits = {}
+    source = Path(settings.source)
+    take_json = source if source.suffix == ".json" else source / "take.json"
+    meta = read_json(take_json) if settings.source and take_json.is_file() else {}
     if cs.frame_split:  # refused before any render, naming what is wrong
-        source = Path(settings.source)
-        take_json = source if source.suffix == ".json" else source / "take.json"
-        segments = read_json(take_json).get("segments") if take_json.is_file() else None
-        frame_splits = capture.frame_splits(list(cs.frames), cs.frame_split, segments)
+        frame_splits = capture.frame_splits(list(cs.frames), cs.frame_split, meta.get("segments"))
+    marks = take_edits.control_points(settings) if settings.control_tracks is not None else []
+    ibug = ibug68.resolve(  # the iBUG-68 points, when the take names them (refused before any render)
+        meta.get("ibug68"), [o.name.removeprefix("CP ") for o in marks], settings.vertex_count, take_json
+    )
     out.mkdir(parents=True, exist_ok=True)
     if only is None:  # a farm task leaves the partials of the tasks beside it alone
         capture.remove_partials(out)
@@ -339,8 +344,7 @@ def capture_steps(
         include_parts(settings, cs)
         if "parts" in cs.outputs:
             part_undo = add_part_output(scene, head)
-        marks = take_edits.control_points(settings) if settings.control_tracks is not None else []
-        if marks and "landmarks" not in cs.outputs:
+        if (marks or ibug) and "landmarks" not in cs.outputs:
             cs.outputs = tuple(cs.outputs) + ("landmarks",)
         cam_of = {c["name"]: c for c in rig["cameras"]}
         lit_frame = None
@@ -382,6 +386,14 @@ def capture_steps(
                     "camera": cam_of[cam_name],
                     "frame": frame,
                 }
+                if ibug:
+                    vertices = None
+                    if ibug68.uses_vertices(ibug):
+                        vertices = np.empty((settings.vertex_count, 3), np.float32)
+                        frame_positions(head, context.evaluated_depsgraph_get(), vertices)
+                    passes["landmarks"]["ibug68"] = ibug68.points(
+                        ibug, passes["landmarks"]["points"], vertices
+                    )
             for done in [f for f in writing if f.done()]:
                 done.result()  # raise a writer's error here, not later
                 writing.remove(done)
@@ -544,7 +556,7 @@ def _write_calibrations(
             if "landmarks" in cs.outputs and marks_file.is_file():  # a shard's own, or all once all are done
                 marks = read_json(marks_file)
                 entry["landmarks_path"] = f"landmarks/{cam['name']}/{rel}.json"
-                entry.update({k: marks[k] for k in landmarks.FIELDS})
+                entry.update({k: marks[k] for k in landmarks.FIELDS + ibug68.FIELDS if k in marks})
             by_split["test" if cam["name"] in cs.test_cameras else "train"].append(entry)
     extra = {"test_cameras": list(cs.test_cameras), "depth_unit_scale_factor": 1.0}
     calibration.write_transforms(by_split["train"] + by_split["test"], out / "transforms.json", extra)

@@ -14,7 +14,8 @@ Layout of a capture folder (take frame f as five digits, camera by name):
                                  per-corner UVs (core/mesh_export.py), float32 world metres
     head_pose/<f>.npy            the head pose, (4, 4) float64 world from head (rest frame: identity)
     landmarks/<camera>/<f>.json  when the take has control points: each projected, with its depth
-                                 and visibility (core/landmarks.py); also in transforms.json frames
+                                 and visibility (core/landmarks.py); also in transforms.json frames;
+                                 with the iBUG-68 layout when the take names it (core/ibug68.py)
     rig.json, cameras.yaml       the cameras (core/rig.py, OpenCV FileStorage: core/calibration.py)
     transforms.json              NeRF-family, all frames; transforms_train.json, transforms_test.json
                                  by camera; transforms_frames_<split>.json by frame (frame_split)
@@ -214,7 +215,16 @@ def write_outputs(passes: dict[str, np.ndarray], paths: dict[str, Path], setting
 
         mark = passes["landmarks"]
         found = landmarks_in_view(mark["points"], mark["camera"], depth.astype(np.float32))
-        write_landmarks(paths["landmarks"], mark["names"], mark["camera"]["name"], mark["frame"], found)
+        extra = None
+        if mark.get("ibug68") is not None:  # (68, 3), NaN where the take names no point
+            from . import ibug68
+
+            extra = ibug68.as_json(
+                landmarks_in_view(mark["ibug68"], mark["camera"], depth.astype(np.float32))
+            )
+        write_landmarks(
+            paths["landmarks"], mark["names"], mark["camera"]["name"], mark["frame"], found, extra
+        )
     if "normals" in paths:
         n = np.where(empty[..., None], 0.0, passes["normal"])
         write_texture(paths["normals"], n.astype(np.float32), 16)

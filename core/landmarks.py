@@ -14,7 +14,9 @@ Per view, in the take's control-point order (K points):
     landmarks_3d       (K, 3) float  world positions, metres
 
 The per-view file `landmarks/<camera>/<f>.json` holds these and `names` (K control-point names),
-`camera`, `frame` and `pixel_convention`; transforms.json's frames carry the four arrays.
+`camera`, `frame` and `pixel_convention`; transforms.json's frames carry the four arrays. When the
+take names iBUG-68 points (core/ibug68.py), both also carry `ibug68_2d`, `ibug68_depth`,
+`ibug68_visible`, `ibug68_3d`: the same quantities for the 68 points, null where the take has none.
 """
 
 from __future__ import annotations
@@ -67,7 +69,10 @@ def as_json(result: dict) -> dict:
     }
 
 
-def write_landmarks(path: Path, names: list[str], camera: str, frame: int, result: dict) -> Path:
+def write_landmarks(
+    path: Path, names: list[str], camera: str, frame: int, result: dict, extra: dict | None = None
+) -> Path:
+    """The per-view file; `extra` adds keys (the iBUG-68 layout's, core/ibug68.py)."""
     doc = {
         "format": "headtake.landmarks",
         "format_version": 1,
@@ -76,5 +81,6 @@ def write_landmarks(path: Path, names: list[str], camera: str, frame: int, resul
         "pixel_convention": PIXEL_CONVENTION,
         "names": list(names),
         **as_json(result),
+        **(extra or {}),
     }
     return atomic.write_json(path, doc, indent=None)

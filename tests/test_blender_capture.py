@@ -741,3 +741,73 @@ def test_an_edited_captures_meshes_are_the_warped_frames_as_npy_and_ply(blender,
     assert np.abs(np.asarray(read.vertices) - take.vertices[4]).max() < 1e-6
     (entry,) = json.loads((unedited / "transforms.json").read_text())["frames"]
     assert entry["mesh_path"] == entry["mesh_ply_path"] == "meshes/00004.ply"
+
+
+def test_ibug68_landmarks_are_the_named_control_points_in_the_68_point_order(captured):
+    bpy, s, take, rig, out, _ = captured
+    from headtake.core.ibug68 import FROM_CONTROL_POINTS
+
+    front = rig["cameras"][1]["name"]
+    for frame in (0, 3):
+        for cam in rig["cameras"]:
+            doc = json.loads((out / "landmarks" / cam["name"] / f"{frame:05d}.json").read_text())
+            for i in range(68):
+                if i in FROM_CONTROL_POINTS:
+                    k = doc["names"].index(FROM_CONTROL_POINTS[i])
+                    for key in ("2d", "depth", "visible", "3d"):
+                        assert doc[f"ibug68_{key}"][i] == doc[f"landmarks_{key}"][k], (i, key)
+                else:
+                    assert all(doc[f"ibug68_{key}"][i] is None for key in ("2d", "depth", "visible", "3d"))
+        # the convention, seen from the front camera: the subject's right on the image's left
+        doc = json.loads((out / "landmarks" / front / f"{frame:05d}.json").read_text())
+        x = {i: p[0] for i, p in enumerate(doc["ibug68_2d"]) if p is not None}
+        y = {i: p[1] for i, p in enumerate(doc["ibug68_2d"]) if p is not None}
+        # (not along each brow: the sample head's brow points bunch near the glabella)
+        assert x[36] < x[39] < x[42] < x[45] and max(x[i] for i in range(17, 22)) < min(
+            x[i] for i in range(22, 27)
+        ), x
+        assert x[31] < x[33] < x[35] and x[48] < x[51] < x[54] and x[58] < x[57] < x[56]
+        assert (
+            y[27] < y[28] < y[29] < y[30]
+            and y[51] < y[57]
+            and max(y[i] for i in range(17, 27)) < min(y[i] for i in range(36, 48))
+        ), y
+        assert y[37] < y[41] and y[44] < y[46]  # upper lids above lower lids
+        frames = json.loads((out / "transforms.json").read_text())["frames"]
+        entry = next(f for f in frames if f["take_frame"] == frame and f["camera"] == front)
+        assert entry["ibug68_2d"] == doc["ibug68_2d"] and entry["ibug68_visible"] == doc["ibug68_visible"]
+
+
+def test_a_take_naming_ibug68_vertices_gets_them_projected(blender, ext, small_take, tmp_path):
+    bpy = blender
+    folder, take = small_take
+    chin = next(cp.vertex for cp in take.control_points if cp.name == "outer_face_13")
+    meta = json.loads((folder / "take.json").read_text())
+    capture_scene = importlib.import_module(f"{ext.__name__}.addon.capture_scene")
+    core_capture = importlib.import_module(f"{ext.__name__}.core.capture")
+    rig = tiny_rig()
+    rig["cameras"] = rig["cameras"][1:2]
+    meta["ibug68"] = [None] * 68
+    meta["ibug68"][3] = "nope"
+    (folder / "take.json").write_text(json.dumps(meta))
+    import_take(bpy, folder)
+    s = take_settings(bpy)
+    cs = core_capture.CaptureSettings(frames=[2], samples=1, outputs=("masks", "depth"))
+    with pytest.raises(ValueError, match=r"ibug68\[3\] names 'nope', which is not one of the take's control"):
+        capture_scene.run_capture(bpy.context, s, rig, tmp_path / "refused", cs)
+    assert not (tmp_path / "refused").exists()
+    meta["ibug68"][3], meta["ibug68"][8], meta["ibug68"][30] = None, chin, "nose_tip"
+    (folder / "take.json").write_text(json.dumps(meta))
+    out = tmp_path / "cap"
+    assert capture_scene.run_capture(bpy.context, s, rig, out, cs)["complete"]
+    doc = json.loads((out / "landmarks" / rig["cameras"][0]["name"] / "00002.json").read_text())
+    mesh = np.load(out / "meshes" / "00002.npy", allow_pickle=False)
+    assert doc["ibug68_3d"][8] == mesh[chin].astype(np.float64).tolist()
+    cam = rig["cameras"][0]
+    X = np.linalg.inv(np.asarray(cam["camera_to_world"])) @ np.append(mesh[chin].astype(np.float64), 1.0)
+    K = np.asarray(cam["K"])
+    by_hand = [K[0, 0] * X[0] / X[2] + K[0, 2] + 0.5, K[1, 1] * X[1] / X[2] + K[1, 2] + 0.5]
+    assert np.abs(np.array(doc["ibug68_2d"][8]) - by_hand).max() < 1e-9
+    assert abs(doc["ibug68_depth"][8] - X[2]) < 1e-12
+    assert doc["ibug68_2d"][30] == doc["landmarks_2d"][doc["names"].index("nose_tip")]
+    assert sum(p is not None for p in doc["ibug68_2d"]) == 2
