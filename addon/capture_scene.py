@@ -16,12 +16,12 @@ from pathlib import Path
 import bpy
 import numpy as np
 
-from ..core import atomic, calibration, capture, ibug68, landmarks
+from ..core import atomic, calibration, capture, face_parsing, ibug68, landmarks
 from ..core.cameras import HEAD_CENTRE
 from ..core.json_file import read_json
 from ..core.rig import write_rig
 from . import rig_objects, take_edits
-from .take_export import frame_positions
+from .take_export import frame_positions, head_polygons
 from .take_objects import PART_ATTRIBUTE
 
 TMP = ".capture_tmp"
@@ -218,8 +218,11 @@ def add_lighting(scene, preset: str, seed: int, frame: int, created: list, aroun
 
 
 def include_parts(settings, cs: capture.CaptureSettings) -> None:
-    """Add the part index output when the take's head has parts, as every capture of it writes."""
+    """Add the part index output when the take's head has parts, as every capture of it writes (and
+    the face-parsing output when asked for)."""
     head = settings.head
+    if cs.face_parsing and "parsing" not in cs.outputs:
+        cs.outputs = tuple(cs.outputs) + ("parsing",)
     if (
         head.data.get("headtake_parts")
         and PART_ATTRIBUTE in head.data.attributes
@@ -285,6 +288,7 @@ def capture_steps(
     ibug = ibug68.resolve(  # the iBUG-68 points, when the take names them (refused before any render)
         meta.get("ibug68"), [o.name.removeprefix("CP ") for o in marks], settings.vertex_count, take_json
     )
+    parsing_ids = _face_parsing_ids(context, settings, marks) if cs.face_parsing else None
     out.mkdir(parents=True, exist_ok=True)
     if only is None:  # a farm task leaves the partials of the tasks beside it alone
         capture.remove_partials(out)
@@ -394,6 +398,14 @@ def capture_steps(
                     passes["landmarks"]["ibug68"] = ibug68.points(
                         ibug, passes["landmarks"]["points"], vertices
                     )
+            if "parsing" in paths:
+                positions, triangles, owners = _frame_triangles(context, settings)
+                passes["parsing"] = {
+                    "positions": positions,
+                    "triangles": triangles,
+                    "ids": parsing_ids[owners],
+                    "camera": cam_of[cam_name],
+                }
             for done in [f for f in writing if f.done()]:
                 done.result()  # raise a writer's error here, not later
                 writing.remove(done)
@@ -429,8 +441,9 @@ def capture_steps(
                 out / "transforms_train.json",
                 out / "transforms_test.json",
             ]
-            if (out / "parts.json").is_file():
-                files.append(out / "parts.json")
+            for extra in ("parts.json", "parsing.json"):
+                if (out / extra).is_file():
+                    files.append(out / extra)
             capture.write_manifest(out, cs, shard, files, versions(), empty)
     finally:
         writer.shutdown(wait=True)  # a stopped capture still finishes the files it started
@@ -487,7 +500,6 @@ def _write_frame_geometry(context, settings, out: Path, frame: int, mesh_files=(
     meshes/<f>.ply (the take's polygons and UVs), and its pose, head_pose/<f>.npy (4, 4) float64
     world from head (the head-pose empty, rest frame identity)."""
     from ..core.mesh_export import MeshFrames
-    from .take_export import frame_positions, head_polygons
 
     *mesh_paths, pose_path = capture.frame_geometry_paths(out, frame, mesh_files)
     positions = np.empty((settings.vertex_count, 3), np.float32)
@@ -503,6 +515,57 @@ def _write_frame_geometry(context, settings, out: Path, frame: int, mesh_files=(
             frames = MeshFrames(len(positions), *head_polygons(settings.head.data))
             atomic.write_bytes(path, frames.ply_bytes(positions))
     return [*mesh_paths, pose_path]
+
+
+def _face_parsing_ids(context, settings, marks) -> np.ndarray:
+    """(P,) uint8 CelebAMask-HQ id of each of the head's polygons (core/face_parsing.py), paired
+    parts split by the side of the mid-plane between the left_* and right_* control points, both
+    taken on the take's first frame. ValueError, before anything renders, for a take without parts."""
+    head = settings.head
+    mesh = head.data
+    attr = mesh.attributes.get(PART_ATTRIBUTE)
+    if not mesh.get("headtake_parts") or attr is None:
+        raise ValueError(
+            f"head '{head.name}' has no parts: face-parsing masks are made from the take's parts"
+        )
+    parts = np.empty(len(mesh.polygons), np.float32)
+    attr.data.foreach_get("value", parts)
+    scene = context.scene
+    kept = (scene.frame_current, scene.frame_subframe)
+    try:
+        scene.frame_set(settings.first_frame)
+        positions = np.empty((settings.vertex_count, 3), np.float32)
+        frame_positions(head, context.evaluated_depsgraph_get(), positions)
+        sides = {"left": [], "right": []}
+        for obj, point in zip(marks, landmark_points(marks, use_edits=False)):
+            sides.get(obj.name.removeprefix("CP ").split("_")[0], []).append(point)
+    finally:
+        scene.frame_set(kept[0], subframe=kept[1])
+    corners, sizes, _uvs = head_polygons(mesh)
+    starts = np.concatenate([[0], np.cumsum(sizes)[:-1]])
+    centres = np.add.reduceat(positions[corners].astype(np.float64), starts) / sizes[:, None]
+    return face_parsing.polygon_ids(
+        np.rint(parts).astype(np.int64),
+        mesh["headtake_parts"].split(","),
+        centres,
+        np.reshape(sides["left"], (-1, 3)),
+        np.reshape(sides["right"], (-1, 3)),
+    )
+
+
+def _frame_triangles(context, settings):
+    """The head on the current frame as Cycles gets it: positions (N, 3) float32 world metres, its
+    triangles (F, 3) int32 (Blender's split of this frame's polygons) and each one's polygon (F,)."""
+    positions = np.empty((settings.vertex_count, 3), np.float32)
+    depsgraph = context.evaluated_depsgraph_get()
+    frame_positions(settings.head, depsgraph, positions)
+    mesh = settings.head.evaluated_get(depsgraph).data
+    tris = mesh.loop_triangles
+    triangles = np.empty(len(tris) * 3, np.int32)
+    tris.foreach_get("vertices", triangles)
+    owners = np.empty(len(tris), np.int32)
+    tris.foreach_get("polygon_index", owners)
+    return positions, triangles.reshape(-1, 3), owners
 
 
 def landmark_points(marks, use_edits: bool) -> np.ndarray:
@@ -527,6 +590,14 @@ def _write_calibrations(
     if part_names and "parts" in cs.outputs:
         names = {"0": "background", **{str(i + 1): n for i, n in enumerate(part_names.split(","))}}
         atomic.write_json(out / "parts.json", names)
+    if part_names and "parsing" in cs.outputs:
+        doc = {
+            "format": "headtake.face_parsing",
+            "format_version": 1,
+            "labels": {str(i): name for i, name in enumerate(face_parsing.LABELS)},
+            "parts": face_parsing.part_ids(part_names.split(",")),  # an id, or [left, right] split by side
+        }
+        atomic.write_json(out / "parsing.json", doc)
     calibration.write_opencv(rig, out / "cameras.yaml")
     span = max(frame_count - 1, 1)
     by_split = {"train": [], "test": []}

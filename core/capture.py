@@ -9,6 +9,8 @@ Layout of a capture folder (take frame f as five digits, camera by name):
     normals/<camera>/<f>.exr     world-space unit normals, half float; 0 where empty
     uv/<camera>/<f>.exr          the head's active UV layout (u, v, alpha), float32
     parts/<camera>/<f>.png       when the take has parts: 0 background, 1 + part index (parts.json)
+    parsing/<camera>/<f>.png     face_parsing: CelebAMask-HQ's 19 ids from the take's parts, 8 bit
+                                 (core/face_parsing.py; the mapping in parsing.json)
     meshes/<f>.npy               the head as rendered (edited unless original), (N, 3) float32 world m
     meshes/<f>.ply               the same frame as a binary PLY (mesh_files "ply"): the take's polygons,
                                  per-corner UVs (core/mesh_export.py), float32 world metres
@@ -57,6 +59,7 @@ class CaptureSettings:
     test_cameras: tuple = ()  # camera names held out; default: NeP's (index 4)
     frame_split: str = ""  # "", "every:K", "last:N" or "segments:train=a,b;val=c;test=d" (frame_splits)
     mesh_files: tuple = ("npy",)  # per-frame meshes written: "npy", "ply" or both (MESH_FILES)
+    face_parsing: bool = False  # also parsing/<camera>/<f>.png in CelebAMask-HQ ids (core/face_parsing.py)
     extra: dict = field(default_factory=dict)
 
 
@@ -145,6 +148,7 @@ def output_paths(root: Path, frame: int, camera: str, settings: CaptureSettings)
         "normals": "exr",
         "uv": "exr",
         "parts": "png",
+        "parsing": "png",
         "landmarks": "json",
     }
     paths = {o: root / o / camera / f"{frame:05d}.{ext[o]}" for o in settings.outputs}
@@ -231,6 +235,12 @@ def write_outputs(passes: dict[str, np.ndarray], paths: dict[str, Path], setting
     if "uv" in paths:
         a, u, v = passes["uv"][..., 0], passes["uv"][..., 1], passes["uv"][..., 2]
         write_texture(paths["uv"], np.stack([u, v, a], -1).astype(np.float32), 32)
+    if "parsing" in paths:  # rasterized from the frame's mesh, not from the render's blended passes
+        from .face_parsing import label_view
+
+        view = passes["parsing"]
+        ids = label_view(view["positions"], view["triangles"], view["ids"], view["camera"])
+        write_texture(paths["parsing"], ids[..., None], 8)
     if "parts" in paths:  # 0 background, 1 + the part index elsewhere
         index = np.where(alpha > 0.5, np.rint(passes["parts"]) + 1, 0).clip(0, 255).astype(np.uint8)
         write_texture(paths["parts"], index[..., None], 8)

@@ -112,6 +112,11 @@ class HEADTAKE_OT_capture(_RigOptions, _TakeOperator, Work, bpy.types.Operator):
         description="Also split by frame: every:K, last:N or segments:train=a,b;val=c;test=d "
         "(take.json segments); empty: by camera only",
     )
+    face_parsing: BoolProperty(
+        name="Face Parsing",
+        default=False,
+        description="Also write parsing/ masks with CelebAMask-HQ's 19 class ids, from the take's parts",
+    )
     mesh_files: EnumProperty(
         name="Per-Frame Meshes",
         items=MESH_FILES,
@@ -143,6 +148,7 @@ class HEADTAKE_OT_capture(_RigOptions, _TakeOperator, Work, bpy.types.Operator):
             use_edits=self.use_edits,
             frame_split=self.frame_split.strip(),
             mesh_files=capture.mesh_file_list(self.mesh_files.replace("BOTH", "npy,ply")),
+            face_parsing=self.face_parsing,
         )
         return s, rig, head, cs, capture.parse_shard(self.shard)
 

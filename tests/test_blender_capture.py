@@ -811,3 +811,55 @@ def test_a_take_naming_ibug68_vertices_gets_them_projected(blender, ext, small_t
     assert abs(doc["ibug68_depth"][8] - X[2]) < 1e-12
     assert doc["ibug68_2d"][30] == doc["landmarks_2d"][doc["names"].index("nose_tip")]
     assert sum(p is not None for p in doc["ibug68_2d"]) == 2
+
+
+def test_face_parsing_masks_put_each_part_on_its_celebamask_id(blender, ext, small_take, tmp_path):
+    from headtake.core.cameras import arc_rig, project
+    from headtake.core.texture_io import read_texture
+
+    bpy = blender
+    folder, take = small_take
+    import_take(bpy, folder)
+    s = take_settings(bpy)
+    capture_scene = importlib.import_module(f"{ext.__name__}.addon.capture_scene")
+    core_capture = importlib.import_module(f"{ext.__name__}.core.capture")
+    rig = arc_rig(count=3, arc_degrees=90, distance=0.55, width=160, height=120, fov_degrees=30)
+    rig["cameras"] = rig["cameras"][1:2]  # the front camera
+    cs = core_capture.CaptureSettings(frames=[0, 3], samples=1, outputs=("masks",), face_parsing=True)
+    out = tmp_path / "cap"
+    assert capture_scene.run_capture(bpy.context, s, rig, out, cs)["complete"]
+    cam = rig["cameras"][0]
+    doc = json.loads((out / "parsing.json").read_text())
+    assert doc["parts"] == {"rest": 1, "nose": 2, "eyes": [4, 5], "mouth": 10}
+    assert doc["labels"]["4"] == "l_eye" and doc["labels"]["17"] == "neck"
+    names = [cp.name for cp in take.control_points]
+    for frame in cs.frames:
+        ids = read_texture(out / "parsing" / cam["name"] / f"{frame:05d}.png")
+        ids = np.rint(ids[..., 0] * 255).astype(int)
+        points = take.control_point_positions()[frame].astype(np.float64)
+        at = dict(zip(names, points))
+        probes = {
+            "nose_tip": (at["nose_tip"], 2),
+            "left eye": ((at["left_eye_outer_corner"] + at["left_eye_inner_corner"]) / 2, 4),
+            "right eye": ((at["right_eye_outer_corner"] + at["right_eye_inner_corner"]) / 2, 5),
+            "mouth": ((at["mouth_left_corner"] + at["mouth_right_corner"]) / 2, 10),
+            "forehead": (at["inner_face_00"], 1),
+        }
+        for what, (point, want) in probes.items():
+            px, _z = project(point[None], np.asarray(cam["K"]), np.asarray(cam["camera_to_world"]))
+            x, y = np.rint(px[0]).astype(int)
+            assert ids[y, x] == want, (frame, what, ids[y - 1 : y + 2, x - 1 : x + 2])
+        assert ids[0, 0] == 0 and set(np.unique(ids)) <= {0, 1, 2, 4, 5, 10}
+        # against Cycles' own part pass of the same view, away from the parts' borders
+        parts = np.rint(read_texture(out / "parts" / cam["name"] / f"{frame:05d}.png")[..., 0] * 255).astype(
+            int
+        )
+        for part, want in ((1, 1), (2, 2), (4, 10)):  # 1 + part index: rest, nose, mouth
+            inside = parts == part
+            assert inside.sum() > 20 and (ids[inside] == want).mean() > 0.9, (frame, part)
+        eyes = parts == 3
+        assert set(np.unique(ids[eyes])) >= {4, 5} and np.isin(ids[eyes], (4, 5)).mean() > 0.9
+        left = eyes & (ids == 4)
+        assert (
+            np.argwhere(left)[:, 1].mean() > np.argwhere(eyes & (ids == 5))[:, 1].mean()
+        )  # l_eye on the right

@@ -6,6 +6,7 @@
         [--original] [--shard i/N] [--deterministic] [--rig-frame N]
         [--dask [ADDRESS]] [--workers N] [--retries N] [--missing]
         [--frame-split every:K|last:N|segments:train=a,b;val=c;test=d] [--mesh-files npy|ply|npy,ply]
+        [--face-parsing]
 
 TAKE_DIR is a take folder (take.json); with --blend, a .blend holding an imported (and maybe edited)
 take is opened instead. The rig is a rig.json, an OpenCV calibration (cameras.yaml) or a
@@ -66,6 +67,9 @@ def main(argv=None) -> int:
     parser.add_argument(
         "--mesh-files", default="npy", help="per-frame meshes: npy, ply (binary, polygons and UVs) or npy,ply"
     )
+    parser.add_argument(
+        "--face-parsing", action="store_true", help="also parsing/ masks in CelebAMask-HQ ids, from the parts"
+    )
     args = parser.parse_args(argv)
     for name in ("take", "out", "rig", "blend"):  # absolute, as a farm's workers get them
         if getattr(args, name) is not None:
@@ -120,6 +124,7 @@ def main(argv=None) -> int:
             deterministic=args.deterministic,
             frame_split=args.frame_split,
             mesh_files=capture.mesh_file_list(args.mesh_files),
+            face_parsing=args.face_parsing,
         )
         shard = capture.parse_shard(args.shard)
         started = time.perf_counter()
@@ -183,7 +188,7 @@ def worker_argv(args) -> list[str]:
     argv = [str(args.take), str(args.out), "--preset", args.preset, "--frames", args.frames]
     argv += ["--samples", str(args.samples), "--lighting", args.lighting, "--seed", str(args.seed)]
     argv += ["--colour-bits", str(args.colour_bits), "--shard", args.shard]
-    for flag in ("denoise", "colour_exr", "original", "deterministic"):
+    for flag in ("denoise", "colour_exr", "original", "deterministic", "face_parsing"):
         if getattr(args, flag):
             argv.append("--" + flag.replace("_", "-"))
     if args.frame_split:
