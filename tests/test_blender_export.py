@@ -95,6 +95,21 @@ def test_alembic_and_usd_come_back_as_the_modifier_shows_every_frame(edited, tmp
     assert got_uvs is not None and np.array_equal(got_uvs, uvs)
 
 
+def test_alembic_read_without_blender_equals_the_modifier_every_frame(edited, tmp_path):
+    from alembic_reader import mesh_frames  # an Ogawa reader of our own: no Blender, no Alembic library
+
+    bpy, s, take = edited
+    reference = shown_frames(bpy, s)
+    rings, uvs = mesh_rings_and_uvs(s.head.data)
+    path = tmp_path / "head.abc"
+    assert bpy.ops.headtake.export_take(filepath=str(path), format="ABC") == {"FINISHED"}
+    frames, got_rings, got_uvs = mesh_frames(path)
+    assert frames.shape == reference.shape
+    worst = np.abs(frames - reference).max(axis=(1, 2))
+    assert (worst < TOLERANCE).all(), worst
+    assert got_rings == rings and np.array_equal(got_uvs, uvs)
+
+
 def test_obj_frames_come_back_as_the_modifier_shows_them(edited, tmp_path):
     bpy, s, take = edited
     reference = shown_frames(bpy, s)
