@@ -108,9 +108,32 @@ def _kept_scene(context, head):
         scene.frame_set(saved_frame[0], subframe=saved_frame[1])
 
 
-def export_steps(context, coll, path: str | Path, fmt: str, start: int | None = None, end: int | None = None):
+def chunk_paths(path: Path, start: int, end: int, chunk: int) -> list[tuple[Path, int, int]]:
+    """An Alembic export in archives of `chunk` frames: (path, first, last) each, named
+    <stem>_<first>-<last><suffix> beside `path` (scene frames, four digits)."""
+    return [
+        (
+            path.with_name(f"{path.stem}_{a:04d}-{min(a + chunk - 1, end):04d}{path.suffix}"),
+            a,
+            min(a + chunk - 1, end),
+        )
+        for a in range(start, end + 1, chunk)
+    ]
+
+
+def export_steps(
+    context,
+    coll,
+    path: str | Path,
+    fmt: str,
+    start: int | None = None,
+    end: int | None = None,
+    chunk: int = 0,
+):
     """Export the take collection `coll`'s head, scene frames start..end, as `fmt` (FORMATS) to
-    `path` (a file for ABC/USD, a new folder otherwise). Yields (fraction, text); returns a report."""
+    `path` (a file for ABC/USD, a new folder otherwise). Yields (fraction, text); returns a report.
+    chunk > 0 (Alembic only): archives of that many frames each (chunk_paths), which bounds the
+    memory Blender's exporter holds while it runs (README, "Alembic memory")."""
     settings = coll.headtake
     head = settings.head
     fmt = fmt.upper()
@@ -131,9 +154,20 @@ def export_steps(context, coll, path: str | Path, fmt: str, start: int | None = 
         raise ValueError(f"{path}: export frames into a new or empty folder")
     total = end - start + 1
     name = file_stem(settings.take_name or coll.name)
+    if chunk and fmt != "ABC":
+        raise ValueError(f"chunks are for Alembic only, not {fmt}")
+    if chunk < 0:
+        raise ValueError(f"chunk {chunk}: give a number of frames, or 0 for one archive")
     with _kept_scene(context, head):
         yield 0.0, f"exporting {total} frames"
-        if fmt == "ABC":
+        if fmt == "ABC" and chunk:
+            parts = chunk_paths(path, start, end, chunk)
+            with contextlib.ExitStack() as stack:  # every archive renamed at the end, or none
+                for k, (part, a, b) in enumerate(parts):
+                    _alembic(stack.enter_context(atomic.temporary_path(part)), a, b)
+                    yield (k + 1) / len(parts), f"archive {k + 1} of {len(parts)} (frames {a} to {b})"
+            path = f"{len(parts)} archives {parts[0][0].name} .. {parts[-1][0].name}"
+        elif fmt == "ABC":
             with atomic.temporary_path(path) as tmp:
                 _alembic(tmp, start, end)
         elif fmt == "USD":

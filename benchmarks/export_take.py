@@ -1,6 +1,6 @@
 """Benchmark: Export Head Take of the edited sample take at NeP's size, 36,942 vertices.
 
-    .venv/bin/python benchmarks/export_take.py [--frames 1000] [--obj-frames 60]
+    .venv/bin/python benchmarks/export_take.py [--frames 1000] [--obj-frames 60] [--chunk 250]
 
 The sample take (1,000 frames x 36,942 vertices) is built and written once; then each case runs in
 a fresh process that imports it, propagates an edit (the nose pushed) and moves a control point
@@ -8,6 +8,9 @@ live, and exports, every frame as the modifiers show it:
 
 - Alembic, all frames: Export Head Take, against Blender's Alembic exporter called bare on the same
   scene (the peer doing the same work: no checks, no temporary file, the scene not put back).
+- Alembic memory: the same export in archives of `--chunk` frames (Export Head Take's chunk option),
+  and in one archive after Bind Weights (the warp's bound evaluation instead of the spatial one):
+  Blender's exporter holds about 1 MB a frame of our spatial warp's evaluation until it returns.
 - OBJ frames (`--obj-frames` of them, 2.5 MB each): Export Head Take (NumPy text, topology and UVs
   formatted once), against a bare loop of `frame_set` and Blender's OBJ exporter on the head alone.
 
@@ -60,7 +63,7 @@ class PeakRSS:
         self.peak = max(self.peak, rss_mb())
 
 
-def child(case: str, work: Path, obj_frames: int) -> dict:
+def child(case: str, work: Path, obj_frames: int, chunk: int = 250) -> dict:
     """One case in this (fresh) process: import the take, edit it, export; returns its figures."""
     import package
 
@@ -93,6 +96,13 @@ def child(case: str, work: Path, obj_frames: int) -> dict:
         t = time.perf_counter()
         if case == "abc_ours":
             out.mkdir()
+            steps.run(take_export.export_steps(bpy.context, coll, out / "head.abc", "ABC", start, end))
+        elif case == "abc_chunks":
+            out.mkdir()
+            steps.run(take_export.export_steps(bpy.context, coll, out / "head.abc", "ABC", start, end, chunk))
+        elif case == "abc_bound":
+            out.mkdir()
+            assert bpy.ops.headtake.bind_weights() == {"FINISHED"}
             steps.run(take_export.export_steps(bpy.context, coll, out / "head.abc", "ABC", start, end))
         elif case == "abc_peer":
             out.mkdir()
@@ -139,11 +149,12 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--frames", type=int, default=1000)
     parser.add_argument("--obj-frames", type=int, default=60)
+    parser.add_argument("--chunk", type=int, default=250, help="frames per archive in the chunked case")
     parser.add_argument("--child", help=argparse.SUPPRESS)
     parser.add_argument("--work", type=Path, help=argparse.SUPPRESS)
     args = parser.parse_args()
     if args.child:
-        print(json.dumps(child(args.child, args.work, args.obj_frames)))
+        print(json.dumps(child(args.child, args.work, args.obj_frames, args.chunk)))
         return
 
     import package
@@ -161,7 +172,7 @@ def main() -> None:
         write_take(take, work / "take")
         del take
         results = {}
-        for case in ("abc_ours", "abc_peer", "obj_ours", "obj_peer"):
+        for case in ("abc_ours", "abc_peer", "abc_chunks", "abc_bound", "obj_ours", "obj_peer"):
             print(f"{case} ...", file=sys.stderr, flush=True)
             done = subprocess.run(
                 [
@@ -173,6 +184,8 @@ def main() -> None:
                     str(work),
                     "--obj-frames",
                     str(args.obj_frames),
+                    "--chunk",
+                    str(args.chunk),
                 ],
                 capture_output=True,
                 text=True,
@@ -190,6 +203,8 @@ def main() -> None:
     labels = {
         "abc_ours": "Alembic: Export Head Take",
         "abc_peer": "Alembic: Blender's exporter, bare",
+        "abc_chunks": f"Alembic: in archives of {args.chunk} frames",
+        "abc_bound": "Alembic: after Bind Weights",
         "obj_ours": "OBJ frames: Export Head Take (NumPy)",
         "obj_peer": "OBJ frames: frame_set + Blender's OBJ exporter",
     }
@@ -205,6 +220,13 @@ def main() -> None:
         "export_abc_rss_before_mb": round(abc["rss_before_mb"]),
         "export_abc_peer_s": round(results["abc_peer"]["seconds"], 2),
         "export_abc_peer_peak_rss_mb": round(results["abc_peer"]["peak_rss_mb"]),
+        "export_abc_growth_mb_per_frame": round(
+            (abc["peak_rss_mb"] - abc["rss_before_mb"]) / abc["frames"], 2
+        ),
+        f"export_abc_chunk{args.chunk}_s": round(results["abc_chunks"]["seconds"], 2),
+        f"export_abc_chunk{args.chunk}_peak_rss_mb": round(results["abc_chunks"]["peak_rss_mb"]),
+        "export_abc_bound_s": round(results["abc_bound"]["seconds"], 2),
+        "export_abc_bound_peak_rss_mb": round(results["abc_bound"]["peak_rss_mb"]),
         "export_obj_frames_per_s_36942": round(obj["frames"] / obj["seconds"], 1),
         "export_obj_peer_frames_per_s_36942": round(
             results["obj_peer"]["frames"] / results["obj_peer"]["seconds"], 1

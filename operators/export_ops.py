@@ -40,6 +40,13 @@ class HEADTAKE_OT_export_take(Work, bpy.types.Operator):
     use_take_range: BoolProperty(name="Whole Take", default=True)
     frame_start: IntProperty(name="Start", default=1, description="First scene frame exported")
     frame_end: IntProperty(name="End", default=250, description="Last scene frame exported")
+    chunk: IntProperty(
+        name="Frames per Archive",
+        default=0,
+        min=0,
+        description="Alembic: write archives of this many frames each (<name>_<first>-<last>.abc), "
+        "which bounds the exporter's memory; 0: one archive",
+    )
 
     stepped = browse = True
     cancelled_report = "Export cancelled: nothing was written"
@@ -61,7 +68,7 @@ class HEADTAKE_OT_export_take(Work, bpy.types.Operator):
         start, end = (None, None) if self.use_take_range else (self.frame_start, self.frame_end)
         started = time.perf_counter()
         report = yield from take_export.export_steps(
-            context, coll, Path(bpy.path.abspath(self.filepath)), self.format, start, end
+            context, coll, Path(bpy.path.abspath(self.filepath)), self.format, start, end, self.chunk
         )
         return f"{report} in {time.perf_counter() - started:.1f} s"
 

@@ -110,6 +110,30 @@ def test_alembic_read_without_blender_equals_the_modifier_every_frame(edited, tm
     assert got_rings == rings and np.array_equal(got_uvs, uvs)
 
 
+def test_alembic_in_chunks_holds_every_frame_once(edited, ext, tmp_path):
+    from alembic_reader import mesh_frames
+
+    bpy, s, take = edited
+    reference = shown_frames(bpy, s)
+    path = tmp_path / "out" / "head.abc"
+    path.parent.mkdir()
+    assert bpy.ops.headtake.export_take(filepath=str(path), format="ABC", chunk=2) == {"FINISHED"}
+    names = ["head_0001-0002.abc", "head_0003-0004.abc", "head_0005-0005.abc"]
+    assert sorted(p.name for p in path.parent.iterdir()) == names
+    frames = np.concatenate([mesh_frames(path.parent / n)[0] for n in names])
+    assert frames.shape == reference.shape and np.abs(frames - reference).max() < TOLERANCE
+    coll = next(c for c in bpy.data.collections if c.headtake.is_take)
+    steps = ext.addon.take_export.export_steps(
+        bpy.context, coll, tmp_path / "esc" / "head.abc", "ABC", chunk=2
+    )
+    (tmp_path / "esc").mkdir()
+    assert [next(steps)[0] for _ in range(3)] == [0.0, 1 / 3, 2 / 3]
+    steps.close()  # Esc after two of three archives: none is left
+    assert list((tmp_path / "esc").iterdir()) == []
+    with pytest.raises(RuntimeError, match="chunks are for Alembic only"):
+        bpy.ops.headtake.export_take(filepath=str(tmp_path / "x.usdc"), format="USD", chunk=2)
+
+
 def test_obj_frames_come_back_as_the_modifier_shows_them(edited, tmp_path):
     bpy, s, take = edited
     reference = shown_frames(bpy, s)

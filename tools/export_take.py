@@ -1,12 +1,14 @@
 """Export a take headless, every frame as its head's modifiers show it (edits included).
 
     .venv/bin/python tools/export_take.py TAKE_OR_BLEND OUT --format abc|usd|obj|ply|pc2|mdd
-        [--frames a:b] [--take NAME]
+        [--frames a:b] [--take NAME] [--chunk K]
 
 TAKE_OR_BLEND is a take folder (or its take.json), imported with take frame 0 on scene frame 1, or
 a .blend holding an imported (and maybe edited) take; --take names it when the file holds several.
 OUT is the .abc / .usdc file, or for frames and point caches a new (or empty) folder. --frames a:b
-are scene frames, both included (default the take's). Nothing is written on a failure.
+are scene frames, both included (default the take's). --chunk K (Alembic): archives of K frames
+each, OUT's stem + _<first>-<last>.abc, which bounds the exporter's memory. Nothing is written on a
+failure.
 """
 
 from __future__ import annotations
@@ -40,6 +42,7 @@ def main(argv=None) -> int:
     parser.add_argument("--format", required=True, choices=FORMATS, type=str.lower)
     parser.add_argument("--frames", type=frame_range, help="a:b, scene frames, both included")
     parser.add_argument("--take", help="the take collection's name, when the .blend holds several")
+    parser.add_argument("--chunk", type=int, default=0, help="Alembic: frames per archive (0: one archive)")
     args = parser.parse_args(argv)
     source = args.source
     is_blend = source.suffix.lower() == ".blend"
@@ -82,7 +85,9 @@ def main(argv=None) -> int:
             start, end = args.frames or (None, None)
             started = time.perf_counter()
             report = steps.run(
-                take_export.export_steps(bpy.context, chosen[0], args.out, args.format, start, end)
+                take_export.export_steps(
+                    bpy.context, chosen[0], args.out, args.format, start, end, args.chunk
+                )
             )
         except (TakeError, ValueError, OSError) as exc:
             print(f"export_take: {exc}", file=sys.stderr)
