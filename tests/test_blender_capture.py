@@ -863,3 +863,19 @@ def test_face_parsing_masks_put_each_part_on_its_celebamask_id(blender, ext, sma
         assert (
             np.argwhere(left)[:, 1].mean() > np.argwhere(eyes & (ids == 5))[:, 1].mean()
         )  # l_eye on the right
+
+
+def test_face_parsing_of_a_take_without_parts_is_refused_before_anything_renders(
+    blender, ext, quad_take_folder, tmp_path
+):
+    bpy = blender
+    folder, _take = quad_take_folder
+    import_take(bpy, folder)
+    s = take_settings(bpy)
+    capture_scene = importlib.import_module(f"{ext.__name__}.addon.capture_scene")
+    core_capture = importlib.import_module(f"{ext.__name__}.core.capture")
+    cs = core_capture.CaptureSettings(frames=[0], samples=1, face_parsing=True)
+    frame = bpy.context.scene.frame_current
+    with pytest.raises(ValueError, match="has no parts: face-parsing masks are made from the take's parts"):
+        capture_scene.run_capture(bpy.context, s, tiny_rig(), tmp_path / "refused", cs)
+    assert not (tmp_path / "refused").exists() and bpy.context.scene.frame_current == frame
