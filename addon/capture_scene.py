@@ -16,11 +16,12 @@ from pathlib import Path
 import bpy
 import numpy as np
 
-from ..core import atomic, calibration, capture, landmarks
+from ..core import atomic, calibration, capture, face_parsing, ibug68, landmarks
 from ..core.cameras import HEAD_CENTRE
 from ..core.json_file import read_json
 from ..core.rig import write_rig
 from . import rig_objects, take_edits
+from .take_export import frame_positions, head_polygons
 from .take_objects import PART_ATTRIBUTE
 
 TMP = ".capture_tmp"
@@ -217,8 +218,11 @@ def add_lighting(scene, preset: str, seed: int, frame: int, created: list, aroun
 
 
 def include_parts(settings, cs: capture.CaptureSettings) -> None:
-    """Add the part index output when the take's head has parts, as every capture of it writes."""
+    """Add the part index output when the take's head has parts, as every capture of it writes (and
+    the face-parsing output when asked for)."""
     head = settings.head
+    if cs.face_parsing and "parsing" not in cs.outputs:
+        cs.outputs = tuple(cs.outputs) + ("parsing",)
     if (
         head.data.get("headtake_parts")
         and PART_ATTRIBUTE in head.data.attributes
@@ -275,11 +279,16 @@ def capture_steps(
     can stop between jobs); closing it early restores the scene all the same."""
     scene = context.scene
     frame_splits = {}
+    source = Path(settings.source)
+    take_json = source if source.suffix == ".json" else source / "take.json"
+    meta = read_json(take_json) if settings.source and take_json.is_file() else {}
     if cs.frame_split:  # refused before any render, naming what is wrong
-        source = Path(settings.source)
-        take_json = source if source.suffix == ".json" else source / "take.json"
-        segments = read_json(take_json).get("segments") if take_json.is_file() else None
-        frame_splits = capture.frame_splits(list(cs.frames), cs.frame_split, segments)
+        frame_splits = capture.frame_splits(list(cs.frames), cs.frame_split, meta.get("segments"))
+    marks = take_edits.control_points(settings) if settings.control_tracks is not None else []
+    ibug = ibug68.resolve(  # the iBUG-68 points, when the take names them (refused before any render)
+        meta.get("ibug68"), [o.name.removeprefix("CP ") for o in marks], settings.vertex_count, take_json
+    )
+    parsing_ids = _face_parsing_ids(context, settings, marks) if cs.face_parsing else None
     out.mkdir(parents=True, exist_ok=True)
     if only is None:  # a farm task leaves the partials of the tasks beside it alone
         capture.remove_partials(out)
@@ -339,8 +348,7 @@ def capture_steps(
         include_parts(settings, cs)
         if "parts" in cs.outputs:
             part_undo = add_part_output(scene, head)
-        marks = take_edits.control_points(settings) if settings.control_tracks is not None else []
-        if marks and "landmarks" not in cs.outputs:
+        if (marks or ibug) and "landmarks" not in cs.outputs:
             cs.outputs = tuple(cs.outputs) + ("landmarks",)
         cam_of = {c["name"]: c for c in rig["cameras"]}
         lit_frame = None
@@ -350,7 +358,7 @@ def capture_steps(
             paths = capture.output_paths(out, frame, cam_name, cs)
             if capture.job_done(paths):
                 files += paths.values()
-                geometry = capture.frame_geometry_paths(out, frame)
+                geometry = capture.frame_geometry_paths(out, frame, cs.mesh_files)
                 if frame not in frame_files and all(p.is_file() for p in geometry):
                     frame_files[frame] = geometry
                 skipped += 1
@@ -363,7 +371,7 @@ def capture_steps(
                 lit_frame = frame
             scene.frame_set(settings.first_frame + frame)
             if frame not in frame_files:
-                frame_files[frame] = _write_frame_geometry(context, settings, out, frame)
+                frame_files[frame] = _write_frame_geometry(context, settings, out, frame, cs.mesh_files)
             scene.camera = by_name[cam_name]
             scene.cycles.seed = capture.job_seed(cs.seed, frame, cam_name)
             exr = tmp / f"{frame:05d}_{cam_name}.exr"
@@ -381,6 +389,22 @@ def capture_steps(
                     "points": landmark_points(marks, cs.use_edits),
                     "camera": cam_of[cam_name],
                     "frame": frame,
+                }
+                if ibug:
+                    vertices = None
+                    if ibug68.uses_vertices(ibug):
+                        vertices = np.empty((settings.vertex_count, 3), np.float32)
+                        frame_positions(head, context.evaluated_depsgraph_get(), vertices)
+                    passes["landmarks"]["ibug68"] = ibug68.points(
+                        ibug, passes["landmarks"]["points"], vertices
+                    )
+            if "parsing" in paths:
+                positions, triangles, owners = _frame_triangles(context, settings)
+                passes["parsing"] = {
+                    "positions": positions,
+                    "triangles": triangles,
+                    "ids": parsing_ids[owners],
+                    "camera": cam_of[cam_name],
                 }
             for done in [f for f in writing if f.done()]:
                 done.result()  # raise a writer's error here, not later
@@ -417,8 +441,9 @@ def capture_steps(
                 out / "transforms_train.json",
                 out / "transforms_test.json",
             ]
-            if (out / "parts.json").is_file():
-                files.append(out / "parts.json")
+            for extra in ("parts.json", "parsing.json"):
+                if (out / extra).is_file():
+                    files.append(out / extra)
             capture.write_manifest(out, cs, shard, files, versions(), empty)
     finally:
         writer.shutdown(wait=True)  # a stopped capture still finishes the files it started
@@ -470,19 +495,77 @@ def _remove(blocks: list) -> None:
     blocks.clear()
 
 
-def _write_frame_geometry(context, settings, out: Path, frame: int) -> list[Path]:
-    """The head as this frame renders it, meshes/<f>.npy (N, 3) float32 world metres, and its pose,
-    head_pose/<f>.npy (4, 4) float64 world from head (the head-pose empty, rest frame identity)."""
-    from .take_export import frame_positions
+def _write_frame_geometry(context, settings, out: Path, frame: int, mesh_files=("npy",)) -> list[Path]:
+    """The head as this frame renders it, meshes/<f>.npy (N, 3) float32 world metres and/or
+    meshes/<f>.ply (the take's polygons and UVs), and its pose, head_pose/<f>.npy (4, 4) float64
+    world from head (the head-pose empty, rest frame identity)."""
+    from ..core.mesh_export import MeshFrames
 
-    mesh_path, pose_path = capture.frame_geometry_paths(out, frame)
+    *mesh_paths, pose_path = capture.frame_geometry_paths(out, frame, mesh_files)
     positions = np.empty((settings.vertex_count, 3), np.float32)
     frame_positions(settings.head, context.evaluated_depsgraph_get(), positions)
     pose = np.array(settings.head_pose.matrix_world, np.float64) if settings.head_pose else np.eye(4)
-    for path, array in ((mesh_path, positions), (pose_path, pose)):
+    pose_path.parent.mkdir(parents=True, exist_ok=True)
+    atomic.write_npy(pose_path, pose)
+    for path in mesh_paths:
         path.parent.mkdir(parents=True, exist_ok=True)
-        atomic.write_npy(path, array)
-    return [mesh_path, pose_path]
+        if path.suffix == ".npy":
+            atomic.write_npy(path, positions)
+        else:
+            frames = MeshFrames(len(positions), *head_polygons(settings.head.data))
+            atomic.write_bytes(path, frames.ply_bytes(positions))
+    return [*mesh_paths, pose_path]
+
+
+def _face_parsing_ids(context, settings, marks) -> np.ndarray:
+    """(P,) uint8 CelebAMask-HQ id of each of the head's polygons (core/face_parsing.py), paired
+    parts split by the side of the mid-plane between the left_* and right_* control points, both
+    taken on the take's first frame. ValueError, before anything renders, for a take without parts."""
+    head = settings.head
+    mesh = head.data
+    attr = mesh.attributes.get(PART_ATTRIBUTE)
+    if not mesh.get("headtake_parts") or attr is None:
+        raise ValueError(
+            f"head '{head.name}' has no parts: face-parsing masks are made from the take's parts"
+        )
+    parts = np.empty(len(mesh.polygons), np.float32)
+    attr.data.foreach_get("value", parts)
+    scene = context.scene
+    kept = (scene.frame_current, scene.frame_subframe)
+    try:
+        scene.frame_set(settings.first_frame)
+        positions = np.empty((settings.vertex_count, 3), np.float32)
+        frame_positions(head, context.evaluated_depsgraph_get(), positions)
+        sides = {"left": [], "right": []}
+        for obj, point in zip(marks, landmark_points(marks, use_edits=False)):
+            sides.get(obj.name.removeprefix("CP ").split("_")[0], []).append(point)
+    finally:
+        scene.frame_set(kept[0], subframe=kept[1])
+    corners, sizes, _uvs = head_polygons(mesh)
+    starts = np.concatenate([[0], np.cumsum(sizes)[:-1]])
+    centres = np.add.reduceat(positions[corners].astype(np.float64), starts) / sizes[:, None]
+    return face_parsing.polygon_ids(
+        np.rint(parts).astype(np.int64),
+        mesh["headtake_parts"].split(","),
+        centres,
+        np.reshape(sides["left"], (-1, 3)),
+        np.reshape(sides["right"], (-1, 3)),
+    )
+
+
+def _frame_triangles(context, settings):
+    """The head on the current frame as Cycles gets it: positions (N, 3) float32 world metres, its
+    triangles (F, 3) int32 (Blender's split of this frame's polygons) and each one's polygon (F,)."""
+    positions = np.empty((settings.vertex_count, 3), np.float32)
+    depsgraph = context.evaluated_depsgraph_get()
+    frame_positions(settings.head, depsgraph, positions)
+    mesh = settings.head.evaluated_get(depsgraph).data
+    tris = mesh.loop_triangles
+    triangles = np.empty(len(tris) * 3, np.int32)
+    tris.foreach_get("vertices", triangles)
+    owners = np.empty(len(tris), np.int32)
+    tris.foreach_get("polygon_index", owners)
+    return positions, triangles.reshape(-1, 3), owners
 
 
 def landmark_points(marks, use_edits: bool) -> np.ndarray:
@@ -507,6 +590,14 @@ def _write_calibrations(
     if part_names and "parts" in cs.outputs:
         names = {"0": "background", **{str(i + 1): n for i, n in enumerate(part_names.split(","))}}
         atomic.write_json(out / "parts.json", names)
+    if part_names and "parsing" in cs.outputs:
+        doc = {
+            "format": "headtake.face_parsing",
+            "format_version": 1,
+            "labels": {str(i): name for i, name in enumerate(face_parsing.LABELS)},
+            "parts": face_parsing.part_ids(part_names.split(",")),  # an id, or [left, right] split by side
+        }
+        atomic.write_json(out / "parsing.json", doc)
     calibration.write_opencv(rig, out / "cameras.yaml")
     span = max(frame_count - 1, 1)
     by_split = {"train": [], "test": []}
@@ -525,15 +616,18 @@ def _write_calibrations(
                 camera_index,
                 frame,
             )
-            mesh_path, pose_path = capture.frame_geometry_paths(out, frame)
-            if mesh_path.is_file() and pose_path.is_file():
-                entry["mesh_path"] = mesh_path.relative_to(out).as_posix()
+            *mesh_paths, pose_path = capture.frame_geometry_paths(out, frame, cs.mesh_files)
+            if all(p.is_file() for p in (*mesh_paths, pose_path)):
+                rel_of = {p.suffix: p.relative_to(out).as_posix() for p in mesh_paths}
+                entry["mesh_path"] = rel_of.get(".npy", rel_of.get(".ply"))  # the array, when written
+                if ".ply" in rel_of:
+                    entry["mesh_ply_path"] = rel_of[".ply"]
                 entry["head_pose_path"] = pose_path.relative_to(out).as_posix()
             marks_file = out / "landmarks" / cam["name"] / f"{rel}.json"
             if "landmarks" in cs.outputs and marks_file.is_file():  # a shard's own, or all once all are done
                 marks = read_json(marks_file)
                 entry["landmarks_path"] = f"landmarks/{cam['name']}/{rel}.json"
-                entry.update({k: marks[k] for k in landmarks.FIELDS})
+                entry.update({k: marks[k] for k in landmarks.FIELDS + ibug68.FIELDS if k in marks})
             by_split["test" if cam["name"] in cs.test_cameras else "train"].append(entry)
     extra = {"test_cameras": list(cs.test_cameras), "depth_unit_scale_factor": 1.0}
     calibration.write_transforms(by_split["train"] + by_split["test"], out / "transforms.json", extra)

@@ -9,10 +9,15 @@ Layout of a capture folder (take frame f as five digits, camera by name):
     normals/<camera>/<f>.exr     world-space unit normals, half float; 0 where empty
     uv/<camera>/<f>.exr          the head's active UV layout (u, v, alpha), float32
     parts/<camera>/<f>.png       when the take has parts: 0 background, 1 + part index (parts.json)
+    parsing/<camera>/<f>.png     face_parsing: CelebAMask-HQ's 19 ids from the take's parts, 8 bit
+                                 (core/face_parsing.py; the mapping in parsing.json)
     meshes/<f>.npy               the head as rendered (edited unless original), (N, 3) float32 world m
+    meshes/<f>.ply               the same frame as a binary PLY (mesh_files "ply"): the take's polygons,
+                                 per-corner UVs (core/mesh_export.py), float32 world metres
     head_pose/<f>.npy            the head pose, (4, 4) float64 world from head (rest frame: identity)
     landmarks/<camera>/<f>.json  when the take has control points: each projected, with its depth
-                                 and visibility (core/landmarks.py); also in transforms.json frames
+                                 and visibility (core/landmarks.py); also in transforms.json frames;
+                                 with the iBUG-68 layout when the take names it (core/ibug68.py)
     rig.json, cameras.yaml       the cameras (core/rig.py, OpenCV FileStorage: core/calibration.py)
     transforms.json              NeRF-family, all frames; transforms_train.json, transforms_test.json
                                  by camera; transforms_frames_<split>.json by frame (frame_split)
@@ -35,6 +40,7 @@ import numpy as np
 from . import atomic
 
 OUTPUTS = ("images", "masks", "depth", "normals", "uv")
+MESH_FILES = ("npy", "ply")
 FORMAT = "headtake.capture"
 
 
@@ -52,6 +58,8 @@ class CaptureSettings:
     deterministic: bool = False  # True: one render thread per process, for bit-exact passes
     test_cameras: tuple = ()  # camera names held out; default: NeP's (index 4)
     frame_split: str = ""  # "", "every:K", "last:N" or "segments:train=a,b;val=c;test=d" (frame_splits)
+    mesh_files: tuple = ("npy",)  # per-frame meshes written: "npy", "ply" or both (MESH_FILES)
+    face_parsing: bool = False  # also parsing/<camera>/<f>.png in CelebAMask-HQ ids (core/face_parsing.py)
     extra: dict = field(default_factory=dict)
 
 
@@ -140,6 +148,7 @@ def output_paths(root: Path, frame: int, camera: str, settings: CaptureSettings)
         "normals": "exr",
         "uv": "exr",
         "parts": "png",
+        "parsing": "png",
         "landmarks": "json",
     }
     paths = {o: root / o / camera / f"{frame:05d}.{ext[o]}" for o in settings.outputs}
@@ -148,9 +157,20 @@ def output_paths(root: Path, frame: int, camera: str, settings: CaptureSettings)
     return paths
 
 
-def frame_geometry_paths(root: Path, frame: int) -> list[Path]:
-    """The head's mesh and pose files of one take frame (written once per frame, for every camera)."""
-    return [root / "meshes" / f"{frame:05d}.npy", root / "head_pose" / f"{frame:05d}.npy"]
+def mesh_file_list(spec) -> tuple[str, ...]:
+    """'npy', 'ply', 'npy,ply' (or a sequence of them) -> the per-frame mesh files, in MESH_FILES order."""
+    names = [n.strip().lower() for n in (spec.split(",") if isinstance(spec, str) else spec) if n.strip()]
+    bad = [n for n in names if n not in MESH_FILES]
+    if bad or not names:
+        raise ValueError(f"mesh files {spec!r}: choose npy, ply or npy,ply")
+    return tuple(n for n in MESH_FILES if n in names)
+
+
+def frame_geometry_paths(root: Path, frame: int, mesh_files=("npy",)) -> list[Path]:
+    """The head's mesh files (one per `mesh_files` entry, MESH_FILES order) and, last, its pose file
+    of one take frame (written once per frame, for every camera)."""
+    meshes = [root / "meshes" / f"{frame:05d}.{kind}" for kind in mesh_file_list(mesh_files)]
+    return [*meshes, root / "head_pose" / f"{frame:05d}.npy"]
 
 
 def job_done(paths: dict[str, Path]) -> bool:
@@ -204,13 +224,28 @@ def write_outputs(passes: dict[str, np.ndarray], paths: dict[str, Path], setting
 
         mark = passes["landmarks"]
         found = landmarks_in_view(mark["points"], mark["camera"], depth.astype(np.float32))
-        write_landmarks(paths["landmarks"], mark["names"], mark["camera"]["name"], mark["frame"], found)
+        extra = None
+        if mark.get("ibug68") is not None:  # (68, 3), NaN where the take names no point
+            from . import ibug68
+
+            extra = ibug68.as_json(
+                landmarks_in_view(mark["ibug68"], mark["camera"], depth.astype(np.float32))
+            )
+        write_landmarks(
+            paths["landmarks"], mark["names"], mark["camera"]["name"], mark["frame"], found, extra
+        )
     if "normals" in paths:
         n = np.where(empty[..., None], 0.0, passes["normal"])
         write_texture(paths["normals"], n.astype(np.float32), 16)
     if "uv" in paths:
         a, u, v = passes["uv"][..., 0], passes["uv"][..., 1], passes["uv"][..., 2]
         write_texture(paths["uv"], np.stack([u, v, a], -1).astype(np.float32), 32)
+    if "parsing" in paths:  # rasterized from the frame's mesh, not from the render's blended passes
+        from .face_parsing import label_view
+
+        view = passes["parsing"]
+        ids = label_view(view["positions"], view["triangles"], view["ids"], view["camera"])
+        write_texture(paths["parsing"], ids[..., None], 8)
     if "parts" in paths:  # 0 background, 1 + the part index elsewhere
         index = np.where(alpha > 0.5, np.rint(passes["parts"]) + 1, 0).clip(0, 255).astype(np.uint8)
         write_texture(paths["parts"], index[..., None], 8)

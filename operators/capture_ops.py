@@ -18,6 +18,12 @@ LIGHTING = (
     ("ALBEDO", "Albedo", "The texture itself as emission: images equal the albedo"),
 )
 
+MESH_FILES = (
+    ("NPY", "NumPy", "meshes/<frame>.npy: (N, 3) float32 world metres"),
+    ("PLY", "PLY", "meshes/<frame>.ply: binary, the take's polygons and UVs"),
+    ("BOTH", "Both", "NumPy and PLY"),
+)
+
 
 class _RigOptions:
     rig_kind: EnumProperty(name="Rig", items=RIG_KINDS, default="NEP")
@@ -108,6 +114,23 @@ class HEADTAKE_OT_capture(_RigOptions, _TakeOperator, Work, bpy.types.Operator):
     nep_factor: IntProperty(
         name="NeP Factor", default=1, min=1, max=16, description="NeP's images_{F}x: downsampling factor F"
     )
+    frame_split: StringProperty(
+        name="Frame Split",
+        default="",
+        description="Also split by frame: every:K, last:N or segments:train=a,b;val=c;test=d "
+        "(take.json segments); empty: by camera only",
+    )
+    face_parsing: BoolProperty(
+        name="Face Parsing",
+        default=False,
+        description="Also write parsing/ masks with CelebAMask-HQ's 19 class ids, from the take's parts",
+    )
+    mesh_files: EnumProperty(
+        name="Per-Frame Meshes",
+        items=MESH_FILES,
+        default="NPY",
+        description="The head of every captured frame as a NumPy array, a PLY with polygons and UVs, or both",
+    )
 
     stepped = True
     cancelled_report = "Capture cancelled: run it again to resume"
@@ -131,6 +154,9 @@ class HEADTAKE_OT_capture(_RigOptions, _TakeOperator, Work, bpy.types.Operator):
             colour_bits=int(self.colour_bits),
             colour_exr=self.colour_exr,
             use_edits=self.use_edits,
+            frame_split=self.frame_split.strip(),
+            mesh_files=capture.mesh_file_list(self.mesh_files.replace("BOTH", "npy,ply")),
+            face_parsing=self.face_parsing,
         )
         return s, rig, head, cs, capture.parse_shard(self.shard)
 

@@ -305,6 +305,26 @@ def test_capture_operator_with_a_custom_rig(blender, small_take, tmp_path):
         bpy.ops.headtake.capture(directory=str(out), frames="2,7")
 
 
+def test_capture_operator_splits_by_frame_and_writes_ply_meshes(blender, small_take, tmp_path):
+    bpy = blender
+    folder, _take = small_take
+    import_take(bpy, folder)
+    out = tmp_path / "op"
+    options = dict(rig_kind="SPHERE", count=2, width=16, height=12, samples=1, frames="0:6")
+    done = bpy.ops.headtake.capture(**options, directory=str(out), frame_split="every:3", mesh_files="BOTH")
+    assert done == {"FINISHED"}
+    for split, frames in (("train", [0, 1, 3, 4]), ("test", [2, 5])):
+        doc = json.loads((out / f"transforms_frames_{split}.json").read_text())
+        assert sorted({f["take_frame"] for f in doc["frames"]}) == frames
+        assert len(doc["frames"]) == 2 * len(frames)
+    assert sorted(p.name for p in (out / "meshes").iterdir())[:2] == ["00000.npy", "00000.ply"]
+    with pytest.raises(RuntimeError, match="no segment 'calm' in take.json"):
+        bpy.ops.headtake.capture(
+            **options, directory=str(tmp_path / "refused"), frame_split="segments:test=calm"
+        )
+    assert not (tmp_path / "refused").exists()
+
+
 def scene_state(bpy):
     """What a capture may touch: datablocks by kind, the render settings it changes, the view layer."""
     scene = bpy.context.scene
@@ -650,3 +670,212 @@ def test_frame_and_segment_splits_are_written_with_the_frames_they_name(blender,
         doc = json.loads((tmp_path / "cal" / f"transforms_frames_{split}.json").read_text())
         assert sorted({f["take_frame"] for f in doc["frames"]}) == frames
         assert len(doc["frames"]) == len(frames) * len(rig["cameras"])
+
+
+def ply_polygons_and_uvs(path):
+    """A binary PLY's polygons (as vertex lists) and per-corner UVs, read record by record from its
+    header's layout (not by the writer's code)."""
+    data = path.read_bytes()
+    head, body = data.split(b"end_header\n", 1)
+    lines = head.decode().splitlines()
+    n = next(int(line.split()[2]) for line in lines if line.startswith("element vertex"))
+    faces = next(int(line.split()[2]) for line in lines if line.startswith("element face"))
+    at, rings, uvs = 12 * n, [], []
+    for _ in range(faces):
+        k = body[at]
+        rings.append(list(np.frombuffer(body, "<i4", k, at + 1)))
+        at += 1 + 4 * k
+        assert body[at] == 2 * k
+        uvs.append(np.frombuffer(body, "<f4", 2 * k, at + 1).reshape(k, 2))
+        at += 1 + 8 * k
+    assert at == len(body)
+    return rings, np.concatenate(uvs)
+
+
+def test_an_edited_captures_meshes_are_the_warped_frames_as_npy_and_ply(blender, ext, small_take, tmp_path):
+    import trimesh
+    from test_blender_warp import core_reference, cp_object
+
+    bpy = blender
+    folder, take = small_take
+    assert import_take(bpy, folder) == {"FINISHED"}
+    s = take_settings(bpy)
+    bpy.context.scene.frame_set(s.first_frame + 1)
+    cp_object(s, "nose_tip").location = (0.0, -0.008, 0.002)
+    assert bpy.ops.headtake.propagate_edit(name="push") == {"FINISHED"}
+    reference = core_reference(ext, take, s, s.warp_mode, s.background_weight)  # core/edits.py's warp
+    assert np.abs(reference - take.vertices).max() > 1e-3, "the edit moves the head"
+    capture_scene = importlib.import_module(f"{ext.__name__}.addon.capture_scene")
+    core_capture = importlib.import_module(f"{ext.__name__}.core.capture")
+    cs = core_capture.CaptureSettings(
+        frames=[0, 2, 4], samples=1, outputs=("masks",), mesh_files=("npy", "ply")
+    )
+    rig = tiny_rig()
+    rig["cameras"] = rig["cameras"][1:2]
+    out = tmp_path / "cap"
+    assert capture_scene.run_capture(bpy.context, s, rig, out, cs)["complete"]
+    rings = take.faces.tolist()  # a triangle take: its polygons are its triangles
+    corner_uvs = np.array([tuple(d.uv) for d in s.head.data.uv_layers.active.data], np.float32)
+    doc = json.loads((out / "transforms.json").read_text())
+    for frame in cs.frames:
+        mesh = np.load(out / "meshes" / f"{frame:05d}.npy", allow_pickle=False)
+        assert np.abs(mesh - reference[frame]).max() < 1e-6, f"frame {frame}"
+        ply = out / "meshes" / f"{frame:05d}.ply"
+        read = trimesh.load(ply, process=False, fix_texture=False)  # another reader
+        assert np.abs(np.asarray(read.vertices) - reference[frame]).max() < 1e-6, f"frame {frame}"
+        got_rings, got_uvs = ply_polygons_and_uvs(ply)
+        assert [list(map(int, r)) for r in got_rings] == rings, f"frame {frame}"
+        assert np.array_equal(got_uvs, corner_uvs), f"frame {frame}"
+        (entry,) = [f for f in doc["frames"] if f["take_frame"] == frame]
+        assert (entry["mesh_path"], entry["mesh_ply_path"]) == (
+            f"meshes/{frame:05d}.npy",
+            f"meshes/{frame:05d}.ply",
+        )
+    unedited = tmp_path / "original"
+    cs = core_capture.CaptureSettings(
+        frames=[4], samples=1, outputs=("masks",), mesh_files=("ply",), use_edits=False
+    )
+    assert capture_scene.run_capture(bpy.context, s, rig, unedited, cs)["complete"]
+    assert sorted(p.name for p in (unedited / "meshes").iterdir()) == ["00004.ply"]
+    read = trimesh.load(unedited / "meshes" / "00004.ply", process=False, fix_texture=False)
+    assert np.abs(np.asarray(read.vertices) - take.vertices[4]).max() < 1e-6
+    (entry,) = json.loads((unedited / "transforms.json").read_text())["frames"]
+    assert entry["mesh_path"] == entry["mesh_ply_path"] == "meshes/00004.ply"
+
+
+def test_ibug68_landmarks_are_the_named_control_points_in_the_68_point_order(captured):
+    bpy, s, take, rig, out, _ = captured
+    from headtake.core.ibug68 import FROM_CONTROL_POINTS
+
+    front = rig["cameras"][1]["name"]
+    for frame in (0, 3):
+        for cam in rig["cameras"]:
+            doc = json.loads((out / "landmarks" / cam["name"] / f"{frame:05d}.json").read_text())
+            for i in range(68):
+                if i in FROM_CONTROL_POINTS:
+                    k = doc["names"].index(FROM_CONTROL_POINTS[i])
+                    for key in ("2d", "depth", "visible", "3d"):
+                        assert doc[f"ibug68_{key}"][i] == doc[f"landmarks_{key}"][k], (i, key)
+                else:
+                    assert all(doc[f"ibug68_{key}"][i] is None for key in ("2d", "depth", "visible", "3d"))
+        # the convention, seen from the front camera: the subject's right on the image's left
+        doc = json.loads((out / "landmarks" / front / f"{frame:05d}.json").read_text())
+        x = {i: p[0] for i, p in enumerate(doc["ibug68_2d"]) if p is not None}
+        y = {i: p[1] for i, p in enumerate(doc["ibug68_2d"]) if p is not None}
+        # (not along each brow: the sample head's brow points bunch near the glabella)
+        assert x[36] < x[39] < x[42] < x[45] and max(x[i] for i in range(17, 22)) < min(
+            x[i] for i in range(22, 27)
+        ), x
+        assert x[31] < x[33] < x[35] and x[48] < x[51] < x[54] and x[58] < x[57] < x[56]
+        assert (
+            y[27] < y[28] < y[29] < y[30]
+            and y[51] < y[57]
+            and max(y[i] for i in range(17, 27)) < min(y[i] for i in range(36, 48))
+        ), y
+        assert y[37] < y[41] and y[44] < y[46]  # upper lids above lower lids
+        frames = json.loads((out / "transforms.json").read_text())["frames"]
+        entry = next(f for f in frames if f["take_frame"] == frame and f["camera"] == front)
+        assert entry["ibug68_2d"] == doc["ibug68_2d"] and entry["ibug68_visible"] == doc["ibug68_visible"]
+
+
+def test_a_take_naming_ibug68_vertices_gets_them_projected(blender, ext, small_take, tmp_path):
+    bpy = blender
+    folder, take = small_take
+    chin = next(cp.vertex for cp in take.control_points if cp.name == "outer_face_13")
+    meta = json.loads((folder / "take.json").read_text())
+    capture_scene = importlib.import_module(f"{ext.__name__}.addon.capture_scene")
+    core_capture = importlib.import_module(f"{ext.__name__}.core.capture")
+    rig = tiny_rig()
+    rig["cameras"] = rig["cameras"][1:2]
+    meta["ibug68"] = [None] * 68
+    meta["ibug68"][3] = "nope"
+    (folder / "take.json").write_text(json.dumps(meta))
+    import_take(bpy, folder)
+    s = take_settings(bpy)
+    cs = core_capture.CaptureSettings(frames=[2], samples=1, outputs=("masks", "depth"))
+    with pytest.raises(ValueError, match=r"ibug68\[3\] names 'nope', which is not one of the take's control"):
+        capture_scene.run_capture(bpy.context, s, rig, tmp_path / "refused", cs)
+    assert not (tmp_path / "refused").exists()
+    meta["ibug68"][3], meta["ibug68"][8], meta["ibug68"][30] = None, chin, "nose_tip"
+    (folder / "take.json").write_text(json.dumps(meta))
+    out = tmp_path / "cap"
+    assert capture_scene.run_capture(bpy.context, s, rig, out, cs)["complete"]
+    doc = json.loads((out / "landmarks" / rig["cameras"][0]["name"] / "00002.json").read_text())
+    mesh = np.load(out / "meshes" / "00002.npy", allow_pickle=False)
+    assert doc["ibug68_3d"][8] == mesh[chin].astype(np.float64).tolist()
+    cam = rig["cameras"][0]
+    X = np.linalg.inv(np.asarray(cam["camera_to_world"])) @ np.append(mesh[chin].astype(np.float64), 1.0)
+    K = np.asarray(cam["K"])
+    by_hand = [K[0, 0] * X[0] / X[2] + K[0, 2] + 0.5, K[1, 1] * X[1] / X[2] + K[1, 2] + 0.5]
+    assert np.abs(np.array(doc["ibug68_2d"][8]) - by_hand).max() < 1e-9
+    assert abs(doc["ibug68_depth"][8] - X[2]) < 1e-12
+    assert doc["ibug68_2d"][30] == doc["landmarks_2d"][doc["names"].index("nose_tip")]
+    assert sum(p is not None for p in doc["ibug68_2d"]) == 2
+
+
+def test_face_parsing_masks_put_each_part_on_its_celebamask_id(blender, ext, small_take, tmp_path):
+    from headtake.core.cameras import arc_rig, project
+    from headtake.core.texture_io import read_texture
+
+    bpy = blender
+    folder, take = small_take
+    import_take(bpy, folder)
+    s = take_settings(bpy)
+    capture_scene = importlib.import_module(f"{ext.__name__}.addon.capture_scene")
+    core_capture = importlib.import_module(f"{ext.__name__}.core.capture")
+    rig = arc_rig(count=3, arc_degrees=90, distance=0.55, width=160, height=120, fov_degrees=30)
+    rig["cameras"] = rig["cameras"][1:2]  # the front camera
+    cs = core_capture.CaptureSettings(frames=[0, 3], samples=1, outputs=("masks",), face_parsing=True)
+    out = tmp_path / "cap"
+    assert capture_scene.run_capture(bpy.context, s, rig, out, cs)["complete"]
+    cam = rig["cameras"][0]
+    doc = json.loads((out / "parsing.json").read_text())
+    assert doc["parts"] == {"rest": 1, "nose": 2, "eyes": [4, 5], "mouth": 10}
+    assert doc["labels"]["4"] == "l_eye" and doc["labels"]["17"] == "neck"
+    names = [cp.name for cp in take.control_points]
+    for frame in cs.frames:
+        ids = read_texture(out / "parsing" / cam["name"] / f"{frame:05d}.png")
+        ids = np.rint(ids[..., 0] * 255).astype(int)
+        points = take.control_point_positions()[frame].astype(np.float64)
+        at = dict(zip(names, points))
+        probes = {
+            "nose_tip": (at["nose_tip"], 2),
+            "left eye": ((at["left_eye_outer_corner"] + at["left_eye_inner_corner"]) / 2, 4),
+            "right eye": ((at["right_eye_outer_corner"] + at["right_eye_inner_corner"]) / 2, 5),
+            "mouth": ((at["mouth_left_corner"] + at["mouth_right_corner"]) / 2, 10),
+            "forehead": (at["inner_face_00"], 1),
+        }
+        for what, (point, want) in probes.items():
+            px, _z = project(point[None], np.asarray(cam["K"]), np.asarray(cam["camera_to_world"]))
+            x, y = np.rint(px[0]).astype(int)
+            assert ids[y, x] == want, (frame, what, ids[y - 1 : y + 2, x - 1 : x + 2])
+        assert ids[0, 0] == 0 and set(np.unique(ids)) <= {0, 1, 2, 4, 5, 10}
+        # against Cycles' own part pass of the same view, away from the parts' borders
+        parts = np.rint(read_texture(out / "parts" / cam["name"] / f"{frame:05d}.png")[..., 0] * 255).astype(
+            int
+        )
+        for part, want in ((1, 1), (2, 2), (4, 10)):  # 1 + part index: rest, nose, mouth
+            inside = parts == part
+            assert inside.sum() > 20 and (ids[inside] == want).mean() > 0.9, (frame, part)
+        eyes = parts == 3
+        assert set(np.unique(ids[eyes])) >= {4, 5} and np.isin(ids[eyes], (4, 5)).mean() > 0.9
+        left = eyes & (ids == 4)
+        assert (
+            np.argwhere(left)[:, 1].mean() > np.argwhere(eyes & (ids == 5))[:, 1].mean()
+        )  # l_eye on the right
+
+
+def test_face_parsing_of_a_take_without_parts_is_refused_before_anything_renders(
+    blender, ext, quad_take_folder, tmp_path
+):
+    bpy = blender
+    folder, _take = quad_take_folder
+    import_take(bpy, folder)
+    s = take_settings(bpy)
+    capture_scene = importlib.import_module(f"{ext.__name__}.addon.capture_scene")
+    core_capture = importlib.import_module(f"{ext.__name__}.core.capture")
+    cs = core_capture.CaptureSettings(frames=[0], samples=1, face_parsing=True)
+    frame = bpy.context.scene.frame_current
+    with pytest.raises(ValueError, match="has no parts: face-parsing masks are made from the take's parts"):
+        capture_scene.run_capture(bpy.context, s, tiny_rig(), tmp_path / "refused", cs)
+    assert not (tmp_path / "refused").exists() and bpy.context.scene.frame_current == frame

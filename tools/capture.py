@@ -5,8 +5,8 @@
         [--lighting STUDIO|ENVIRONMENT|RANDOM|ALBEDO] [--seed 0] [--colour-bits 8|16] [--colour-exr]
         [--original] [--shard i/N] [--deterministic] [--rig-frame N]
         [--dask [ADDRESS]] [--workers N] [--retries N] [--missing]
-        [--frame-split every:K|last:N|segments:train=a,b;val=c;test=d]
-        [--nep-dataset DIR [--nep-factor F]]
+        [--frame-split every:K|last:N|segments:train=a,b;val=c;test=d] [--mesh-files npy|ply|npy,ply]
+        [--face-parsing] [--nep-dataset DIR [--nep-factor F]]
 
 TAKE_DIR is a take folder (take.json); with --blend, a .blend holding an imported (and maybe edited)
 take is opened instead. The rig is a rig.json, an OpenCV calibration (cameras.yaml) or a
@@ -69,6 +69,12 @@ def main(argv=None) -> int:
     parser.add_argument(
         "--nep-factor", type=int, default=1, help="NeP dataset: images_{F}x factor (default 1)"
     )
+    parser.add_argument(
+        "--mesh-files", default="npy", help="per-frame meshes: npy, ply (binary, polygons and UVs) or npy,ply"
+    )
+    parser.add_argument(
+        "--face-parsing", action="store_true", help="also parsing/ masks in CelebAMask-HQ ids, from the parts"
+    )
     args = parser.parse_args(argv)
     if args.nep_dataset is not None and (args.shard != "0/1" or args.jobs or args.no_finish):
         parser.error("--nep-dataset needs the whole capture: run the shards, then tools/nep_dataset.py")
@@ -124,6 +130,8 @@ def main(argv=None) -> int:
             use_edits=not args.original,
             deterministic=args.deterministic,
             frame_split=args.frame_split,
+            mesh_files=capture.mesh_file_list(args.mesh_files),
+            face_parsing=args.face_parsing,
         )
         shard = capture.parse_shard(args.shard)
         started = time.perf_counter()
@@ -203,11 +211,12 @@ def worker_argv(args) -> list[str]:
     argv = [str(args.take), str(args.out), "--preset", args.preset, "--frames", args.frames]
     argv += ["--samples", str(args.samples), "--lighting", args.lighting, "--seed", str(args.seed)]
     argv += ["--colour-bits", str(args.colour_bits), "--shard", args.shard]
-    for flag in ("denoise", "colour_exr", "original", "deterministic"):
+    for flag in ("denoise", "colour_exr", "original", "deterministic", "face_parsing"):
         if getattr(args, flag):
             argv.append("--" + flag.replace("_", "-"))
     if args.frame_split:
         argv += ["--frame-split", args.frame_split]
+    argv += ["--mesh-files", args.mesh_files]
     for name in ("rig", "blend", "rig_frame"):
         if getattr(args, name) is not None:
             argv += ["--" + name.replace("_", "-"), str(getattr(args, name))]
