@@ -24,3 +24,6 @@ refresh() {  # refresh VENV REQUIREMENTS_FILE IMPORTS
 
 refresh .venv requirements.txt "bpy, numpy, trimesh, xatlas, cv2, OpenImageIO, pytest, hypothesis"
 refresh .venv-bpy tools/requirements-bpy-only.txt "bpy"
+
+# The realistic sample take's CC0 MakeHuman assets (tools/fetch_assets.py): offline, a warning only.
+.venv/bin/python tools/fetch_assets.py --optional
