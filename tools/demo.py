@@ -6,7 +6,10 @@ same three frames), and capture the edited take from NeP's 12-camera rig on thos
 out/demo/capture/ (colour, mattes, depth, normals, UV, calibrations), with an overview picture
 out/demo/capture_preview.png, and render the edited take with the radiance core from NeP's held-out
 camera beside Cycles into out/demo/radiance.png. out/demo/nep_bundle/ is a NeP edit bundle of the
-sample take (sample_scenes/nep_bundle.py).
+sample take (sample_scenes/nep_bundle.py). Last, the realistic take (MakeHuman's CC0 head performing
+ARKit-named face units, sample_scenes/realistic_take.py; its assets fetched by tools/fetch_assets.py
+if setup could not) is written to out/demo/realistic_take/ and shown in out/demo/realistic_contact_sheet.png,
+out/demo/realistic_uv_checker.png and out/demo/realistic_capture_preview.png (--no-realistic skips it).
 
     .venv/bin/python tools/demo.py [--vertices 10000] [--frames 90] [--out out/demo]
 """
@@ -183,6 +186,9 @@ def main() -> None:
     parser.add_argument("--vertices", type=int, default=10000)
     parser.add_argument("--frames", type=int, default=90)
     parser.add_argument("--out", type=Path, default=ROOT / "out" / "demo")
+    parser.add_argument(
+        "--no-realistic", dest="realistic", action="store_false", help="skip the realistic take"
+    )
     args = parser.parse_args()
     out = args.out.resolve()
     out.mkdir(parents=True, exist_ok=True)
@@ -302,7 +308,65 @@ def main() -> None:
     radiance_png = out / "radiance.png"
     radiance_side_by_side(bpy, settings, frames[1], radiance_png)
     log(f"radiance: {radiance_png} ({time.perf_counter() - t0:.1f} s)")
+    if args.realistic:
+        realistic_demo(bpy, out)
     log(f"done in {time.perf_counter() - started:.1f} s")
+
+
+def realistic_demo(bpy, out: Path) -> None:
+    """The realistic take: written, imported into an empty scene, rendered on five frames (rest, a
+    word, the turn, the nod, the smile), its own UVs under a checker, and captured from NeP's rig."""
+    import importlib
+
+    import cv2
+
+    from headtake.core import cameras as rigs
+    from headtake.core.take import write_take
+    from headtake.sample_scenes.realistic_take import build_realistic_take
+
+    t0 = time.perf_counter()
+    take, texture, _truth = build_realistic_take()
+    take_dir = out / "realistic_take"
+    if take_dir.exists():
+        shutil.rmtree(take_dir)
+    write_take(take, take_dir, texture_bytes=cv2.imencode(".png", texture[..., ::-1])[1].tobytes())
+    log(
+        f"realistic take: {take.frame_count} frames x {take.vertex_count} vertices, "
+        f"{len(take.polygons.sizes)} quads, {len(take.control_points)} control points, "
+        f"{len(take.extra['face_units']['names'])} face units -> {take_dir} ({time.perf_counter() - t0:.1f} s)"
+    )
+    bpy.ops.wm.read_factory_settings(use_empty=True)  # a scene of its own
+    bpy.ops.preferences.addon_enable(module="bl_ext.user_default.headtake")
+    bpy.ops.headtake.import_take(filepath=str(take_dir / "take.json"))
+    add_stage(bpy, "Realistic Stage")
+    settings = next(c for c in bpy.data.collections if c.headtake.is_take).headtake
+    first = bpy.context.scene.frame_start
+    picks = [(0, "rest"), (40, "talking"), (130, "turned"), (220, "nod"), (285, "smile")]
+    frames = [first + f for f, _ in picks]
+    labels = [f"frame {f} {what}" for f, what in picks]
+    sheet = out / "realistic_contact_sheet.png"
+    render_contact_sheet(bpy, frames, labels, sheet, size=(300, 380))
+    bpy.context.view_layer.objects.active = settings.head
+    bpy.ops.headtake.uv_checker(show=True)
+    checker = out / "realistic_uv_checker.png"
+    render_contact_sheet(
+        bpy, frames[:3], labels[:3], checker, size=(300, 380), rows=[("MakeHuman UVs", None)]
+    )
+    bpy.ops.headtake.uv_checker(show=False)
+    log(f"realistic pictures: {sheet.name}, {checker.name} ({time.perf_counter() - t0:.1f} s)")
+    t0 = time.perf_counter()
+    capture_scene = importlib.import_module("bl_ext.user_default.headtake.addon.capture_scene")
+    core_capture = importlib.import_module("bl_ext.user_default.headtake.core.capture")
+    cap_dir = out / "realistic_capture"
+    if cap_dir.exists():
+        shutil.rmtree(cap_dir)
+    cs = core_capture.CaptureSettings(frames=[130], samples=8, seed=0, lighting="STUDIO")
+    summary = capture_scene.run_capture(bpy.context, settings, rigs.PRESETS["NEP"](), cap_dir, cs)
+    preview = out / "realistic_capture_preview.png"
+    capture_preview(cap_dir, 130, preview)
+    log(
+        f"realistic capture: {summary['rendered']} views -> {cap_dir} ({time.perf_counter() - t0:.1f} s; {preview.name})"
+    )
 
 
 if __name__ == "__main__":
