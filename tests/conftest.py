@@ -29,7 +29,14 @@ EXTENSION_MODULE = "bl_ext.user_default.headtake"
 BLENDER_FIXTURES = {"extension_zips", "extension_zip", "installed_extension"}
 BLENDER_MODULES = {"test_extension"}
 # Slow: Cycles captures and renders, the second Blender, full fits (each a few seconds or more).
-SLOW_MODULES = {"test_blender_capture", "test_blender_fit", "test_blender_radiance", "test_fit"}
+SLOW_MODULES = {
+    "test_blender_capture",
+    "test_blender_fit",
+    "test_blender_radiance",
+    "test_fit",
+    "test_realistic_take",  # builds the 300-frame realistic take (about 20 s an identity)
+    "test_blender_realistic",
+}
 SLOW_TESTS = {
     "test_a_two_worker_dask_capture_is_byte_identical_to_a_serial_one",
     "test_a_worker_killed_mid_job_costs_nothing",
