@@ -156,7 +156,13 @@ def extract(wheel: Path, folder: Path) -> Path:
             files[rel] = _sha256(content)
         atomic.write_json(
             tmp / "manifest.json",
-            {"package": PACKAGE, "version": VERSION, "wheel": WHEEL, "wheel_sha256": WHEEL_SHA256, "files": files},
+            {
+                "package": PACKAGE,
+                "version": VERSION,
+                "wheel": WHEEL,
+                "wheel_sha256": WHEEL_SHA256,
+                "files": files,
+            },
         )
     return Path(folder)
 

@@ -9,7 +9,8 @@ camera beside Cycles into out/demo/radiance.png. out/demo/nep_bundle/ is a NeP e
 sample take (sample_scenes/nep_bundle.py). Last, the realistic take (MakeHuman's CC0 head performing
 ARKit-named face units, sample_scenes/realistic_take.py; its assets fetched by tools/fetch_assets.py
 if setup could not) is written to out/demo/realistic_take/ and shown in out/demo/realistic_contact_sheet.png,
-out/demo/realistic_uv_checker.png and out/demo/realistic_capture_preview.png (--no-realistic skips it).
+out/demo/realistic_uv_checker.png, out/demo/realistic_capture_preview.png (from out/demo/realistic_capture/)
+and out/demo/realistic_radiance.png (--no-realistic skips it).
 
     .venv/bin/python tools/demo.py [--vertices 10000] [--frames 90] [--out out/demo]
 """
@@ -367,6 +368,10 @@ def realistic_demo(bpy, out: Path) -> None:
     log(
         f"realistic capture: {summary['rendered']} views -> {cap_dir} ({time.perf_counter() - t0:.1f} s; {preview.name})"
     )
+    t0 = time.perf_counter()
+    radiance_png = out / "realistic_radiance.png"
+    radiance_side_by_side(bpy, settings, 40, radiance_png)  # talking: the mouth open
+    log(f"realistic radiance: {radiance_png} ({time.perf_counter() - t0:.1f} s)")
 
 
 if __name__ == "__main__":
