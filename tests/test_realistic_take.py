@@ -6,6 +6,7 @@ performance, and the fetched cache (its hash and its contents)."""
 from __future__ import annotations
 
 import json
+import os
 import zipfile
 
 import numpy as np
@@ -228,3 +229,19 @@ def test_a_wheel_with_another_hash_is_refused_and_nothing_is_written(tmp_path):
     with pytest.raises(ValueError, match="SHA-256 .* is not the pinned"):
         M.extract(wheel, tmp_path / "cache")
     assert not (tmp_path / "cache").exists() and list(tmp_path.iterdir()) == [wheel]
+
+
+def test_offline_the_fetch_says_so_writes_nothing_and_setup_carries_on(tmp_path, monkeypatch, capsys):
+    import fetch_assets
+
+    monkeypatch.setenv("PIP_CONFIG_FILE", os.devnull)  # the machine's own indexes out of the way
+    monkeypatch.setenv("PIP_INDEX_URL", "http://127.0.0.1:9/simple/")  # nothing listens there
+    monkeypatch.setenv("PIP_FIND_LINKS", "")
+    monkeypatch.setenv("PIP_EXTRA_INDEX_URL", "")
+    with pytest.raises(M.AssetsMissing, match="offline.*tools/fetch_assets.py"):
+        M.fetch(tmp_path / "cache")
+    assert not (tmp_path / "cache").exists()
+    assert fetch_assets.main(["--cache", str(tmp_path / "cache"), "--optional"]) == 0
+    assert "warning" in capsys.readouterr().err
+    assert fetch_assets.main(["--cache", str(tmp_path / "cache")]) == 1
+    assert not (tmp_path / "cache").exists()
