@@ -35,6 +35,8 @@ SLOW_MODULES = {
     "test_blender_nep_dataset",
     "test_blender_radiance",
     "test_fit",
+    "test_realistic_take",  # builds the 300-frame realistic take (about 20 s an identity)
+    "test_blender_realistic",
 }
 SLOW_TESTS = {
     "test_a_two_worker_dask_capture_is_byte_identical_to_a_serial_one",
