@@ -5,6 +5,10 @@ optional radius scales (K,), a frame range and ease in / ease out. Propagation r
 that frame's head pose: the control points of frame t move from s_t to s_t + sum_e w_e(t) R_t delta_e,
 and the mesh of frame t is the warp (core/warp.py) of the tracked mesh between the two.
 
+A per-vertex edit (per_vertex=True: a sculpt, a part edit, a part swap) holds a delta (N, 3) per
+head vertex instead, in the same head space, spread the same way and added after the warp:
+vertex i of frame t moves by sum_e w_e(t) R_t delta_e,i on top of the warped mesh.
+
 Weight w(t): 0 outside [start, end]; inside, it ramps 0 -> 1 over the first `ease_in` frames and
 1 -> 0 over the last `ease_out` frames with a half-cosine (w = 1/2 - cos(pi u) / 2), else 1.
 """
@@ -31,6 +35,7 @@ class Edit:
     muted: bool = False
     weights: np.ndarray | None = None  # (T,) per-frame weights, overriding range and easing
     extra: dict = field(default_factory=dict)
+    per_vertex: bool = False  # deltas (N, 3), one per head vertex, instead of one per control point
 
 
 def validate_edit(edit: Edit, control_count: int) -> None:
@@ -149,20 +154,27 @@ def apply_edits_steps(
     """apply_edits as steps (core/steps.py): one frame a step; returns the edited vertices."""
     frame_count = len(vertices)
     for e in edits:
-        validate_edit(e, controls.shape[1])
-    live = [e for e in edits if not e.muted]
+        if not e.per_vertex:
+            validate_edit(e, controls.shape[1])
+    live = [e for e in edits if not e.muted and not e.per_vertex]
+    sculpts = [e for e in edits if e.per_vertex]
     disp = propagated_displacements(rotations, live, frame_count)
     rad = propagated_radii(radii, live, frame_count)
     frames = range(frame_count) if frames is None else frames
+    if sculpts:  # checked before the first frame, so bad input costs nothing
+        sculpted_displacements(rotations, sculpts, vertices.shape[1], [])
     out = np.empty((len(frames), vertices.shape[1], 3), np.float32)
     for i, t in enumerate(frames):
         v = np.asarray(vertices[t], np.float64)
         if not live or not disp[t].any():
-            out[i] = v
+            moved = v
         elif bound is not None:
-            out[i] = v + warp_math.bound_displacement(bound[0], bound[1], disp[t])
+            moved = v + warp_math.bound_displacement(bound[0], bound[1], disp[t])
         else:
-            out[i] = v + warp_math.warp_displacement(v, controls[t], disp[t], rad[t], mode, background)
+            moved = v + warp_math.warp_displacement(v, controls[t], disp[t], rad[t], mode, background)
+        if sculpts:
+            moved = moved + sculpted_displacements(rotations, sculpts, vertices.shape[1], [t])[0]
+        out[i] = moved
         yield (i + 1) / len(frames)
     return out
 
@@ -190,9 +202,9 @@ def weight_keys(edit: Edit, frame_count: int):
 def sculpted_displacements(
     rotations: np.ndarray, sculpts: list[Edit], vertex_count: int, frames
 ) -> np.ndarray:
-    """World displacements (len(frames), N, 3) of sculpted edits: Edits whose deltas are (N, 3),
-    one per vertex, in head space (delta_from_world of the sculpted offsets and the sculpted frame's
-    rotation), spread like control-point edits: sum_e w_e(t) R_t delta_e."""
+    """World displacements (len(frames), N, 3) of per-vertex edits (sculpts, part edits, swaps):
+    Edits whose deltas are (N, 3), one per vertex, in head space (delta_from_world of the offsets and
+    the frame's rotation), spread like control-point edits: sum_e w_e(t) R_t delta_e."""
     frame_count = len(rotations)
     frames = np.asarray(list(frames), np.int64)
     out = np.zeros((len(frames), vertex_count, 3))
