@@ -84,6 +84,12 @@ class HeadTakeEdit(bpy.types.PropertyGroup):
     ease_in: FloatProperty(name="Ease In", min=0.0)
     ease_out: FloatProperty(name="Ease Out", min=0.0)
     muted: BoolProperty(name="Muted", default=False, update=_edit_muted)
+    per_vertex: BoolProperty(
+        name="Per Vertex",
+        default=False,
+        description="A delta per head vertex (a sculpt, a part edit, a part swap), not per control point",
+    )
+    kind: StringProperty(name="Kind", default="CONTROL_POINTS", description="What made the edit")
 
 
 def _edits_changed(edit):

@@ -152,6 +152,11 @@ def propagate(
 
 def add_edit(settings, edit: core_edits.Edit):
     """Store a core edit in Blender: its mesh, its list entry, its keyed weight, the rebuilt group."""
+    if edit.per_vertex and len(edit.deltas) != len(settings.head.data.vertices):
+        raise ValueError(
+            f"per-vertex edit {edit.name!r}: {len(edit.deltas)} deltas for a head of "
+            f"{len(settings.head.data.vertices)} vertices"
+        )
     taken = {e.name for e in settings.edits}
     name, n = edit.name, 2
     while name in taken:
@@ -178,6 +183,8 @@ def add_edit(settings, edit: core_edits.Edit):
     item.start = -1 if edit.start is None else edit.start
     item.end = -1 if edit.end is None else edit.end
     item.ease_in, item.ease_out = edit.ease_in, edit.ease_out
+    item.per_vertex = edit.per_vertex
+    item.kind = edit.extra.get("kind", "VERTICES" if edit.per_vertex else "CONTROL_POINTS")
     ensure_warp(settings)
     key_weight(settings, item, core_edits.weight_keys(edit, settings.frame_count))
     return item
@@ -244,9 +251,162 @@ def core_edit_list(settings) -> list[core_edits.Edit]:
                 radius_scale=s.astype(np.float64),
                 muted=item.muted,
                 weights=edit_weights(settings, item),
+                per_vertex=item.per_vertex,
             )
         )
     return out
+
+
+# ----------------------------------------------------------------------------- per-vertex edits
+
+SCULPT_REST = "ht_sculpt_rest"  # on a sculpt copy: each vertex where the head had it
+
+
+def evaluated_positions(obj, depsgraph) -> np.ndarray:
+    """(N, 3) float64 local positions of `obj` as shown (modifiers and shape keys applied)."""
+    mesh = obj.evaluated_get(depsgraph).data
+    co = np.empty(len(mesh.vertices) * 3, np.float32)
+    mesh.vertices.foreach_get("co", co)
+    return co.reshape(-1, 3).astype(np.float64)
+
+
+def add_vertex_edit(settings, name, offsets, rotation, kind, start=None, end=None, ease_in=0.0, ease_out=0.0):
+    """A per-vertex edit from local offsets (N, 3) made on a frame with head rotation (3, 3)."""
+    edit = core_edits.Edit(
+        name=name,
+        deltas=core_edits.delta_from_world(offsets, rotation),
+        start=start,
+        end=end,
+        ease_in=ease_in,
+        ease_out=ease_out,
+        per_vertex=True,
+        extra={"kind": kind},
+    )
+    bad = np.flatnonzero(~np.isfinite(edit.deltas).all(axis=1))
+    if len(bad):
+        raise ValueError(f"edit {name!r}: vertex {int(bad[0])} has a NaN or Inf offset")
+    if not np.abs(edit.deltas).max() > 0:
+        raise ValueError(f"edit {name!r} moves no vertex: nothing to propagate")
+    validate = dataclasses.replace(edit, deltas=np.zeros((1, 3)), per_vertex=False)
+    core_edits.validate_edit(validate, 1)  # range and easing, as for control-point edits
+    add_edit(settings, edit)
+    return edit
+
+
+def start_sculpt(context, settings) -> bpy.types.Object:
+    """A copy of the head as shown on this frame, to sculpt (or give shape keys): its own mesh with
+    the rest positions kept in an attribute, the frame and the head's rotation there as properties."""
+    depsgraph = context.evaluated_depsgraph_get()
+    frame = take_frame(settings, context.scene)
+    if not 0 <= frame < settings.frame_count:
+        raise ValueError(f"scene frame {context.scene.frame_current} is outside the take")
+    head = settings.head
+    mesh = bpy.data.meshes.new_from_object(head.evaluated_get(depsgraph), depsgraph=depsgraph)
+    mesh.name = f"{settings.take_name} sculpt frame {frame}"
+    rest = evaluated_positions(head, depsgraph)
+    if len(mesh.vertices) != len(rest):
+        bpy.data.meshes.remove(mesh)
+        raise ValueError(f"{head.name}: the shown head has a different vertex count from the take")
+    for name in [a.name for a in mesh.attributes if a.name.startswith("ht_")]:
+        mesh.attributes.remove(mesh.attributes[name])
+    mesh.attributes.new(SCULPT_REST, "FLOAT_VECTOR", "POINT").data.foreach_set(
+        "vector", rest.astype(np.float32).ravel()
+    )
+    obj = bpy.data.objects.new(mesh.name, mesh)
+    obj.matrix_world = head.matrix_world
+    obj["headtake_sculpt_frame"] = frame
+    obj["headtake_sculpt_vertices"] = len(rest)
+    obj["headtake_sculpt_rotation"] = head_rotation(settings, depsgraph).ravel().tolist()
+    obj["headtake_sculpt_take"] = settings.take_name
+    for coll in head.users_collection:
+        coll.objects.link(obj)
+    head.hide_set(True)
+    return obj
+
+
+def sculpt_of(settings):
+    """The take's sculpt copy (start_sculpt), or None."""
+    for obj in settings.head.users_collection[0].objects:
+        if obj.get("headtake_sculpt_take") == settings.take_name and obj.type == "MESH":
+            return obj
+    return None
+
+
+def sculpt_offsets(sculpt, depsgraph) -> np.ndarray:
+    """Local offsets (N, 3) of the sculpt copy as shown from the head it was copied from."""
+    rest = sculpt.data.attributes.get(SCULPT_REST)
+    shown = evaluated_positions(sculpt, depsgraph)
+    if rest is None or not len(rest.data) == len(shown) == sculpt.get("headtake_sculpt_vertices"):
+        raise ValueError(
+            f"{sculpt.name}: its vertices changed in number (remeshed or dynamic topology?); "
+            "sculpt without changing the topology"
+        )
+    r = np.empty(len(shown) * 3, np.float32)
+    rest.data.foreach_get("vector", r)
+    return shown - r.reshape(-1, 3)
+
+
+def end_sculpt(settings, sculpt) -> None:
+    mesh = sculpt.data
+    bpy.data.objects.remove(sculpt)
+    if mesh.users == 0:
+        bpy.data.meshes.remove(mesh)
+    settings.head.hide_set(False)
+
+
+def part_choices(settings) -> list[tuple[str, str, str]]:
+    """(identifier, name, description) of every part the head offers: the take's parts
+    ("PART:<name>"), its vertex groups ("GROUP:<name>") and its face sets ("FACE_SET:<id>")."""
+    out = []
+    names = settings.head.data.get("headtake_parts")
+    for name in names.split(",") if names else []:
+        out.append((f"PART:{name}", name.capitalize(), f"The take's part '{name}'"))
+    for group in settings.head.vertex_groups:
+        out.append((f"GROUP:{group.name}", group.name, f"Vertex group '{group.name}' (weight 0.5 or more)"))
+    sets = settings.head.data.attributes.get(".sculpt_face_set")
+    if sets is not None and sets.domain == "FACE":
+        ids = np.empty(len(sets.data), np.int32)
+        sets.data.foreach_get("value", ids)
+        for i in np.unique(ids):
+            out.append((f"FACE_SET:{int(i)}", f"Face Set {int(i)}", f"The vertices of face set {int(i)}"))
+    return out
+
+
+def part_vertices(settings, choice: str) -> np.ndarray:
+    """(N,) bool: the head vertices of a part_choices identifier."""
+    mesh = settings.head.data
+    kind, _, name = choice.partition(":")
+    if kind == "PART":
+        from ..core.parts import part_mask
+        from ..core.take import load_take
+
+        take = load_take(settings.source, check_finite=False)
+        if take.parts is None:
+            raise ValueError(f"take {settings.take_name} has no parts")
+        return part_mask(take.parts["labels"], take.parts["names"], name)
+    if kind == "GROUP":
+        group = settings.head.vertex_groups.get(name)
+        if group is None:
+            raise ValueError(f"{settings.head.name}: no vertex group '{name}'")
+        mask = np.zeros(len(mesh.vertices), bool)
+        for v in mesh.vertices:  # vertex groups have no bulk reader
+            for g in v.groups:
+                if g.group == group.index and g.weight >= 0.5:
+                    mask[v.index] = True
+    elif kind == "FACE_SET":
+        sets = mesh.attributes.get(".sculpt_face_set")
+        if sets is None:
+            raise ValueError(f"{settings.head.name}: no face sets")
+        ids = np.empty(len(sets.data), np.int32)
+        sets.data.foreach_get("value", ids)
+        mask = np.zeros(len(mesh.vertices), bool)
+        for poly in np.flatnonzero(ids == int(name)):
+            mask[list(mesh.polygons[int(poly)].vertices)] = True
+    else:
+        raise ValueError(f"no part {choice!r}")
+    if not mask.any():
+        raise ValueError(f"{settings.head.name}: part {name!r} has no vertices")
+    return mask
 
 
 def bind(settings, take, frame: int) -> None:

@@ -434,7 +434,7 @@ def take_group(settings, edits) -> bpy.types.GeometryNodeTree:
     radius = b.named("ht_radius", "FLOAT")
 
     for edit in edits:
-        if edit.muted or edit.object is None:
+        if edit.muted or edit.object is None or edit.per_vertex:
             continue
         info = b.node("GeometryNodeObjectInfo", transform_space="ORIGINAL")
         info.inputs["Object"].default_value = edit.object
@@ -478,8 +478,24 @@ def take_group(settings, edits) -> bpy.types.GeometryNodeTree:
     b.set(stat.inputs["Geometry"], controls)
     b.set(stat.inputs["Attribute"], b.vmath("LENGTH", b.named("ht_delta", "FLOAT_VECTOR")))
     moved = b.math("GREATER_THAN", stat.outputs["Max"], 0.0)
-    b.set(
-        gout.inputs["Geometry"],
-        b.switch("GEOMETRY", moved, gin.outputs["Geometry"], core.outputs["Geometry"]),
-    )
+    warped = b.switch("GEOMETRY", moved, gin.outputs["Geometry"], core.outputs["Geometry"])
+    # Per-vertex edits (sculpts, part edits, swaps): each vertex moves by weight R_t delta, after
+    # the warp, as core.edits.apply_edits adds them.
+    offset = None
+    for edit in edits:
+        if edit.muted or edit.object is None or not edit.per_vertex:
+            continue
+        info = b.node("GeometryNodeObjectInfo", transform_space="ORIGINAL")
+        info.inputs["Object"].default_value = edit.object
+        head_delta = b.sample(info.outputs["Geometry"], b.position(), b.index(), "FLOAT_VECTOR")
+        world = b.node("FunctionNodeRotateVector")
+        b.set(world.inputs["Vector"], b.vmath("SCALE", head_delta, scale=gin.outputs[f"Edit: {edit.name}"]))
+        b.set(world.inputs["Rotation"], pose.outputs["Rotation"])
+        offset = world.outputs[0] if offset is None else b.vmath("ADD", offset, world.outputs[0])
+    if offset is not None:
+        sculpted = b.node("GeometryNodeSetPosition")
+        b.set(sculpted.inputs["Geometry"], warped)
+        b.set(sculpted.inputs["Offset"], offset)
+        warped = sculpted.outputs["Geometry"]
+    b.set(gout.inputs["Geometry"], warped)
     return tree

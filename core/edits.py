@@ -179,6 +179,9 @@ def apply_edits_steps(
     return out
 
 
+KEY_GAP = 0.05  # frames: Blender merges keys closer than 0.01 frame, so the step down sits this far on
+
+
 def weight_keys(edit: Edit, frame_count: int):
     """Keyframes (take frame, value, interpolation, easing) whose curve equals edit_weight exactly."""
     start = 0.0 if edit.start is None else float(edit.start)
@@ -195,8 +198,9 @@ def weight_keys(edit: Edit, frame_count: int):
     else:
         keys.append((end, 1.0, "CONSTANT", "AUTO"))
         if end < frame_count - 1:
-            keys.append((end + 1e-3, 0.0, "CONSTANT", "AUTO"))
-    return keys
+            keys.append((end + KEY_GAP, 0.0, "CONSTANT", "AUTO"))
+    # a one-frame edit (start == end) would key its frame twice: the later key holds to the end
+    return [k for i, k in enumerate(keys) if i + 1 == len(keys) or keys[i + 1][0] != k[0]]
 
 
 def sculpted_displacements(

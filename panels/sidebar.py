@@ -64,7 +64,8 @@ class _TakePanel:
 class HEADTAKE_UL_edits(bpy.types.UIList):
     def draw_item(self, context, layout, data, item, icon, active_data, active_prop, index=0):
         row = layout.row(align=True)
-        row.prop(item, "name", text="", emboss=False, icon="SHAPEKEY_DATA")
+        icons = {"SCULPT": "SCULPTMODE_HLT", "PART": "OBJECT_ORIGIN", "SWAP": "UV_SYNC_SELECT"}
+        row.prop(item, "name", text="", emboss=False, icon=icons.get(item.kind, "SHAPEKEY_DATA"))
         if item.start >= 0:
             row.label(text=f"{int(item.start)}-{int(item.end)}")
         row.prop(item, "muted", text="", icon="HIDE_ON" if item.muted else "HIDE_OFF", emboss=False)
@@ -97,6 +98,19 @@ class HEADTAKE_PT_edit(_TakePanel, bpy.types.Panel):
         row.operator("headtake.propagate_edit", icon="ANIM")
         row.operator("headtake.mirror_edit", text="", icon="MOD_MIRROR")
         row.operator("headtake.reset_edit", text="", icon="LOOP_BACK")
+        box = layout.box()
+        box.label(text="Edit by vertices:")
+        row = box.row(align=True)
+        from ..addon import take_edits
+
+        if take_edits.sculpt_of(s) is None:
+            row.operator("headtake.sculpt_frame", icon="SCULPTMODE_HLT")
+        else:
+            row.operator("headtake.propagate_sculpt", icon="ANIM")
+            row.operator("headtake.discard_sculpt", text="", icon="X")
+        row = box.row(align=True)
+        row.operator("headtake.edit_part", icon="OBJECT_ORIGIN")
+        row.operator("headtake.swap_part", icon="UV_SYNC_SELECT")
         layout.template_list("HEADTAKE_UL_edits", "", s, "edits", s, "active_edit", rows=3)
         row = layout.row(align=True)
         row.operator("headtake.remove_edit", icon="REMOVE")

@@ -1,0 +1,192 @@
+"""Per-vertex edits in Blender: a sculpted frame, a part edit and a part swap, each spread over the
+take with the head's turn by the warp modifier, against core/parts.py and core/edits.py."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+from test_blender_import import evaluated_vertices, import_take
+from test_blender_warp import take_settings
+
+
+def rotations_of(take):
+    from headtake.core import pose
+
+    rot, _ = pose.rigid_fit(take.vertices[0, take.stable_vertices], take.vertices[:, take.stable_vertices])
+    return rot
+
+
+def test_a_sculpted_brow_lift_turns_with_the_head(blender, ext, sample_take_dir, tmp_path):
+    bpy = blender
+    from headtake.core.take import load_take
+
+    folder, take, _truth = sample_take_dir
+    import_take(bpy, folder)
+    s = take_settings(bpy)
+    rot = rotations_of(take)
+    bpy.context.view_layer.objects.active = s.head
+    bpy.context.scene.frame_set(s.first_frame + 20)
+    assert bpy.ops.headtake.sculpt_frame() == {"FINISHED"}
+    sculpt = bpy.context.view_layer.objects.active
+    assert sculpt != s.head and sculpt["headtake_sculpt_frame"] == 20
+    assert not bpy.ops.headtake.sculpt_frame.poll()  # one sculpt at a time
+    # the artist lifts the brows 3 mm, fading over 1 cm (what a brush stroke leaves in the mesh)
+    v20 = take.vertices[20].astype(np.float64)
+    brow = [cp.vertex for cp in take.control_points if "brow" in cp.name]
+    near = np.min(np.linalg.norm(v20[:, None] - v20[brow][None], axis=2), axis=1)
+    falloff = np.clip(1.0 - near / 0.01, 0.0, 1.0)
+    offsets = 0.003 * falloff[:, None] * rot[20][:, 2][None]  # the head's own up on that frame
+    co = np.empty(len(sculpt.data.vertices) * 3, np.float32)
+    sculpt.data.vertices.foreach_get("co", co)
+    sculpt.data.vertices.foreach_set("co", (co.reshape(-1, 3) + offsets).astype(np.float32).ravel())
+    sculpt.data.update()
+    assert bpy.ops.headtake.propagate_sculpt(name="brow lift") == {"FINISHED"}
+    assert s.edits[-1].per_vertex and s.edits[-1].kind == "SCULPT"
+    assert ext.addon.take_edits.sculpt_of(s) is None and s.head.name in bpy.data.objects
+    worst, elsewhere = 0.0, 0.0
+    for t in range(take.frame_count):
+        bpy.context.scene.frame_set(s.first_frame + t)
+        moved = evaluated_vertices(bpy, s.head) - take.vertices[t]
+        expected = offsets @ rot[20] @ rot[t].T  # R_t R_20^T offset
+        worst = max(worst, float(np.linalg.norm(moved - expected, axis=1).max()))
+        elsewhere = max(elsewhere, float(np.abs(moved[falloff == 0]).max()))
+    assert worst < 5e-5 and elsewhere < 1e-7  # 0.05 mm, and nowhere else
+    # baked like any edit
+    assert bpy.ops.headtake.bake_edit(directory=str(tmp_path / "baked")) == {"FINISHED"}
+    baked = load_take(tmp_path / "baked")
+    expected = take.vertices + np.einsum("tij,kj,nk->tni", rot, rot[20], offsets)
+    assert np.abs(baked.vertices - expected).max() < 5e-5
+    # muted: the take as tracked
+    s.edits[-1].muted = True
+    bpy.context.scene.frame_set(s.first_frame + 40)
+    assert np.abs(evaluated_vertices(bpy, s.head) - take.vertices[40]).max() < 1e-7
+
+
+def test_a_shape_key_on_the_sculpt_counts_and_a_remesh_is_refused(blender, ext, small_take):
+    bpy = blender
+    folder, take = small_take
+    import_take(bpy, folder)
+    s = take_settings(bpy)
+    rot = rotations_of(take)
+    bpy.context.view_layer.objects.active = s.head
+    bpy.context.scene.frame_set(s.first_frame + 3)
+    assert bpy.ops.headtake.sculpt_frame() == {"FINISHED"}
+    sculpt = ext.addon.take_edits.sculpt_of(s)
+    sculpt.shape_key_add(name="Basis")
+    key = sculpt.shape_key_add(name="Chin")
+    chin = take.vertices[3][:, 2] < np.percentile(take.vertices[3][:, 2], 10)
+    co = np.empty(len(key.data) * 3, np.float32)
+    key.data.foreach_get("co", co)
+    co = co.reshape(-1, 3)
+    co[chin] += np.float32([0.0, -0.002, 0.0])
+    key.data.foreach_set("co", co.ravel())
+    key.value = 0.5
+    assert bpy.ops.headtake.propagate_sculpt(name="chin") == {"FINISHED"}
+    bpy.context.scene.frame_set(s.first_frame + 1)
+    moved = evaluated_vertices(bpy, s.head) - take.vertices[1]
+    expected = np.zeros_like(moved)
+    expected[chin] = np.array([0.0, -0.001, 0.0]) @ rot[3] @ rot[1].T
+    assert np.abs(moved - expected).max() < 1e-6
+    # a sculpt that changed the vertex count: refused, the sculpt kept, no edit added
+    bpy.context.view_layer.objects.active = s.head
+    assert bpy.ops.headtake.sculpt_frame() == {"FINISHED"}
+    sculpt = ext.addon.take_edits.sculpt_of(s)
+    sculpt.data.vertices.add(1)
+    count = len(s.edits)
+    with pytest.raises(RuntimeError, match="changed in number"):
+        bpy.ops.headtake.propagate_sculpt(name="bad")
+    assert len(s.edits) == count and ext.addon.take_edits.sculpt_of(s) is not None
+    assert bpy.ops.headtake.discard_sculpt() == {"FINISHED"}
+    assert ext.addon.take_edits.sculpt_of(s) is None and not s.head.hide_get()
+
+
+def test_a_part_edit_moves_the_nose_as_asked_on_every_frame(blender, ext, small_take):
+    bpy = blender
+    from headtake.core import parts as P
+
+    folder, take = small_take
+    import_take(bpy, folder)
+    s = take_settings(bpy)
+    rot = rotations_of(take)
+    bpy.context.view_layer.objects.active = s.head
+    made = 2
+    bpy.context.scene.frame_set(s.first_frame + made)
+    forward = (0.0, -0.005, 0.0)
+    assert bpy.ops.headtake.edit_part(part="PART:nose", offset=forward, scale=1.1, falloff=0.01) == {
+        "FINISHED"
+    }
+    assert s.edits[-1].kind == "PART"
+    nose = P.part_mask(take.parts["labels"], take.parts["names"], "nose")
+    v = take.vertices.astype(np.float64)
+    c = v[:, nose].mean(1, keepdims=True)
+    asked = c + 1.1 * (v - c) + np.einsum("tij,j->ti", rot, forward)[:, None]
+    centre = np.flatnonzero(nose)[np.argmin(np.linalg.norm(v[made, nose] - c[made], axis=1))]
+    far = P.distance_to_part(v[made], nose) > 0.01
+    for t in range(take.frame_count):
+        bpy.context.scene.frame_set(s.first_frame + t)
+        shown = evaluated_vertices(bpy, s.head)
+        assert np.linalg.norm(shown[centre] - asked[t, centre]) < 1e-4  # 0.1 mm at the centre
+        assert np.linalg.norm(shown[far] - v[t, far], axis=1).max() < 1e-5  # 0.01 mm beyond
+        if t == made:
+            assert np.linalg.norm(shown[nose] - asked[t, nose], axis=1).max() < 1e-6
+    # a painted vertex group is a part too
+    group = s.head.vertex_groups.new(name="tip")
+    tip = [cp.vertex for cp in take.control_points if cp.name == "nose_tip"]
+    group.add(tip, 1.0, "REPLACE")
+    assert np.flatnonzero(ext.addon.take_edits.part_vertices(s, "GROUP:tip")).tolist() == tip
+    bpy.context.scene.frame_set(s.first_frame + made)
+    before = evaluated_vertices(bpy, s.head)
+    assert bpy.ops.headtake.edit_part(part="GROUP:tip", offset=(0, 0, 0.001), falloff=0.0) == {"FINISHED"}
+    after = evaluated_vertices(bpy, s.head)
+    moved = np.flatnonzero(np.linalg.norm(after - before, axis=1) > 1e-7)
+    assert moved.tolist() == tip
+    assert np.allclose(after[tip] - before[tip], np.array([0, 0, 0.001]) @ rot[made].T, atol=1e-7)
+
+
+def test_a_nose_swap_from_another_take_on_one_frame_then_over_the_take(blender, ext, small_take, tmp_path):
+    bpy = blender
+    from test_parts import nose_variant
+
+    from headtake.core import parts as P
+    from headtake.core.take import write_take
+
+    folder, take = small_take
+    donor_vertices = np.stack([nose_variant(take, t)[0] for t in range(take.frame_count)]).astype(np.float32)
+    donor_folder = tmp_path / "donor"
+    write_take(dataclasses.replace(take, name="donor", vertices=donor_vertices), donor_folder)
+    import_take(bpy, folder)
+    s = take_settings(bpy)
+    rot = rotations_of(take)
+    bpy.context.view_layer.objects.active = s.head
+    made = 3
+    bpy.context.scene.frame_set(s.first_frame + made)
+    nose = P.part_mask(take.parts["labels"], take.parts["names"], "nose")
+    assert bpy.ops.headtake.swap_part(directory=str(donor_folder), part="PART:nose", this_frame=True) == {
+        "FINISHED"
+    }
+    core = P.swap_part(take.vertices[made], donor_vertices[made], take.faces, nose, band=2).vertices
+    assert np.abs(evaluated_vertices(bpy, s.head) - core).max() < 1e-6
+    assert np.abs(core - take.vertices[made]).max() > 1e-3
+    for t in (0, 2, 4):
+        bpy.context.scene.frame_set(s.first_frame + t)
+        assert np.abs(evaluated_vertices(bpy, s.head) - take.vertices[t]).max() < 1e-7
+    assert bpy.ops.headtake.remove_edit() == {"FINISHED"} and len(s.edits) == 0
+    # spread over the take: R_t R_3^T times the swap's offsets
+    bpy.context.scene.frame_set(s.first_frame + made)
+    assert bpy.ops.headtake.swap_part(directory=str(donor_folder), part="PART:nose") == {"FINISHED"}
+    offsets = core - take.vertices[made]
+    for t in range(take.frame_count):
+        bpy.context.scene.frame_set(s.first_frame + t)
+        expected = take.vertices[t] + offsets @ rot[made] @ rot[t].T
+        assert np.abs(evaluated_vertices(bpy, s.head) - expected).max() < 1e-6
+    # another topology: refused, no edit added
+    other = tmp_path / "other"
+    from headtake.sample_scenes.sample_take import build_sample_take
+
+    small, _tex, _truth = build_sample_take(vertex_count=3000, frame_count=2, texture_size=16)
+    write_take(small, other)
+    with pytest.raises(RuntimeError, match="same topology"):
+        bpy.ops.headtake.swap_part(directory=str(other), part="PART:nose")
+    assert len(s.edits) == 1
