@@ -11,9 +11,12 @@ import numpy as np
 from ..core.atomic import temporary_path
 
 
-def render_heat_map(head, path: str | Path, attribute: str, size=(256, 256), samples: int = 4) -> Path:
+def render_heat_map(
+    head, path: str | Path, attribute: str, size=(256, 256), samples: int = 4, colour_bar: bool = True
+) -> Path:
     """Render `head` (its evaluated mesh, coloured by `attribute`) from the front (-Y) into the PNG
-    `path`. Everything made for it is removed after, so the artist's scene is as it was."""
+    `path`, with the colour bar's legend on its right (core.metrics.colour_bar) unless colour_bar is
+    False. Everything made for it is removed after, so the artist's scene is as it was."""
     if head.data.color_attributes.get(attribute) is None:
         raise ValueError(f"{head.name}: no colour attribute '{attribute}' (run Compare to Take first)")
     scene = bpy.data.scenes.new("Head Take Heat Map")
@@ -70,6 +73,11 @@ def render_heat_map(head, path: str | Path, attribute: str, size=(256, 256), sam
             r.filepath = str(tmp)
             with bpy.context.temp_override(scene=scene):
                 bpy.ops.render.render(write_still=True, scene=scene.name)
+            if colour_bar:
+                import cv2
+
+                if not cv2.imwrite(str(tmp), _with_colour_bar(tmp)):
+                    raise OSError(f"{path}: could not write the heat map")
         return path
     finally:
         for o in list(scene.collection.objects):
@@ -82,3 +90,15 @@ def render_heat_map(head, path: str | Path, attribute: str, size=(256, 256), sam
                 bpy.types.Camera: bpy.data.cameras,
             }[type(block)]
             collection.remove(block)
+
+
+def _with_colour_bar(png: Path):
+    """The rendered PNG (BGRA, as cv2 reads and writes) with the colour bar's legend on its right."""
+    import cv2
+
+    from ..core.metrics import with_colour_bar
+
+    image = cv2.imread(str(png), cv2.IMREAD_UNCHANGED)
+    if image is None or image.ndim != 3 or image.shape[2] != 4:
+        raise OSError(f"{png}: the render wrote no RGBA PNG")
+    return with_colour_bar(image[..., [2, 1, 0, 3]])[..., [2, 1, 0, 3]]

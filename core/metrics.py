@@ -395,3 +395,58 @@ def legend(clamp: float = HEAT_CLAMP, steps: int = 5) -> list[tuple[float, tuple
     """The colour bar's ticks: (mm, (r, g, b)) from 0 to the clamp."""
     mm = np.linspace(0.0, clamp, steps)
     return [(float(d * 1e3), tuple(float(c) for c in heat_colours([d], clamp)[0, :3])) for d in mm]
+
+
+def _srgb(linear: np.ndarray) -> np.ndarray:
+    """sRGB encoding of linear values in [0, 1] (what Blender's Standard view writes to a PNG)."""
+    c = np.clip(linear, 0.0, 1.0)
+    return np.where(c <= 0.0031308, 12.92 * c, 1.055 * np.power(c, 1 / 2.4) - 0.055)
+
+
+def colour_bar(
+    height: int, width: int | None = None, clamp: float = HEAT_CLAMP, steps: int = 5
+) -> np.ndarray:
+    """The heat map's legend (height, width, 4) uint8 RGBA, sRGB: a vertical bar from 0 mm (bottom)
+    to the clamp (top) on a dark panel, each of `steps` ticks labelled in mm (the last "+": beyond
+    the clamp is red too). Row y of the bar shows distance clamp * (bottom - y) / (bottom - top)."""
+    import cv2
+
+    width = width or max(40, height // 3)
+    panel = np.zeros((height, width, 4), np.uint8)
+    panel[..., :3], panel[..., 3] = 40, 255
+    top, bottom = bar_rows(height)
+    left, right = max(2, width // 10), max(4, width // 10 + width // 5)
+    rows = np.arange(top, bottom + 1)
+    distances = clamp * (bottom - rows) / max(bottom - top, 1)
+    colours = np.round(_srgb(heat_colours(distances, clamp)[:, :3].astype(np.float64)) * 255)
+    panel[top : bottom + 1, left:right, :3] = colours[:, None].astype(np.uint8)
+    scale = max(height / 400.0, 0.25)
+    for k, (mm, _rgb) in enumerate(legend(clamp, steps)):
+        y = int(round(bottom - (bottom - top) * k / (steps - 1)))
+        panel[y, right : right + max(2, width // 20), :3] = 230
+        text = f"{mm:g}" + ("+" if k == steps - 1 else "")
+        cv2.putText(
+            panel,
+            text,
+            (right + max(3, width // 12), y + int(4 * scale)),
+            cv2.FONT_HERSHEY_SIMPLEX,
+            0.4 * scale,
+            (230, 230, 230, 255),
+            1,
+            cv2.LINE_AA,
+        )
+    return panel
+
+
+def bar_rows(height: int) -> tuple[int, int]:
+    """The colour bar's top and bottom rows in a legend `height` pixels tall."""
+    margin = max(3, height // 12)
+    return margin, height - 1 - margin
+
+
+def with_colour_bar(image: np.ndarray, clamp: float = HEAT_CLAMP) -> np.ndarray:
+    """An RGBA uint8 image (H, W, 4) with the colour bar's legend beside it, on its right."""
+    image = np.asarray(image, np.uint8)
+    if image.ndim != 3 or image.shape[2] != 4:
+        raise ValueError(f"the heat map must be RGBA (H, W, 4), got {image.shape}")
+    return np.concatenate([image, colour_bar(image.shape[0], clamp=clamp)], axis=1)

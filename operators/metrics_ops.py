@@ -61,11 +61,106 @@ class HEADTAKE_OT_compare_takes(Work, bpy.types.Operator):
         yield 0.9, "colouring the head"
         paint_error(head.data, report["last_s2m"])
         head["headtake_metrics"] = _json_safe(metrics.public(report))
+        head["headtake_compared"] = str(folder)  # for Render Heat Maps
+        head["headtake_compared_pp"] = procrustes
         fscore = "" if report["fscore"] is None else f", F-score at 1 mm {report['fscore']:.3f}"
         return (
             f"{other.name} against {reference.name}, frame {frame}: s2m median {report['s2m_median_mm']:.3f} mm, "
             f"{report['under_1mm']:.1%} under 1 mm{fscore}; heat map '{ERROR_COLOURS}' (blue 0 mm to red 5 mm)"
         )
+
+
+class HEADTAKE_OT_render_heat_maps(Work, bpy.types.Operator):
+    """Render the heat map of each frame of a range against the take last compared (Compare to Take), with its colour bar, as PNGs in a folder: for reports"""
+
+    bl_idname = "headtake.render_heat_maps"
+    bl_label = "Render Heat Maps..."
+    bl_options = {"REGISTER"}
+    stepped = True
+    browse = True
+    cancelled_report = "Render Heat Maps cancelled: the images of this run were removed"
+
+    directory: StringProperty(subtype="DIR_PATH")
+    start: IntProperty(name="Start", default=1, description="First scene frame")
+    end: IntProperty(name="End", default=1, description="Last scene frame")
+    size: IntProperty(
+        name="Size", default=256, min=16, max=4096, description="Render height and width, pixels"
+    )
+    samples: IntProperty(name="Samples", default=4, min=1, max=1024)
+
+    @classmethod
+    def poll(cls, context):
+        if not HEADTAKE_OT_compare_takes.poll(context):
+            return False
+        from ..addon.properties import take_collection_of
+
+        if "headtake_compared" not in take_collection_of(context.active_object).headtake.head:
+            cls.poll_message_set("Compare to Take first: the heat maps measure against that take")
+            return False
+        return True
+
+    def invoke(self, context, event):
+        from ..addon.properties import take_collection_of
+
+        s = take_collection_of(context.active_object).headtake
+        self.start = self.end = context.scene.frame_current
+        if s.first_frame <= self.start < s.first_frame + s.frame_count:
+            self.end = s.first_frame + s.frame_count - 1
+        return super().invoke(context, event)
+
+    def work(self, context):
+        from pathlib import Path
+
+        import numpy as np
+
+        from ..addon.heat_map import render_heat_map
+        from ..addon.properties import take_collection_of
+        from ..core import metrics
+        from ..core.take import load_take
+
+        s = take_collection_of(context.active_object).headtake
+        head, scene = s.head, context.scene
+        if not self.directory:
+            raise ValueError("choose a folder for the heat maps")
+        folder = Path(bpy.path.abspath(self.directory))
+        first, last = self.start - s.first_frame, self.end - s.first_frame
+        if not 0 <= first <= last < s.frame_count:
+            raise ValueError(
+                f"frames {self.start}-{self.end} are not within the take's "
+                f"{s.first_frame}-{s.first_frame + s.frame_count - 1}"
+            )
+        yield 0.0, "reading the takes"
+        reference, other = load_take(s.source), load_take(head["headtake_compared"])
+        procrustes = bool(head.get("headtake_compared_pp", False))
+        was_frame = scene.frame_current
+        old = head.data.attributes.get(ERROR_MM)
+        old_mm = None
+        if old is not None:
+            old_mm = np.empty(len(old.data), np.float32)
+            old.data.foreach_get("value", old_mm)
+        written, done = [], False
+        folder.mkdir(parents=True, exist_ok=True)
+        try:
+            frames = range(first, last + 1)
+            for i, t in enumerate(frames):
+                report = metrics.compare_takes(reference, other, [t], procrustes, samples=0)
+                paint_error(head.data, report["last_s2m"])
+                scene.frame_set(s.first_frame + t)
+                path = folder / f"heat_{s.first_frame + t:04d}.png"
+                existed = path.exists()
+                render_heat_map(head, path, ERROR_COLOURS, (self.size, self.size), self.samples)
+                if not existed:
+                    written.append(path)
+                yield (i + 1) / len(frames), f"frame {s.first_frame + t}"
+            done = True
+        finally:
+            scene.frame_set(was_frame)
+            if old_mm is not None:
+                paint_error(head.data, old_mm.astype(np.float64) * 1e-3)
+            if not done:
+                for path in written:
+                    path.unlink(missing_ok=True)
+        return f"Rendered {len(frames)} heat maps (with the colour bar, blue 0 mm to red 5 mm) into {folder}"
 
 
 def paint_error(mesh, distances) -> None:
@@ -94,4 +189,4 @@ def _json_safe(value):
     return -1.0 if value is None else value
 
 
-classes = (HEADTAKE_OT_compare_takes,)
+classes = (HEADTAKE_OT_compare_takes, HEADTAKE_OT_render_heat_maps)

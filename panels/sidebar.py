@@ -36,7 +36,9 @@ class HEADTAKE_PT_take(bpy.types.Panel):
         grid.label(text=f"{s.fps:g}")
         box.label(text=bpy.path.basename(s.source.rstrip("/")) or s.source, icon="FILE_FOLDER")
         box.operator("headtake.fit_head_pose", icon="ORIENTATION_GIMBAL")
-        box.operator("headtake.compare_takes", icon="MOD_DATA_TRANSFER")
+        row = box.row(align=True)
+        row.operator("headtake.compare_takes", icon="MOD_DATA_TRANSFER")
+        row.operator("headtake.render_heat_maps", text="", icon="RENDER_STILL")
         obj = context.active_object
         if obj is not None and obj.headtake.role == "CONTROL_POINT":
             cp = layout.box()
