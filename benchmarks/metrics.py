@@ -7,8 +7,11 @@ moved by up to 2 mm (a smooth bump), so distances are what an edit or a fit leav
 every reference vertex (grids built included), symmetric Chamfer and F-score from --samples
 samples a side. Peer in the same run: trimesh's closest_point_naive on --peer-points points
 (trimesh's closest_point needs rtree, which is not installed), per point and extrapolated to
-every vertex, with the largest difference from ours. Prints a table, then one JSON line with
-s2m_36942_ms, chamfer_150k_s and swap_s (null: part swap is not built).
+every vertex, with the largest difference from ours. Part swap: the nose of the head given a
+variant's nose (a 4 mm bump at the tip, seen through an affine map), the seam blended over 2 rings
+with the cotangent Laplacian; its harmonic solve checked against a dense NumPy solve of the same
+system in the same run. Prints a table, then one JSON line with s2m_36942_ms, chamfer_150k_s and
+swap_s.
 """
 
 from __future__ import annotations
@@ -63,11 +66,16 @@ def main(argv=None) -> int:
     peer_s = time.perf_counter() - t0
     diff = float(np.abs(peer_d - d[pick]).max())
     peer_all_ms = 1e3 * peer_s / len(pick) * len(ref)
+    swap_s, swap_diff, band, part_size = swap_timing(ref, head)
     rows = [
         ("s2m, every vertex (ours)", f"{1e3 * s2m_s:.0f} ms", f"median {1e3 * np.median(d):.3f} mm"),
         ("s2m (trimesh naive, extrapolated)", f"{peer_all_ms:.0f} ms", f"max diff {diff:.2e} m"),
         (f"Chamfer + F-score, {args.samples:,} a side", f"{chamfer_s:.1f} s", f"{1e3 * chamfer:.3f} mm"),
-        ("part swap", "not built", ""),
+        (
+            f"part swap, nose ({part_size:,} vertices, {band} in the seam)",
+            f"{1e3 * swap_s:.0f} ms",
+            f"dense solve diff {swap_diff:.1e} m",
+        ),
     ]
     print(
         f"{len(ref):,} vertices, {len(head.faces):,} triangles, {platform.processor() or platform.machine()}"
@@ -83,10 +91,50 @@ def main(argv=None) -> int:
         "fscore_1mm": fscores[0],
         "trimesh_naive_s2m_ms": round(peer_all_ms, 1),
         "max_diff_from_trimesh_m": diff,
-        "swap_s": None,
+        "swap_s": round(swap_s, 3),
+        "swap_vs_dense_solve_m": swap_diff,
     }
     print(json.dumps(out))
     return 0
+
+
+def swap_timing(ref, head):
+    """(seconds, largest difference from a dense solve, seam vertices, part vertices) of a nose swap."""
+    import numpy as np
+
+    from headtake.core import parts as P
+    from headtake.sample_scenes import sample_take as S
+
+    labels = S.facial_parts(head, S.control_points(head))["labels"]
+    nose = labels == S.PART_NAMES.index("nose")
+    tip = ref[nose][np.argmin(ref[nose][:, 1])]  # the face looks down -Y: the tip is the front-most
+    bump = 0.004 * np.exp(-((np.linalg.norm(ref - tip, axis=1) / 0.008) ** 2))
+    donor = ref + bump[:, None] * np.array([0.0, -1.0, 0.0])
+    donor = P.apply_affine(
+        donor, np.array([[1.03, 0.02, 0, 0.004], [-0.01, 0.97, 0.03, 0], [0, 0.01, 1.02, 0]])
+    )
+    t0 = time.perf_counter()
+    result = P.swap_part(ref, donor, head.faces, nose, band=2)
+    seconds = time.perf_counter() - t0
+    # the same harmonic system solved densely: L_ff x = -L_fb x_b on the band
+    edges, w = P.laplacian_weights(ref, head.faces)
+    band = result.band
+    fitted = P.apply_affine(donor, result.affine)
+    correction = np.zeros_like(ref)
+    correction[result.boundary] = ref[result.boundary] - fitted[result.boundary]
+    where = {int(v): k for k, v in enumerate(band)}
+    lap = np.zeros((len(band), len(band)))
+    rhs = np.zeros((len(band), 3))
+    for (i, j), wij in zip(edges, w):
+        for a, b in ((i, j), (j, i)):
+            if a in where:
+                lap[where[a], where[a]] += wij
+                if b in where:
+                    lap[where[a], where[b]] -= wij
+                else:
+                    rhs[where[a]] += wij * correction[b]
+    dense = fitted[band] + np.linalg.solve(lap, rhs)
+    return seconds, float(np.abs(dense - result.vertices[band]).max()), len(band), int(nose.sum())
 
 
 if __name__ == "__main__":

@@ -98,14 +98,17 @@ def part_edit_deltas(
 def edges_of(faces: np.ndarray) -> np.ndarray:
     """(E, 2) unique undirected edges (i < j) of triangles (F, 3)."""
     f = np.asarray(faces, np.int64)
-    e = np.concatenate([f[:, [0, 1]], f[:, [1, 2]], f[:, [2, 0]]])
-    return np.unique(np.sort(e, axis=1), axis=0)
+    e = np.sort(np.concatenate([f[:, [0, 1]], f[:, [1, 2]], f[:, [2, 0]]]), axis=1)
+    n = int(f.max()) + 1 if len(f) else 1
+    key = np.unique(e[:, 0] * n + e[:, 1])  # one integer a pair: far faster than unique rows
+    return np.stack([key // n, key % n], 1)
 
 
-def laplacian_weights(vertices: np.ndarray, faces: np.ndarray, kind: str = "cotangent"):
+def laplacian_weights(vertices: np.ndarray, faces: np.ndarray, kind: str = "cotangent", edges=None):
     """Edges (E, 2) and their weights (E,): 1 ("uniform") or (cot a + cot b) / 2 ("cotangent", the
-    angles facing the edge in its one or two triangles). L x_i = sum_j w_ij (x_i - x_j)."""
-    edges = edges_of(faces)
+    angles facing the edge in its one or two triangles). L x_i = sum_j w_ij (x_i - x_j).
+    `edges`: edges_of(faces), if already at hand."""
+    edges = edges_of(faces) if edges is None else edges
     if kind == "uniform":
         return edges, np.ones(len(edges))
     if kind != "cotangent":
@@ -262,7 +265,7 @@ def swap_part(
         # the recipient's own; the correction fades harmonically to 0 over `band` rings inward
         ring = rings_from(boundary, edges, part, band)
         solved = ring >= 1
-        e, w = laplacian_weights(rec, faces, weights)  # the recipient's shape sets the seam's weights
+        e, w = laplacian_weights(rec, faces, weights, edges)  # the recipient's shape sets the weights
         correction = np.zeros_like(rec)
         correction[boundary] = rec[boundary] - out[boundary]
         d = solve_harmonic(e, w, solved, correction)
