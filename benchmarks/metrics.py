@@ -4,7 +4,7 @@
 
 The reference is the sample head at --vertices; the other is the same head with every vertex
 moved by up to 2 mm (a smooth bump), so distances are what an edit or a fit leaves. Times: s2m of
-every reference vertex (grids built included), symmetric Chamfer and F-score from --samples
+every reference vertex (grids built included; and with the grid settings used before, as a peer), symmetric Chamfer and F-score from --samples
 samples a side. Peer in the same run: trimesh's closest_point_naive on --peer-points points
 (trimesh's closest_point needs rtree, which is not installed), per point and extrapolated to
 every vertex, with the largest difference from ours. Part swap: the nose of the head given a
@@ -50,6 +50,13 @@ def main(argv=None) -> int:
     t0 = time.perf_counter()
     d = M.s2m(ref, M.Surface(other, head.faces))
     s2m_s = time.perf_counter() - t0
+
+    class EarlierGrids(M.Surface):  # the grid settings before this benchmark's tuning: a peer
+        REACH, CELL = 1.0, 0.7
+
+    t0 = time.perf_counter()
+    d_before = M.s2m(ref, EarlierGrids(other, head.faces))
+    before_s = time.perf_counter() - t0
     t0 = time.perf_counter()
     chamfer, fscores = M.chamfer_fscore(
         M.sample_surface(ref, head.faces, args.samples, 0),
@@ -69,6 +76,11 @@ def main(argv=None) -> int:
     swap_s, swap_diff, band, part_size = swap_timing(ref, head)
     rows = [
         ("s2m, every vertex (ours)", f"{1e3 * s2m_s:.0f} ms", f"median {1e3 * np.median(d):.3f} mm"),
+        (
+            "s2m, earlier grids (reach 1 edge, cells 0.7)",
+            f"{1e3 * before_s:.0f} ms",
+            f"max diff {np.abs(d_before - d).max():.1e} m",
+        ),
         ("s2m (trimesh naive, extrapolated)", f"{peer_all_ms:.0f} ms", f"max diff {diff:.2e} m"),
         (f"Chamfer + F-score, {args.samples:,} a side", f"{chamfer_s:.1f} s", f"{1e3 * chamfer:.3f} mm"),
         (
@@ -86,6 +98,7 @@ def main(argv=None) -> int:
         "vertices": len(ref),
         "s2m_36942_ms": round(1e3 * s2m_s, 1) if len(ref) == 36942 else None,
         "s2m_ms": round(1e3 * s2m_s, 1),
+        "s2m_earlier_grids_ms": round(1e3 * before_s, 1),
         "chamfer_150k_s": round(chamfer_s, 2) if args.samples == 150_000 else None,
         "chamfer_s": round(chamfer_s, 2),
         "fscore_1mm": fscores[0],

@@ -41,6 +41,11 @@ class Surface:
 
     GROWTH = 2.0  # each next grid reaches this much farther
     GRIDS = 7
+    # the first grid reaches half the median edge, in cells of 1.5 reaches: a third of the listings
+    # of reach = edge, cell = 0.7 reach, and about half the time over every s2m of a head
+    # (benchmarks/metrics.py measures both); farther points go to the next grids
+    REACH = 0.5  # median edges
+    CELL = 1.5  # reaches
     CHUNK = 2048  # points per grid query: bounds the point-triangle pairs held at once
     BRUTE_PAIRS = 1 << 19  # point-triangle pairs per block of the last resort
 
@@ -52,14 +57,14 @@ class Surface:
         self.tri = self.vertices[self.faces]
         edges = np.linalg.norm(self.tri - np.roll(self.tri, 1, axis=1), axis=2)
         diagonal = float(np.linalg.norm(self.tri.reshape(-1, 3).ptp(0)))
-        self.radius = max(float(np.median(edges)), 1e-9 * max(diagonal, 1.0))
+        self.radius = self.REACH * max(float(np.median(edges)), 1e-9 * max(diagonal, 1.0))
         self.lo, self.hi = self.tri.reshape(-1, 3).min(0), self.tri.reshape(-1, 3).max(0)
         self._grids: list[TriangleGrid] = []
 
     def _grid(self, level: int) -> TriangleGrid:
         while len(self._grids) <= level:
             r = self.radius * self.GROWTH ** len(self._grids)
-            self._grids.append(TriangleGrid(self.tri, self.lo - r, self.hi + r, cell=0.7 * r, radius=r))
+            self._grids.append(TriangleGrid(self.tri, self.lo - r, self.hi + r, cell=self.CELL * r, radius=r))
         return self._grids[level]
 
     def closest(self, points: np.ndarray):
