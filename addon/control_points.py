@@ -141,7 +141,7 @@ def rebuild(settings, specs: list[Spec]) -> list[bpy.types.Object]:
 
     # each edit keeps its deltas for the points that stay, none for new ones
     for item in settings.edits:
-        if item.object is not None:
+        if item.object is not None and not item.per_vertex:  # per-vertex edits have no rows to remap
             _remap_edit(item.object, specs)
 
     kept = {s.old for s in specs if s.old is not None}

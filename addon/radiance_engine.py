@@ -74,6 +74,13 @@ def export_field(settings, path) -> dict:
         raise ValueError("the head's triangles are no longer the take's: re-import the take")
     rotations, translations = head_poses(take, stable=stable_group(settings.head))  # as keyed
     edits = take_edits.core_edit_list(settings)
+    by_vertex = [e.name for e in edits if e.per_vertex and not e.muted]
+    if by_vertex:
+        raise ValueError(
+            f"edits {', '.join(by_vertex)} move vertices, not control points: the field's warp cannot "
+            "hold them; bake the edits (Bake Edit) and export the baked take, or mute them"
+        )
+    edits = [e for e in edits if not e.per_vertex]
     field.warp = warp_from_edits(
         take.control_point_positions(),
         take_edits.radii(settings),

@@ -80,8 +80,8 @@ def _take(context):
 
 def moved_control_points(context, settings, take) -> tuple[int, object]:
     """(take frame, positions (K, 3) metres): the control points of the current frame as the warp
-    moves them: tracked, plus every edit's weighted head-space delta turned by the head pose, plus
-    the empties' offsets not yet propagated."""
+    moves them: tracked, plus every edit's weighted head-space delta turned by the head pose (a
+    per-vertex edit's at the point's vertex), plus the empties' offsets not yet propagated."""
     import numpy as np
 
     from ..addon import take_edits
@@ -92,9 +92,15 @@ def moved_control_points(context, settings, take) -> tuple[int, object]:
     positions = take.control_point_positions(slice(frame, frame + 1))[0].astype(np.float64)
     positions += take_edits.live_offsets(settings)
     rotation = take_edits.head_rotation(settings, context.evaluated_depsgraph_get())
+    on_vertex = np.array([cp.vertex is not None for cp in take.control_points])
+    vertex = np.array([cp.vertex or 0 for cp in take.control_points])
     for edit in take_edits.core_edit_list(settings):
-        if not edit.muted:
-            positions += edit.weights[frame] * (np.asarray(edit.deltas) @ rotation.T)
+        if edit.muted:
+            continue
+        deltas = np.asarray(edit.deltas)
+        if edit.per_vertex:  # a sculpt moves the points riding on its vertices
+            deltas = np.where(on_vertex[:, None], deltas[vertex], 0.0)
+        positions += edit.weights[frame] * (deltas @ rotation.T)
     return frame, positions
 
 

@@ -89,6 +89,27 @@ def test_a_shape_key_on_the_sculpt_counts_and_a_remesh_is_refused(blender, ext, 
     expected = np.zeros_like(moved)
     expected[chin] = np.array([0.0, -0.001, 0.0]) @ rot[3] @ rot[1].T
     assert np.abs(moved - expected).max() < 1e-6
+    # the control points riding on the sculpted vertices move with them in a NeP edit export
+    frame, positions = ext.operators.nep_ops.moved_control_points(bpy.context, s, take)
+    shown = evaluated_vertices(bpy, s.head)
+    assert frame == 1
+    assert np.abs(positions - shown[[cp.vertex for cp in take.control_points]]).max() < 1e-6
+    # the radiance field cannot hold a per-vertex edit: refused, naming it
+    with pytest.raises(RuntimeError, match="chin"):
+        bpy.ops.headtake.export_field(filepath=str(folder.parent / "field.npz"))
+    # control points removed: the per-vertex edit keeps every vertex's delta
+    before = np.empty(len(s.edits[-1].object.data.vertices) * 3, np.float32)
+    s.edits[-1].object.data.vertices.foreach_get("co", before)
+    for obj in bpy.context.view_layer.objects.selected:
+        obj.select_set(False)
+    tip = next(o for o in s.control_tracks.children if o.name == "CP nose_tip")
+    tip.select_set(True)
+    bpy.context.view_layer.objects.active = tip
+    assert bpy.ops.headtake.remove_control_points() == {"FINISHED"}
+    after = np.empty_like(before)
+    s.edits[-1].object.data.vertices.foreach_get("co", after)
+    assert np.array_equal(before, after)
+    assert np.abs(evaluated_vertices(bpy, s.head) - shown).max() < 1e-6
     # a sculpt that changed the vertex count: refused, the sculpt kept, no edit added
     bpy.context.view_layer.objects.active = s.head
     assert bpy.ops.headtake.sculpt_frame() == {"FINISHED"}
