@@ -399,9 +399,12 @@ def part_vertices(settings, choice: str) -> np.ndarray:
             raise ValueError(f"{settings.head.name}: no face sets")
         ids = np.empty(len(sets.data), np.int32)
         sets.data.foreach_get("value", ids)
+        sizes = np.empty(len(mesh.polygons), np.int32)
+        mesh.polygons.foreach_get("loop_total", sizes)
+        corners = np.empty(len(mesh.loops), np.int32)
+        mesh.loops.foreach_get("vertex_index", corners)
         mask = np.zeros(len(mesh.vertices), bool)
-        for poly in np.flatnonzero(ids == int(name)):
-            mask[list(mesh.polygons[int(poly)].vertices)] = True
+        mask[corners[np.repeat(ids == int(name), sizes)]] = True  # loops run polygon by polygon
     else:
         raise ValueError(f"no part {choice!r}")
     if not mask.any():

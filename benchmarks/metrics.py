@@ -47,16 +47,16 @@ def main(argv=None) -> int:
     centre = ref.mean(0)
     bump = 0.002 * np.exp(-((np.linalg.norm(ref - centre - [0, -0.08, 0], axis=1) / 0.05) ** 2))
     other = ref + bump[:, None] * np.array([0.0, -1.0, 0.0])
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()  # CPU time too: the shared machine's load varies
     d = M.s2m(ref, M.Surface(other, head.faces))
-    s2m_s = time.perf_counter() - t0
+    s2m_s, s2m_cpu = time.perf_counter() - t0, time.process_time() - c0
 
     class EarlierGrids(M.Surface):  # the grid settings before this benchmark's tuning: a peer
         REACH, CELL = 1.0, 0.7
 
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     d_before = M.s2m(ref, EarlierGrids(other, head.faces))
-    before_s = time.perf_counter() - t0
+    before_s, before_cpu = time.perf_counter() - t0, time.process_time() - c0
     t0 = time.perf_counter()
     chamfer, fscores = M.chamfer_fscore(
         M.sample_surface(ref, head.faces, args.samples, 0),
@@ -75,11 +75,15 @@ def main(argv=None) -> int:
     peer_all_ms = 1e3 * peer_s / len(pick) * len(ref)
     swap_s, swap_diff, band, part_size = swap_timing(ref, head)
     rows = [
-        ("s2m, every vertex (ours)", f"{1e3 * s2m_s:.0f} ms", f"median {1e3 * np.median(d):.3f} mm"),
+        (
+            "s2m, every vertex (ours)",
+            f"{1e3 * s2m_s:.0f} ms",
+            f"CPU {s2m_cpu:.1f} s, median {1e3 * np.median(d):.3f} mm",
+        ),
         (
             "s2m, earlier grids (reach 1 edge, cells 0.7)",
             f"{1e3 * before_s:.0f} ms",
-            f"max diff {np.abs(d_before - d).max():.1e} m",
+            f"CPU {before_cpu:.1f} s, max diff {np.abs(d_before - d).max():.1e} m",
         ),
         ("s2m (trimesh naive, extrapolated)", f"{peer_all_ms:.0f} ms", f"max diff {diff:.2e} m"),
         (f"Chamfer + F-score, {args.samples:,} a side", f"{chamfer_s:.1f} s", f"{1e3 * chamfer:.3f} mm"),
@@ -99,6 +103,8 @@ def main(argv=None) -> int:
         "s2m_36942_ms": round(1e3 * s2m_s, 1) if len(ref) == 36942 else None,
         "s2m_ms": round(1e3 * s2m_s, 1),
         "s2m_earlier_grids_ms": round(1e3 * before_s, 1),
+        "s2m_cpu_s": round(s2m_cpu, 2),
+        "s2m_earlier_grids_cpu_s": round(before_cpu, 2),
         "chamfer_150k_s": round(chamfer_s, 2) if args.samples == 150_000 else None,
         "chamfer_s": round(chamfer_s, 2),
         "fscore_1mm": fscores[0],

@@ -281,6 +281,10 @@ class HEADTAKE_OT_swap_part(_PartOperator, _Range, Work, bpy.types.Operator):
     )
     this_frame: BoolProperty(name="This Frame Only", default=False, description="Swap on this frame only")
 
+    def invoke(self, context, event):
+        self._defaults(_take(context).headtake)
+        return super().invoke(context, event)
+
     def work(self, context):
         from pathlib import Path
 

@@ -157,6 +157,15 @@ def test_a_part_edit_moves_the_nose_as_asked_on_every_frame(blender, ext, small_
     tip = [cp.vertex for cp in take.control_points if cp.name == "nose_tip"]
     group.add(tip, 1.0, "REPLACE")
     assert np.flatnonzero(ext.addon.take_edits.part_vertices(s, "GROUP:tip")).tolist() == tip
+    # and so is a face set: the vertices of its faces
+    mesh = s.head.data
+    sets = mesh.attributes.new(".sculpt_face_set", "INT", "FACE")
+    ids = np.ones(len(mesh.polygons), np.int32)
+    ids[::50] = 7
+    sets.data.foreach_set("value", ids)
+    assert "FACE_SET:7" in [c[0] for c in ext.addon.take_edits.part_choices(s)]
+    expected = sorted({v for p in mesh.polygons if ids[p.index] == 7 for v in p.vertices})
+    assert np.flatnonzero(ext.addon.take_edits.part_vertices(s, "FACE_SET:7")).tolist() == expected
     bpy.context.scene.frame_set(s.first_frame + made)
     before = evaluated_vertices(bpy, s.head)
     assert bpy.ops.headtake.edit_part(part="GROUP:tip", offset=(0, 0, 0.001), falloff=0.0) == {"FINISHED"}
