@@ -89,6 +89,22 @@ def test_a_shape_key_on_the_sculpt_counts_and_a_remesh_is_refused(blender, ext, 
     expected = np.zeros_like(moved)
     expected[chin] = np.array([0.0, -0.001, 0.0]) @ rot[3] @ rot[1].T
     assert np.abs(moved - expected).max() < 1e-6
+    # stacked with a control-point edit: the modifier equals core.edits.apply_edits of both
+    from headtake.core import edits as E
+
+    tip = next(o for o in s.control_tracks.children if o.name == "CP nose_tip")
+    tip.location = (0.0, -0.004, 0.001)
+    assert bpy.ops.headtake.propagate_edit(name="nose") == {"FINISHED"}
+    edits = ext.addon.take_edits.core_edit_list(s)
+    assert [e.per_vertex for e in edits] == [True, False]
+    radii = np.array([cp.radius for cp in take.control_points])
+    both = E.apply_edits(take.vertices, take.control_point_positions(), radii, rot, edits, s.warp_mode)
+    for t in range(take.frame_count):
+        bpy.context.scene.frame_set(s.first_frame + t)
+        assert np.abs(evaluated_vertices(bpy, s.head) - both[t]).max() < 1e-5
+    assert bpy.ops.headtake.remove_edit(index=1) == {"FINISHED"}  # the nose edit
+    assert [e.name for e in s.edits] == ["chin"]
+    bpy.context.scene.frame_set(s.first_frame + 1)
     # the control points riding on the sculpted vertices move with them in a NeP edit export
     frame, positions = ext.operators.nep_ops.moved_control_points(bpy.context, s, take)
     shown = evaluated_vertices(bpy, s.head)
