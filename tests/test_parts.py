@@ -216,3 +216,21 @@ def test_a_swap_made_on_one_frame_spreads_over_the_take_with_the_head(sample):
     assert np.abs(moved[:5]).max() == 0 and np.abs(moved[31:]).max() == 0
     expected = np.einsum("tij,kj,nk->tni", rot[5:31], rot[made], offsets)  # R_t R_made^T offset
     assert np.abs(moved[5:31] - expected).max() < 1e-6
+
+
+@pytest.mark.parametrize("start, end", [(3, 3), (2, 6), (0, 9)])
+def test_weight_keys_stay_apart_and_step_as_the_weight_does(start, end):
+    # Blender merges keys closer than 0.01 frame: a one-frame edit (a swap on this frame only) or a
+    # range ending before the take must keep its steps apart, or the edit weighs 0 on its last frame
+    edit = E.Edit("e", np.zeros((1, 3)), start=start, end=end)
+    keys = E.weight_keys(edit, 10)
+    frames = [k[0] for k in keys]
+    assert all(b - a > 0.01 for a, b in zip(frames, frames[1:]))
+
+    # every key here holds its value to the next (CONSTANT or a LINEAR segment between equal values)
+    def keyed(t):
+        before = [k for k in keys if k[0] <= t]
+        return before[-1][1] if before else keys[0][1]
+
+    t = np.arange(10.0)
+    assert [keyed(x) for x in t] == E.edit_weight(edit, t, 10).tolist()
