@@ -1,5 +1,6 @@
-"""The heat map of a head's per-vertex error rendered headless with Cycles, for reports: the head
-alone in a scene of its own, seen from the front, its colour attribute shown unlit."""
+"""The heat map of a head's per-vertex error: painted as colour attributes, rendered headless with
+Cycles for reports (the head alone in a scene of its own, seen from the front, its colour attribute
+shown unlit, the colour bar's legend beside it), one frame or a range of frames."""
 
 from __future__ import annotations
 
@@ -9,6 +10,9 @@ import bpy
 import numpy as np
 
 from ..core.atomic import temporary_path
+
+ERROR_COLOURS = "Head Take Error"  # per-vertex RGBA on the colour bar
+ERROR_MM = "Head Take Error mm"  # per-vertex s2m in mm, for the artist's own node setups
 
 
 def render_heat_map(
@@ -102,3 +106,58 @@ def _with_colour_bar(png: Path):
     if image is None or image.ndim != 3 or image.shape[2] != 4:
         raise OSError(f"{png}: the render wrote no RGBA PNG")
     return with_colour_bar(image[..., [2, 1, 0, 3]])[..., [2, 1, 0, 3]]
+
+
+def paint_error(mesh, distances) -> None:
+    """Per-vertex distances (N,) metres onto the mesh as the heat colours and as mm."""
+    import numpy as np
+
+    from ..core.metrics import heat_colours
+
+    for name, kind in ((ERROR_COLOURS, "FLOAT_COLOR"), (ERROR_MM, "FLOAT")):
+        old = mesh.attributes.get(name)
+        if old is not None:
+            mesh.attributes.remove(old)
+        mesh.attributes.new(name, kind, "POINT")
+    mesh.attributes[ERROR_COLOURS].data.foreach_set("color", heat_colours(distances).ravel())
+    mesh.attributes[ERROR_MM].data.foreach_set("value", (np.asarray(distances) * 1e3).astype(np.float32))
+    mesh.color_attributes.active_color = mesh.color_attributes[ERROR_COLOURS]
+    mesh.update()
+
+
+def heat_maps_steps(settings, scene, reference, other, frames, folder: Path, size, samples, procrustes):
+    """Render Heat Maps as steps (core/steps.py), a frame a step: each take frame's s2m of `other`
+    against `reference` (core.take.Take) painted on the head and rendered with its colour bar as
+    `heat_<scene frame>.png`, into a hidden folder and copied into `folder` after the last, so
+    closing it early writes nothing. The scene's frame and the head's error colours are put back."""
+    import shutil
+    import tempfile
+
+    from ..core import atomic, metrics
+
+    head = settings.head
+    was_frame = scene.frame_current
+    old = head.data.attributes.get(ERROR_MM)
+    old_mm = None
+    if old is not None:
+        old_mm = np.empty(len(old.data), np.float32)
+        old.data.foreach_get("value", old_mm)
+    folder = Path(folder)
+    folder.mkdir(parents=True, exist_ok=True)
+    hidden = Path(tempfile.mkdtemp(prefix=".headtake-heat-", dir=folder))
+    names = [f"heat_{settings.first_frame + t:04d}.png" for t in frames]
+    try:
+        for i, (t, name) in enumerate(zip(frames, names)):
+            report = metrics.compare_takes(reference, other, [t], procrustes, samples=0)
+            paint_error(head.data, report["last_s2m"])
+            scene.frame_set(settings.first_frame + t)
+            render_heat_map(head, hidden / name, ERROR_COLOURS, size, samples)
+            yield (i + 1) / len(frames), f"frame {settings.first_frame + t}"
+        for name in names:
+            atomic.write_bytes(folder / name, (hidden / name).read_bytes())
+    finally:
+        scene.frame_set(was_frame)
+        if old_mm is not None:
+            paint_error(head.data, old_mm.astype(np.float64) * 1e-3)
+        shutil.rmtree(hidden, ignore_errors=True)
+    return [folder / n for n in names]

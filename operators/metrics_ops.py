@@ -8,9 +8,6 @@ from bpy.props import BoolProperty, IntProperty, StringProperty
 
 from ._run import Work
 
-ERROR_COLOURS = "Head Take Error"  # per-vertex RGBA on the colour bar
-ERROR_MM = "Head Take Error mm"  # per-vertex s2m in mm, for the artist's own node setups
-
 
 class HEADTAKE_OT_compare_takes(Work, bpy.types.Operator):
     """Measure another take (choose its folder) against this take on the current frame: s2m, v2v, Chamfer and F-score, whole face and per part; the per-vertex error shows on the head (blue 0 mm to red 5 mm)"""
@@ -59,6 +56,8 @@ class HEADTAKE_OT_compare_takes(Work, bpy.types.Operator):
         yield 0.1, f"measuring take frame {frame}"
         report = metrics.compare_takes(reference, other, [frame], procrustes, samples)
         yield 0.9, "colouring the head"
+        from ..addon.heat_map import ERROR_COLOURS, paint_error
+
         paint_error(head.data, report["last_s2m"])
         head["headtake_metrics"] = _json_safe(metrics.public(report))
         head["headtake_compared"] = str(folder)  # for Render Heat Maps
@@ -78,7 +77,7 @@ class HEADTAKE_OT_render_heat_maps(Work, bpy.types.Operator):
     bl_options = {"REGISTER"}
     stepped = True
     browse = True
-    cancelled_report = "Render Heat Maps cancelled: the images of this run were removed"
+    cancelled_report = "Render Heat Maps cancelled: nothing was written"
 
     directory: StringProperty(subtype="DIR_PATH")
     start: IntProperty(name="Start", default=1, description="First scene frame")
@@ -111,15 +110,11 @@ class HEADTAKE_OT_render_heat_maps(Work, bpy.types.Operator):
     def work(self, context):
         from pathlib import Path
 
-        import numpy as np
-
-        from ..addon.heat_map import render_heat_map
+        from ..addon.heat_map import heat_maps_steps
         from ..addon.properties import take_collection_of
-        from ..core import metrics
         from ..core.take import load_take
 
         s = take_collection_of(context.active_object).headtake
-        head, scene = s.head, context.scene
         if not self.directory:
             raise ValueError("choose a folder for the heat maps")
         folder = Path(bpy.path.abspath(self.directory))
@@ -129,55 +124,15 @@ class HEADTAKE_OT_render_heat_maps(Work, bpy.types.Operator):
                 f"frames {self.start}-{self.end} are not within the take's "
                 f"{s.first_frame}-{s.first_frame + s.frame_count - 1}"
             )
+        scene = context.scene
         yield 0.0, "reading the takes"
-        reference, other = load_take(s.source), load_take(head["headtake_compared"])
-        procrustes = bool(head.get("headtake_compared_pp", False))
-        was_frame = scene.frame_current
-        old = head.data.attributes.get(ERROR_MM)
-        old_mm = None
-        if old is not None:
-            old_mm = np.empty(len(old.data), np.float32)
-            old.data.foreach_get("value", old_mm)
-        written, done = [], False
-        folder.mkdir(parents=True, exist_ok=True)
-        try:
-            frames = range(first, last + 1)
-            for i, t in enumerate(frames):
-                report = metrics.compare_takes(reference, other, [t], procrustes, samples=0)
-                paint_error(head.data, report["last_s2m"])
-                scene.frame_set(s.first_frame + t)
-                path = folder / f"heat_{s.first_frame + t:04d}.png"
-                existed = path.exists()
-                render_heat_map(head, path, ERROR_COLOURS, (self.size, self.size), self.samples)
-                if not existed:
-                    written.append(path)
-                yield (i + 1) / len(frames), f"frame {s.first_frame + t}"
-            done = True
-        finally:
-            scene.frame_set(was_frame)
-            if old_mm is not None:
-                paint_error(head.data, old_mm.astype(np.float64) * 1e-3)
-            if not done:
-                for path in written:
-                    path.unlink(missing_ok=True)
+        reference, other = load_take(s.source), load_take(s.head["headtake_compared"])
+        procrustes = bool(s.head.get("headtake_compared_pp", False))
+        frames = range(first, last + 1)
+        yield from heat_maps_steps(
+            s, scene, reference, other, frames, folder, (self.size, self.size), self.samples, procrustes
+        )
         return f"Rendered {len(frames)} heat maps (with the colour bar, blue 0 mm to red 5 mm) into {folder}"
-
-
-def paint_error(mesh, distances) -> None:
-    """Per-vertex distances (N,) metres onto the mesh as the heat colours and as mm."""
-    import numpy as np
-
-    from ..core.metrics import heat_colours
-
-    for name, kind in ((ERROR_COLOURS, "FLOAT_COLOR"), (ERROR_MM, "FLOAT")):
-        old = mesh.attributes.get(name)
-        if old is not None:
-            mesh.attributes.remove(old)
-        mesh.attributes.new(name, kind, "POINT")
-    mesh.attributes[ERROR_COLOURS].data.foreach_set("color", heat_colours(distances).ravel())
-    mesh.attributes[ERROR_MM].data.foreach_set("value", (np.asarray(distances) * 1e3).astype(np.float32))
-    mesh.color_attributes.active_color = mesh.color_attributes[ERROR_COLOURS]
-    mesh.update()
 
 
 def _json_safe(value):

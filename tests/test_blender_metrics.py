@@ -112,7 +112,7 @@ def test_the_heat_map_renders_headless_with_cycles(blender, ext, small_take, tmp
     assert (len(bpy.data.scenes), len(bpy.data.meshes)) == (scenes, meshes)
 
 
-def test_render_heat_maps_writes_one_image_a_frame_with_its_colour_bar(blender, small_take, tmp_path):
+def test_render_heat_maps_writes_one_image_a_frame_with_its_colour_bar(blender, ext, small_take, tmp_path):
     bpy = blender
     import cv2
 
@@ -147,6 +147,21 @@ def test_render_heat_maps_writes_one_image_a_frame_with_its_colour_bar(blender, 
         warm.append(seen[:, 2].max())  # the nose's red grows with its push
     assert warm[1] >= warm[0] > 0
     again = np.empty_like(mm)
+    s.head.data.attributes["Head Take Error mm"].data.foreach_get("value", again)
+    assert np.array_equal(again, mm) and bpy.context.scene.frame_current == s.first_frame
+    # Esc after the first frame (the steps closed): nothing written, the head and frame as they were
+    from importlib import import_module
+
+    from headtake.core.take import load_take
+
+    heat_map = import_module(ext.__name__ + ".addon.heat_map")
+    early = tmp_path / "early"
+    steps = heat_map.heat_maps_steps(
+        s, bpy.context.scene, load_take(folder), load_take(other), range(3), early, (32, 32), 1, False
+    )
+    assert next(steps)[0] == pytest.approx(1 / 3)
+    steps.close()
+    assert list(early.iterdir()) == []
     s.head.data.attributes["Head Take Error mm"].data.foreach_get("value", again)
     assert np.array_equal(again, mm) and bpy.context.scene.frame_current == s.first_frame
     with pytest.raises(RuntimeError, match="not within the take"):
