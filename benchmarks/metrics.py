@@ -1,11 +1,13 @@
 """Benchmark: the metrics of Compare to Take on a head of NeP's size (core only, no Blender).
 
     .venv/bin/python benchmarks/metrics.py [--vertices 36942] [--samples 150000] [--peer-points 300]
+        [--repeat 3]
 
 The reference is the sample head at --vertices; the other is the same head with every vertex
 moved by up to 2 mm (a smooth bump), so distances are what an edit or a fit leaves. Times: s2m of
-every reference vertex (grids built included; and with the grid settings used before, as a peer), symmetric Chamfer and F-score from --samples
-samples a side. Peer in the same run: trimesh's closest_point_naive on --peer-points points
+every reference vertex (grids built included), ours and with the grid settings used before as a
+peer, --repeat times each, alternated, the best kept (wall and CPU); symmetric Chamfer and F-score
+from --samples samples a side. Peer in the same run: trimesh's closest_point_naive on --peer-points points
 (trimesh's closest_point needs rtree, which is not installed), per point and extrapolated to
 every vertex, with the largest difference from ours. Part swap: the nose of the head given a
 variant's nose (a 4 mm bump at the tip, seen through an affine map), the seam blended over 2 rings
@@ -32,6 +34,7 @@ def main(argv=None) -> int:
     parser.add_argument("--vertices", type=int, default=36942)
     parser.add_argument("--samples", type=int, default=150_000)
     parser.add_argument("--peer-points", type=int, default=300)
+    parser.add_argument("--repeat", type=int, default=3, help="s2m runs of ours and of the earlier grids")
     args = parser.parse_args(argv)
     import package
 
@@ -47,16 +50,23 @@ def main(argv=None) -> int:
     centre = ref.mean(0)
     bump = 0.002 * np.exp(-((np.linalg.norm(ref - centre - [0, -0.08, 0], axis=1) / 0.05) ** 2))
     other = ref + bump[:, None] * np.array([0.0, -1.0, 0.0])
-    t0, c0 = time.perf_counter(), time.process_time()  # CPU time too: the shared machine's load varies
-    d = M.s2m(ref, M.Surface(other, head.faces))
-    s2m_s, s2m_cpu = time.perf_counter() - t0, time.process_time() - c0
 
     class EarlierGrids(M.Surface):  # the grid settings before this benchmark's tuning: a peer
         REACH, CELL = 1.0, 0.7
 
-    t0, c0 = time.perf_counter(), time.process_time()
-    d_before = M.s2m(ref, EarlierGrids(other, head.faces))
-    before_s, before_cpu = time.perf_counter() - t0, time.process_time() - c0
+    def timed(surface_type):
+        t0, c0 = time.perf_counter(), time.process_time()  # CPU too: the shared machine's load varies
+        dist = M.s2m(ref, surface_type(other, head.faces))
+        return dist, time.perf_counter() - t0, time.process_time() - c0
+
+    ours, earlier = [], []
+    for _ in range(args.repeat):  # alternated, the best of each kept: the load comes and goes
+        d, wall, cpu = timed(M.Surface)
+        ours.append((wall, cpu))
+        d_before, wall, cpu = timed(EarlierGrids)
+        earlier.append((wall, cpu))
+    (s2m_s, s2m_cpu), (before_s, before_cpu) = min(ours), min(earlier)
+    s2m_cpu, before_cpu = min(c for _w, c in ours), min(c for _w, c in earlier)
     t0 = time.perf_counter()
     chamfer, fscores = M.chamfer_fscore(
         M.sample_surface(ref, head.faces, args.samples, 0),
