@@ -40,7 +40,7 @@ class Surface:
     """A triangle mesh (vertices (N, 3) metres, faces (F, 3)) that answers exact closest points."""
 
     GROWTH = 2.0  # each next grid reaches this much farther
-    GRIDS = 7
+    GRIDS = 8  # the last reaches 64 median edges, as before the first was halved
     # the first grid reaches half the median edge, in cells of 1.5 reaches: a third of the listings
     # of reach = edge, cell = 0.7 reach, and about half the time over every s2m of a head
     # (benchmarks/metrics.py measures both); farther points go to the next grids

@@ -48,7 +48,6 @@ SLOW_TESTS = {
     "test_pp_metrics_remove_a_similarity",
     "test_a_nose_push_tells_the_per_part_story",
     "test_compare_takes_tool_prints_one_json_object",
-    "test_a_sculpted_brow_lift_turns_with_the_head",
 }
 
 
