@@ -227,6 +227,17 @@ def test_a_nose_swap_from_another_take_on_one_frame_then_over_the_take(blender, 
         bpy.context.scene.frame_set(s.first_frame + t)
         expected = take.vertices[t] + offsets @ rot[made] @ rot[t].T
         assert np.abs(evaluated_vertices(bpy, s.head) - expected).max() < 1e-6
+    # a frame range with easing, as Propagate Edit has it: the keyed weight is core's edit_weight
+    from headtake.core import edits as E
+
+    f0 = s.first_frame
+    assert bpy.ops.headtake.swap_part(
+        directory=str(donor_folder), part="PART:nose", use_range=True, start=f0 + 1, end=f0 + 4, ease_in=2
+    ) == {"FINISHED"}
+    weights = ext.addon.take_edits.edit_weights(s, s.edits[-1])
+    expected = E.edit_weight(E.Edit("w", np.zeros((1, 3)), start=1, end=4, ease_in=2), np.arange(6.0), 6)
+    assert np.allclose(weights, expected, atol=1e-6) and expected[2] == pytest.approx(0.5)
+    assert bpy.ops.headtake.remove_edit(index=1) == {"FINISHED"}
     # another topology: refused, no edit added
     other = tmp_path / "other"
     from headtake.sample_scenes.sample_take import build_sample_take
