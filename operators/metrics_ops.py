@@ -8,9 +8,6 @@ from bpy.props import BoolProperty, IntProperty, StringProperty
 
 from ._run import Work
 
-ERROR_COLOURS = "Head Take Error"  # per-vertex RGBA on the colour bar
-ERROR_MM = "Head Take Error mm"  # per-vertex s2m in mm, for the artist's own node setups
-
 
 class HEADTAKE_OT_compare_takes(Work, bpy.types.Operator):
     """Measure another take (choose its folder) against this take on the current frame: s2m, v2v, Chamfer and F-score, whole face and per part; the per-vertex error shows on the head (blue 0 mm to red 5 mm)"""
@@ -59,8 +56,12 @@ class HEADTAKE_OT_compare_takes(Work, bpy.types.Operator):
         yield 0.1, f"measuring take frame {frame}"
         report = metrics.compare_takes(reference, other, [frame], procrustes, samples)
         yield 0.9, "colouring the head"
+        from ..addon.heat_map import ERROR_COLOURS, paint_error
+
         paint_error(head.data, report["last_s2m"])
         head["headtake_metrics"] = _json_safe(metrics.public(report))
+        head["headtake_compared"] = str(folder)  # for Render Heat Maps
+        head["headtake_compared_pp"] = procrustes
         fscore = "" if report["fscore"] is None else f", F-score at 1 mm {report['fscore']:.3f}"
         return (
             f"{other.name} against {reference.name}, frame {frame}: s2m median {report['s2m_median_mm']:.3f} mm, "
@@ -68,21 +69,70 @@ class HEADTAKE_OT_compare_takes(Work, bpy.types.Operator):
         )
 
 
-def paint_error(mesh, distances) -> None:
-    """Per-vertex distances (N,) metres onto the mesh as the heat colours and as mm."""
-    import numpy as np
+class HEADTAKE_OT_render_heat_maps(Work, bpy.types.Operator):
+    """Render the heat map of each frame of a range against the take last compared (Compare to Take), with its colour bar, as PNGs in a folder: for reports"""
 
-    from ..core.metrics import heat_colours
+    bl_idname = "headtake.render_heat_maps"
+    bl_label = "Render Heat Maps..."
+    bl_options = {"REGISTER"}
+    stepped = True
+    browse = True
+    cancelled_report = "Render Heat Maps cancelled: nothing was written"
 
-    for name, kind in ((ERROR_COLOURS, "FLOAT_COLOR"), (ERROR_MM, "FLOAT")):
-        old = mesh.attributes.get(name)
-        if old is not None:
-            mesh.attributes.remove(old)
-        mesh.attributes.new(name, kind, "POINT")
-    mesh.attributes[ERROR_COLOURS].data.foreach_set("color", heat_colours(distances).ravel())
-    mesh.attributes[ERROR_MM].data.foreach_set("value", (np.asarray(distances) * 1e3).astype(np.float32))
-    mesh.color_attributes.active_color = mesh.color_attributes[ERROR_COLOURS]
-    mesh.update()
+    directory: StringProperty(subtype="DIR_PATH")
+    start: IntProperty(name="Start", default=1, description="First scene frame")
+    end: IntProperty(name="End", default=1, description="Last scene frame")
+    size: IntProperty(
+        name="Size", default=256, min=16, max=4096, description="Render height and width, pixels"
+    )
+    samples: IntProperty(name="Samples", default=4, min=1, max=1024)
+
+    @classmethod
+    def poll(cls, context):
+        if not HEADTAKE_OT_compare_takes.poll(context):
+            return False
+        from ..addon.properties import take_collection_of
+
+        if "headtake_compared" not in take_collection_of(context.active_object).headtake.head:
+            cls.poll_message_set("Compare to Take first: the heat maps measure against that take")
+            return False
+        return True
+
+    def invoke(self, context, event):
+        from ..addon.properties import take_collection_of
+
+        s = take_collection_of(context.active_object).headtake
+        self.start = self.end = context.scene.frame_current
+        if s.first_frame <= self.start < s.first_frame + s.frame_count:
+            self.end = s.first_frame + s.frame_count - 1
+        return super().invoke(context, event)
+
+    def work(self, context):
+        from pathlib import Path
+
+        from ..addon.heat_map import heat_maps_steps
+        from ..addon.properties import take_collection_of
+        from ..core.take import load_take
+
+        s = take_collection_of(context.active_object).headtake
+        if not self.directory:
+            raise ValueError("choose a folder for the heat maps")
+        folder = Path(bpy.path.abspath(self.directory))
+        first, last = self.start - s.first_frame, self.end - s.first_frame
+        if not 0 <= first <= last < s.frame_count:
+            raise ValueError(
+                f"frames {self.start}-{self.end} are not within the take's "
+                f"{s.first_frame}-{s.first_frame + s.frame_count - 1}"
+            )
+        scene = context.scene
+        yield 0.0, "reading the takes"
+        reference, other = load_take(s.source), load_take(s.head["headtake_compared"])
+        procrustes = bool(s.head.get("headtake_compared_pp", False))
+        frames = range(first, last + 1)
+        yield from heat_maps_steps(
+            s, scene, reference, other, frames, folder, (self.size, self.size), self.samples, procrustes
+        )
+        return f"Rendered {len(frames)} heat maps (with the colour bar, blue 0 mm to red 5 mm) into {folder}"
 
 
 def _json_safe(value):
@@ -94,4 +144,4 @@ def _json_safe(value):
     return -1.0 if value is None else value
 
 
-classes = (HEADTAKE_OT_compare_takes,)
+classes = (HEADTAKE_OT_compare_takes, HEADTAKE_OT_render_heat_maps)
