@@ -20,7 +20,7 @@ from ..core import atomic, calibration, capture, landmarks
 from ..core.cameras import HEAD_CENTRE
 from ..core.json_file import read_json
 from ..core.rig import write_rig
-from . import rig_objects, take_edits
+from . import capture_hair, rig_objects, take_edits
 from .take_objects import PART_ATTRIBUTE
 
 TMP = ".capture_tmp"
@@ -306,6 +306,8 @@ def capture_steps(
     scene.collection.children.link(coll)
     files, rendered, skipped, render_seconds = [], 0, 0, 0.0
     empty: list[tuple[int, str]] = []  # (frame, camera) jobs whose matte shows nothing of the head
+    outside: list[tuple[int, str, float]] = []  # hair: (frame, test camera, matte share outside the mesh)
+    hair, hair_frame, frame_vertices, skin_added = None, None, None, False
     started = time.perf_counter()
     tmp, exr = out / TMP, None
     try:
@@ -336,6 +338,15 @@ def capture_steps(
             warp.show_render = warp.show_viewport = False
         if cs.lighting == "ALBEDO" and original_material is not None:
             head.data.materials[0] = rig_objects.flat_material(original_material)
+        elif cs.skin and cs.lighting != "ALBEDO":
+            skin = capture_hair.skin_material(original_material, created)
+            if original_material is None:
+                head.data.materials.append(skin)
+                skin_added = True
+            else:
+                head.data.materials[0] = skin
+        if cs.hair:
+            hair = capture_hair.CaptureHair(scene, head, created, emission=cs.lighting == "ALBEDO")
         include_parts(settings, cs)
         if "parts" in cs.outputs:
             part_undo = add_part_output(scene, head)
@@ -362,6 +373,13 @@ def capture_steps(
                 add_lighting(scene, cs.lighting, cs.seed, frame, lighting, around)
                 lit_frame = frame
             scene.frame_set(settings.first_frame + frame)
+            if hair is not None and hair_frame != frame:  # the strands follow this frame's mesh
+                from .take_export import frame_positions
+
+                frame_vertices = np.empty((settings.vertex_count, 3), np.float32)
+                frame_positions(head, context.evaluated_depsgraph_get(), frame_vertices)
+                hair.follow(frame_vertices)
+                hair_frame = frame
             if frame not in frame_files:
                 frame_files[frame] = _write_frame_geometry(context, settings, out, frame)
             scene.camera = by_name[cam_name]
@@ -375,6 +393,10 @@ def capture_steps(
             exr.unlink()
             if capture.matte_is_empty(passes["combined"][..., 3]):
                 empty.append((frame, cam_name))
+            if hair is not None and cam_name in cs.test_cameras:
+                bare = capture_hair.bare_silhouette(frame_vertices, hair.triangles, cam_of[cam_name])
+                share = capture_hair.outside_fraction(passes["combined"][..., 3], bare)
+                outside.append((frame, cam_name, share))
             if "landmarks" in paths:
                 passes["landmarks"] = {
                     "names": [o.name.removeprefix("CP ") for o in marks],
@@ -399,6 +421,7 @@ def capture_steps(
                 "seconds": time.perf_counter() - started,
                 "render_seconds": render_seconds,
                 "empty_views": list(empty),
+                "hair_outside": list(outside),
             }
         for f in writing:
             f.result()
@@ -432,6 +455,8 @@ def capture_steps(
             warp.show_render, warp.show_viewport = warp_state
         if original_material is not None:
             head.data.materials[0] = original_material
+        elif skin_added:
+            head.data.materials.pop(index=0)  # the skin put on a head without a material
         state.restore()
         _remove(lighting)
         _remove(created)
@@ -447,6 +472,7 @@ def capture_steps(
         "render_seconds": render_seconds,
         "test_cameras": test,
         "empty_views": list(empty),
+        "hair_outside": list(outside),
     }
 
 
@@ -459,6 +485,8 @@ _COLLECTION_OF = {
     "PointLight": "lights",
     "SunLight": "lights",
     "SpotLight": "lights",
+    "Curves": "hair_curves",
+    "Material": "materials",
 }
 
 

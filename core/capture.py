@@ -52,6 +52,8 @@ class CaptureSettings:
     deterministic: bool = False  # True: one render thread per process, for bit-exact passes
     test_cameras: tuple = ()  # camera names held out; default: NeP's (index 4)
     frame_split: str = ""  # "", "every:K", "last:N" or "segments:train=a,b;val=c;test=d" (frame_splits)
+    hair: bool = False  # hair curves on the scalp and brows, following the head (addon/capture_hair.py)
+    skin: bool = False  # a skin material with a specular lobe in place of the head's (not under ALBEDO)
     extra: dict = field(default_factory=dict)
 
 

@@ -3,7 +3,7 @@
     .venv/bin/python tools/capture.py TAKE_DIR OUT_DIR [--rig FILE | --preset NEP|TOFU]
         [--blend FILE] [--frames all|start:stop:step|a,b,c] [--samples 16] [--denoise]
         [--lighting STUDIO|ENVIRONMENT|RANDOM|ALBEDO] [--seed 0] [--colour-bits 8|16] [--colour-exr]
-        [--original] [--shard i/N] [--deterministic] [--rig-frame N]
+        [--original] [--shard i/N] [--deterministic] [--rig-frame N] [--hair] [--skin]
         [--dask [ADDRESS]] [--workers N] [--retries N] [--missing]
         [--frame-split every:K|last:N|segments:train=a,b;val=c;test=d]
 
@@ -15,6 +15,9 @@ is empty are printed and listed in the manifest. Run it again to resume a killed
 shards 0/N .. N-1/N in parallel (processes or machines) to split the work. With --dask, the jobs
 run on a Dask cluster (tools/dask_capture.py): a new local one of --workers processes, or the scheduler at
 ADDRESS; the take, the .blend, the rig file and OUT_DIR must be on storage every worker sees.
+--hair grows hair curves on the scalp and brows that follow the head on every frame, and prints the
+share of each held-out view's matte lying outside the bare mesh's silhouette; --skin renders the
+head with a skin material with a specular lobe (not under ALBEDO, which stays emission).
 """
 
 from __future__ import annotations
@@ -56,6 +59,8 @@ def main(argv=None) -> int:
     parser.add_argument(
         "--missing", action="store_true", help="list the jobs whose files are absent; render none"
     )
+    parser.add_argument("--hair", action="store_true", help="hair curves on the scalp and brows")
+    parser.add_argument("--skin", action="store_true", help="a skin material with a specular lobe")
     parser.add_argument("--jobs", help=argparse.SUPPRESS)  # a farm task's [[frame, camera], ...]
     parser.add_argument("--no-finish", action="store_true", help=argparse.SUPPRESS)  # farm task: no manifest
     parser.add_argument(
@@ -116,6 +121,8 @@ def main(argv=None) -> int:
             use_edits=not args.original,
             deterministic=args.deterministic,
             frame_split=args.frame_split,
+            hair=args.hair,
+            skin=args.skin,
         )
         shard = capture.parse_shard(args.shard)
         started = time.perf_counter()
@@ -150,6 +157,8 @@ def main(argv=None) -> int:
         return 1
     finally:
         headtake.unregister()
+    for frame, camera, share in summary.get("hair_outside", []):
+        print(f"capture: hair: {100 * share:.1f}% of camera {camera}'s matte on frame {frame} lies outside the bare mesh")
     warning = capture.empty_views_warning(summary["empty_views"], summary["jobs"])
     if warning:
         print(f"capture: warning: {warning}", file=sys.stderr)
@@ -179,7 +188,7 @@ def worker_argv(args) -> list[str]:
     argv = [str(args.take), str(args.out), "--preset", args.preset, "--frames", args.frames]
     argv += ["--samples", str(args.samples), "--lighting", args.lighting, "--seed", str(args.seed)]
     argv += ["--colour-bits", str(args.colour_bits), "--shard", args.shard]
-    for flag in ("denoise", "colour_exr", "original", "deterministic"):
+    for flag in ("denoise", "colour_exr", "original", "deterministic", "hair", "skin"):
         if getattr(args, flag):
             argv.append("--" + flag.replace("_", "-"))
     if args.frame_split:
