@@ -100,7 +100,9 @@ def _in_brows(c: np.ndarray, normals: np.ndarray) -> np.ndarray:
 
 def _pick_roots(tri_v: np.ndarray, faces: np.ndarray, count: int, rng) -> tuple[np.ndarray, np.ndarray]:
     """`count` uniform random points on the triangles `faces` (area-weighted): face ids, barycentrics."""
-    area = 0.5 * np.linalg.norm(np.cross(tri_v[faces, 1] - tri_v[faces, 0], tri_v[faces, 2] - tri_v[faces, 0]), axis=1)
+    area = 0.5 * np.linalg.norm(
+        np.cross(tri_v[faces, 1] - tri_v[faces, 0], tri_v[faces, 2] - tri_v[faces, 0]), axis=1
+    )
     chosen = faces[rng.choice(len(faces), count, p=area / area.sum())]
     r1, r2 = np.sqrt(rng.random(count)), rng.random(count)
     bary = np.stack([1 - r1, r1 * (1 - r2), r1 * r2], 1)

@@ -100,6 +100,16 @@ class HEADTAKE_OT_capture(_RigOptions, _TakeOperator, Work, bpy.types.Operator):
         name="Edited Take", default=True, description="Capture with the edits (off: the original)"
     )
     shard: StringProperty(name="Shard", default="0/1", description="i/N: this process's share of the jobs")
+    hair: BoolProperty(
+        name="Hair",
+        default=False,
+        description="Hair curves on the scalp and brows that follow the head on every frame",
+    )
+    skin: BoolProperty(
+        name="Skin Material",
+        default=False,
+        description="Render the head with a skin material with a specular lobe (not under Albedo)",
+    )
 
     stepped = True
     cancelled_report = "Capture cancelled: run it again to resume"
@@ -123,6 +133,8 @@ class HEADTAKE_OT_capture(_RigOptions, _TakeOperator, Work, bpy.types.Operator):
             colour_bits=int(self.colour_bits),
             colour_exr=self.colour_exr,
             use_edits=self.use_edits,
+            hair=self.hair,
+            skin=self.skin,
         )
         return s, rig, head, cs, capture.parse_shard(self.shard)
 
@@ -156,6 +168,10 @@ class HEADTAKE_OT_capture(_RigOptions, _TakeOperator, Work, bpy.types.Operator):
             f"Captured {summary['rendered']} images, skipped {summary['skipped']} already done, "
             f"in {summary['seconds']:.1f} s"
             + (f"; {len(summary['empty_views'])} views empty" if warning else "")
+            + "".join(
+                f"; hair: {100 * share:.1f}% of {camera}'s matte outside the bare mesh on frame {frame}"
+                for frame, camera, share in summary.get("hair_outside", [])[:3]
+            )
         )
 
 

@@ -181,7 +181,10 @@ class HEADTAKE_PT_capture(_TakePanel, bpy.types.Panel):
         row = layout.row(align=True)
         row.operator("headtake.import_rig", icon="IMPORT")
         row.operator("headtake.export_rig", icon="EXPORT")
-        layout.operator("headtake.capture", icon="RENDER_ANIMATION")
+        row = layout.row(align=True)
+        row.operator("headtake.capture", icon="RENDER_ANIMATION")
+        op = row.operator("headtake.capture", text="With Hair", icon="CURVES")
+        op.hair = op.skin = True
         layout.operator("headtake.preview", icon="SHADING_RENDERED")
         layout.operator("headtake.export_field", icon="EXPORT")
 

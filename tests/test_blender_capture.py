@@ -650,3 +650,110 @@ def test_frame_and_segment_splits_are_written_with_the_frames_they_name(blender,
         doc = json.loads((tmp_path / "cal" / f"transforms_frames_{split}.json").read_text())
         assert sorted({f["take_frame"] for f in doc["frames"]}) == frames
         assert len(doc["frames"]) == len(frames) * len(rig["cameras"])
+
+
+# ----------------------------------------------------------------------------- hair: what the mesh cannot explain
+
+
+def nep_at(width):
+    """NeP's preset scaled to `width` pixels across (the same views, fewer pixels)."""
+    from headtake.core.cameras import PRESETS
+
+    rig = PRESETS["NEP"]()
+    for cam in rig["cameras"]:
+        s = width / cam["width"]
+        cam["K"] = np.asarray(cam["K"], np.float64) * [[s], [s], [1.0]]
+        cam["width"], cam["height"] = width, int(round(cam["height"] * s))
+    return rig
+
+
+def hair_capture(bpy, ext, s, out, rig, frames, hair=True, cameras=None):
+    """A capture of `frames` (all cameras, or the named ones) yielding each step, with hair on."""
+    capture_scene = importlib.import_module(f"{ext.__name__}.addon.capture_scene")
+    core_capture = importlib.import_module(f"{ext.__name__}.core.capture")
+    cs = core_capture.CaptureSettings(frames=list(frames), samples=4, seed=7, hair=hair, skin=True)
+    only = None if cameras is None else [(f, c) for f in frames for c in cameras]
+    return capture_scene.capture_steps(bpy.context, s, rig, out, cs, only=only, finish=False)
+
+
+def triangle_and_bary(points, tri):
+    """Brute force over every triangle tri (F, 3, 3): the one each point (M, 3) lies on (plane
+    distance under 1 um, inside), its index (M,) and barycentric coordinates (M, 3)."""
+    e1, e2 = tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]
+    n = np.cross(e1, e2)
+    n /= np.linalg.norm(n, axis=1, keepdims=True)
+    rel = points[:, None, :] - tri[None, :, 0]  # (M, F, 3)
+    plane = np.abs(np.einsum("mfc,fc->mf", rel, n))
+    # Cramer's rule for rel = u e1 + v e2 in the plane
+    d00, d01, d11 = (e1 * e1).sum(1), (e1 * e2).sum(1), (e2 * e2).sum(1)
+    r0, r1 = np.einsum("mfc,fc->mf", rel, e1), np.einsum("mfc,fc->mf", rel, e2)
+    den = d00 * d11 - d01 * d01
+    u, v = (d11 * r0 - d01 * r1) / den, (d00 * r1 - d01 * r0) / den
+    on = (plane < 1e-6) & (u >= -1e-5) & (v >= -1e-5) & (u + v <= 1 + 1e-5)
+    assert on.any(1).all(), "a root lies on no triangle of the mesh"
+    face = on.argmax(1)
+    m = np.arange(len(points))
+    return face, np.stack([1 - u[m, face] - v[m, face], u[m, face], v[m, face]], 1)
+
+
+def test_hair_roots_stay_on_the_deforming_mesh_on_every_frame(blender, ext, small_take, tmp_path):
+    bpy = blender
+    folder, take = small_take
+    import_take(bpy, folder)
+    s = take_settings(bpy)
+    rig = tiny_rig()
+    frames, roots = (0, 5), {}
+    steps = hair_capture(bpy, ext, s, tmp_path / "hair", rig, frames, cameras=[rig["cameras"][1]["name"]])
+    for step in steps:
+        if step["job"] is None:
+            break
+        hair = bpy.data.objects["Head Take Capture Hair"].data
+        pts = np.empty(len(hair.points) * 3, np.float32)
+        hair.position_data.foreach_get("vector", pts)
+        sizes = {c.points_length for c in hair.curves}
+        assert len(sizes) == 1
+        roots[step["job"][0]] = pts.reshape(len(hair.curves), sizes.pop(), 3)[:, 0].astype(np.float64)
+    assert "Head Take Capture Hair" not in bpy.data.objects  # removed with the capture
+    assert len(roots[0]) >= 10000
+    pick = np.random.default_rng(3).choice(len(roots[0]), 300, replace=False)
+    v0, v5 = (np.asarray(take.vertices[f], np.float64) for f in frames)
+    faces = np.asarray(take.faces)
+    # where each root sits on frame 0's mesh, found by brute force; the same place on frame 5's mesh
+    face, bary = triangle_and_bary(roots[0][pick], v0[faces])
+    expected = np.einsum("mk,mkc->mc", bary, v5[faces[face]])
+    moved = np.linalg.norm(roots[5][pick] - roots[0][pick], axis=1)
+    assert moved.max() > 0.002  # the head moves and deforms between the two frames
+    assert np.abs(roots[5][pick] - expected).max() < 1e-5
+    face5, _ = triangle_and_bary(roots[5][pick], v5[faces])
+    assert (face5 == face).mean() > 0.95  # the same triangles (shared edges may pick a neighbour)
+
+
+def test_a_hair_capture_puts_a_tenth_to_a_fifth_of_camera_4s_matte_outside_the_bare_mesh(
+    blender, ext, small_take, tmp_path
+):
+    from headtake.core.texture_io import read_texture
+
+    bpy = blender
+    rig_objects = importlib.import_module(f"{ext.__name__}.addon.rig_objects")
+    folder, _take = small_take
+    import_take(bpy, folder)
+    s = take_settings(bpy)
+    rig, _where = rig_objects.place_around_head(bpy.context, s, nep_at(128), 0)
+    cam4 = sorted(c["name"] for c in rig["cameras"])[4]
+    mattes, last = {}, {}
+    for hair in (True, False):
+        out = tmp_path / ("hair" if hair else "bare")
+        for step in hair_capture(bpy, ext, s, out, rig, (0,), hair=hair, cameras=[cam4]):
+            last[hair] = step
+        mattes[hair] = read_texture(out / "masks" / cam4 / "00000.png")[..., 0].astype(np.float64)
+        mattes[hair] /= 255.0 if mattes[hair].max() > 1.5 else 1.0
+    ((frame, camera, measured),) = last[True]["hair_outside"]
+    assert (frame, camera) == (0, cam4) and last[False]["hair_outside"] == []
+    # the same share against Cycles' own render of the bare head, not the capture's rasterized one
+    hair, bare = mattes[True], mattes[False] > 0.5
+    against_cycles = hair[~bare].sum() / hair.sum()
+    assert 0.10 <= measured <= 0.20, measured
+    assert 0.10 <= against_cycles <= 0.20 and abs(against_cycles - measured) < 0.02, (
+        against_cycles,
+        measured,
+    )

@@ -158,7 +158,9 @@ def main(argv=None) -> int:
     finally:
         headtake.unregister()
     for frame, camera, share in summary.get("hair_outside", []):
-        print(f"capture: hair: {100 * share:.1f}% of camera {camera}'s matte on frame {frame} lies outside the bare mesh")
+        print(
+            f"capture: hair: {100 * share:.1f}% of camera {camera}'s matte on frame {frame} lies outside the bare mesh"
+        )
     warning = capture.empty_views_warning(summary["empty_views"], summary["jobs"])
     if warning:
         print(f"capture: warning: {warning}", file=sys.stderr)
