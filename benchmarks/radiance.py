@@ -15,6 +15,12 @@ On the 10,000-vertex sample take, from NeP's held-out camera (index 4 of 12 over
   most open-mouth frame, and its PSNR against the dense image (and torch's against NumPy's);
 - the warp cached on a coarse grid (core/warp.WarpGrid) against the exact warp, for a 10 mm nose
   edit: error at the vertices and at a million sample-like points, and the time of each.
+- peers doing the same task, on the same frame and camera (raycast_baseline, cycles_baseline): a
+  plain textured-mesh ray cast in NumPy (rasterize with core/raster.py, the exact ray-plane hit of
+  the face each pixel sees, T_E looked up at its barycentric UV), timed as raycast_s_512x374, and
+  Cycles rendering the same textured mesh (emission) at 1 and 16 samples;
+- the dense renderer (occupancy grid, hierarchical samples) as a correctness check of the core, with
+  the samples it queried against 64 + 64 at every pixel.
 Prints a table, then one JSON line.
 """
 
@@ -112,7 +118,10 @@ def main() -> None:
         frame_field = field.frame(v0)
         frame_field.bounds()
         build_times.append(time.perf_counter() - t0)
-        dense, dense_alpha, _ = render_view(frame_field, cam["K"], cam["camera_to_world"], W, H)
+        dense_stats = {}
+        dense, dense_alpha, _ = render_view(
+            frame_field, cam["K"], cam["camera_to_world"], W, H, stats=dense_stats
+        )
         dense_times.append(time.perf_counter() - t0)
         for _ in range(2):
             t0 = time.perf_counter()
@@ -144,6 +153,9 @@ def main() -> None:
         torch_colour, _torch_alpha = torch_dense.render(frame_field, o, d)
         torch_s = build_s + time.perf_counter() - t0
         torch_vs_numpy = psnr(torch_colour.reshape(H, W, 3), dense)
+
+    peers = raycast_baseline(take, tex, v0, cam, fast0, args.runs)
+    peers.update(cycles_baseline(bpy, rig_objects, s, cams, frames[0], work, peers["raycast_image"]))
 
     # the warp on a coarse grid: a 10 mm push of the nose tip, radius 25 mm, among all 96 points
     from headtake.core import warp as WARP
@@ -216,6 +228,7 @@ def main() -> None:
         + (f"; torch vs NumPy dense {torch_vs_numpy:.0f} dB" if torch_vs_numpy is not None else "")
         + f"; core vs Cycles {min(psnrs):.1f} dB (min over frames {frames}), alpha IoU {min(ious):.4f}"
     )
+    print_peers(peers, core_s_same_frame, frames[0], dense_stats)
     print(
         f"peak RSS {peak_mb:.0f} MB (Blender included); the core's own peak allocation {core_alloc_mb:.0f} MB"
     )
@@ -254,10 +267,119 @@ def main() -> None:
                 "warp_grid_1m_s": {m: round(r["grid_c_s"], 3) for m, r in warp_rows.items()},
                 "warp_only_psnr_db": round(warp_only_psnr, 2),
                 "warp_only_iou": round(warp_only_iou, 4),
+                **peer_figures(peers, core_s_same_frame, dense_stats),
                 "machine": machine(),
             }
         )
     )
+
+
+# --- peers doing the same task: a plain ray cast of the textured mesh, and Cycles -------------------
+
+
+def raycast(faces, face_uvs, texture, vertices, K, camera_to_world, width, height):
+    """A plain textured-mesh ray cast: the rasterizer finds the face each pixel sees, the pixel's
+    ray meets that face's plane exactly, T_E is read bilinearly at the hit's barycentric UV.
+    Colour (H, W, 3) (black where no face) and coverage (H, W) float (0 or 1)."""
+    from headtake.core import raster
+    from headtake.core.cameras import project
+    from headtake.core.field.volume import camera_rays
+    from headtake.core.project import bilinear
+
+    px, z = project(vertices, K, camera_to_world)
+    face = raster.rasterize(px, faces, height, width, depth=z)[0].ravel()
+    o, d = camera_rays(K, camera_to_world, width, height)
+    hit = np.flatnonzero(face >= 0)
+    f = face[hit]
+    tri = vertices[faces[f]]
+    e1, e2 = tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]
+    n = np.cross(e1, e2)
+    t = np.einsum("nc,nc->n", tri[:, 0] - o[hit], n) / np.einsum("nc,nc->n", d[hit], n)
+    p = o[hit] + t[:, None] * d[hit] - tri[:, 0]
+    # barycentrics of the hit point (Cramer's rule in the face's plane)
+    d00, d01, d11 = (e1 * e1).sum(1), (e1 * e2).sum(1), (e2 * e2).sum(1)
+    r0, r1 = (p * e1).sum(1), (p * e2).sum(1)
+    den = d00 * d11 - d01 * d01
+    b1, b2 = (d11 * r0 - d01 * r1) / den, (d00 * r1 - d01 * r0) / den
+    uv = (1 - b1 - b2)[:, None] * face_uvs[f, 0] + b1[:, None] * face_uvs[f, 1] + b2[:, None] * face_uvs[f, 2]
+    th, tw = texture.shape[:2]
+    colour = np.zeros((height * width, 3))
+    colour[hit] = bilinear(texture, uv[:, 0] * tw - 0.5, (1.0 - uv[:, 1]) * th - 0.5)
+    alpha = np.zeros(height * width)
+    alpha[hit] = 1.0
+    return colour.reshape(height, width, 3), alpha.reshape(height, width)
+
+
+def raycast_baseline(take, texture, vertices, cam, core_image, runs):
+    """The ray cast of frame `vertices` from `cam`: median seconds of `runs`, its image, and its PSNR
+    against the core's image of the same frame (over the pixels either covers)."""
+    from headtake.core.project import psnr
+
+    faces = np.asarray(take.faces, np.int64)
+    face_uvs = np.asarray(take.uvs, np.float64)
+    times = []
+    for _ in range(max(runs, 1)):
+        t0 = time.perf_counter()
+        colour, alpha = raycast(faces, face_uvs, texture, vertices, cam["K"], cam["camera_to_world"], W, H)
+        times.append(time.perf_counter() - t0)
+    seen = (alpha > 0) | (core_image.sum(-1) > 0)
+    return {
+        "raycast_s": statistics.median(times),
+        "raycast_image": colour,
+        "raycast_vs_core_db": psnr(core_image, colour, seen),
+    }
+
+
+def cycles_baseline(bpy, rig_objects, settings, cams, frame, work, raycast_image):
+    """Cycles rendering the same frame and camera (the textured mesh as emission, as the reference
+    images): seconds at 1 sample (the reference's) and at 16 (the capture's default), scene sync
+    and PNG writing included; and the ray cast's PSNR against the 16-sample image."""
+    from headtake.core.project import psnr
+    from headtake.core.texture_io import read_texture
+
+    scene = bpy.context.scene
+    scene.frame_set(settings.first_frame + frame)
+    out = {}
+    for samples in (1, 16):
+        t0 = time.perf_counter()
+        rig_objects.render_flat_views(scene, settings.head, cams, work / f"cycles_timed_{samples}", samples)
+        out[f"cycles_{samples}spp_s"] = time.perf_counter() - t0
+    ref = read_texture(work / "cycles_timed_16" / f"{cams[0].name}.png")[..., :3]
+    seen = (ref.sum(-1) > 0) | (raycast_image.sum(-1) > 0)
+    out["raycast_vs_cycles_db"] = psnr(raycast_image, ref, seen)
+    return out
+
+
+def print_peers(peers, core_s, frame, dense_stats):
+    print(f"peers on frame {frame}, the same camera and textured mesh:")
+    print(
+        f"  plain NumPy ray cast (raster + ray-plane hit + T_E): {peers['raycast_s']:.3f} s; the core "
+        f"{core_s:.3f} s ({core_s / peers['raycast_s']:.1f} times the ray cast); core vs ray cast "
+        f"{peers['raycast_vs_core_db']:.1f} dB; ray cast vs Cycles 16 spp {peers['raycast_vs_cycles_db']:.1f} dB"
+    )
+    print(
+        f"  Cycles (emission, scene sync and PNG included): {peers['cycles_1spp_s']:.2f} s at 1 sample, "
+        f"{peers['cycles_16spp_s']:.2f} s at 16"
+    )
+    if dense_stats:
+        print(
+            f"  dense renderer: {dense_stats['samples'] / 1e6:.2f} M samples queried of "
+            f"{dense_stats['samples_without_grid'] / 1e6:.1f} M (64 + 64 at every pixel); "
+            f"{dense_stats['rays_skipped']} of {W * H} rays in empty cells only"
+        )
+
+
+def peer_figures(peers, core_s, dense_stats) -> dict:
+    return {
+        "raycast_s_512x374": round(peers["raycast_s"], 3),
+        "mesh_only_vs_raycast": round(core_s / peers["raycast_s"], 2),
+        "raycast_vs_core_psnr_db": round(min(peers["raycast_vs_core_db"], 999.0), 2),
+        "raycast_vs_cycles_psnr_db": round(peers["raycast_vs_cycles_db"], 2),
+        "cycles_1spp_s_512x374": round(peers["cycles_1spp_s"], 2),
+        "cycles_16spp_s_512x374": round(peers["cycles_16spp_s"], 2),
+        "dense_samples_queried": dense_stats.get("samples"),
+        "dense_samples_without_grid": dense_stats.get("samples_without_grid"),
+    }
 
 
 if __name__ == "__main__":
