@@ -144,11 +144,14 @@ def _render_chunk(field, o, d, near, far, step, knots, entry, coarse, fine):
                     o[found], d[found], near[found], far[found], t[found], w[found], entry=entry[found]
                 )
                 t_fine[found] = volume.importance(e, pdf, fine)
-        t = np.sort(np.concatenate([t, t_fine], axis=1), axis=1)
+        sig_f, col_f = volume._query(field, o, d, t_fine)  # the coarse samples' values are kept
+        queried += t_fine.size
+        order = np.argsort(np.concatenate([t, t_fine], axis=1), axis=1, kind="stable")
+        t = np.take_along_axis(np.concatenate([t, t_fine], axis=1), order, 1)
+        sig = np.take_along_axis(np.concatenate([sig, sig_f], axis=1), order, 1)
+        col = np.take_along_axis(np.concatenate([col, col_f], axis=1), order[..., None], 1)
         s = t_to_s(t, near, step, knots)
-        sig, col = volume._query(field, o, d, t)
         w = volume.weights(sig, np.diff(volume.edges(s, np.zeros(len(s)), total), axis=1).clip(min=0.0))
-        queried += t.size
     c, a, dep = volume.composite(w, col, t)
     return (c, a, dep), queried
 
