@@ -5,12 +5,13 @@
 On the 10,000-vertex sample take, from NeP's held-out camera (index 4 of 12 over 120 degrees):
 - core: core/field/render_fast.render_view_fast (empty space skipped by rasterizing the frame's mesh),
   median of --runs on each of two frames;
-- dense: core/field/render_dense.render_view, the reference: 64 + 64 samples over the whole box, the field
-  evaluated exactly at every one (the frame's triangle grids built first, counted), median of
-  --dense-runs, each followed by two core runs on the same frame: the speedup is the ratio of
-  those two medians;
-- torch: the same dense algorithm written with torch on the CPU (benchmarks/torch_dense.py), on the
-  same grids, when torch is installed (never a dependency of the extension; null otherwise);
+- dense: core/field/render_dense.render_view, the correctness check: an occupancy grid, 64 coarse
+  samples over each ray's occupied length, 64 fine ones (the frame's triangle grids built first,
+  counted), median of --dense-runs, each followed by two core runs on the same frame (their ratio is
+  speedup_vs_dense: not a peer, the same field rendered without the rasterizer's help);
+- torch: the earlier box-wide dense algorithm (64 + 64 samples over the whole box) written with torch
+  on the CPU (benchmarks/torch_dense.py), on the same grids, when torch is installed (never a
+  dependency of the extension; null otherwise);
 - quality: the core's PSNR and alpha IoU against flat Cycles renders on a closed-mouth and the
   most open-mouth frame, and its PSNR against the dense image (and torch's against NumPy's);
 - the warp cached on a coarse grid (core/warp.WarpGrid) against the exact warp, for a 10 mm nose
