@@ -740,6 +740,7 @@ def test_a_hair_capture_puts_a_tenth_to_a_fifth_of_camera_4s_matte_outside_the_b
     s = take_settings(bpy)
     rig, _where = rig_objects.place_around_head(bpy.context, s, nep_at(128), 0)
     cam4 = sorted(c["name"] for c in rig["cameras"])[4]
+    before = render_settings(bpy.context.scene), sorted(bpy.data.materials.keys()), len(bpy.data.hair_curves)
     mattes, last = {}, {}
     for hair in (True, False):
         out = tmp_path / ("hair" if hair else "bare")
@@ -747,6 +748,9 @@ def test_a_hair_capture_puts_a_tenth_to_a_fifth_of_camera_4s_matte_outside_the_b
             last[hair] = step
         mattes[hair] = read_texture(out / "masks" / cam4 / "00000.png")[..., 0].astype(np.float64)
         mattes[hair] /= 255.0 if mattes[hair].max() > 1.5 else 1.0
+    # the hair, its material and the skin material are gone, the head's materials as they were
+    after = render_settings(bpy.context.scene), sorted(bpy.data.materials.keys()), len(bpy.data.hair_curves)
+    assert after == before
     ((frame, camera, measured),) = last[True]["hair_outside"]
     assert (frame, camera) == (0, cam4) and last[False]["hair_outside"] == []
     # the same share against Cycles' own render of the bare head, not the capture's rasterized one
