@@ -6,6 +6,7 @@ from __future__ import annotations
 import hashlib
 import importlib
 import json
+import re
 
 import numpy as np
 import pytest
@@ -761,3 +762,19 @@ def test_a_hair_capture_puts_a_tenth_to_a_fifth_of_camera_4s_matte_outside_the_b
         against_cycles,
         measured,
     )
+
+
+def test_the_capture_operator_with_hair_reports_the_held_out_views_share(
+    blender, small_take, tmp_path, capfd
+):
+    bpy = blender
+    import_take(bpy, small_take[0])
+    out = tmp_path / "op"
+    capfd.readouterr()
+    options = dict(directory=str(out), rig_kind="NEP", width=96, height=70, frames="0", samples=1)
+    assert bpy.ops.headtake.capture(**options, hair=True, skin=True) == {"FINISHED"}
+    report = capfd.readouterr().out
+    found = re.search(r"hair: ([0-9.]+)% of cam04's matte outside the bare mesh on frame 0", report)
+    assert found and 10.0 <= float(found.group(1)) <= 20.0, report
+    settings = json.loads((out / "manifest.json").read_text())["settings"]
+    assert settings["hair"] is True and settings["skin"] is True
