@@ -60,6 +60,8 @@ class CaptureSettings:
     frame_split: str = ""  # "", "every:K", "last:N" or "segments:train=a,b;val=c;test=d" (frame_splits)
     mesh_files: tuple = ("npy",)  # per-frame meshes written: "npy", "ply" or both (MESH_FILES)
     face_parsing: bool = False  # also parsing/<camera>/<f>.png in CelebAMask-HQ ids (core/face_parsing.py)
+    hair: bool = False  # hair curves on the scalp and brows, following the head (addon/capture_hair.py)
+    skin: bool = False  # a skin material with a specular lobe in place of the head's (not under ALBEDO)
     extra: dict = field(default_factory=dict)
 
 

@@ -131,6 +131,16 @@ class HEADTAKE_OT_capture(_RigOptions, _TakeOperator, Work, bpy.types.Operator):
         default="NPY",
         description="The head of every captured frame as a NumPy array, a PLY with polygons and UVs, or both",
     )
+    hair: BoolProperty(
+        name="Hair",
+        default=False,
+        description="Hair curves on the scalp and brows that follow the head on every frame",
+    )
+    skin: BoolProperty(
+        name="Skin Material",
+        default=False,
+        description="Render the head with a skin material with a specular lobe (not under Albedo)",
+    )
 
     stepped = True
     cancelled_report = "Capture cancelled: run it again to resume"
@@ -157,6 +167,8 @@ class HEADTAKE_OT_capture(_RigOptions, _TakeOperator, Work, bpy.types.Operator):
             frame_split=self.frame_split.strip(),
             mesh_files=capture.mesh_file_list(self.mesh_files.replace("BOTH", "npy,ply")),
             face_parsing=self.face_parsing,
+            hair=self.hair,
+            skin=self.skin,
         )
         return s, rig, head, cs, capture.parse_shard(self.shard)
 
@@ -198,6 +210,10 @@ class HEADTAKE_OT_capture(_RigOptions, _TakeOperator, Work, bpy.types.Operator):
             f"Captured {summary['rendered']} images, skipped {summary['skipped']} already done, "
             f"in {summary['seconds']:.1f} s"
             + (f"; {len(summary['empty_views'])} views empty" if warning else "")
+            + "".join(
+                f"; hair: {100 * share:.1f}% of {camera}'s matte outside the bare mesh on frame {frame}"
+                for frame, camera, share in summary.get("hair_outside", [])[:3]
+            )
         )
         if self.nep_dataset and summary["complete"]:
             report += "; " + (yield from self._nep_dataset(topology))
