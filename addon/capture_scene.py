@@ -382,8 +382,6 @@ def capture_steps(
                 lit_frame = frame
             scene.frame_set(settings.first_frame + frame)
             if hair is not None and hair_frame != frame:  # the strands follow this frame's mesh
-                from .take_export import frame_positions
-
                 frame_vertices = np.empty((settings.vertex_count, 3), np.float32)
                 frame_positions(head, context.evaluated_depsgraph_get(), frame_vertices)
                 hair.follow(frame_vertices)
