@@ -1,4 +1,5 @@
-"""The shell field's file (.npz): save() and load() of a HeadField (shell.py) with its warp."""
+"""The field's file (.npz): save() and load() of a HeadField (shell.py) with its warp and its band
+(band.py). Version 3 adds the band; version 2 files (no band) still load."""
 
 from __future__ import annotations
 
@@ -8,9 +9,19 @@ from .. import atomic
 from .shell import FrameWarp, HeadField
 
 FORMAT = "headtake.field"
-FORMAT_VERSION = 2
+FORMAT_VERSION = 3
+READABLE_VERSIONS = (2, 3)
 _KEYS = ("faces", "face_uvs", "texture")
 _WARP_KEYS = ("warp_controls", "warp_displacements", "warp_radii", "head_rotations", "head_translations")
+_BAND_KEYS = ("band_heights", "band_density", "band_colour")
+_BAND_OPTIONAL = ("band_sh", "band_rest", "band_stable", "band_smoothing", "band_min_cos")
+_KNOWN = (
+    ("format", "format_version", "width", "optical_depth", "box", "warp_mode", "warp_background")
+    + _KEYS
+    + _WARP_KEYS
+    + _BAND_KEYS
+    + _BAND_OPTIONAL
+)
 
 
 def save(field: HeadField, path) -> None:
@@ -18,7 +29,10 @@ def save(field: HeadField, path) -> None:
     optical_depth and the arrays faces (F, 3) int32, face_uvs (F, 3, 2) float32, texture (S, S, 3)
     float32; optionally box (2, 3) and the per-frame warp: warp_controls, warp_displacements
     (T, K, 3), warp_radii (T, K), head_rotations (T, 3, 3), head_translations (T, 3) float32,
-    warp_mode ("LOCAL" or "NEP"), warp_background."""
+    warp_mode ("LOCAL" or "NEP"), warp_background; optionally the band: band_heights (D,) float64
+    metres, band_density (S, S, D) float32 1 / m, band_colour (S, S, D, 3) float32, band_smoothing,
+    band_min_cos, and when it has them band_sh (Q, Q, 3, 3) float32, band_rest (M, 3) float64 and
+    band_stable (M,) int64. Arrays a load() found but does not know (field.extras) are written back."""
     from pathlib import Path
 
     path = Path(path)
@@ -36,6 +50,22 @@ def save(field: HeadField, path) -> None:
             warp_mode=np.array(w.mode),
             warp_background=np.array(w.background),
         )
+    if field.band is not None:
+        b = field.band
+        b.validate(str(path))
+        extra.update(
+            band_heights=np.asarray(b.heights, np.float64),
+            band_density=np.asarray(b.density, np.float32),
+            band_colour=np.asarray(b.colour, np.float32),
+            band_smoothing=np.array(int(b.smoothing)),
+            band_min_cos=np.array(float(b.min_cos)),
+        )
+        if b.sh is not None:
+            extra["band_sh"] = np.asarray(b.sh, np.float32)
+        if b.rest is not None:
+            extra.update(band_rest=np.asarray(b.rest, np.float64), band_stable=np.asarray(b.stable, np.int64))
+    for k, a in (field.extras or {}).items():
+        extra.setdefault(k, a)
     arrays = dict(
         format=np.array(FORMAT),
         format_version=np.array(FORMAT_VERSION),
@@ -72,8 +102,10 @@ def load(path) -> HeadField:
         if missing:
             raise TakeError(f"missing {', '.join(missing)}", path)
         try:
-            if str(data["format"]) != FORMAT or int(data["format_version"]) != FORMAT_VERSION:
-                raise TakeError(f"not a {FORMAT} version {FORMAT_VERSION} file", path)
+            if str(data["format"]) != FORMAT or int(data["format_version"]) not in READABLE_VERSIONS:
+                raise TakeError(
+                    f"not a {FORMAT} file of version {' or '.join(map(str, READABLE_VERSIONS))}", path
+                )
             arrays = {k: data[k] for k in _KEYS}
             width, tau = float(data["width"]), float(data["optical_depth"])
             box = data["box"].astype(np.float64) if "box" in data.files else None
@@ -87,6 +119,8 @@ def load(path) -> HeadField:
                 warp_arrays = {k: data[k].astype(np.float32) for k in _WARP_KEYS}
                 mode = str(data["warp_mode"]) if "warp_mode" in data.files else "LOCAL"
                 background = float(data["warp_background"]) if "warp_background" in data.files else 0.1
+            band = _read_band(data, path)
+            extras = {k: data[k] for k in data.files if k not in _KNOWN}
         except TakeError:
             raise
         except (ValueError, TypeError) as exc:  # object arrays (pickles) and the like
@@ -147,4 +181,35 @@ def load(path) -> HeadField:
         optical_depth=tau,
         warp=warp,
         box=box,
+        band=band,
+        extras=extras,
     )
+
+
+def _read_band(data, path):
+    """The band of an open .npz, or None; errors name the file."""
+    from ..errors import TakeError
+    from .band import Band
+
+    present = [k for k in _BAND_KEYS if k in data.files]
+    if not present:
+        return None
+    if len(present) != len(_BAND_KEYS):
+        raise TakeError(
+            f"an incomplete band: {', '.join(sorted(set(_BAND_KEYS) - set(present)))} missing", path
+        )
+    band = Band(
+        heights=data["band_heights"].astype(np.float64),
+        density=data["band_density"].astype(np.float32),
+        colour=data["band_colour"].astype(np.float32),
+        sh=data["band_sh"].astype(np.float32) if "band_sh" in data.files else None,
+        rest=data["band_rest"].astype(np.float64) if "band_rest" in data.files else None,
+        stable=data["band_stable"].astype(np.int64) if "band_stable" in data.files else None,
+        smoothing=int(data["band_smoothing"]) if "band_smoothing" in data.files else 10,
+        min_cos=float(data["band_min_cos"]) if "band_min_cos" in data.files else 0.2,
+    )
+    try:
+        band.validate()
+    except ValueError as exc:
+        raise TakeError(str(exc), path) from None
+    return band

@@ -33,6 +33,7 @@ class View:
     camera_to_world: np.ndarray  # (4, 4) OpenCV camera (x right, y down, z forward)
     image: np.ndarray  # (H, W, 3) float in [0, 1], premultiplied on black
     mask: np.ndarray | None = None  # (H, W) float alpha matte, optional
+    parts: np.ndarray | None = None  # (H, W) uint8 part index (0 background), optional
 
 
 @dataclass
@@ -216,56 +217,7 @@ def fit_from_capture_steps(
 ):
     """fit_from_capture as steps (core/steps.py): a frame's images, fit_texture's steps, a held-out
     view's scores; reads files only, writes none."""
-    from pathlib import Path
-
-    from ..capture import CaptureSettings, output_paths
-    from ..errors import TakeError
-    from ..json_file import read_json
-    from ..rig import load_rig
-    from ..texture_io import read_texture
-
-    root = Path(capture)
-    manifest_path = root / "manifest.json"
-    manifest = read_json(manifest_path)  # unreadable, invalid or too deep: a TakeError naming it
-    try:
-        settings = manifest["settings"]
-        frames = [int(f) for f in settings["frames"]]
-    except (OSError, ValueError, KeyError, TypeError) as exc:
-        raise TakeError(f"not a capture manifest: {exc}", manifest_path) from None
-    cams = load_rig(root / "rig.json")["cameras"]
-    held = list(test_cameras if test_cameras is not None else settings.get("test_cameras") or [])
-    if not held or not set(held) <= {c["name"] for c in cams}:
-        raise TakeError(f"held-out cameras {held} are not all in the rig", root / "rig.json")
-    frame_count = len(take.vertices)
-    layout = CaptureSettings(frames=frames, outputs=("images", "masks"))  # where core/capture.py writes them
-    train, test = [], []
-    for n, frame in enumerate(frames):
-        if not 0 <= frame < frame_count:
-            raise TakeError(f"frame {frame} is not in the take ({frame_count} frames)", manifest_path)
-        vertices = np.asarray(take.vertices[frame], np.float64)  # once per frame, for every camera
-        for cam in cams:
-            paths = output_paths(root, frame, cam["name"], layout)
-            image_path, mask_path = paths["images"], paths["masks"]
-            for path in (image_path, mask_path):
-                if not path.is_file():
-                    raise TakeError(f"missing for frame {frame}, camera {cam['name']}", path)
-            try:
-                image = read_texture(image_path)[..., :3].astype(np.float64)
-                mask = read_texture(mask_path)
-            except OSError as exc:
-                raise TakeError(
-                    f"unreadable image (frame {frame}, camera {cam['name']}): {exc}", image_path
-                ) from None
-            mask = (mask[..., 0] if mask.ndim == 3 else mask).astype(np.float64)
-            if image.shape[:2] != (cam["height"], cam["width"]) or mask.shape != image.shape[:2]:
-                raise TakeError(
-                    f"size {image.shape[1]} x {image.shape[0]} is not the rig's "
-                    f"{cam['width']} x {cam['height']} (frame {frame})",
-                    image_path,
-                )
-            view = View(vertices, cam["K"], cam["camera_to_world"], image, mask)
-            (test if cam["name"] in held else train).append((frame, cam["name"], view))
-        yield 0.1 * (n + 1) / len(frames)
+    train, test, settings, held = yield from part(read_capture(capture, take, test_cameras), 0.0, 0.1)
     blank = from_take(take.faces, take.uvs, np.zeros((2, 2, 3), np.float32))
     fitting = fit_texture_steps(blank, [v for _f, _c, v in train], size, smoothness, iterations)
     result = yield from part(fitting, 0.1, 0.9)
@@ -308,3 +260,71 @@ def fit_from_capture_steps(
         report["reference_psnr_db"] = round(float(np.mean([s["reference_psnr_db"] for s in scores])), 3)
         report["reference_ssim"] = round(float(np.mean([s["reference_ssim"] for s in scores])), 5)
     return result, report
+
+
+def read_capture(capture, take, test_cameras=None, test_frames=None, parts: bool = False):
+    """The views of a capture folder (core/capture.py's layout) of `take`, as steps (a frame's images
+    a step): returns (train, test, manifest settings, held-out camera names), train and test lists of
+    (frame, camera name, View). Held out: the cameras `test_cameras` (the manifest's test cameras
+    unless given) on every frame, and every camera on the frames `test_frames`. parts: each test
+    view gets .parts (H, W) uint8, the capture's part index image (0 background), when there is one.
+    Reads files only; a missing or bad file is a TakeError naming it."""
+    from pathlib import Path
+
+    from ..capture import CaptureSettings, output_paths
+    from ..errors import TakeError
+    from ..json_file import read_json
+    from ..rig import load_rig
+    from ..texture_io import read_texture
+
+    root = Path(capture)
+    manifest_path = root / "manifest.json"
+    manifest = read_json(manifest_path)  # unreadable, invalid or too deep: a TakeError naming it
+    try:
+        settings = manifest["settings"]
+        frames = [int(f) for f in settings["frames"]]
+    except (OSError, ValueError, KeyError, TypeError) as exc:
+        raise TakeError(f"not a capture manifest: {exc}", manifest_path) from None
+    cams = load_rig(root / "rig.json")["cameras"]
+    held = list(test_cameras if test_cameras is not None else settings.get("test_cameras") or [])
+    if not held or not set(held) <= {c["name"] for c in cams}:
+        raise TakeError(f"held-out cameras {held} are not all in the rig", root / "rig.json")
+    frame_count = len(take.vertices)
+    held_frames = set(test_frames or ())
+    if not held_frames <= set(frames):
+        raise TakeError(f"held-out frames {sorted(held_frames)} are not all in the capture", manifest_path)
+    layout = CaptureSettings(frames=frames, outputs=("images", "masks"))  # where core/capture.py writes them
+    train, test = [], []
+    for n, frame in enumerate(frames):
+        if not 0 <= frame < frame_count:
+            raise TakeError(f"frame {frame} is not in the take ({frame_count} frames)", manifest_path)
+        vertices = np.asarray(take.vertices[frame], np.float64)  # once per frame, for every camera
+        for cam in cams:
+            paths = output_paths(root, frame, cam["name"], layout)
+            image_path, mask_path = paths["images"], paths["masks"]
+            for path in (image_path, mask_path):
+                if not path.is_file():
+                    raise TakeError(f"missing for frame {frame}, camera {cam['name']}", path)
+            try:
+                image = read_texture(image_path)[..., :3].astype(np.float64)
+                mask = read_texture(mask_path)
+            except OSError as exc:
+                raise TakeError(
+                    f"unreadable image (frame {frame}, camera {cam['name']}): {exc}", image_path
+                ) from None
+            mask = (mask[..., 0] if mask.ndim == 3 else mask).astype(np.float64)
+            if image.shape[:2] != (cam["height"], cam["width"]) or mask.shape != image.shape[:2]:
+                raise TakeError(
+                    f"size {image.shape[1]} x {image.shape[0]} is not the rig's "
+                    f"{cam['width']} x {cam['height']} (frame {frame})",
+                    image_path,
+                )
+            view = View(vertices, cam["K"], cam["camera_to_world"], image, mask)
+            out = test if cam["name"] in held or frame in held_frames else train
+            if parts and out is test:
+                part_path = root / "parts" / cam["name"] / image_path.name
+                if part_path.is_file():
+                    view.parts = np.rint(read_texture(part_path)[..., 0] * 255.0).astype(np.uint8)
+            out.append((frame, cam["name"], view))
+        yield (n + 1) / len(frames)
+    return train, test, settings, held

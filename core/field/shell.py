@@ -96,6 +96,8 @@ class HeadField:
     optical_depth: float = 20.0  # tau through the shell at normal incidence: transmittance e^-tau
     warp: FrameWarp | None = None  # per-frame edits, optional
     box: np.ndarray | None = None  # (2, 3) the take's bounds over all frames, optional
+    band: object | None = None  # band.Band: the volumetric layer (render_band.py), optional
+    extras: dict | None = None  # arrays of a file this version does not know, written back as read
 
     def frame(self, vertices: np.ndarray) -> FrameField:
         """The field on one frame: vertices (N, 3) of that frame (tracked or edited)."""

@@ -1,0 +1,191 @@
+"""The hybrid field's renderer: the band (band.py) drawn layer by layer with the rasterizer, composited
+by NeP's eq. 9.
+
+Each layer of the band is an offset copy of the frame's mesh; rasterizing it from the camera gives,
+per pixel, the layer's first crossing (face, barycentrics, depth) and so its (u, v, h). A pixel's
+samples are its crossings of all layers sorted by depth; each stands for its layer's slab, crossed
+over a path of slab / max(|cos|, min_cos) at |cos| to the layer's face:
+
+    tau_i = sigma(u_i, v_i, h_i) delta_i,   w_i = exp(-sum_{j<i} tau_j) (1 - exp(-tau_i))
+    colour = sum_i w_i c_i,   alpha = sum_i w_i           (premultiplied on black)
+
+with c_i the band's colour, or T_E(u) + T_I(u, d) at h = 0. With the band off only the h = 0 layer is
+drawn, opaque: the textured mesh, as a plain ray cast renders it. A camera facing away sees no
+layer (the rasterizer draws no triangle behind the camera), so it renders nothing.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from . import volume
+from .band import Band, sh_basis, smoothed_normals, texel_taps
+
+
+@dataclass
+class Samples:
+    """The band's samples along P pixels' rays, D per ray, sorted by depth (missing ones last)."""
+
+    pixels: np.ndarray  # (P,) int64 row-major pixel index
+    layer: np.ndarray  # (P, D) int8 layer index, -1 where the ray crosses fewer layers
+    uv: np.ndarray  # (P, D, 2) float32
+    delta: np.ndarray  # (P, D) float32 path length (m), 0 where missing
+    depth: np.ndarray  # (P, D) float32 camera-axis depth (m), inf where missing
+    view: np.ndarray  # (P, 3) float32 unit direction toward the camera, in the head's frame
+
+
+def band_samples(
+    face_uvs: np.ndarray,
+    faces: np.ndarray,
+    band: Band,
+    vertices: np.ndarray,
+    K: np.ndarray,
+    camera_to_world: np.ndarray,
+    width: int,
+    height: int,
+    layers=None,
+    rotation: np.ndarray | None = None,
+    progress=None,
+    cancelled=None,
+) -> Samples:
+    """Rasterize the band's layers (all, or the indices `layers`) of the frame with these vertices
+    (N, 3) from an OpenCV camera. rotation (3, 3): the head's (band.head_rotation by default)."""
+    from .. import cameras as cam_math
+    from .. import raster
+
+    v = np.asarray(vertices, np.float64)
+    f = np.asarray(faces, np.int64)
+    normals = smoothed_normals(v, f, band.smoothing)
+    slabs = band.slabs
+    which = range(len(band.heights)) if layers is None else list(layers)
+    o, d = volume.camera_rays(K, camera_to_world, width, height)
+    hits = []
+    for n, k in enumerate(which):
+        if cancelled is not None and cancelled():
+            break
+        vk = v + band.heights[k] * normals
+        vp, vz = cam_math.project(vk, K, camera_to_world)
+        face, bary, z = raster.rasterize(vp, f, height, width, depth=vz)
+        pix = np.flatnonzero(face.ravel() >= 0)
+        fid = face.ravel()[pix]
+        tri = vk[f[fid]]
+        fn = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
+        fn /= np.maximum(np.linalg.norm(fn, axis=1, keepdims=True), 1e-30)
+        cos = np.abs(np.einsum("nc,nc->n", fn, d[pix]))
+        b = bary.reshape(-1, 3)[pix].astype(np.float64)
+        uv = np.einsum("nk,nkc->nc", b, np.asarray(face_uvs, np.float64)[fid])
+        delta = slabs[k] / np.maximum(cos, band.min_cos)
+        hits.append((k, pix, uv, delta, z.ravel()[pix]))
+        if progress is not None:
+            progress((n + 1) / len(which))
+    all_pix = np.unique(np.concatenate([h[1] for h in hits])) if hits else np.zeros(0, np.int64)
+    P, D = len(all_pix), max(len(hits), 1)
+    layer = np.full((P, D), -1, np.int8)
+    uv = np.zeros((P, D, 2), np.float32)
+    delta = np.zeros((P, D), np.float32)
+    depth = np.full((P, D), np.inf, np.float32)
+    for col, (k, pix, uvk, dk, zk) in enumerate(hits):
+        row = np.searchsorted(all_pix, pix)
+        layer[row, col], uv[row, col], delta[row, col], depth[row, col] = k, uvk, dk, zk
+    order = np.argsort(depth, axis=1, kind="stable")
+    take = lambda a: np.take_along_axis(a, order if a.ndim == 2 else order[..., None], 1)  # noqa: E731
+    layer, uv, delta, depth = take(layer), take(uv), take(delta), take(depth)
+    rot = band.head_rotation(v) if rotation is None else np.asarray(rotation, np.float64)
+    toward = -d[all_pix]
+    return Samples(all_pix, layer, uv, delta, depth, (toward @ rot).astype(np.float32))  # R^T d per row
+
+
+def sample_values(head, samples: Samples):
+    """Density sigma (P, D) (0 where missing) and colour (P, D, 3) of the samples of a HeadField with
+    a band: the band's 3D texture, and T_E + T_I at h = 0."""
+    band = head.band
+    layer = samples.layer.astype(np.int64)
+    valid = layer >= 0
+    size = band.density.shape[0]
+    depth_count = band.density.shape[2]
+    uv = samples.uv.reshape(-1, 2)
+    ids, wts = texel_taps(uv, size)
+    ids3 = ids * depth_count + np.maximum(layer.reshape(-1, 1), 0)
+    sigma = (band.density.reshape(-1)[ids3] * wts).sum(1).reshape(layer.shape)
+    colour = np.einsum("nk,nkc->nc", wts, band.colour.reshape(-1, 3)[ids3]).reshape(layer.shape + (3,))
+    surface = valid & (layer == band.surface)
+    if surface.any():
+        rows = np.nonzero(surface)
+        colour[rows] = surface_colour(head, samples.uv[rows].astype(np.float64), samples.view[rows[0]])
+    sigma = np.where(valid, sigma, 0.0)
+    return sigma, colour
+
+
+def surface_colour(head, uv: np.ndarray, view: np.ndarray) -> np.ndarray:
+    """T_E(uv) + T_I(uv, view) (n, 3): the explicit texture and the SH residual of the head's band, at
+    uv (n, 2), toward the camera along view (n, 3) in the head's frame."""
+    from ..project import bilinear
+
+    tex = head.texture
+    h, w = tex.shape[:2]
+    out = bilinear(tex, uv[:, 0] * w - 0.5, (1.0 - uv[:, 1]) * h - 0.5).astype(np.float64)
+    sh = None if head.band is None else head.band.sh
+    if sh is not None:
+        ids, wts = texel_taps(uv, sh.shape[0])
+        coef = np.einsum("nk,nkmc->nmc", wts, sh.reshape(-1, 3, 3)[ids])  # (n, 3 harmonics, RGB)
+        out += np.einsum("nm,nmc->nc", sh_basis(view), coef)
+    return out
+
+
+def composite(sigma: np.ndarray, delta: np.ndarray, colour: np.ndarray):
+    """Eq. 9 over sorted samples: weights (P, D), premultiplied colour (P, 3), alpha (P,)."""
+    w = volume.weights(sigma, np.asarray(delta, np.float64))
+    return w, np.einsum("pd,pdc->pc", w, colour), w.sum(1)
+
+
+def render_band(
+    head,
+    vertices: np.ndarray,
+    K: np.ndarray,
+    camera_to_world: np.ndarray,
+    width: int,
+    height: int,
+    band: bool = True,
+    rotation: np.ndarray | None = None,
+    progress=None,
+    cancelled=None,
+):
+    """Colour (H, W, 3) premultiplied, alpha (H, W) and depth (H, W) (the weighted mean along the camera's axis) of a HeadField
+    with a band on the frame with these vertices (N, 3). band=False: the h = 0 layer alone, opaque (the
+    mesh-only field). progress(f) after each layer; once cancelled() is true the layers left are
+    left out."""
+    b = head.band
+    if b is None:
+        raise ValueError("this field has no band")
+    s = band_samples(
+        head.face_uvs,
+        head.faces,
+        b,
+        vertices,
+        K,
+        camera_to_world,
+        width,
+        height,
+        layers=None if band else [b.surface],
+        rotation=rotation,
+        progress=progress,
+        cancelled=cancelled,
+    )
+    colour = np.zeros((height * width, 3))
+    alpha = np.zeros(height * width)
+    depth = np.zeros(height * width)
+    if len(s.pixels):
+        if band:
+            sigma, col = sample_values(head, s)
+            w, c, a = composite(sigma, s.delta, col)
+        else:
+            valid = s.layer[:, 0] >= 0
+            c = surface_colour(head, s.uv[:, 0].astype(np.float64), s.view) * valid[:, None]
+            a = valid.astype(np.float64)
+            w = a[:, None]
+        colour[s.pixels], alpha[s.pixels] = c, a
+        z = np.where(np.isfinite(s.depth), s.depth, 0.0)
+        depth[s.pixels] = (w * z).sum(1) / np.maximum(a, 1e-30)
+    return colour.reshape(height, width, 3), alpha.reshape(height, width), depth.reshape(height, width)

@@ -1,0 +1,244 @@
+"""The hybrid field's band: its renderer against closed forms, eq. 9's backward pass against finite
+differences, a fit that recovers a known band, and its file (no bpy)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from headtake.core.cameras import look_at
+from headtake.core.field import band as B
+from headtake.core.field import fit_band as FB
+from headtake.core.field.render_band import render_band
+from headtake.core.field.shell import from_take
+from headtake.core.field.volume import camera_rays
+
+# a flat square, 0.2 m a side, in the plane z = 0, its normal +z, UVs spanning the texture
+SQUARE = np.array([[-0.1, -0.1, 0.0], [0.1, -0.1, 0.0], [0.1, 0.1, 0.0], [-0.1, 0.1, 0.0]])
+SQUARE_FACES = np.array([[0, 1, 2], [0, 2, 3]])
+SQUARE_UVS = ((SQUARE[SQUARE_FACES][..., :2] + 0.1) / 0.2).astype(np.float32)
+K = np.array([[60.0, 0, 23.5], [0, 60.0, 17.5], [0, 0, 1]])
+
+
+def _square_field(heights, sigma, colours, size=4):
+    """The square as a head field with a band of constant density sigma on every layer, layer k
+    coloured colours[k] (T_E = the surface layer's colour)."""
+    surface = int(np.argmin(np.abs(heights)))
+    head = from_take(
+        SQUARE_FACES, SQUARE_UVS, np.broadcast_to(colours[surface], (4, 4, 3)).astype(np.float32)
+    )
+    d = len(heights)
+    head.band = B.Band(
+        heights=np.asarray(heights, np.float64),
+        density=np.full((size, size, d), sigma, np.float32),
+        colour=np.broadcast_to(np.asarray(colours, np.float32)[None, None], (size, size, d, 3)).copy(),
+    )
+    return head
+
+
+def test_a_constant_density_slab_renders_the_closed_form():
+    """alpha = 1 - exp(-sigma T / cos) through a slab of thickness T at cos to its normal; the colour
+    is each layer's, weighted front to back (outer layers first seen from the outside, last from
+    behind)."""
+    heights = B.layer_heights(inner=0.002, outer=0.010, count=6, inner_count=2)
+    thickness = 0.012
+    assert B.Band(heights, np.zeros((2, 2, 6)), np.zeros((2, 2, 6, 3))).slabs.sum() == pytest.approx(
+        thickness
+    )
+    sigma = 90.0  # 1 / m: optical depth 1.08 through the slab
+    rng = np.random.default_rng(0)
+    colours = rng.uniform(0.1, 0.9, (6, 3))
+    head = _square_field(heights, sigma, colours)
+    slabs = head.band.slabs
+    for eye, sign in (((0.0, 0.3, 1.0), 1), ((0.0, -0.2, -1.0), -1)):
+        c2w = look_at(eye, (0.0, 0.0, 0.0))
+        colour, alpha, _ = render_band(head, SQUARE, K, c2w, 48, 36)
+        centre = (17 * 48 + 23, 18 * 48 + 24)
+        _o, d = camera_rays(K, c2w, 48, 36)
+        for pix in centre:
+            cos = abs(d[pix, 2])
+            expected_alpha = 1.0 - np.exp(-sigma * thickness / cos)
+            assert alpha.ravel()[pix] == pytest.approx(expected_alpha, rel=1e-5), (eye, pix)
+            tau = sigma * slabs / cos
+            order = np.argsort(-sign * heights)  # outer first from the +z side
+            t_before = np.exp(-np.concatenate([[0.0], np.cumsum(tau[order])[:-1]]))
+            w = t_before * (1.0 - np.exp(-tau[order]))
+            expected = (w[:, None] * colours[order]).sum(0)
+            assert colour.reshape(-1, 3)[pix] == pytest.approx(expected, rel=1e-4, abs=1e-6)
+    # the band off: the square alone, opaque, coloured by T_E
+    colour, alpha, _ = render_band(head, SQUARE, K, look_at((0.0, 0.3, 1.0), (0, 0, 0)), 48, 36, band=False)
+    inside = alpha > 0
+    assert set(np.unique(alpha)) == {0.0, 1.0} and inside.sum() > 100
+    assert np.abs(colour[inside] - colours[head.band.surface]).max() < 1e-6
+
+
+def test_a_camera_facing_away_renders_nothing():
+    heights = B.layer_heights(inner=0.002, outer=0.010, count=6, inner_count=2)
+    head = _square_field(heights, 500.0, np.full((6, 3), 0.5))
+    for band in (True, False):
+        _c, away, _d = render_band(
+            head, SQUARE, K, look_at((0.0, 0.1, 1.0), (0.0, 0.2, 2.0)), 48, 36, band=band
+        )
+        _c, toward, _d = render_band(head, SQUARE, K, look_at((0.0, 0.1, 1.0), (0, 0, 0)), 48, 36, band=band)
+        assert (away == 0).all() and (toward > 0.5).sum() > 100
+
+
+def test_the_backward_pass_of_eq_9_matches_finite_differences():
+    rng = np.random.default_rng(1)
+    sigma = rng.uniform(0.0, 900.0, (6, 9))
+    delta = rng.uniform(0.0, 0.003, (6, 9))
+    colour = rng.random((6, 9, 3))
+    g_c, g_a = rng.normal(size=(6, 3)), rng.normal(size=6)
+
+    def loss(s, c):
+        col, alpha, _ = FB.forward(s, delta, c)
+        return float((col * g_c).sum() + (alpha * g_a).sum())
+
+    _col, _alpha, cache = FB.forward(sigma, delta, colour)
+    g_sigma, g_colour = FB.backward(delta, colour, cache, g_c, g_a)
+    num_s, num_c = np.zeros_like(sigma), np.zeros_like(colour)
+    for idx in np.ndindex(sigma.shape):
+        e = np.zeros_like(sigma)
+        e[idx] = 1e-3
+        num_s[idx] = (loss(sigma + e, colour) - loss(sigma - e, colour)) / 2e-3
+    for idx in np.ndindex(colour.shape):
+        e = np.zeros_like(colour)
+        e[idx] = 1e-5
+        num_c[idx] = (loss(sigma, colour + e) - loss(sigma, colour - e)) / 2e-5
+    assert np.abs(g_sigma - num_s).max() <= 1e-7 * np.abs(num_s).max() + 1e-12
+    assert np.abs(g_colour - num_c).max() <= 1e-7
+    # and the total-variation term's gradient
+    x = rng.random((5, 4, 3))
+    _v, g = FB._tv(x)
+    num = np.zeros_like(x)
+    for idx in np.ndindex(x.shape):
+        e = np.zeros_like(x)
+        e[idx] = 1e-6
+        num[idx] = (FB._tv(x + e)[0] - FB._tv(x - e)[0]) / 2e-6
+    assert np.abs(g - num).max() < 1e-5
+
+
+def _views(head, cams, w=48, h=36):
+    from headtake.core.field.fit import View
+
+    out = []
+    for c2w in cams:
+        colour, alpha, _ = render_band(head, SQUARE, K, c2w, w, h)
+        out.append(View(SQUARE, K, c2w, colour, alpha))
+    return out
+
+
+def test_the_fit_recovers_a_known_band():
+    """A square with a semi-transparent coloured haze 6 mm above one half of it: fitted from 8 views
+    of it, from a band that starts empty (bare, grey), the held-out view renders to > 30 dB and the
+    haze is found where it is (and not over the other half)."""
+    heights = B.layer_heights(inner=0.002, outer=0.012, count=6, inner_count=1)
+    size = 8
+    texture = np.zeros((size, size, 3), np.float32)
+    texture[..., 0] = np.linspace(0.2, 0.8, size)[None]
+    texture[..., 2] = 0.4
+    truth = from_take(SQUARE_FACES, SQUARE_UVS, texture)
+    band = B.empty_band(size, heights)
+    haze = 3  # the layer 6 mm up
+    band.density[:, : size // 2, haze] = 150.0  # optical depth 0.45 / cos over the left half
+    band.colour[:, : size // 2, haze] = (0.9, 0.8, 0.1)
+    truth.band = band
+    eyes = [(x, y, 0.8) for x in (-0.4, 0.0, 0.4) for y in (-0.3, 0.3)] + [(0.2, 0.0, 0.9), (-0.2, 0.1, 0.9)]
+    cams = [look_at(e, (0, 0, 0)) for e in eyes]
+    held = look_at((0.1, -0.1, 0.85), (0, 0, 0))
+    views = _views(truth, cams)
+    start = from_take(SQUARE_FACES, SQUARE_UVS, np.full((size, size, 3), 0.5, np.float32))
+    settings = FB.BandFitSettings(
+        size=size, texture_size=size, sh_size=0, rays_per_view=4000, iterations=300, batch=4096, seed=2
+    )
+    result = FB.fit_band(start, views, settings, band=B.empty_band(size, heights))
+    assert result.losses[-1] < 0.2 * result.losses[0]
+    fitted = from_take(SQUARE_FACES, SQUARE_UVS, result.texture)
+    fitted.band = result.band
+    from headtake.core.project import psnr
+
+    want, want_alpha, _ = render_band(truth, SQUARE, K, held, 48, 36)
+    got, got_alpha, _ = render_band(fitted, SQUARE, K, held, 48, 36)
+    seen = (want_alpha > 0.01) | (got_alpha > 0.01)
+    assert psnr(got, want, seen) > 30.0
+    opacity = 1.0 - np.exp(-result.band.density[2:-2, 2:-2] * result.band.slabs)  # texels 2 to 5
+    above = opacity[..., result.band.surface + 1 :].sum(-1)  # all layers above the surface
+    left, right = above[:, :2].mean(), above[:, 2:].mean()  # columns 2, 3 and 4, 5
+    assert left > 0.25 and right < 0.1
+
+
+def test_the_surface_solve_recovers_t_e_and_a_view_dependent_residual():
+    """With density fixed, T_E and the SH residual from rays whose colour is T_E + Y(d) . A: a
+    conjugate-gradient solve finds A's direction, and T_E without A is worse."""
+    rng = np.random.default_rng(4)
+    n, size = 20000, 8
+    uv = rng.random((n, 2))
+    view = rng.normal(size=(n, 3))
+    view[:, 2] = np.abs(view[:, 2]) + 0.5
+    view /= np.linalg.norm(view, axis=1, keepdims=True)
+    texture = rng.uniform(0.2, 0.8, (size, size, 3))
+    a = np.zeros((4, 4, 3, 3))
+    a[..., 2, :] = 0.15  # brighter toward +x
+    from headtake.core.project import bilinear
+
+    base = bilinear(texture, uv[:, 0] * size - 0.5, (1 - uv[:, 1]) * size - 0.5)
+    rhs = base + B.SH_C1 * view[:, :1] * 0.15
+    settings = FB.BandFitSettings(smoothness=1e-4, sh_smoothness=1e-3, sh_ridge=1e-4, cg_iterations=200)
+    w_s = np.ones(n)
+    tex, sh = FB.run_steps(FB.solve_surface(w_s, uv, view, rhs, size, 4, settings))
+    assert np.abs(tex - texture).max() < 0.02 and np.abs(sh - a).max() < 0.02
+    plain, none = FB.run_steps(FB.solve_surface(w_s, uv, view, rhs, size, 0, settings))
+    assert none is None
+
+    def residual(t, a=None):
+        pred = bilinear(t, uv[:, 0] * size - 0.5, (1 - uv[:, 1]) * size - 0.5)
+        if a is not None:
+            ids, wts = B.texel_taps(uv, 4)
+            pred = pred + np.einsum("nm,nk,nkmc->nc", B.sh_basis(view), wts, a.reshape(-1, 3, 3)[ids])
+        return np.abs(pred - rhs).mean()
+
+    assert residual(plain) > 3 * residual(tex, sh)
+
+
+def test_band_files_round_trip_every_field_and_version_2_files_load(tmp_path):
+    from headtake.core.field import file as field_file
+
+    heights = B.layer_heights(inner=0.002, outer=0.010, count=6, inner_count=2)
+    rng = np.random.default_rng(5)
+    head = _square_field(heights, 10.0, rng.random((6, 3)))
+    head.band.density = rng.uniform(0, 50, head.band.density.shape).astype(np.float32)
+    head.band.sh = rng.normal(size=(3, 3, 3, 3)).astype(np.float32)
+    head.band.rest = SQUARE.copy()[:3]
+    head.band.stable = np.arange(3)
+    head.band.smoothing, head.band.min_cos = 4, 0.3
+    head.box = np.array([[-1.0, -1, -1], [1, 1, 1]])
+    head.extras = {"later_field": np.arange(5)}
+    field_file.save(head, tmp_path / "f.npz")
+    back = field_file.load(tmp_path / "f.npz")
+    for k in ("faces", "face_uvs", "texture", "box"):
+        assert np.array_equal(getattr(back, k), getattr(head, k)), k
+    for k in ("heights", "density", "colour", "sh", "rest", "stable"):
+        assert np.array_equal(getattr(back.band, k), getattr(head.band, k)), k
+    assert (back.band.smoothing, back.band.min_cos) == (4, 0.3)
+    assert np.array_equal(back.extras["later_field"], np.arange(5))
+    field_file.save(back, tmp_path / "again.npz")  # a writer keeps every field it read
+    again = dict(np.load(tmp_path / "again.npz"))
+    first = dict(np.load(tmp_path / "f.npz"))
+    assert sorted(again) == sorted(first) and all(np.array_equal(again[k], first[k]) for k in first)
+    # a version 2 file (no band), as the previous release wrote it
+    v2 = {k: first[k] for k in ("format", "width", "optical_depth", "faces", "face_uvs", "texture", "box")}
+    np.savez(tmp_path / "v2.npz", format_version=np.array(2), **v2)
+    old = field_file.load(tmp_path / "v2.npz")
+    assert old.band is None and np.array_equal(old.texture, head.texture) and not old.extras
+    # a broken band is refused naming the file
+    bad = dict(first)
+    bad["band_density"] = -bad["band_density"]
+    np.savez(tmp_path / "neg.npz", **bad)
+    from headtake.core.errors import TakeError
+
+    with pytest.raises(TakeError, match=r"neg\.npz.*negative density"):
+        field_file.load(tmp_path / "neg.npz")
+    del bad["band_colour"]
+    np.savez(tmp_path / "part.npz", **bad)
+    with pytest.raises(TakeError, match=r"part\.npz.*band_colour"):
+        field_file.load(tmp_path / "part.npz")
