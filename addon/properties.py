@@ -151,6 +151,17 @@ class HeadTakeCollectionSettings(bpy.types.PropertyGroup):
     evaluation: EnumProperty(name="Evaluation", items=EVALUATIONS, default="SPATIAL", update=_warp_changed)
     bound_frame: IntProperty(name="Bound Frame", default=-1)
     surface_material: PointerProperty(name="Surface Material", type=bpy.types.Material)
+    radiance_field: StringProperty(
+        name="Radiance Field",
+        subtype="FILE_PATH",
+        description="A fitted hybrid field (.npz with a band, Fit Field to Capture): the Head Take Radiance "
+        "engine renders its band around the head, with the head's own texture as T_E",
+    )
+    use_band: BoolProperty(
+        name="Band",
+        default=True,
+        description="Render the radiance field's band (off: the textured mesh alone)",
+    )
     checker: BoolProperty(name="UV Checker", default=False)
     uv_charts: IntProperty(name="Charts", default=0)
     uv_angle: FloatProperty(name="Angle Distortion", default=-1.0)

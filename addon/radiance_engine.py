@@ -1,9 +1,12 @@
 """The "Head Take Radiance" render engine: the NumPy radiance core in Blender.
 
-F12, headless renders and the Preview operator (operators/radiance_ops.py) render the active camera on the current frame with
-core/field/render_fast.py's rasterization-guided path, from the take's evaluated head (so live edits show)
-and its shared texture. Progress is reported as the doubtful pixels (silhouettes, depth steps) go
-through the dense path; Esc cancels them (they are left empty, and the render says so).
+F12, headless renders and the Preview operator (operators/radiance_ops.py) render the active camera on the current frame
+from the take's evaluated head (so live edits show) and its shared texture. When the take has a
+fitted field (its Radiance Field, a .npz with a band: Fit Field to Capture) and Band is on, the band
+is drawn around that head, layer by layer (core/field/render_band.py), with the head's own texture
+as T_E; otherwise core/field/render_fast.py's rasterization-guided path renders the bare shell.
+Progress is reported per layer (or as the doubtful pixels go through the dense path); Esc cancels
+the rest (left out, and the render says so).
 """
 
 from __future__ import annotations
@@ -58,6 +61,31 @@ def field_of(settings, mesh=None):
     return from_take(faces, uvs, np.asarray(texture, np.float32))
 
 
+_BANDS: dict = {}  # the last field file read: path -> (mtime, Band)
+
+
+def band_of(settings):
+    """The band of the take's Radiance Field file (read once per change of the file), or None when
+    there is none or Band is off; a missing or broken file is a TakeError naming it."""
+    from pathlib import Path
+
+    from ..core.errors import TakeError
+    from ..core.field import file as field_file
+
+    if not settings.radiance_field or not settings.use_band:
+        return None
+    path = Path(bpy.path.abspath(settings.radiance_field))
+    if not path.is_file():
+        raise TakeError("the take's Radiance Field file is missing", path)
+    mtime = path.stat().st_mtime_ns
+    cached = _BANDS.get(str(path))
+    if cached is None or cached[0] != mtime:
+        band = field_file.load(path).band
+        _BANDS.clear()
+        _BANDS[str(path)] = cached = (mtime, band)
+    return cached[1]
+
+
 def export_field(settings, path) -> dict:
     """Write the take's radiance field with its edits as per-frame warp parameters (.npz, see
     core/field/file.save): what tools/render_radiance.py renders headless."""
@@ -85,6 +113,11 @@ def export_field(settings, path) -> dict:
     )
     verts = np.asarray(take.vertices)
     field.box = np.stack([verts.min(axis=(0, 1)), verts.max(axis=(0, 1))]).astype(np.float64)
+    if settings.radiance_field:  # the fitted band travels with the export; its T_E is the head's
+        from pathlib import Path
+
+        fitted = field_file.load(Path(bpy.path.abspath(settings.radiance_field)))
+        field.band, field.extras = fitted.band, fitted.extras
     field_file.save(field, path)
     return {
         "frames": take.frame_count,
@@ -96,6 +129,7 @@ def export_field(settings, path) -> dict:
 
 def render_camera(depsgraph, scene, camera, settings, width: int, height: int, progress=None, cancelled=None):
     """RGBA (H, W, 4) float, premultiplied, of the take seen by `camera`, and depth (H, W)."""
+    from ..core.field.render_band import render_band
     from ..core.field.render_fast import render_view_fast
     from . import rig_objects
 
@@ -112,7 +146,11 @@ def render_camera(depsgraph, scene, camera, settings, width: int, height: int, p
     K[1] *= height / scene_h
     K[0, 2] = (rig["K"][0, 2] + 0.5) * width / scene_w - 0.5
     K[1, 2] = (rig["K"][1, 2] + 0.5) * height / scene_h - 0.5
-    colour, alpha, depth = render_view_fast(
+    field.band = band_of(settings)
+    if field.band is not None and field.band.stable is not None and field.band.stable.max() >= len(verts):
+        raise ValueError("the Radiance Field was fitted to another mesh: fit it again")
+    render = render_view_fast if field.band is None else render_band
+    colour, alpha, depth = render(
         field, verts, K, rig["camera_to_world"], width, height, progress=progress, cancelled=cancelled
     )
     if progress is not None:
@@ -157,7 +195,9 @@ class HeadTakeRadianceEngine(bpy.types.RenderEngine):
         result.layers[0].passes["Combined"].rect = np.ascontiguousarray(lin[::-1]).reshape(-1, 4)
         self.end_result(result)
         if self.test_break():
-            self.report({"WARNING"}, "Head Take Radiance: cancelled; silhouette pixels left empty")
+            self.report(
+                {"WARNING"}, "Head Take Radiance: cancelled; silhouette pixels or band layers left out"
+            )
 
 
 def panels():

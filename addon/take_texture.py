@@ -137,3 +137,45 @@ def fit_from_capture_steps(settings, folder: Path, size: int, smoothness: float)
     )
     report["texture"] = str(out)
     return report
+
+
+FIELD_FILE = "field.npz"
+
+
+def fit_field_from_capture_steps(settings, folder: Path, fit_settings, test_frames=(), outer: float = 0.030):
+    """Fit the hybrid field (core/field/fit_band.py: band, T_E, SH residual) to a capture of this take,
+    as steps; in the last step write field.npz, fitted_field_texture.png and fit_field.json into the
+    capture folder, show T_E on the head and point the take's Radiance Field at the file, so closing it
+    early changes nothing. Returns the report."""
+    from types import SimpleNamespace
+
+    from ..core.field import file as field_file
+    from ..core.field.fit_band import fit_field_from_capture_steps as core_steps
+    from ..core.take import load_take
+
+    mesh = settings.head.data
+    if not mesh.uv_layers:
+        raise ValueError("the head has no UV layout: unwrap it first")
+    source = Path(bpy.path.abspath(settings.source)) if settings.source else None
+    stable = (
+        load_take(source).stable_vertices if source is not None and (source / "take.json").is_file() else None
+    )
+    take = SimpleNamespace(
+        vertices=_TakeFrames(settings),
+        faces=tex.mesh_faces(mesh),
+        uvs=tex.get_uvs(mesh),
+        stable_vertices=stable,
+    )
+    field, report = yield from core_steps(
+        folder, take, fit_settings, test_frames=list(test_frames), outer=outer
+    )
+    field_file.save(field, folder / FIELD_FILE)
+    texture_io.write_texture(folder / "fitted_field_texture.png", field.texture, 8)
+    atomic.write_json(folder / "fit_field.json", report, indent=2)
+    image = tex.image_from_pixels(f"{settings.take_name} field", field.texture)
+    tex.use_material(
+        settings, tex.textured_material(f"{settings.take_name} field", image, mesh.uv_layers.active.name)
+    )
+    settings.radiance_field = str(folder / FIELD_FILE)
+    report["field"] = str(folder / FIELD_FILE)
+    return report

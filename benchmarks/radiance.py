@@ -14,7 +14,12 @@ On the 10,000-vertex sample take, from NeP's held-out camera (index 4 of 12 over
 - quality: the core's PSNR and alpha IoU against flat Cycles renders on a closed-mouth and the
   most open-mouth frame, and its PSNR against the dense image (and torch's against NumPy's);
 - the warp cached on a coarse grid (core/warp.WarpGrid) against the exact warp, for a 10 mm nose
-  edit: error at the vertices and at a million sample-like points, and the time of each.
+  edit: error at the vertices and at a million sample-like points, and the time of each;
+- the hybrid field (band_figures): a Studio capture of frames 0, 20, 38 by tools/capture.py (or
+  --capture DIR), the mesh-only fit (T_E alone, fit.py unchanged) and the band fit
+  (core/field/fit_band.py) on it, camera 4 and frame 20 held out; the band's render time at
+  512 x 374, the band-off core against a plain NumPy ray cast of the same mesh, and the held-out
+  PSNR and alpha IoU of each fit. --band-only runs just this part.
 Prints a table, then one JSON line.
 """
 
@@ -45,7 +50,16 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--runs", type=int, default=3)
     parser.add_argument("--dense-runs", type=int, default=3)
+    parser.add_argument(
+        "--capture", type=Path, help="a Studio capture of frames 0, 20, 38 to fit the band to"
+    )
+    parser.add_argument("--band-only", action="store_true", help="only the hybrid field's figures")
+    parser.add_argument("--band-iterations", type=int, default=400)
     args = parser.parse_args()
+    if args.band_only:
+        band = band_figures(args)
+        print(json.dumps({**band, "machine": _machine()}))
+        return
 
     import package
 
@@ -230,10 +244,12 @@ def main() -> None:
         f"open-mouth frame {open_frame} from the rest frame by head pose and control-point warp alone: {warp_only_psnr:.1f} dB, "
         f"IoU {warp_only_iou:.4f} against Cycles (the per-frame mesh: {psnrs[1]:.1f} dB, IoU {ious[1]:.4f})"
     )
+    band = band_figures(args, work)
     print(
         json.dumps(
             {
-                "core_s_512x374": round(core_s, 3),
+                "core_s_512x374": band["core_s_512x374"],
+                "shell_core_s_512x374": round(core_s, 3),
                 "dense_s_512x374": round(dense_s, 1),
                 "speedup_vs_dense": round(dense_s / core_s_same_frame, 1),
                 "core_s_frame0": round(core_s_same_frame, 3),
@@ -254,10 +270,138 @@ def main() -> None:
                 "warp_grid_1m_s": {m: round(r["grid_c_s"], 3) for m, r in warp_rows.items()},
                 "warp_only_psnr_db": round(warp_only_psnr, 2),
                 "warp_only_iou": round(warp_only_iou, 4),
+                **{k: v for k, v in band.items() if k != "core_s_512x374"},
                 "machine": machine(),
             }
         )
     )
+
+
+def _machine():
+    from import_take import machine
+
+    return machine()
+
+
+def _plain_raycast(head, vertices, K, camera_to_world, width, height):
+    """The textured mesh by a plain NumPy ray cast: rasterize for the first face, the exact ray-plane
+    hit there, T_E at its barycentrics. Colour (H, W, 3), alpha (H, W). (The ray-cast baseline of
+    the band's own figure; raycast_s_512x374 is measured by its own function.)"""
+    from headtake.core import raster
+    from headtake.core.cameras import project
+    from headtake.core.field.closest import barycentric
+    from headtake.core.field.volume import camera_rays
+
+    v = np.asarray(vertices, np.float64)
+    vp, vz = project(v, K, camera_to_world)
+    face = raster.rasterize(vp, head.faces, height, width, depth=vz)[0].ravel()
+    o, d = camera_rays(K, camera_to_world, width, height)
+    pix = np.flatnonzero(face >= 0)
+    tri = v[head.faces[face[pix]]]
+    n = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
+    t = np.einsum("nc,nc->n", tri[:, 0] - o[pix], n) / np.einsum("nc,nc->n", d[pix], n)
+    ahead = t > 0
+    pix, tri, t = pix[ahead], tri[ahead], t[ahead]
+    bary = barycentric(o[pix] + t[:, None] * d[pix], tri[:, 0], tri[:, 1], tri[:, 2])
+    colour = np.zeros((height * width, 3))
+    alpha = np.zeros(height * width)
+    colour[pix] = head.colour_at(face[pix], bary)
+    alpha[pix] = 1.0
+    return colour.reshape(height, width, 3), alpha.reshape(height, width)
+
+
+def band_figures(args, work: Path | None = None) -> dict:
+    """The hybrid field's figures (see the module's docstring); prints its table, returns its JSON
+    keys: core_s_512x374 (band on), mesh_only_vs_raycast, fit_s, psnr_heldout_band_db,
+    psnr_heldout_mesh_only_db, psnr_gain_sh_db, iou_band, iou_mesh_only and the face-only scores."""
+    import subprocess
+
+    import cv2
+
+    if work is None:
+        import package
+
+        package.load()
+    from headtake.core.cameras import PRESETS
+    from headtake.core.field.fit_band import BandFitSettings, fit_field_from_capture_steps
+    from headtake.core.field.render_band import render_band
+    from headtake.core.project import psnr
+    from headtake.core.steps import run
+    from headtake.core.take import load_take, write_take
+    from headtake.sample_scenes.sample_take import build_sample_take
+
+    work = Path(work or tempfile.mkdtemp(prefix="headtake-band-"))
+    take_dir = work / "band_take"
+    take, texture, _ = build_sample_take(vertex_count=10000, frame_count=90, texture_size=1024)
+    write_take(take, take_dir, texture_bytes=cv2.imencode(".png", texture[..., ::-1])[1].tobytes())
+    take = load_take(take_dir)
+    capture = args.capture
+    if capture is None:
+        capture = work / "band_capture"
+        t0 = time.perf_counter()
+        subprocess.run(
+            [
+                sys.executable,
+                str(ROOT / "tools" / "capture.py"),
+                str(take_dir),
+                str(capture),
+                "--preset",
+                "NEP",
+            ]
+            + ["--frames", "0,20,38", "--samples", "16", "--lighting", "STUDIO", "--original"],
+            check=True,
+            stdout=subprocess.DEVNULL,
+        )
+        print(f"Studio capture, 36 views at 512 x 374: {time.perf_counter() - t0:.0f} s")
+    settings = BandFitSettings(iterations=args.band_iterations)
+    field, report = run(fit_field_from_capture_steps(capture, take, settings, test_frames=[20]))
+    cam = PRESETS["NEP"]()["cameras"][4]
+    v0 = np.asarray(take.vertices[0], np.float64)
+    times = {"band": [], "mesh": [], "raycast": []}
+    for _ in range(args.runs):
+        t0 = time.perf_counter()
+        band_c, band_a, _ = render_band(field, v0, cam["K"], cam["camera_to_world"], W, H)
+        times["band"].append(time.perf_counter() - t0)
+        t0 = time.perf_counter()
+        mesh_c, _a, _ = render_band(field, v0, cam["K"], cam["camera_to_world"], W, H, band=False)
+        times["mesh"].append(time.perf_counter() - t0)
+        t0 = time.perf_counter()
+        ray_c, _a = _plain_raycast(field, v0, cam["K"], cam["camera_to_world"], W, H)
+        times["raycast"].append(time.perf_counter() - t0)
+    med = {k: statistics.median(t) for k, t in times.items()}
+    out = {
+        "core_s_512x374": round(med["band"], 3),
+        "mesh_only_core_s_512x374": round(med["mesh"], 3),
+        "mesh_only_vs_raycast": round(med["mesh"] / med["raycast"], 2),
+        "mesh_only_vs_raycast_psnr_db": round(min(psnr(mesh_c, ray_c), 999.0), 1),
+        "fit_s": report["fit_s"],
+        "psnr_heldout_band_db": report["band"]["psnr_db"],
+        "psnr_heldout_mesh_only_db": report["mesh_only"]["psnr_db"],
+        "psnr_gain_sh_db": round(report["band"]["psnr_db"] - report["band_no_sh"]["psnr_db"], 3),
+        "iou_band": report["band"]["iou"],
+        "iou_mesh_only": report["mesh_only"]["iou"],
+        "ssim_heldout_band": report["band"]["ssim"],
+        "ssim_heldout_mesh_only": report["mesh_only"]["ssim"],
+        "face_psnr_heldout_band_db": report["band"]["face_psnr_db"],
+        "face_psnr_heldout_mesh_only_db": report["mesh_only"]["face_psnr_db"],
+        "band_heldout_views": report["held_out_views"],
+    }
+    print(
+        f"\nhybrid field on a {report['lighting']} capture ({report['training_views']} training views, "
+        f"{report['held_out_views']} held out: camera 4 on frames 0, 20, 38 and every camera on frame 20)"
+    )
+    print(f"{'held out':<24} {'PSNR dB':>8} {'SSIM':>7} {'face PSNR':>10} {'IoU':>7}")
+    for kind in ("mesh_only", "band_no_sh", "band"):
+        r = report[kind]
+        print(
+            f"{kind:<24} {r['psnr_db']:>8.2f} {r['ssim']:>7.4f} {r['face_psnr_db'] or float('nan'):>10.2f} {r['iou']:>7.4f}"
+        )
+    print(
+        f"band render {med['band']:.3f} s, band off {med['mesh']:.3f} s, plain ray cast {med['raycast']:.3f} s "
+        f"(ratio {med['mesh'] / med['raycast']:.2f}, same image to {out['mesh_only_vs_raycast_psnr_db']} dB); "
+        f"fit {report['fit_s']} s"
+    )
+    return out
 
 
 if __name__ == "__main__":

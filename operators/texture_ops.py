@@ -244,6 +244,59 @@ class HEADTAKE_OT_fit_texture(_TakeOperator, Work, bpy.types.Operator):
         )
 
 
+class HEADTAKE_OT_fit_field(_TakeOperator, Work, bpy.types.Operator):
+    """Fit the hybrid radiance field (a band of density and colour around the head, T_E and a view-dependent residual) to a capture of this take, and score it on the held-out views"""
+
+    bl_idname = "headtake.fit_field"
+    bl_label = "Fit Field to Capture"
+    bl_options = {"REGISTER", "UNDO"}
+
+    directory: StringProperty(
+        name="Capture",
+        subtype="DIR_PATH",
+        description="A capture folder of this take's unedited geometry (manifest.json, rig.json, images, masks)",
+    )
+    size: IntProperty(name="Band Size", default=256, min=8, max=1024, description="Band texels a side")
+    texture_size: IntProperty(name="Texture Size", default=512, min=16, max=4096)
+    outer: FloatProperty(
+        name="Outward",
+        default=0.030,
+        min=0.001,
+        max=0.2,
+        unit="LENGTH",
+        description="How far the band reaches out",
+    )
+    iterations: IntProperty(name="Iterations", default=400, min=1, max=20000, description="Adam steps")
+    test_frames: StringProperty(
+        name="Held-out Frames", default="", description="Capture frames to score, e.g. 20,40"
+    )
+
+    stepped = browse = True
+    cancelled_report = "Fit cancelled: nothing was written or changed"
+
+    def work(self, context):
+        from ..addon import take_texture
+        from ..core.field.fit_band import BandFitSettings
+
+        s = _take(context).headtake
+        started = time.perf_counter()
+        folder = Path(bpy.path.abspath(self.directory))
+        try:
+            frames = [int(f) for f in self.test_frames.replace(" ", "").split(",") if f]
+        except ValueError:
+            raise ValueError(
+                f"held-out frames {self.test_frames!r}: give frame numbers, e.g. 20,40"
+            ) from None
+        fit = BandFitSettings(size=self.size, texture_size=self.texture_size, iterations=self.iterations)
+        report = yield from take_texture.fit_field_from_capture_steps(s, folder, fit, frames, self.outer)
+        band, mesh = report["band"], report["mesh_only"]
+        return (
+            f"Fitted the field from {report['training_views']} views; {report['held_out_views']} held out: "
+            f"{band['psnr_db']:.2f} dB PSNR, IoU {band['iou']:.3f} (mesh only {mesh['psnr_db']:.2f} dB, "
+            f"IoU {mesh['iou']:.3f}); wrote {report['field']} ({time.perf_counter() - started:.1f} s)"
+        )
+
+
 classes = (
     HEADTAKE_OT_unwrap,
     HEADTAKE_OT_uv_quality,
@@ -252,4 +305,5 @@ classes = (
     HEADTAKE_OT_save_texture,
     HEADTAKE_OT_texture_from_images,
     HEADTAKE_OT_fit_texture,
+    HEADTAKE_OT_fit_field,
 )

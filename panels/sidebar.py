@@ -168,6 +168,11 @@ class HEADTAKE_PT_texture(_TakePanel, bpy.types.Panel):
         row.operator("headtake.save_texture", text="", icon="FILE_TICK")
         layout.operator("headtake.texture_from_images", icon="CAMERA_DATA")
         layout.operator("headtake.fit_texture", icon="IMAGE_REFERENCE")
+        layout.operator("headtake.fit_field", icon="VOLUME_DATA")
+        if s.radiance_field:
+            row = layout.row(align=True)
+            row.prop(s, "radiance_field", text="Field")
+            row.prop(s, "use_band", text="", icon="VOLUME_DATA")
 
 
 class HEADTAKE_PT_capture(_TakePanel, bpy.types.Panel):

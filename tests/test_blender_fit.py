@@ -103,3 +103,68 @@ def test_the_fit_operator_shows_the_fitted_texture_and_refuses_a_broken_capture(
         bpy.ops.headtake.fit_texture(directory=str(tmp_path / "cap"), size=64)
     assert s.head.active_material == mat and len(bpy.data.images) == images
     assert not (tmp_path / "cap" / "fit.json").exists()
+
+
+def test_fit_field_operator_writes_the_band_and_the_engine_renders_it(blender, ext, small_take, tmp_path):
+    """Fit Field to Capture: cancelled half way it changes nothing; run, it writes field.npz (a band),
+    shows T_E, points the take at the file, and F12 draws the band (its alpha differs from the bare
+    mesh's with Band off); a camera turned away from the head renders nothing."""
+    bpy = blender
+    from test_blender_texture import files_of, scene_snapshot
+
+    from headtake.core.cameras import arc_rig, look_at
+    from headtake.core.field import file as field_file
+    from headtake.core.field.fit_band import BandFitSettings
+
+    folder, _take = small_take
+    import_take(bpy, folder)
+    s = take_settings(bpy)
+    capture_scene = importlib.import_module(f"{ext.__name__}.addon.capture_scene")
+    core_capture = importlib.import_module(f"{ext.__name__}.core.capture")
+    rig = arc_rig(count=5, arc_degrees=90, distance=0.6, width=64, height=48, fov_degrees=30)
+    cs = core_capture.CaptureSettings(frames=[0, 3], samples=2, seed=1, lighting="ALBEDO", use_edits=False)
+    capture_scene.run_capture(bpy.context, s, rig, tmp_path / "cap", cs, (0, 1))
+    take_texture = importlib.import_module(f"{ext.__name__}.addon.take_texture")
+    before, files = scene_snapshot(bpy), files_of(tmp_path / "cap")
+    steps = take_texture.fit_field_from_capture_steps(
+        s, tmp_path / "cap", BandFitSettings(size=16, texture_size=32, sh_size=8, iterations=20), [3]
+    )
+    fractions = []
+    while not fractions or fractions[-1] < 0.5:
+        fractions.append(next(steps))
+    assert fractions == sorted(fractions) and len(fractions) > 10
+    steps.close()
+    assert scene_snapshot(bpy) == before and files_of(tmp_path / "cap") == files and not s.radiance_field
+    result = bpy.ops.headtake.fit_field(
+        directory=str(tmp_path / "cap"), size=16, texture_size=32, iterations=30, test_frames="3"
+    )
+    assert result == {"FINISHED"}
+    field = field_file.load(tmp_path / "cap" / "field.npz")
+    assert field.band is not None and field.band.density.shape == (16, 16, 16) and field.band.sh is not None
+    report = json.loads((tmp_path / "cap" / "fit_field.json").read_text())
+    assert (
+        report["held_out_views"] == 5 + 1 and report["band"]["iou"] > 0.8
+    )  # cam index 4 on frame 0, all on 3
+    assert s.radiance_field.endswith("field.npz")
+    engine = importlib.import_module(f"{ext.__name__}.addon.radiance_engine")
+    rig_objects = importlib.import_module(f"{ext.__name__}.addon.rig_objects")
+    scene = bpy.context.scene
+    coll = bpy.data.collections.new("rig")
+    scene.collection.children.link(coll)
+    cams = rig_objects.create_rig({"cameras": [rig["cameras"][2]]}, coll, scene)
+    depsgraph = bpy.context.evaluated_depsgraph_get()
+    band_rgba, _ = engine.render_camera(depsgraph, scene, cams[0], s, 64, 48)
+    s.use_band = False
+    bare_rgba, _ = engine.render_camera(depsgraph, scene, cams[0], s, 64, 48)
+    s.use_band = True
+    assert (band_rgba[..., 3] > 0.5).sum() > 100
+    assert np.abs(band_rgba[..., 3] - bare_rgba[..., 3]).max() > 0.01
+    # turned away from the head: nothing, with the band on
+    head = np.asarray(rig["cameras"][2]["camera_to_world"])[:3, 3]
+    away = rig_objects.create_rig(
+        {"cameras": [{**rig["cameras"][2], "name": "away", "camera_to_world": look_at(head, 2 * head)}]},
+        coll,
+        scene,
+    )
+    away_rgba, _ = engine.render_camera(bpy.context.evaluated_depsgraph_get(), scene, away[0], s, 64, 48)
+    assert (away_rgba == 0).all()

@@ -49,17 +49,22 @@ def band_samples(
     rotation: np.ndarray | None = None,
     progress=None,
     cancelled=None,
+    skip_empty: bool = False,
 ) -> Samples:
     """Rasterize the band's layers (all, or the indices `layers`) of the frame with these vertices
-    (N, 3) from an OpenCV camera. rotation (3, 3): the head's (band.head_rotation by default)."""
+    (N, 3) from an OpenCV camera. rotation (3, 3): the head's (band.head_rotation by default).
+    skip_empty: draw only the faces of each layer where the band may have density (occupied_faces):
+    empty space skipped. Their samples add nothing; leaving them out can only bring forward a
+    crossing of the same layer further along the ray that an empty face hid."""
     from .. import cameras as cam_math
     from .. import raster
 
     v = np.asarray(vertices, np.float64)
     f = np.asarray(faces, np.int64)
-    normals = smoothed_normals(v, f, band.smoothing)
     slabs = band.slabs
     which = range(len(band.heights)) if layers is None else list(layers)
+    flat = all(band.heights[k] == 0 for k in which)  # the surface alone needs no normals
+    normals = np.zeros_like(v) if flat else smoothed_normals(v, f, band.smoothing)
     o, d = volume.camera_rays(K, camera_to_world, width, height)
     hits = []
     for n, k in enumerate(which):
@@ -67,9 +72,16 @@ def band_samples(
             break
         vk = v + band.heights[k] * normals
         vp, vz = cam_math.project(vk, K, camera_to_world)
-        face, bary, z = raster.rasterize(vp, f, height, width, depth=vz)
+        drawn = occupied_faces(band, face_uvs, k) if skip_empty and k != band.surface else None
+        if drawn is not None and not len(drawn):
+            if progress is not None:
+                progress((n + 1) / len(which))
+            continue
+        face, bary, z = raster.rasterize(vp, f if drawn is None else f[drawn], height, width, depth=vz)
         pix = np.flatnonzero(face.ravel() >= 0)
         fid = face.ravel()[pix]
+        if drawn is not None:
+            fid = drawn[fid]
         tri = vk[f[fid]]
         fn = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
         fn /= np.maximum(np.linalg.norm(fn, axis=1, keepdims=True), 1e-30)
@@ -92,9 +104,30 @@ def band_samples(
     order = np.argsort(depth, axis=1, kind="stable")
     take = lambda a: np.take_along_axis(a, order if a.ndim == 2 else order[..., None], 1)  # noqa: E731
     layer, uv, delta, depth = take(layer), take(uv), take(delta), take(depth)
-    rot = band.head_rotation(v) if rotation is None else np.asarray(rotation, np.float64)
+    if rotation is not None:
+        rot = np.asarray(rotation, np.float64)
+    else:  # only the residual looks at the view direction
+        rot = band.head_rotation(v) if band.sh is not None else np.eye(3)
     toward = -d[all_pix]
     return Samples(all_pix, layer, uv, delta, depth, (toward @ rot).astype(np.float32))  # R^T d per row
+
+
+def occupied_faces(band: Band, face_uvs: np.ndarray, k: int, opacity: float = 1e-4) -> np.ndarray:
+    """Faces (n,) of layer k whose texels may hold density: an opacity through the slab over
+    `opacity` at one of the texels within two of the face's corners or centre (faces a few texels
+    wide, as a head's are at 256 texels). The others are empty space: their samples add nothing."""
+    import cv2
+
+    size = band.density.shape[0]
+    busy = (band.density[..., k] * band.slabs[k] > opacity).astype(np.uint8)
+    if not busy.any():
+        return np.zeros(0, np.int64)
+    busy = cv2.dilate(busy, np.ones((5, 5), np.uint8)) > 0
+    uv = np.asarray(face_uvs, np.float64)
+    points = np.concatenate([uv, uv.mean(1, keepdims=True)], 1)  # (F, 4, 2)
+    x = np.clip(np.rint(points[..., 0] * size - 0.5), 0, size - 1).astype(np.int64)
+    y = np.clip(np.rint((1.0 - points[..., 1]) * size - 0.5), 0, size - 1).astype(np.int64)
+    return np.flatnonzero(busy[y, x].any(1))
 
 
 def sample_values(head, samples: Samples):
@@ -102,19 +135,19 @@ def sample_values(head, samples: Samples):
     a band: the band's 3D texture, and T_E + T_I at h = 0."""
     band = head.band
     layer = samples.layer.astype(np.int64)
-    valid = layer >= 0
-    size = band.density.shape[0]
-    depth_count = band.density.shape[2]
-    uv = samples.uv.reshape(-1, 2)
-    ids, wts = texel_taps(uv, size)
-    ids3 = ids * depth_count + np.maximum(layer.reshape(-1, 1), 0)
-    sigma = (band.density.reshape(-1)[ids3] * wts).sum(1).reshape(layer.shape)
-    colour = np.einsum("nk,nkc->nc", wts, band.colour.reshape(-1, 3)[ids3]).reshape(layer.shape + (3,))
-    surface = valid & (layer == band.surface)
-    if surface.any():
-        rows = np.nonzero(surface)
-        colour[rows] = surface_colour(head, samples.uv[rows].astype(np.float64), samples.view[rows[0]])
-    sigma = np.where(valid, sigma, 0.0)
+    valid = np.nonzero(layer >= 0)
+    size, count = band.density.shape[0], band.density.shape[2]
+    ids, wts = texel_taps(samples.uv[valid].astype(np.float64), size)
+    ids3 = ids * count + layer[valid][:, None]
+    sigma = np.zeros(layer.shape)
+    colour = np.zeros(layer.shape + (3,))
+    sigma[valid] = (band.density.reshape(-1)[ids3] * wts).sum(1)
+    colour[valid] = np.einsum("nk,nkc->nc", wts, band.colour.reshape(-1, 3)[ids3])
+    surface = np.nonzero(layer == band.surface)
+    if len(surface[0]):
+        colour[surface] = surface_colour(
+            head, samples.uv[surface].astype(np.float64), samples.view[surface[0]]
+        )
     return sigma, colour
 
 
@@ -172,6 +205,7 @@ def render_band(
         rotation=rotation,
         progress=progress,
         cancelled=cancelled,
+        skip_empty=True,
     )
     colour = np.zeros((height * width, 3))
     alpha = np.zeros(height * width)

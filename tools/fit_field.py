@@ -1,0 +1,108 @@
+"""Fit the hybrid radiance field (band, T_E, SH residual) to a capture, in NumPy, and score it.
+
+    .venv/bin/python tools/fit_field.py TAKE_DIR CAPTURE_DIR [--size 256] [--layers 16]
+        [--inner 0.003] [--outer 0.030] [--texture-size 512] [--sh-size 128] [--iterations 400]
+        [--rays-per-view 60000] [--test-cameras cam04,...] [--test-frames 20,...] [--out DIR]
+
+CAPTURE_DIR is a capture of the take's unedited geometry (tools/capture.py --original). Held out:
+the capture's test cameras (unless given) on every frame, and every camera on --test-frames. Writes
+field.npz (core/field/file.py, version 3: the band, T_E, the residual), fitted_field_texture.png (T_E)
+and fit_field.json into --out (default CAPTURE_DIR); prints the held-out scores of the mesh-only
+fit (tools/fit_texture.py's), the band without the residual and the band with it, and ends with
+one JSON line. No Blender needed.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT / "tools"))
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("take", type=Path)
+    parser.add_argument("capture", type=Path)
+    parser.add_argument("--size", type=int, default=256)
+    parser.add_argument("--layers", type=int, default=16)
+    parser.add_argument("--inner", type=float, default=0.003)
+    parser.add_argument("--outer", type=float, default=0.030)
+    parser.add_argument("--texture-size", type=int, default=512)
+    parser.add_argument("--sh-size", type=int, default=128)
+    parser.add_argument("--iterations", type=int, default=400)
+    parser.add_argument("--rays-per-view", type=int, default=60000)
+    parser.add_argument("--test-cameras")
+    parser.add_argument("--test-frames")
+    parser.add_argument("--out", type=Path)
+    args = parser.parse_args(argv)
+    import package
+
+    package.load()
+    from headtake.core import atomic
+    from headtake.core.errors import TakeError
+    from headtake.core.field import file as field_file
+    from headtake.core.field.fit_band import BandFitSettings, fit_field_from_capture_steps
+    from headtake.core.steps import run
+    from headtake.core.take import load_take
+    from headtake.core.texture_io import write_texture
+
+    settings = BandFitSettings(
+        size=args.size,
+        texture_size=args.texture_size,
+        sh_size=args.sh_size,
+        iterations=args.iterations,
+        rays_per_view=args.rays_per_view,
+    )
+    shown = [0.0]
+
+    def progress(f):
+        if f >= shown[0] + 0.05 or f >= 1.0:
+            shown[0] = f
+            print(f"  {f * 100:5.1f}%  {time.perf_counter() - start:7.1f} s", flush=True)
+
+    start = time.perf_counter()
+    try:
+        take = load_take(args.take)
+        steps = fit_field_from_capture_steps(
+            args.capture,
+            take,
+            settings,
+            test_cameras=args.test_cameras.split(",") if args.test_cameras else None,
+            test_frames=[int(f) for f in args.test_frames.split(",")] if args.test_frames else None,
+            inner=args.inner,
+            outer=args.outer,
+            layers=args.layers,
+        )
+        field, report = run(steps, progress)
+    except (TakeError, ValueError) as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 1
+    report["seconds"] = round(time.perf_counter() - start, 1)
+    out = args.out or args.capture
+    field_file.save(field, out / "field.npz")
+    write_texture(out / "fitted_field_texture.png", field.texture, bits=8)
+    atomic.write_json(out / "fit_field.json", report, indent=2)
+    print(
+        f"fitted a {args.size}^2 x {args.layers} band, T_E {args.texture_size}^2, SH {args.sh_size}^2 "
+        f"from {report['training_views']} views ({report['rays']} rays) in {report['fit_s']} s -> {out / 'field.npz'}"
+    )
+    print(f"{'held out':<22} {'PSNR dB':>8} {'SSIM':>7} {'face PSNR':>10} {'face SSIM':>10} {'IoU':>7}")
+    for kind in ("mesh_only", "band_no_sh", "band"):
+        r = report[kind]
+        face = (
+            f"{r['face_psnr_db']:>10.2f} {r['face_ssim']:>10.4f}"
+            if r["face_psnr_db"] is not None
+            else " " * 21
+        )
+        print(f"{kind:<22} {r['psnr_db']:>8.2f} {r['ssim']:>7.4f} {face} {r['iou']:>7.4f}")
+    print(json.dumps({k: v for k, v in report.items() if k != "per_view"}))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
