@@ -5,8 +5,9 @@
 
 Writes OUT_DIR/<camera>/<frame>.png: colour (sRGB as the texture is, premultiplied on black) with
 the core's alpha. The texture is the take's own unless --texture (for example a fitted one) or
---field (a headtake.field .npz, which brings its texture, shell and, when it has one, its per-frame
-warp: the edits exported from Blender) is given. The geometry is the take's tracked frames, edited
+--field (a headtake.field .npz, which brings its texture, shell and, when it has them, its band,
+drawn around each frame's mesh (core/field/render_band.py), and its per-frame warp: the edits
+exported from Blender) is given. The geometry is the take's tracked frames, edited
 by the field's warp. Each image is written under a temporary name and renamed.
 """
 
@@ -41,6 +42,7 @@ def main(argv=None) -> int:
     from headtake.core.capture import frame_list
     from headtake.core.errors import TakeError
     from headtake.core.field import file as field_file
+    from headtake.core.field.render_band import render_band
     from headtake.core.field.render_fast import render_view_fast
     from headtake.core.field.shell import from_take
     from headtake.core.rig import load_rig
@@ -86,7 +88,8 @@ def main(argv=None) -> int:
     total, start = len(frames) * len(cams), time.perf_counter()
     for n, (frame, cam) in enumerate(((f, c) for f in frames for c in cams), 1):
         vertices = field.vertices(take.vertices[frame], frame)  # edited when the field has a warp
-        colour, alpha, _ = render_view_fast(
+        render = render_view_fast if field.band is None else render_band
+        colour, alpha, _ = render(
             field, vertices, cam["K"], cam["camera_to_world"], cam["width"], cam["height"]
         )
         path = args.out / cam["name"] / f"{frame:05d}.png"

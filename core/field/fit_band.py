@@ -32,11 +32,12 @@ S_FLOOR = -7.0  # softplus(-7) ~ 1e-3: sigma ~ 1 / m, a haze of a few percent ov
 
 @dataclass
 class BandFitSettings:
-    size: int = 256  # band texels a side
+    size: int = 128  # band texels a side
     texture_size: int = 512  # T_E
     sh_size: int = 128  # T_I (0: no residual)
     rays_per_view: int = 60000
-    iterations: int = 400  # Adam steps
+    iterations: int = 300  # Adam steps
+    regularize_every: int = 4  # the TV and sparsity terms (over the whole band) every so many steps, scaled up
     batch: int = 16384
     learning_rate: float = 0.1
     colour_rate: float = 0.02
@@ -166,7 +167,8 @@ def adam_steps(band: Band, pool: RayPool, settings: BandFitSettings, rng, losses
     slabs = band.slabs.astype(np.float64)
     # softplus^-1, from at least S_FLOOR: an empty texel Adam can still fill within a few steps
     s = np.maximum(np.log(np.expm1(np.maximum(band.density.astype(np.float64) / SIGMA_SCALE, 1e-9))), S_FLOOR)
-    col = band.colour.astype(np.float64).reshape(-1, 3)
+    s = s.astype(np.float32)
+    col = band.colour.astype(np.float32).reshape(-1, 3)
     params = [s.reshape(-1), col]
     m = [np.zeros_like(p) for p in params]
     v = [np.zeros_like(p) for p in params]
@@ -175,7 +177,7 @@ def adam_steps(band: Band, pool: RayPool, settings: BandFitSettings, rng, losses
     n_tex = size * size * depth
     count = len(pool.layer)
     for it in range(1, settings.iterations + 1):
-        idx = rng.choice(count, min(settings.batch, count), replace=False)
+        idx = np.sort(rng.integers(0, count, min(settings.batch, count)))
         layer = pool.layer[idx].astype(np.int64)
         valid = layer >= 0
         ids, wts = texel_taps(pool.uv[idx].reshape(-1, 2), size)
@@ -199,23 +201,26 @@ def adam_steps(band: Band, pool: RayPool, settings: BandFitSettings, rng, losses
             ],
             1,
         )
-        # regularizers over the whole band (means over texels): TV of density (per mm) and colour,
-        # sparsity of each texel's opacity through its slab
-        sig_mm = (sig_t / SIGMA_SCALE).reshape(size, size, depth)
-        tv_val, tv_grad = _tv(sig_mm)
-        opacity = 1.0 - np.exp(-sig_t.reshape(size, size, depth) * slabs)
-        outside = np.ones(depth)
-        outside[band.surface] = 0.0  # the surface may be opaque
-        loss += settings.tv_density * tv_val / n_tex + settings.sparsity * float((opacity * outside).mean())
-        grad_sig += (settings.tv_density * tv_grad / n_tex / SIGMA_SCALE).reshape(-1)
-        grad_sig += (settings.sparsity * (1.0 - opacity) * slabs * outside / n_tex).reshape(-1)
-        if settings.tv_colour > 0:
-            colour_grid = params[1].reshape(size, size, depth, 3)
-            for k in range(3):
-                val, g = _tv(colour_grid[..., k], 1e-2)
-                loss += settings.tv_colour * val / n_tex
-                grad_col[:, k] += settings.tv_colour * g.reshape(-1) / n_tex
-        grads = [grad_sig * SIGMA_SCALE * sigmoid(params[0]), grad_col]
+        every = max(1, settings.regularize_every)
+        if it % every == 0 or it == 1:
+            # regularizers over the whole band (means over texels, scaled by how seldom they are
+            # applied): TV of density (per mm) and colour, sparsity of each texel's opacity
+            scale = every / n_tex
+            sig_mm = (sig_t / SIGMA_SCALE).reshape(size, size, depth)
+            tv_val, tv_grad = _tv(sig_mm)
+            opacity = 1.0 - np.exp(-sig_t.reshape(size, size, depth) * slabs)
+            outside = np.ones(depth)
+            outside[band.surface] = 0.0  # the surface may be opaque
+            loss += (settings.tv_density * tv_val + settings.sparsity * float((opacity * outside).sum())) / n_tex
+            grad_sig += (settings.tv_density * scale * tv_grad / SIGMA_SCALE).reshape(-1)
+            grad_sig += (settings.sparsity * scale * (1.0 - opacity) * slabs * outside).reshape(-1)
+            if settings.tv_colour > 0:
+                colour_grid = params[1].reshape(size, size, depth, 3)
+                for k in range(3):
+                    val, g = _tv(colour_grid[..., k], 1e-2)
+                    loss += settings.tv_colour * val / n_tex
+                    grad_col[:, k] += settings.tv_colour * scale * g.reshape(-1)
+        grads = [(grad_sig * SIGMA_SCALE * sigmoid(params[0])).astype(np.float32), grad_col.astype(np.float32)]
         for p, g, mm, vv, lr in zip(params, grads, m, v, rates):
             mm *= b1
             mm += (1 - b1) * g
