@@ -37,7 +37,9 @@ class BandFitSettings:
     sh_size: int = 128  # T_I (0: no residual)
     rays_per_view: int = 60000
     iterations: int = 300  # Adam steps
-    regularize_every: int = 4  # the TV and sparsity terms (over the whole band) every so many steps, scaled up
+    regularize_every: int = (
+        4  # the TV and sparsity terms (over the whole band) every so many steps, scaled up
+    )
     batch: int = 16384
     learning_rate: float = 0.1
     colour_rate: float = 0.02
@@ -211,7 +213,9 @@ def adam_steps(band: Band, pool: RayPool, settings: BandFitSettings, rng, losses
             opacity = 1.0 - np.exp(-sig_t.reshape(size, size, depth) * slabs)
             outside = np.ones(depth)
             outside[band.surface] = 0.0  # the surface may be opaque
-            loss += (settings.tv_density * tv_val + settings.sparsity * float((opacity * outside).sum())) / n_tex
+            loss += (
+                settings.tv_density * tv_val + settings.sparsity * float((opacity * outside).sum())
+            ) / n_tex
             grad_sig += (settings.tv_density * scale * tv_grad / SIGMA_SCALE).reshape(-1)
             grad_sig += (settings.sparsity * scale * (1.0 - opacity) * slabs * outside).reshape(-1)
             if settings.tv_colour > 0:
@@ -220,7 +224,10 @@ def adam_steps(band: Band, pool: RayPool, settings: BandFitSettings, rng, losses
                     val, g = _tv(colour_grid[..., k], 1e-2)
                     loss += settings.tv_colour * val / n_tex
                     grad_col[:, k] += settings.tv_colour * scale * g.reshape(-1)
-        grads = [(grad_sig * SIGMA_SCALE * sigmoid(params[0])).astype(np.float32), grad_col.astype(np.float32)]
+        grads = [
+            (grad_sig * SIGMA_SCALE * sigmoid(params[0])).astype(np.float32),
+            grad_col.astype(np.float32),
+        ]
         for p, g, mm, vv, lr in zip(params, grads, m, v, rates):
             mm *= b1
             mm += (1 - b1) * g
