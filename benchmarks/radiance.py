@@ -54,7 +54,7 @@ def main() -> None:
         "--capture", type=Path, help="a Studio capture of frames 0, 20, 38 to fit the band to"
     )
     parser.add_argument("--band-only", action="store_true", help="only the hybrid field's figures")
-    parser.add_argument("--band-iterations", type=int, default=400)
+    parser.add_argument("--band-iterations", type=int, default=300)
     args = parser.parse_args()
     if args.band_only:
         band = band_figures(args)

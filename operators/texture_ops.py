@@ -256,7 +256,7 @@ class HEADTAKE_OT_fit_field(_TakeOperator, Work, bpy.types.Operator):
         subtype="DIR_PATH",
         description="A capture folder of this take's unedited geometry (manifest.json, rig.json, images, masks)",
     )
-    size: IntProperty(name="Band Size", default=256, min=8, max=1024, description="Band texels a side")
+    size: IntProperty(name="Band Size", default=128, min=8, max=1024, description="Band texels a side")
     texture_size: IntProperty(name="Texture Size", default=512, min=16, max=4096)
     outer: FloatProperty(
         name="Outward",
@@ -266,7 +266,7 @@ class HEADTAKE_OT_fit_field(_TakeOperator, Work, bpy.types.Operator):
         unit="LENGTH",
         description="How far the band reaches out",
     )
-    iterations: IntProperty(name="Iterations", default=400, min=1, max=20000, description="Adam steps")
+    iterations: IntProperty(name="Iterations", default=300, min=1, max=20000, description="Adam steps")
     test_frames: StringProperty(
         name="Held-out Frames", default="", description="Capture frames to score, e.g. 20,40"
     )

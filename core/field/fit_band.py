@@ -37,9 +37,8 @@ class BandFitSettings:
     sh_size: int = 128  # T_I (0: no residual)
     rays_per_view: int = 60000
     iterations: int = 300  # Adam steps
-    regularize_every: int = (
-        4  # the TV and sparsity terms (over the whole band) every so many steps, scaled up
-    )
+    regularize_every: int = 4  # the whole-band TV and sparsity terms every so many steps, scaled
+    prune: float = 0.005  # after Adam, texels of a lower optical depth through their slab are emptied
     batch: int = 16384
     learning_rate: float = 0.1
     colour_rate: float = 0.02
@@ -237,7 +236,10 @@ def adam_steps(band: Band, pool: RayPool, settings: BandFitSettings, rng, losses
         np.clip(params[1], 0.0, 1.0, out=params[1])
         losses.append(loss)
         yield it / settings.iterations
-    band.density = (SIGMA_SCALE * softplus(params[0])).reshape(size, size, depth).astype(np.float32)
+    density = (SIGMA_SCALE * softplus(params[0].astype(np.float64))).reshape(size, size, depth)
+    # texels whose slab is all but transparent are empty space: zero, so the renderer skips them
+    density[density * slabs < settings.prune] = 0.0
+    band.density = density.astype(np.float32)
     band.colour = params[1].reshape(size, size, depth, 3).astype(np.float32)
 
 
