@@ -7,4 +7,7 @@
 - render_fast.py: the renderer that skips empty space by rasterizing the frame's mesh
 - file.py: the field's .npz file
 - fit.py: fitting the field's texture to captured images
+- band.py: the hybrid field's volumetric band (prismatic shells addressed by (u, v, h)) and its SH residual
+- render_band.py: the band drawn layer by layer with the rasterizer, composited by eq. 9
+- fit_band.py: fitting the band, T_E and the residual to a capture (Adam, then conjugate gradients)
 """
