@@ -157,6 +157,7 @@ class HeadTakeCollectionSettings(bpy.types.PropertyGroup):
     uv_area: FloatProperty(name="Area Distortion", default=-1.0)
     uv_texel_use: FloatProperty(name="Texel Use", default=-1.0)
     uv_overlaps: IntProperty(name="Overlapping Texels", default=-1)
+    uv_flipped: IntProperty(name="Flipped Faces", default=-1)
     landmarks: IntVectorProperty(
         name="Landmarks",
         size=5,

@@ -116,14 +116,17 @@ def use_material(settings, mat: bpy.types.Material) -> None:
 
 
 def show_checker(settings, on: bool, squares: int = 16, size: int = 1024) -> None:
-    """Swap the head's material for a UV checker on its active layout, or back."""
+    """Swap the head's material for a UV checker on its active layout (its chart borders drawn in
+    orange), or back."""
     from ..core.uv import checker_texture
 
     mesh = settings.head.data
     if on:
-        image = bpy.data.images.get(CHECKER_IMAGE) or image_from_pixels(
-            CHECKER_IMAGE, checker_texture(size, squares)
-        )
+        from ..core.uv import chart_borders
+
+        # drawn afresh for the active layout: its charts' outlines are part of the checker
+        borders = chart_borders(mesh_faces(mesh), get_uvs(mesh))
+        image = image_from_pixels(CHECKER_IMAGE, checker_texture(size, squares, borders))
         checker = textured_material("Head Take Checker", image, mesh.uv_layers.active.name)
         current = mesh.materials[0] if len(mesh.materials) else None
         if current is not checker:
@@ -166,11 +169,12 @@ def save_image(image: bpy.types.Image, path: Path, bits: int) -> Path:
     return texture_io.write_texture(path, pixels, bits)
 
 
-def unwrap_steps(settings, rest_frame: int, options):
+def unwrap_steps(settings, rest_frame: int, options, keep_take_seams: bool = False):
     """Unwrap the head on take frame `rest_frame` into the atlas layer (core/uv.py; options a
-    uv.UnwrapOptions), as steps (core/steps.py): the frame read, xatlas (one step: it cannot be
-    stopped inside), then the UVs set in the last step, so closing it early changes nothing.
-    Returns xatlas's info."""
+    uv.UnwrapOptions), as steps (core/steps.py): the frame read, the unwrap (one step: it cannot be
+    stopped inside), then the UVs set in the last step, so closing it early changes nothing. With
+    `keep_take_seams`, the charts are cut along the seams of the take's own UVs (and further where
+    they would fold). Returns the unwrap's info."""
     from ..core import uv
 
     if not 0 <= rest_frame < settings.frame_count:
@@ -178,9 +182,14 @@ def unwrap_steps(settings, rest_frame: int, options):
     mesh = settings.head.data
     faces = mesh_faces(mesh)
     verts = take_vertices(settings, rest_frame)
+    seams = None
+    if keep_take_seams:
+        if TAKE_LAYER not in mesh.uv_layers:
+            raise ValueError("this take came without UVs: it has no seams to keep")
+        seams = uv.seams_of(faces, get_uvs(mesh, TAKE_LAYER))
     yield 0.05
     try:
-        uvs, info = uv.unwrap(verts, faces, options, triangle_polygons=triangle_polygons(mesh))
+        uvs, info = uv.unwrap(verts, faces, options, triangle_polygons=triangle_polygons(mesh), seams=seams)
     except RuntimeError as exc:  # xatlas's own failures, as bad input
         raise ValueError(f"unwrap failed: {exc}") from None
     yield 0.95

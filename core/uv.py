@@ -1,9 +1,13 @@
-"""One UV layout for a whole take: xatlas unwrap of a rest frame, its quality, and a UV checker.
+"""One UV layout for a whole take: the unwrap of a rest frame, its quality, and a UV checker.
 
 A take has one topology, so per-corner UVs made on one frame are the UVs of every frame: the unwrap
-runs once, on the rest frame, and the result is shared by construction. xatlas unwraps triangles and
-may cut a chart seam through a quad (its diagonal); a polygon has one UV per corner, so such a
-polygon's triangles are then moved into one chart (keep_polygons_whole).
+runs once, on the rest frame, and the result is shared by construction. Two methods:
+
+- "charts" (default): a few charts cut as artists cut heads, each flattened conformally with no
+  flipped or overlapping face, packed by xatlas (core/uv_charts.py); polygons are never cut.
+- "xatlas": xatlas's own charts. xatlas unwraps triangles and may cut a chart seam through a quad
+  (its diagonal); a polygon has one UV per corner, so such a polygon's triangles are then moved
+  into one chart (keep_polygons_whole).
 """
 
 from __future__ import annotations
@@ -12,13 +16,17 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from . import raster
+from . import raster, uv_charts
+
+METHODS = ("charts", "xatlas")
 
 
 @dataclass
 class UnwrapOptions:
     resolution: int = 1024  # atlas size in texels the packing aims at
-    padding: int = 4  # texels between charts
+    padding: int = 4  # texels between charts (4 at 1024 keeps charts apart down to the 256 mip)
+    method: str = "charts"  # "charts" (ours) or "xatlas" (xatlas's own charts, the options below)
+    max_area_distortion: float = 0.3  # "charts": a chart more distorted than this is split
     max_iterations: int = 1  # chart growing passes (xatlas ChartOptions.max_iterations)
     normal_deviation_weight: float = 2.0
     roundness_weight: float = 0.01
@@ -32,17 +40,31 @@ def unwrap(
     faces: np.ndarray,
     options: UnwrapOptions | None = None,
     triangle_polygons: np.ndarray | None = None,
+    seams: np.ndarray | None = None,
 ):
     """Per-corner UVs (F, 3, 2) float32 in [0, 1] for triangles `faces` over `vertices` (N, 3).
     With `triangle_polygons` (F,), the polygon of each triangle, the triangles of a polygon agree
-    on its corners' UVs (keep_polygons_whole).
+    on its corners' UVs. `seams` (3F,) bool: half-edges (corner k to k + 1 of each face) the
+    "charts" method must cut along (the artist's seams; see seams_of).
 
-    Returns (uvs, info) with info = {"charts", "utilization", "width", "height"} from xatlas and
-    "polygons_moved", the polygons whose triangles xatlas put in different charts.
+    Returns (uvs, info) with info = {"charts", "utilization", "width", "height"} from xatlas's
+    packing and "polygons_moved", the polygons whose triangles xatlas put in different charts
+    (always 0 with "charts", which never cuts a polygon).
     """
+    o = options or UnwrapOptions()
+    if o.method not in METHODS:
+        raise ValueError(f"unknown unwrap method {o.method!r}: one of {', '.join(METHODS)}")
+    if o.method == "charts":
+        chart_options = uv_charts.ChartOptions(max_area_distortion=o.max_area_distortion)
+        charts = uv_charts.segment_and_flatten(
+            vertices, faces, triangle_polygons, seams, chart_options, resolution=o.resolution
+        )
+        uvs, info = uv_charts.pack(vertices, faces, charts, o.resolution, o.padding)
+        info["charts"] = int(uv_charts.chart_ids(faces, uvs).max()) + 1
+        info["polygons_moved"] = 0
+        return uvs, info
     import xatlas
 
-    o = options or UnwrapOptions()
     atlas = xatlas.Atlas()
     atlas.add_mesh(np.ascontiguousarray(vertices, np.float32), np.ascontiguousarray(faces, np.uint32))
     chart = xatlas.ChartOptions()
@@ -72,6 +94,20 @@ def unwrap(
         "polygons_moved": moved,
     }
     return uvs, info
+
+
+def seams_of(faces: np.ndarray, uvs: np.ndarray) -> np.ndarray:
+    """(3F,) bool half-edges of a layout's chart borders: edges whose two faces give either end a
+    different UV (and the mesh's open edges)."""
+    f = np.asarray(faces, np.int64)
+    twins = uv_charts.half_edge_twins(f)
+    u = np.asarray(uvs, np.float32).reshape(-1, 2)
+    h = np.arange(f.size)
+    t = np.maximum(twins, 0)
+    start, end = h, (h // 3) * 3 + (h % 3 + 1) % 3
+    t_start, t_end = (t // 3) * 3 + (t % 3 + 1) % 3, t
+    joined = (twins >= 0) & (u[start] == u[t_start]).all(1) & (u[end] == u[t_end]).all(1)
+    return ~joined
 
 
 def split_polygons(faces: np.ndarray, uvs: np.ndarray, triangle_polygons: np.ndarray) -> np.ndarray:
@@ -202,8 +238,10 @@ def uv_quality(vertices: np.ndarray, faces: np.ndarray, uvs: np.ndarray, resolut
 
     Per face (arrays of (F,)): `angle` = |grad u . grad v| / (|grad u| |grad v|) (NeP's "Angle":
     0 when u and v meet at right angles on the surface), `area` = log2 of UV area share over 3D area
-    share (0 = fair). Summary: area-weighted means, the share of the texture covered by charts
-    (`texel_use`), overlapping texels and flipped faces.
+    share (0 = fair), `border` = the face has an edge on a chart's border (not the mesh's own open
+    edge). Summary: area-weighted means, the share of the texture covered by charts (`texel_use`),
+    overlapping texels, flipped faces and the number of `charts` (faces joined over edges whose ends
+    keep their UVs).
     """
     gu, gv, area3d, area_uv = _tangent_gradients(vertices, faces, uvs)
     nu, nv = np.linalg.norm(gu, axis=1), np.linalg.norm(gv, axis=1)
@@ -217,7 +255,11 @@ def uv_quality(vertices: np.ndarray, faces: np.ndarray, uvs: np.ndarray, resolut
     tri = np.arange(len(faces) * 3).reshape(-1, 3)
     counts = raster.coverage_counts(pts, tri, resolution, resolution)
     w = share3d
+    chart = uv_charts.chart_ids(faces, uvs)
+    border = seams_of(faces, uvs) & (uv_charts.half_edge_twins(np.asarray(faces, np.int64)) >= 0)
     return {
+        "charts": int(chart.max()) + 1 if len(chart) else 0,
+        "border": border.reshape(-1, 3).any(1),
         "angle": angle,
         "area": area_log,
         "angle_mean": float(w @ angle),
@@ -230,8 +272,9 @@ def uv_quality(vertices: np.ndarray, faces: np.ndarray, uvs: np.ndarray, resolut
     }
 
 
-def distortion_colours(angle: np.ndarray, area: np.ndarray) -> np.ndarray:
-    """Per-face RGBA (F, 4) float: green fair, red angle distortion, blue stretched area."""
+def distortion_colours(angle: np.ndarray, area: np.ndarray, border: np.ndarray | None = None) -> np.ndarray:
+    """Per-face RGBA (F, 4) float: green fair, red angle distortion, blue stretched area; faces on a
+    chart border (`border` (F,) bool) near black, so the charts read as outlined patches."""
     a = np.clip(angle / 0.5, 0, 1)
     s = np.clip(np.abs(area) / 2.0, 0, 1)
     rgba = np.empty((len(angle), 4), np.float32)
@@ -239,12 +282,16 @@ def distortion_colours(angle: np.ndarray, area: np.ndarray) -> np.ndarray:
     rgba[:, 1] = (1 - a) * (1 - s) * 0.8 + 0.1
     rgba[:, 2] = s
     rgba[:, 3] = 1.0
+    if border is not None:
+        rgba[np.asarray(border, bool), :3] *= 0.15
     return rgba
 
 
-def checker_texture(size: int = 1024, squares: int = 16) -> np.ndarray:
+def checker_texture(size: int = 1024, squares: int = 16, borders: np.ndarray | None = None) -> np.ndarray:
     """A UV checker (size, size, 3) uint8 sRGB: alternating squares tinted by their row and column,
-    with a dot in each square's corner so orientation and correspondence read at a glance."""
+    with a dot in each square's corner so orientation and correspondence read at a glance; with
+    `borders`, UV segments (E, 2, 2) (chart_borders), each chart's outline drawn in orange 2 texels
+    wide."""
     y, x = np.mgrid[0:size, 0:size] + 0.5
     cell = size / squares
     cx, cy = (x // cell).astype(int), (y // cell).astype(int)
@@ -257,4 +304,29 @@ def checker_texture(size: int = 1024, squares: int = 16) -> np.ndarray:
     img = np.where(dot[..., None], np.array([1.0, 1.0, 1.0]), img)
     line = (np.minimum(fx, 1 - fx) < 0.015) | (np.minimum(fy, 1 - fy) < 0.015)
     img = np.where(line[..., None], np.array([0.05, 0.05, 0.05]), img)
-    return (np.clip(img, 0, 1) * 255 + 0.5).astype(np.uint8)
+    out = (np.clip(img, 0, 1) * 255 + 0.5).astype(np.uint8)
+    if borders is not None and len(borders):
+        out[border_mask(borders, size)] = (255, 140, 0)
+    return out
+
+
+def chart_borders(faces: np.ndarray, uvs: np.ndarray) -> np.ndarray:
+    """UV segments (E, 2, 2) of every chart's outline (seams and the mesh's open edges)."""
+    return uv_charts.chart_border_edges(faces, uvs)
+
+
+def border_mask(segments: np.ndarray, size: int) -> np.ndarray:
+    """(size, size) bool texels within a texel of the UV segments (E, 2, 2), row 0 at v = 1."""
+    seg = np.asarray(segments, np.float64) * size
+    length = np.linalg.norm(seg[:, 1] - seg[:, 0], axis=1)
+    steps = np.maximum(np.ceil(length * 2).astype(np.int64), 1) + 1  # half-texel steps
+    owner = np.repeat(np.arange(len(seg)), steps)
+    t = (np.arange(steps.sum()) - np.repeat(np.cumsum(steps) - steps, steps)) / np.repeat(steps - 1, steps)
+    pts = seg[owner, 0] + (seg[owner, 1] - seg[owner, 0]) * t[:, None]
+    mask = np.zeros((size, size), bool)
+    for dx in (-0.5, 0.5):
+        for dy in (-0.5, 0.5):
+            x = np.clip(np.floor(pts[:, 0] + dx), 0, size - 1).astype(np.int64)
+            y = np.clip(np.floor(pts[:, 1] + dy), 0, size - 1).astype(np.int64)
+            mask[size - 1 - y, x] = True
+    return mask

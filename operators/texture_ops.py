@@ -14,12 +14,20 @@ from .edit_ops import _take, _TakeOperator
 
 
 class HEADTAKE_OT_unwrap(_TakeOperator, Work, bpy.types.Operator):
-    """Unwrap the head with xatlas on one frame into one UV layout shared by every frame"""
+    """Unwrap the head on one frame into one UV layout shared by every frame: a few charts an artist can paint, or the take's own UVs"""
 
     bl_idname = "headtake.unwrap"
     bl_label = "Unwrap Take"
     bl_options = {"REGISTER", "UNDO"}
 
+    method: EnumProperty(
+        name="Method",
+        items=(
+            ("charts", "Few Charts", "Face, back of the head, sides, neck, eyes, mouth: conformal, no folds"),
+            ("xatlas", "xatlas", "xatlas's own charts (many small ones)"),
+        ),
+        default="charts",
+    )
     resolution: IntProperty(
         name="Resolution",
         default=1024,
@@ -33,13 +41,25 @@ class HEADTAKE_OT_unwrap(_TakeOperator, Work, bpy.types.Operator):
         default=2.0,
         min=0.1,
         max=20.0,
-        description="Higher: fewer, larger charts with more distortion",
+        description="xatlas: higher gives fewer, larger charts with more distortion",
+    )
+    max_area_distortion: FloatProperty(
+        name="Chart Distortion",
+        default=0.3,
+        min=0.05,
+        max=2.0,
+        description="Few Charts: a chart whose area distortion (mean |log2|) is above this is split",
     )
     rest_frame: IntProperty(name="Rest Frame", default=0, min=0, description="Take frame to unwrap")
     use_take_uvs: BoolProperty(
         name="Keep the Take's UVs",
+        default=True,
+        description="Use the UVs the take came with instead of unwrapping (on by default when it has them)",
+    )
+    keep_take_seams: BoolProperty(
+        name="Keep the Take's Seams",
         default=False,
-        description="Use the UVs the take came with instead of unwrapping",
+        description="Few Charts: cut along the seams of the take's own UVs, and further only where a chart would fold",
     )
 
     stepped = True
@@ -51,15 +71,26 @@ class HEADTAKE_OT_unwrap(_TakeOperator, Work, bpy.types.Operator):
 
         s = _take(context).headtake
         mesh = s.head.data
-        if self.use_take_uvs:
-            if tex.TAKE_LAYER not in mesh.uv_layers:
-                raise ValueError("this take came without UVs; unwrap it instead")
+        has_own = tex.TAKE_LAYER in mesh.uv_layers
+        # unset, the option follows the take: its own UVs are kept when it came with some
+        keep = self.use_take_uvs if self.properties.is_property_set("use_take_uvs") else has_own
+        if keep:
+            if not has_own:
+                raise ValueError("this take came without UVs; unwrap it instead (Keep the Take's UVs off)")
             mesh.uv_layers.active = mesh.uv_layers[tex.TAKE_LAYER]
             mesh.uv_layers[tex.TAKE_LAYER].active_render = True
-            return "Using the take's own UVs"
+            if s.checker:
+                tex.show_checker(s, True)
+            return "Kept the take's own UVs (turn Keep the Take's UVs off to unwrap)"
         started = time.perf_counter()
-        options = uv.UnwrapOptions(resolution=self.resolution, padding=self.padding, max_cost=self.max_cost)
-        info = yield from tex.unwrap_steps(s, self.rest_frame, options)
+        options = uv.UnwrapOptions(
+            resolution=self.resolution,
+            padding=self.padding,
+            method=self.method,
+            max_cost=self.max_cost,
+            max_area_distortion=self.max_area_distortion,
+        )
+        info = yield from tex.unwrap_steps(s, self.rest_frame, options, self.keep_take_seams)
         return (
             f"Unwrapped take frame {self.rest_frame}: {info['charts']} charts, "
             f"{info['utilization']:.0%} used, {info['polygons_moved']} polygons laid into one chart, "
@@ -68,7 +99,7 @@ class HEADTAKE_OT_unwrap(_TakeOperator, Work, bpy.types.Operator):
 
 
 class HEADTAKE_OT_uv_quality(_TakeOperator, Work, bpy.types.Operator):
-    """Measure the active UV layout: angle and area distortion, texel use, overlaps; colour the faces"""
+    """Measure the active UV layout: charts, angle and area distortion, texel use, overlaps, flips; colour the faces (chart borders dark)"""
 
     bl_idname = "headtake.uv_quality"
     bl_label = "UV Quality"
@@ -85,13 +116,15 @@ class HEADTAKE_OT_uv_quality(_TakeOperator, Work, bpy.types.Operator):
         if not mesh.uv_layers:
             raise ValueError("the head has no UVs; unwrap it first")
         q = uv.uv_quality(tex.take_vertices(s, 0), tex.mesh_faces(mesh), tex.get_uvs(mesh), self.resolution)
-        tex.store_distortion(mesh, uv.distortion_colours(q["angle"], q["area"]))
+        tex.store_distortion(mesh, uv.distortion_colours(q["angle"], q["area"], q["border"]))
         s.uv_angle, s.uv_area = q["angle_mean"], q["area_distortion_mean"]
         s.uv_texel_use, s.uv_overlaps = q["texel_use"], q["overlap_texels"]
+        s.uv_charts, s.uv_flipped = q["charts"], q["flipped_faces"]
         summary = (
-            f"UV '{mesh.uv_layers.active.name}': angle {q['angle_mean']:.4f} (95% {q['angle_p95']:.4f}), "
+            f"UV '{mesh.uv_layers.active.name}': {q['charts']} charts, "
+            f"angle {q['angle_mean']:.4f} (95% {q['angle_p95']:.4f}), "
             f"area {q['area_distortion_mean']:.3f} log2, texel use {q['texel_use']:.1%}, "
-            f"{q['overlap_texels']} overlapping texels"
+            f"{q['overlap_texels']} overlapping texels, {q['flipped_faces']} flipped faces"
         )
         print(f"Head Take: {summary}")
         return summary

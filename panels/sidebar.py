@@ -148,6 +148,8 @@ class HEADTAKE_PT_texture(_TakePanel, bpy.types.Panel):
             layout.label(text=f"Layout: {mesh.uv_layers.active.name}", icon="GROUP_UVS")
         if s.uv_angle >= 0:
             grid = layout.grid_flow(columns=2, even_columns=True)
+            grid.label(text="Charts")
+            grid.label(text=f"{s.uv_charts}")
             grid.label(text="Angle")
             grid.label(text=f"{s.uv_angle:.4f}")
             grid.label(text="Area (log2)")
@@ -156,6 +158,8 @@ class HEADTAKE_PT_texture(_TakePanel, bpy.types.Panel):
             grid.label(text=f"{s.uv_texel_use:.1%}")
             grid.label(text="Overlaps")
             grid.label(text=f"{s.uv_overlaps}")
+            grid.label(text="Flipped")
+            grid.label(text=f"{s.uv_flipped}")
         op = layout.operator(
             "headtake.uv_checker",
             text="Hide Checker" if s.checker else "Show Checker",

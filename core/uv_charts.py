@@ -1,0 +1,795 @@
+"""Charts an artist can paint: a head cut into a few pieces, each flattened without folds, packed.
+
+The layout is made of seams (edges where the texture is cut) and, per chart, a flattening:
+
+- segmentation: each connected piece of the mesh (or each piece between the mesh's own seams) is a
+  chart to begin with; a chart whose surface turns too far (its normals spread past a cone) or whose
+  flattening is not good enough (area distortion, a flipped or overlapping face) is split in two
+  along the silhouette of its main bend (2-means of its face normals, smoothed), and so on. On a head
+  this gives the cuts artists make: face, back and top of the head, sides with the ears, neck,
+  and the eyeballs and the mouth's inside in halves.
+- flattening: least-squares conformal maps (LSCM, Levy et al. 2002) solved by conjugate gradients on
+  the cotangent Laplacian with the chart's boundary area term, warm-started from a projection onto
+  the chart's mean plane; NumPy only.
+- packing: xatlas packs the finished charts (its input-UV mode keeps each chart's shape), each scaled
+  to its surface area, at the largest texel density that fits one atlas of the asked resolution.
+
+Polygons are never cut: a polygon's triangles take one chart (`triangle_polygons`).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from . import raster
+
+TOLERANCE = 1e-5  # conjugate gradients stop at this residual, relative to the right-hand side
+
+
+@dataclass
+class ChartOptions:
+    max_cone_degrees: float = 80.0  # a chart's normals stay within this angle of its mean normal
+    max_area_distortion: float = 0.3  # area-weighted mean |log2| area scale of a chart, about its mean
+    small_share: float = 0.006  # charts under this share of the surface accept any fold-free flattening
+    min_faces: int = 24  # below this a split piece is merged into a neighbour
+    max_depth: int = 10
+    closed_share: float = 0.03  # a closed part under this share (an eyeball) is cut open as one chart
+
+
+# ----------------------------------------------------------------------------- mesh connectivity
+
+
+def half_edge_twins(faces: np.ndarray) -> np.ndarray:
+    """(3F,) int64: half-edge f * 3 + k runs from corner k to corner k + 1 of face f; its twin is the
+    half-edge of the neighbouring face over the same edge, or -1 on a boundary or non-manifold edge."""
+    f = np.asarray(faces, np.int64)
+    a, b = f.ravel(), f[:, [1, 2, 0]].ravel()
+    span = int(f.max()) + 1
+    key = np.minimum(a, b) * span + np.maximum(a, b)
+    order = np.argsort(key, kind="stable")
+    k = key[order]
+    twins = np.full(len(k), -1, np.int64)
+    same = k[1:] == k[:-1]
+    # a pair: two equal keys with no third (edges of 3+ faces count as boundaries)
+    prev_same = np.concatenate([[False], same[:-1]])
+    next_same = np.concatenate([same[1:], [False]])
+    pair = np.flatnonzero(same & ~prev_same & ~next_same)
+    twins[order[pair]] = order[pair + 1]
+    twins[order[pair + 1]] = order[pair]
+    return twins
+
+
+def components(n: int, i: np.ndarray, j: np.ndarray) -> np.ndarray:
+    """(n,) int64 component ids 0.. (in order of first member) of the graph with edges (i, j)."""
+    lab = np.arange(n, dtype=np.int64)
+    i, j = np.asarray(i, np.int64), np.asarray(j, np.int64)
+    while True:
+        li, lj = lab[i], lab[j]
+        lo = np.minimum(li, lj)
+        new = lab.copy()
+        np.minimum.at(new, li, lo)
+        np.minimum.at(new, lj, lo)
+        while True:  # pointer jumping to the roots
+            nxt = new[new]
+            if np.array_equal(nxt, new):
+                break
+            new = nxt
+        if np.array_equal(new, lab):
+            break
+        lab = new
+    _, first, inverse = np.unique(lab, return_index=True, return_inverse=True)
+    rank = np.empty(len(first), np.int64)
+    rank[np.argsort(first, kind="stable")] = np.arange(len(first))
+    return rank[inverse]
+
+
+def corner_vertices(face_count: int, h: np.ndarray, t: np.ndarray) -> np.ndarray:
+    """(m, 3) int64 vertex ids of m faces cut along every edge but the half-edge pairs (h, t) (ids
+    f * 3 + k into these faces): corners of one vertex stay one where their faces meet over a pair."""
+    corner_a, corner_b = h, (h // 3) * 3 + (h % 3 + 1) % 3  # the half-edge's start and end corners
+    twin_a, twin_b = (t // 3) * 3 + (t % 3 + 1) % 3, t  # the twin runs the other way
+    ids = components(face_count * 3, np.concatenate([corner_a, corner_b]), np.concatenate([twin_a, twin_b]))
+    return ids.reshape(-1, 3)
+
+
+def chart_ids(faces: np.ndarray, uvs: np.ndarray) -> np.ndarray:
+    """(F,) int64 chart of each face of a layout: faces joined where they share an edge whose two
+    ends have the same UVs on both sides."""
+    f = np.asarray(faces, np.int64)
+    twins = half_edge_twins(f)
+    h = np.flatnonzero(twins >= 0)
+    t = twins[h]
+    u = np.asarray(uvs, np.float32).reshape(-1, 2)
+    start, end = h, (h // 3) * 3 + (h % 3 + 1) % 3
+    t_start, t_end = (t // 3) * 3 + (t % 3 + 1) % 3, t
+    same = (u[start] == u[t_start]).all(1) & (u[end] == u[t_end]).all(1)
+    return components(len(f), h[same] // 3, t[same] // 3)
+
+
+def chart_border_edges(faces: np.ndarray, uvs: np.ndarray) -> np.ndarray:
+    """UV segments (E, 2, 2) of every chart's border: half-edges with no twin sharing their UVs."""
+    f = np.asarray(faces, np.int64)
+    twins = half_edge_twins(f)
+    u = np.asarray(uvs, np.float32).reshape(-1, 2)
+    h = np.arange(f.size)
+    start, end = h, (h // 3) * 3 + (h % 3 + 1) % 3
+    t = np.where(twins >= 0, twins, 0)
+    t_start, t_end = (t // 3) * 3 + (t % 3 + 1) % 3, t
+    joined = (twins >= 0) & (u[start] == u[t_start]).all(1) & (u[end] == u[t_end]).all(1)
+    border = ~joined
+    return np.stack([u[start[border]], u[end[border]]], 1)
+
+
+# ----------------------------------------------------------------------------- flattening
+
+
+def _laplacian_terms(p: np.ndarray, faces: np.ndarray):
+    """Cotangent weights: COO rows, cols, values of L (n x n, positive diagonal) for faces (m, 3)
+    over local vertices p (n, 3)."""
+    rows, cols, vals = [], [], []
+    for k in range(3):
+        i, j, o = faces[:, (k + 1) % 3], faces[:, (k + 2) % 3], faces[:, k]
+        a, b = p[i] - p[o], p[j] - p[o]
+        cross = np.linalg.norm(np.cross(a, b), axis=1)
+        cot = np.einsum("ij,ij->i", a, b) / np.maximum(cross, 1e-30)
+        w = 0.5 * cot
+        rows += [i, j, i, j]
+        cols += [j, i, i, j]
+        vals += [-w, -w, w, w]
+    return np.concatenate(rows), np.concatenate(cols), np.concatenate(vals)
+
+
+class _Sparse:
+    """A square sparse matrix as sorted, summed COO arrays; matvec by bincount."""
+
+    def __init__(self, n, rows, cols, vals):
+        key = rows.astype(np.int64) * n + cols
+        uniq, inv = np.unique(key, return_inverse=True)
+        self.vals = np.bincount(inv, weights=vals, minlength=len(uniq))
+        self.rows, self.cols, self.n = uniq // n, uniq % n, n
+        self.diag = np.bincount(self.rows[self.rows == self.cols], self.vals[self.rows == self.cols], n)
+
+    def __matmul__(self, x):
+        return np.bincount(self.rows, weights=self.vals * x[self.cols], minlength=self.n)
+
+
+def lscm(p: np.ndarray, faces: np.ndarray, boundary: np.ndarray, start: np.ndarray, pins, iterations: int):
+    """Conformal UVs (n, 2) of a disk-like chart: local vertices p (n, 3), faces (m, 3), boundary
+    half-edges (b, 2) in face order, a starting layout (n, 2), two pinned vertices `pins` kept
+    where `start` puts them. Conjugate gradients with a Jacobi preconditioner."""
+    n = len(p)
+    r, c, v = _laplacian_terms(p, faces)
+    bi, bj = boundary[:, 0], boundary[:, 1]
+    # E = 1/2 u'Lu + 1/2 v'Lv - u'Sv, S_ij = 1/2 on boundary i -> j: H = [[L, -S], [S, L]]
+    rows = np.concatenate([r, r + n, bi, bj, bi + n, bj + n])
+    cols = np.concatenate([c, c + n, bj + n, bi + n, bj, bi])
+    vals = np.concatenate([v, v, np.full(len(bi), -0.5), np.full(len(bi), 0.5), np.full(len(bi), 0.5)])
+    vals = np.concatenate([vals, np.full(len(bi), -0.5)])
+    H = _Sparse(2 * n, rows, cols, vals)
+    free = np.ones(2 * n, bool)
+    free[list(pins)] = False
+    free[[pins[0] + n, pins[1] + n]] = False
+    x = np.concatenate([start[:, 0], start[:, 1]]).astype(np.float64)
+    pinned = np.where(free, 0.0, x)
+    b = -(H @ pinned) * free
+    x = x * free
+    diag = np.where(free & (H.diag > 0), H.diag, 1.0)
+    res = b - (H @ x) * free
+    z = res / diag
+    d = z.copy()
+    rz = res @ z
+    norm_b = max(np.linalg.norm(b), 1e-30)
+    for _ in range(iterations):
+        Ad = (H @ d) * free
+        alpha = rz / max(d @ Ad, 1e-300)
+        x += alpha * d
+        res -= alpha * Ad
+        if np.linalg.norm(res) < TOLERANCE * norm_b:
+            break
+        z = res / diag
+        rz_new = res @ z
+        d = z + (rz_new / rz) * d
+        rz = rz_new
+    x = x + pinned
+    return np.stack([x[:n], x[n:]], 1)
+
+
+@dataclass
+class Chart:
+    faces: np.ndarray  # (m,) face ids into the mesh
+    uv: np.ndarray | None = None  # (m, 3, 2) float64 per corner, area-true scale
+
+
+def _face_geometry(vertices, faces):
+    p = np.asarray(vertices, np.float64)[faces]
+    n = np.cross(p[:, 1] - p[:, 0], p[:, 2] - p[:, 0])
+    area = np.linalg.norm(n, axis=1) / 2
+    unit = n / np.maximum(2 * area, 1e-30)[:, None]
+    return unit, area
+
+
+def _signed_uv_area(t):
+    return 0.5 * (
+        (t[:, 1, 0] - t[:, 0, 0]) * (t[:, 2, 1] - t[:, 0, 1])
+        - (t[:, 2, 0] - t[:, 0, 0]) * (t[:, 1, 1] - t[:, 0, 1])
+    )
+
+
+def flatten_chart(vertices, faces, face_ids, corners, iterations: int = 4000):
+    """Per-corner UVs (m, 3, 2) of the chart of faces `face_ids` (their corners' vertex ids once the
+    chart is cut out, `corners` (m, 3)), scaled so its UV area equals its surface area; None when
+    the chart has no boundary."""
+    uniq, inv = np.unique(corners, return_inverse=True)
+    vid = np.asarray(faces, np.int64)[face_ids].ravel()
+    vert_of = np.empty(len(uniq), np.int64)
+    vert_of[inv] = vid
+    # Vertices at one place (the two lids of a closed eye, the lips of a closed mouth) are flattened
+    # as one: a closed slit stays closed in UV instead of opening into a hole or crossing itself.
+    # Copies of one mesh vertex a cut made stay apart: a place holding such copies is not welded.
+    p_all = np.asarray(vertices, np.float64)[vert_of]
+    _, weld = np.unique(p_all, axis=0, return_inverse=True)
+    weld = weld.ravel()
+    copies = np.bincount(weld) > np.bincount(np.unique(np.stack([weld, vert_of], 1), axis=0)[:, 0])
+    weld = np.where(copies[weld], len(weld) + np.arange(len(weld)), weld)
+    weld = np.unique(weld, return_inverse=True)[1].ravel()
+    lf = weld[inv].reshape(-1, 3)
+    p = np.empty((int(weld.max()) + 1, 3))
+    p[weld] = p_all
+    # boundary half-edges: (a -> b) with no reverse (b -> a) inside the chart
+    a, b = lf.ravel(), lf[:, [1, 2, 0]].ravel()
+    n = len(p)
+    fwd, rev = a * n + b, b * n + a
+    border = ~np.isin(fwd, rev)
+    if not border.any():
+        return None
+    boundary = np.stack([a[border], b[border]], 1)
+    unit, area = _face_geometry(vertices, np.asarray(faces)[face_ids])
+    normal = (unit * area[:, None]).sum(0)
+    normal /= max(np.linalg.norm(normal), 1e-30)
+    e1 = np.cross(normal, [1.0, 0, 0] if abs(normal[0]) < 0.9 else [0, 1.0, 0])
+    e1 /= np.linalg.norm(e1)
+    e2 = np.cross(normal, e1)
+    start = np.stack([p @ e1, p @ e2], 1)
+    bverts = np.unique(boundary)
+    far0 = bverts[np.argmax(np.linalg.norm(p[bverts] - p[bverts[0]], axis=1))]
+    far1 = bverts[np.argmax(np.linalg.norm(p[bverts] - p[far0], axis=1))]
+    if far0 == far1:
+        return None
+    uv = lscm(p, lf, boundary, start, (int(far0), int(far1)), iterations)
+    t = uv[lf]
+    s = _signed_uv_area(t)
+    if s.sum() < 0:  # mirrored: the conformal term's orientation came out the other way
+        t[..., 0] *= -1
+        s = -s
+    t *= np.sqrt(area.sum() / max(s.sum(), 1e-30))
+    return t
+
+
+def chart_report(area3d: np.ndarray, t: np.ndarray, texels_per_metre: float):
+    """(area distortion, flipped faces, overlapping texels) of one flattened chart (UVs in metres):
+    mean |log2| of its faces' UV-to-surface area ratios about the chart's own, faces of wrong
+    winding, and texels covered twice at `texels_per_metre`."""
+    s = _signed_uv_area(t)
+    flipped = int((s <= 0).sum())
+    ratio = np.maximum(s, 1e-30) / np.maximum(area3d, 1e-30)
+    w = area3d / area3d.sum()
+    log = np.log2(ratio / (s.sum() / area3d.sum()))
+    distortion = float(w @ np.abs(np.clip(log, -20, 20)))
+    lo, hi = t.reshape(-1, 2).min(0), t.reshape(-1, 2).max(0)
+    size = np.ceil((hi - lo) * texels_per_metre).astype(int) + 2
+    if size.max() > 8192:  # a stray spike: no texels to count, but no good chart either
+        return distortion, flipped, 1
+    pts = (t.reshape(-1, 2) - lo) * texels_per_metre + 0.5
+    counts = raster.coverage_counts(pts, np.arange(len(pts)).reshape(-1, 3), int(size[1]), int(size[0]))
+    return distortion, flipped, int((counts > 1).sum())
+
+
+# ----------------------------------------------------------------------------- segmentation
+
+
+def _split_by_normals(unit, area, adjacency, owners, min_faces):
+    """Labels (m,) 0/1 of a chart's faces: 2-means of the face normals seeded along their main
+    spread, smoothed by neighbour majority, polygons kept whole; None if it does not split."""
+    w = area / area.sum()
+    mean = w @ unit
+    centred = unit - mean
+    cov = (centred * w[:, None]).T @ centred
+    axis = np.linalg.eigh(cov)[1][:, -1]
+    proj = unit @ axis
+    label = (proj > w @ proj).astype(np.int64)
+    for _ in range(8):  # 2-means on the sphere of normals
+        seeds = []
+        for k in (0, 1):
+            m = (unit[label == k] * area[label == k, None]).sum(0)
+            seeds.append(m / max(np.linalg.norm(m), 1e-30))
+        new = (unit @ seeds[1] > unit @ seeds[0]).astype(np.int64)
+        if np.array_equal(new, label):
+            break
+        label = new
+    i, j = adjacency
+    for _ in range(6):  # majority of a face and its neighbours, area-weighted
+        votes = np.zeros((len(label), 2))
+        np.add.at(votes, (np.arange(len(label)), label), area)
+        np.add.at(votes, (i, label[j]), area[j])
+        label = np.argmax(votes, 1)
+    if owners is not None:
+        _, first, inv = np.unique(owners, return_index=True, return_inverse=True)
+        label = label[first][inv]
+    if label.min() == label.max() or min(np.sum(label == 0), np.sum(label == 1)) < min_faces:
+        return None
+    return label
+
+
+def _pieces(label, adjacency, area, min_faces, owners):
+    """Connected pieces (m,) ids 0.. of each label; pieces of fewer than `min_faces` faces join the
+    neighbouring piece they share most edges with."""
+    i, j = adjacency
+    same = label[i] == label[j]
+    piece = components(len(label), i[same], j[same])
+    for _ in range(4):
+        sizes = np.bincount(piece)
+        small = sizes[piece] < min_faces
+        if not small.any() or len(sizes) <= 1:
+            break
+        cross = small[i] & (piece[i] != piece[j])
+        if not cross.any():
+            break
+        # each small piece joins the neighbour it borders most
+        pairs = np.stack([piece[i[cross]], piece[j[cross]]], 1)
+        uniq, counts = np.unique(pairs, axis=0, return_counts=True)
+        order = np.lexsort((-counts, uniq[:, 0]))
+        uniq = uniq[order]
+        first = np.concatenate([[True], uniq[1:, 0] != uniq[:-1, 0]])
+        target = np.arange(len(sizes))
+        target[uniq[first, 0]] = uniq[first, 1]
+        # no two small pieces swap into each other: a piece joins only a piece that stays
+        moving = np.zeros(len(sizes), bool)
+        moving[uniq[first, 0]] = True
+        stay = ~moving[target]
+        target = np.where(stay | ~moving, target, np.arange(len(sizes)))
+        # a small piece whose target also moves joins it by the lower id
+        both = moving & moving[target]
+        keep_low = both & (np.arange(len(sizes)) < target)
+        target[keep_low] = np.arange(len(sizes))[keep_low]
+        piece = np.unique(target[piece], return_inverse=True)[1]
+        same = piece[i] == piece[j]
+        piece = components(len(label), i[same], j[same])
+    return piece
+
+
+class _Mesh:
+    """The mesh's face geometry and connectivity, and the chart pieces cut from it."""
+
+    def __init__(self, vertices, faces, owners, seams, resolution):
+        self.vertices = np.asarray(vertices, np.float64)
+        self.faces = np.asarray(faces, np.int64)
+        self.twins = half_edge_twins(self.faces)
+        self.owners = owners
+        self.unit, self.area = _face_geometry(self.vertices, self.faces)
+        self.total = float(self.area.sum())
+        cut = np.zeros(len(self.twins), bool) if seams is None else np.asarray(seams, bool).copy()
+        cut |= np.where(self.twins >= 0, cut[np.maximum(self.twins, 0)], False)  # both sides of a seam
+        self.cut = cut
+        self.seams = cut.copy()  # the mesh's own: never joined over
+        self.texels_per_metre = 0.5 * resolution / np.sqrt(self.total)  # below the packed density: cheap
+
+    def adjacency(self, ids):
+        """Local face pairs (i, j) over the uncut edges inside the piece `ids`, and the local
+        half-edge pairs (h, t) over them."""
+        local = np.full(len(self.faces), -1, np.int64)
+        local[ids] = np.arange(len(ids))
+        hh = (ids[:, None] * 3 + np.arange(3)).ravel()
+        tw = self.twins[hh]
+        inside = (tw >= 0) & ~self.cut[hh]
+        inside[inside] &= local[tw[inside] // 3] >= 0
+        lh = np.flatnonzero(inside)
+        lt = local[tw[inside] // 3] * 3 + tw[inside] % 3
+        return (lh // 3, lt // 3), (lh, lt)
+
+    def flatten(self, ids):
+        """(uv (m, 3, 2) or None, area distortion, bad) of the piece `ids`: bad when a face is
+        flipped or two overlap (at the strict density), or it has no boundary."""
+        if len(ids) == 1:
+            return _single(self.vertices, self.faces[ids]), 0.0, False
+        _, (lh, lt) = self.adjacency(ids)
+        t = flatten_chart(self.vertices, self.faces, ids, corner_vertices(len(ids), lh, lt))
+        if t is None:
+            return None, np.inf, True
+        distortion, flipped, overlaps = chart_report(self.area[ids], t, self.texels_per_metre)
+        return t, distortion, bool(flipped or overlaps)
+
+    def cut_between(self, ids, split):
+        """Mark the edges between the pieces `split` of `ids` as seams."""
+        lab = np.full(len(self.faces), -1, np.int64)
+        for k, p in enumerate(split):
+            lab[p] = k
+        hh = (ids[:, None] * 3 + np.arange(3)).ravel()
+        tw = self.twins[hh]
+        ok = tw >= 0
+        cross = np.zeros(len(hh), bool)
+        cross[ok] = lab[hh[ok] // 3] != lab[tw[ok] // 3]
+        self.cut[hh[cross]] = True
+        self.cut[tw[cross]] = True
+
+    def pieces(self, ids, label, min_faces):
+        """The connected pieces of `ids` by `label`, small ones merged into a neighbour."""
+        adjacency, _ = self.adjacency(ids)
+        if self.owners is not None:
+            label = _whole_polygons(label, self.owners[ids])
+        piece = _pieces(label, adjacency, self.area[ids], min_faces, None)
+        return [ids[piece == k] for k in range(int(piece.max()) + 1)]
+
+
+def _whole_polygons(label, owners):
+    _, first, inv = np.unique(owners, return_index=True, return_inverse=True)
+    return label[first][inv]
+
+
+def _sector_labels(unit, area, vertices, faces):
+    """Labels (m,) 0..4 of a large piece such as a head: a cap whose normals face along its long
+    axis (the top of the head), then four sectors around that axis by where the faces lie (face,
+    back of the head, the two sides with the ears). Sectors by place, not normal, so the nose stays
+    in the face."""
+    c = vertices[faces].mean(1)
+    centred = c - np.average(c, axis=0, weights=area)
+    axes = np.linalg.eigh((centred * area[:, None]).T @ centred)[1]
+    up, front, side = axes[:, 2], axes[:, 1], axes[:, 0]
+    z = centred @ up
+    if np.average(z**3, weights=area) > 0:  # the neck is the long tail: it points down
+        up = -up
+    angle = np.degrees(np.arctan2(centred @ side, centred @ front))
+    label = np.where(np.abs(angle) < 55, 0, np.where(np.abs(angle) > 125, 1, np.where(angle > 0, 2, 3)))
+    return np.where(unit @ up > np.cos(np.radians(40)), 4, label)
+
+
+def _smooth(label, adjacency, area, passes: int = 6):
+    i, j = adjacency
+    k = int(label.max()) + 1
+    for _ in range(passes):  # majority of a face and its neighbours, area-weighted
+        votes = np.zeros((len(label), k))
+        np.add.at(votes, (np.arange(len(label)), label), area)
+        np.add.at(votes, (i, label[j]), area[j])
+        label = np.argmax(votes, 1)
+    return label
+
+
+def _scale_labels(t, area):
+    """Labels (m,) 0/1 of a flattened piece's faces: 2-means of their log area scale (splits a
+    curved cap from a flat extension, or a protrusion such as an ear from its base)."""
+    s = np.maximum(_signed_uv_area(t), 1e-30)
+    x = np.log2(s / np.maximum(area, 1e-30))
+    w = area / area.sum()
+    cut = float(w @ x)
+    for _ in range(10):
+        lo, hi = x <= cut, x > cut
+        if not lo.any() or not hi.any():
+            break
+        new = 0.5 * (np.average(x[lo], weights=w[lo]) + np.average(x[hi], weights=w[hi]))
+        if abs(new - cut) < 1e-6:
+            break
+        cut = new
+    return (x > cut).astype(np.int64)
+
+
+def segment_and_flatten(vertices, faces, triangle_polygons=None, seams=None, options=None, resolution=1024):
+    """Charts [Chart] covering every face, each flattened without flipped or overlapping faces.
+
+    `seams`: optional (3F,) bool half-edges the texture must be cut along (the mesh's own seams).
+    A piece whose flattening is bad or too distorted is split by whichever of three cuts leaves the
+    least distortion: by its normals (2-means), by its flattening's area scale (2-means), or across
+    its longest axis; a large piece whose normals spread past the cone is first cut into the six
+    directions of its principal frame."""
+    o = options or ChartOptions()
+    owners = None if triangle_polygons is None else np.asarray(triangle_polygons, np.int64)
+    m = _Mesh(vertices, faces, owners, seams, resolution)
+    h = np.flatnonzero((m.twins >= 0) & ~m.cut)
+    start = components(len(m.faces), h // 3, m.twins[h] // 3)
+    pending = [(np.flatnonzero(start == k), 0, None) for k in range(int(start.max()) + 1)]
+    done = []
+    cone = np.cos(np.radians(o.max_cone_degrees))
+    while pending:
+        ids, depth, result = pending.pop()
+        u, a = m.unit[ids], m.area[ids]
+        share = a.sum() / m.total
+        small = share < o.small_share
+        w = a / a.sum()
+        mean = w @ u
+        mean /= max(np.linalg.norm(mean), 1e-30)
+        spread = float(w @ (u @ mean < cone))
+        if result is None and (spread < 0.02 or small or depth >= o.max_depth):
+            result = m.flatten(ids)
+        if result is None and share < o.closed_share and len(m.adjacency(ids)[1][0]) == 3 * len(ids):
+            opened = _open_closed(m, ids, u, a, o)
+            if opened is not None:
+                done.append(opened)
+                continue
+        if result is not None:
+            t, distortion, bad = result
+            if not bad and (distortion <= o.max_area_distortion or small):
+                done.append(Chart(ids, t))
+                continue
+            if depth >= o.max_depth or len(ids) == 1:  # give up on this piece: its triangles apart
+                done += [Chart(np.array([f]), _single(m.vertices, m.faces[[f]])) for f in ids]
+                continue
+        adjacency, _ = m.adjacency(ids)
+        if result is None and not small and share > 0.05 and spread > 0.1:
+            label = _smooth(_sector_labels(u, a, m.vertices, m.faces[ids]), adjacency, a)
+            options = [m.pieces(ids, label, max(o.min_faces, len(ids) // 200))]
+        else:
+            labels = [_split_by_normals(u, a, adjacency, None, o.min_faces)]
+            if result is not None and result[0] is not None:
+                labels.append(_smooth(_scale_labels(result[0], a), adjacency, a))
+            labels.append(_split_by_position(m.vertices, m.faces[ids], a, None))
+            options = []
+            for label in labels:
+                if label is not None and label.min() != label.max():
+                    split = m.pieces(ids, label, max(o.min_faces, len(ids) // 50))
+                    if len(split) > 1:
+                        options.append(split)
+            if not options:
+                options = [[ids[: len(ids) // 2], ids[len(ids) // 2 :]]]
+        best = None
+        for split in options:
+            if len(options) == 1:
+                best = (0.0, split, [None] * len(split))
+                break
+            results = [m.flatten(p) for p in split]
+            score = sum(
+                (m.area[p].sum() / a.sum()) * (r[1] if not r[2] else 10.0) for p, r in zip(split, results)
+            )
+            if best is None or score < best[0]:
+                best = (score, split, results)
+        _, split, results = best
+        for p, r in zip(split, results):
+            pending.append((p, depth + 1, r))
+        m.cut_between(ids, split)
+    return _merge(m, done, o)
+
+
+def _open_closed(m, ids, u, a, o):
+    """One chart of a small closed part (an eyeball, the mouth's inside): cut in two halves by its
+    normals, the halves joined again over half of the loop between them, so the part opens along
+    the other half (a seam at its back). None if that does not flatten without folds."""
+    adjacency, (lh, lt) = m.adjacency(ids)
+    label = _split_by_normals(u, a, adjacency, None, o.min_faces)
+    if label is None:
+        return None
+    if m.owners is not None:
+        label = _whole_polygons(label, m.owners[ids])
+    hh = (ids[:, None] * 3 + np.arange(3)).ravel()
+    cross = lh[label[lh // 3] != label[lt // 3]]
+    if not len(cross):
+        return None
+    f = m.faces[ids].ravel()
+    ends = np.stack([f[cross], f[(cross // 3) * 3 + (cross % 3 + 1) % 3]], 1)
+    mid = m.vertices[ends].mean(1)
+    centre = mid.mean(0)
+    # the seam: the half of the loop on one side of the plane through the loop's centre and the
+    # halves' axis, on the back (the side away from the first half's mean normal)
+    axis = (u[label == 0] * a[label == 0, None]).sum(0)
+    axis /= max(np.linalg.norm(axis), 1e-30)
+    q = mid - centre
+    q -= np.outer(q @ axis, axis)
+    first = q[np.argmax(np.linalg.norm(q, axis=1))]
+    seam = cross[(q @ first) < 0]
+    saved = m.cut[hh].copy()
+    m.cut[hh[seam]] = True
+    m.cut[m.twins[hh[seam]]] = True
+    t, distortion, bad = m.flatten(ids)
+    if t is None or bad:
+        m.cut[hh] = saved
+        return None
+    return Chart(ids, t)
+
+
+def _within_cone(m, ids, o) -> bool:
+    """Whether nearly all of the piece's normals lie within the cone about their mean."""
+    u, a = m.unit[ids], m.area[ids]
+    w = a / a.sum()
+    mean = w @ u
+    mean /= max(np.linalg.norm(mean), 1e-30)
+    return float(w @ (u @ mean < np.cos(np.radians(o.max_cone_degrees)))) < 0.02
+
+
+def _merge(m, charts, o, attempts: int = 60):
+    """Join neighbouring charts, the smallest first, while the joined chart still flattens well."""
+    owner = np.empty(len(m.faces), np.int64)
+    for k, ch in enumerate(charts):
+        owner[ch.faces] = k
+    alive = list(charts)
+    tried = set()
+    for _ in range(attempts):
+        h = np.flatnonzero((m.twins >= 0) & m.cut & ~m.seams)
+        a, b = owner[h // 3], owner[m.twins[h] // 3]
+        pairs = {(int(x), int(y)) for x, y in zip(a, b) if x < y} - tried
+        if not pairs:
+            break
+        area = np.bincount(owner, m.area, len(alive))
+        x, y = min(pairs, key=lambda p: (min(area[p[0]], area[p[1]]), p))
+        tried.add((x, y))
+        ids = np.concatenate([alive[x].faces, alive[y].faces])
+        between = h[((a == x) & (b == y)) | ((a == y) & (b == x))]
+        m.cut[between] = False
+        m.cut[m.twins[between]] = False
+        t, distortion, bad = m.flatten(ids)
+        small = m.area[ids].sum() / m.total < o.small_share
+        if bad or (distortion > o.max_area_distortion and not small):
+            m.cut[between] = True
+            m.cut[m.twins[between]] = True
+            continue
+        alive[x] = Chart(ids, t)
+        alive[y] = Chart(np.empty(0, np.int64), None)
+        owner[alive[x].faces] = x
+        tried = {p for p in tried if x not in p and y not in p}
+    return [c for c in alive if len(c.faces)]
+
+
+def _split_by_position(vertices, faces, area, owners):
+    """Labels (m,) 0/1 by the side of the chart's median plane across its longest axis."""
+    c = np.asarray(vertices, np.float64)[faces].mean(1)
+    centred = c - np.average(c, axis=0, weights=area)
+    axis = np.linalg.eigh((centred * area[:, None]).T @ centred)[1][:, -1]
+    x = centred @ axis
+    label = (x > np.median(x)).astype(np.int64)
+    if owners is not None:
+        _, first, inv = np.unique(owners, return_index=True, return_inverse=True)
+        label = label[first][inv]
+    if label.min() == label.max():
+        label = (np.arange(len(label)) >= len(label) // 2).astype(np.int64)
+    return label
+
+
+def _single(vertices, tri):
+    """UVs (1, 3, 2) of one triangle laid flat at its true size."""
+    p = np.asarray(vertices, np.float64)[tri[0]]
+    e1, e2 = p[1] - p[0], p[2] - p[0]
+    x = np.linalg.norm(e1)
+    along = e1 @ e2 / max(x, 1e-30)
+    up = np.sqrt(max(e2 @ e2 - along * along, 0.0))
+    return np.array([[[0.0, 0.0], [x, 0.0], [along, up]]])
+
+
+# ----------------------------------------------------------------------------- packing
+
+
+def upright(t: np.ndarray, steps: int = 90) -> np.ndarray:
+    """A chart's UVs (m, 3, 2) turned (not mirrored) to the least bounding-box area, its longer
+    side along u, moved to start at 0."""
+    pts = t.reshape(-1, 2)
+    q = pts - pts.mean(0)
+    angles = np.radians(np.arange(steps) * (90.0 / steps))
+    c, s = np.cos(angles), np.sin(angles)
+    x = q[:, 0:1] * c + q[:, 1:2] * s
+    y = -q[:, 0:1] * s + q[:, 1:2] * c
+    w, h = x.max(0) - x.min(0), y.max(0) - y.min(0)
+    k = int(np.argmin(w * h))
+    a = angles[k] + (np.pi / 2 if w[k] < h[k] else 0.0)
+    rot = np.array([[np.cos(a), np.sin(a)], [-np.sin(a), np.cos(a)]])  # rows: new u, new v
+    out = (q @ rot.T).reshape(t.shape)
+    return out - out.reshape(-1, 2).min(0)
+
+
+def _rot90(t: np.ndarray, k: int) -> np.ndarray:
+    """UVs (m, 3, 2) turned by k quarter turns (a rotation, never a mirror), moved to start at 0."""
+    out = t.copy()
+    for _ in range(k):
+        out = np.stack([-out[..., 1], out[..., 0]], -1)
+    return out - out.reshape(-1, 2).min(0)
+
+
+def _footprint(t: np.ndarray, scale: float, cell: int, pad_cells: int) -> np.ndarray:
+    """(h, w) float32 0/1 cells of `cell` texels a chart (UVs (m, 3, 2) from 0, metres) touches at
+    `scale` texels per metre, grown by `pad_cells` on every side: every texel centre inside a
+    triangle and points along every edge mark their cell. The chart's UV origin is the corner of
+    cell (pad_cells, pad_cells)."""
+    import cv2
+
+    # a triangle touching a cell holds its centre, or an edge of it crosses the cell
+    pts = t.reshape(-1, 2) * (scale / cell)
+    size = np.ceil(pts.max(0)).astype(int) + 1
+    inside = raster.coverage_counts(pts - 0.5, np.arange(len(pts)).reshape(-1, 3), size[1], size[0]) > 0
+    ys, xs = np.nonzero(inside)
+    seg = np.stack([t, np.roll(t, -1, axis=1)], 2).reshape(-1, 2, 2) * (scale / cell)
+    seg = seg[seg[:, 0, 0] < seg[:, 1, 0] + (seg[:, 0, 0] == seg[:, 1, 0]) * (seg[:, 0, 1] <= seg[:, 1, 1])]
+    length = np.linalg.norm(seg[:, 1] - seg[:, 0], axis=1)
+    n = np.maximum(np.ceil(length * 4).astype(np.int64), 1) + 1
+    owner = np.repeat(np.arange(len(seg)), n)
+    f = (np.arange(n.sum()) - np.repeat(np.cumsum(n) - n, n)) / np.repeat(n - 1, n)
+    along = seg[owner, 0] + (seg[owner, 1] - seg[owner, 0]) * f[:, None]
+    cx = np.concatenate([xs, np.floor(along[:, 0]).astype(np.int64)])
+    cy = np.concatenate([ys, np.floor(along[:, 1]).astype(np.int64)])
+    shape = (int(cy.max()) + 1 + 2 * pad_cells, int(cx.max()) + 1 + 2 * pad_cells)
+    grid = np.zeros(shape, np.uint8)
+    grid[cy + pad_cells, cx + pad_cells] = 1
+    if pad_cells:
+        grid = cv2.dilate(grid, np.ones((2 * pad_cells + 1, 2 * pad_cells + 1), np.uint8))
+    return grid.astype(np.float32)
+
+
+def pack(vertices, faces, charts, resolution: int, padding: int, cell: int = 4):
+    """Per-corner UVs (F, 3, 2) float32 in [0, 1] of the charts (UVs at surface scale) packed into
+    a square of `resolution` texels with `padding` texels or more between charts (half of it at the
+    square's edge), all at one texel density (so area stays fair between charts), the largest that
+    fits. Charts are turned upright and by quarter turns, never mirrored, and placed largest first,
+    each where it keeps the filled square smallest, on a grid of `cell` texels (footprints are
+    conservative, so padding holds at full resolution). Returns (uvs, info)."""
+    grid_n = resolution // cell
+    pad_cells = int(np.ceil(padding / cell))
+    edge = int(np.ceil(np.ceil(padding / 2) / cell))
+    upright_uv = [upright(ch.uv) for ch in charts]
+    areas = [float(np.abs(_signed_uv_area(t)).sum()) for t in upright_uv]
+    order = np.argsort(-np.asarray(areas), kind="stable")
+    full = resolution / np.sqrt(sum(areas))  # texels per metre if the charts filled the square
+    lo, hi, best = 0.3, 0.9, None
+    for _attempt in range(7):  # bisection on the share of the square the charts fill
+        mid = 0.5 * (lo + hi)
+        placed = _place(upright_uv, order, np.sqrt(mid) * full, cell, grid_n, pad_cells, edge)
+        if placed is not None:
+            lo, best = mid, (placed, np.sqrt(mid) * full)
+        else:
+            hi = mid
+        if hi - lo < 0.008:
+            break
+    lo = 0.3
+    while best is None:  # tiny atlases with much padding
+        lo = lo * 0.5 if lo else hi * 0.5
+        placed = _place(upright_uv, order, np.sqrt(lo) * full, cell, grid_n, pad_cells, edge)
+        if placed is not None:
+            best = (placed, np.sqrt(lo) * full)
+        elif lo < 1e-6:
+            raise RuntimeError("the charts do not fit the atlas")
+    placed, scale = best
+    uvs = np.zeros((len(faces), 3, 2), np.float64)
+    for k, (t, x, y) in placed.items():
+        uvs[charts[k].faces] = (t * scale + [x * cell, y * cell]) / resolution
+    info = {
+        "charts": len(charts),
+        "utilization": sum(areas) * scale * scale / resolution**2,
+        "width": resolution,
+        "height": resolution,
+        "texels_per_metre": float(scale),
+    }
+    return uvs.astype(np.float32), info
+
+
+def _place(upright_uv, order, scale, cell, grid_n, pad_cells, edge):
+    """{chart: (UVs turned, u cell, v cell)} for every chart at `scale`, or None if one does not fit."""
+    import cv2
+
+    occupied = np.zeros((grid_n, grid_n), np.float32)
+    used = 0  # the filled square's side, in cells
+    out = {}
+    for k in order:
+        best = None
+        for turn in (0, 1):
+            t = _rot90(upright_uv[k], turn)
+            foot = _footprint(t, scale, cell, pad_cells)
+            h, w = foot.shape
+            # the footprint's padding may hang over the square's edge margin, the chart may not
+            lo, hi = edge - pad_cells, grid_n - edge + pad_cells
+            if h > hi - lo or w > hi - lo:
+                continue
+            region = np.zeros((hi - lo, hi - lo), np.float32)
+            a0, a1 = max(lo, 0), min(hi, grid_n)
+            region[a0 - lo : a1 - lo, a0 - lo : a1 - lo] = occupied[a0:a1, a0:a1]
+            free = np.argwhere(cv2.matchTemplate(region, foot, cv2.TM_CCORR) < 0.5)
+            if not len(free):
+                continue
+            ys, xs = free[:, 0] + lo, free[:, 1] + lo  # the footprint's first cell
+            reach = np.maximum(xs + w, ys + h) - pad_cells
+            score = np.maximum(reach, used)
+            i = np.lexsort((xs, ys, reach, score))[0]
+            cand = (int(score[i]), int(reach[i]), int(xs[i]), int(ys[i]), t, foot)
+            if best is None or cand[:2] < best[:2]:
+                best = cand
+        if best is None:
+            return None
+        score, _, x, y, t, foot = best
+        h, w = foot.shape
+        y0, x0, y1, x1 = max(y, 0), max(x, 0), min(y + h, grid_n), min(x + w, grid_n)
+        occupied[y0:y1, x0:x1] = np.maximum(occupied[y0:y1, x0:x1], foot[y0 - y : y1 - y, x0 - x : x1 - x])
+        used = max(used, score)
+        out[int(k)] = (t, x + pad_cells, y + pad_cells)
+    return out
