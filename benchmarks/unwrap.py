@@ -1,9 +1,13 @@
 """Benchmark: unwrapping the head and projecting views into its texture.
 
-    .venv/bin/python benchmarks/unwrap.py [--runs 3]
+    .venv/bin/python benchmarks/unwrap.py [--runs 1]
 
-- unwrap: core/uv.py (xatlas) on the sample head at 10,000 and 36,942 vertices, against Blender's
-  own Smart UV Project on the same mesh in the same run (time and layout quality);
+- unwrap, in one run on the same meshes: ours (core/uv.py "charts"), xatlas with its defaults
+  (core/uv.py "xatlas"), Blender's Smart UV Project, and Blender's Unwrap (Conformal, Angle Based,
+  Minimum Stretch) cut along our seams; on the sample head at 10,000 and 36,942 vertices and on an
+  open face mask cut from the 36,942-vertex head (sample_scenes/head.face_mask: one piece); layout
+  quality by core/uv.uv_quality at 1024 x 1024 (charts, NeP's angle, area, texel use, overlapping
+  texels, flipped faces); wall and CPU seconds (the machine is shared: both are shown);
 - projection: 12 flat Cycles views (NeP's rig: 120 degrees, 512 x 374) of the 10,000-vertex sample
   take's known albedo, projected into a 1024 x 1024 texture (time, and PSNR on seen texels).
 Medians of `--runs`. Prints a table, then one JSON line.
@@ -31,41 +35,72 @@ MODULE = "bl_ext.user_default.headtake"
 
 
 def timed(fn, runs):
-    times, result = [], None
+    """(median wall seconds, median CPU seconds, the last result) of `runs` calls."""
+    walls, cpus, result = [], [], None
     for _ in range(runs):
-        t = time.perf_counter()
+        t, c = time.perf_counter(), time.process_time()
         result = fn()
-        times.append(time.perf_counter() - t)
-    return statistics.median(times), result
+        walls.append(time.perf_counter() - t)
+        cpus.append(time.process_time() - c)
+    return statistics.median(walls), statistics.median(cpus), result
 
 
-def smart_project(bpy, vertices, faces):
-    """Blender's Smart UV Project on a mesh of these vertices and faces; per-corner UVs."""
+def blender_mesh(bpy, vertices, faces, seams=None):
+    """A fresh scene holding one object of these triangles, active, in Edit Mode, all selected;
+    with `seams` ((3F,) bool half-edges) its edges marked as seams."""
     bpy.ops.wm.read_factory_settings(use_empty=True)
-    mesh = bpy.data.meshes.new("smart")
+    mesh = bpy.data.meshes.new("bench")
     mesh.vertices.add(len(vertices))
-    mesh.vertices.foreach_set("co", vertices.astype(np.float32).ravel())
+    mesh.vertices.foreach_set("co", np.asarray(vertices, np.float32).ravel())
     mesh.loops.add(faces.size)
-    mesh.loops.foreach_set("vertex_index", faces.ravel())
+    mesh.loops.foreach_set("vertex_index", np.asarray(faces, np.int32).ravel())
     mesh.polygons.add(len(faces))
     mesh.polygons.foreach_set("loop_start", np.arange(0, faces.size, 3))
-    mesh.update()
-    obj = bpy.data.objects.new("smart", mesh)
+    mesh.update(calc_edges=True)
+    if seams is not None:
+        edges = np.empty(len(mesh.edges) * 2, np.int32)
+        mesh.edges.foreach_get("vertices", edges)
+        edges = np.sort(edges.reshape(-1, 2), 1)
+        f = np.asarray(faces, np.int64)
+        a, b = f.ravel()[seams], f[:, [1, 2, 0]].ravel()[seams]
+        span = int(f.max()) + 1
+        cut = np.isin(
+            edges[:, 0].astype(np.int64) * span + edges[:, 1], np.minimum(a, b) * span + np.maximum(a, b)
+        )
+        mesh.edges.foreach_set("use_seam", cut)
+    obj = bpy.data.objects.new("bench", mesh)
     bpy.context.scene.collection.objects.link(obj)
     bpy.context.view_layer.objects.active = obj
     obj.select_set(True)
     bpy.ops.object.mode_set(mode="EDIT")
     bpy.ops.mesh.select_all(action="SELECT")
-    bpy.ops.uv.smart_project(angle_limit=1.15192, island_margin=0.004)
+    return mesh
+
+
+def blender_uvs(bpy, mesh):
     bpy.ops.object.mode_set(mode="OBJECT")
     uv = np.empty(len(mesh.loops) * 2, np.float32)
     mesh.uv_layers.active.data.foreach_get("uv", uv)
     return uv.reshape(-1, 3, 2)
 
 
+def smart_project(bpy, vertices, faces):
+    """Blender's Smart UV Project on a mesh of these vertices and faces; per-corner UVs."""
+    mesh = blender_mesh(bpy, vertices, faces)
+    bpy.ops.uv.smart_project(angle_limit=1.15192, island_margin=0.004)
+    return blender_uvs(bpy, mesh)
+
+
+def blender_unwrap(bpy, vertices, faces, seams, method):
+    """Blender's Unwrap (`method`) of a mesh cut along `seams`, packed with 4/1024 margin."""
+    mesh = blender_mesh(bpy, vertices, faces, seams)
+    bpy.ops.uv.unwrap(method=method, margin=4 / 1024)
+    return blender_uvs(bpy, mesh)
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--runs", type=int, default=3)
+    parser.add_argument("--runs", type=int, default=1)
     args = parser.parse_args()
 
     import package
@@ -81,43 +116,71 @@ def main() -> None:
     from headtake.core.project import project_views, psnr, surface_map
     from headtake.core.take import write_take
     from headtake.core.texture_io import read_texture
-    from headtake.sample_scenes.head import build_head
+    from headtake.sample_scenes.head import build_head, face_mask
     from headtake.sample_scenes.sample_take import build_sample_take
 
     figures, rows = {}, []
+    heads = {}
     for n in (10000, 36942):
-        head = build_head(n)
-        tag = "10k" if n == 10000 else str(n)
-        seconds, (uvs, info) = timed(lambda head=head: uv.unwrap(head.vertices, head.faces), args.runs)
-        q = uv.uv_quality(head.vertices, head.faces, uvs)
-        smart_s, smart_uvs = timed(lambda head=head: smart_project(bpy, head.vertices, head.faces), args.runs)
-        sq = uv.uv_quality(head.vertices, head.faces, smart_uvs)
-        figures[f"unwrap_{tag}_s"] = round(seconds, 3)
-        figures[f"smart_project_{tag}_s"] = round(smart_s, 3)
-        for name, sec, qq, charts in (
-            ("xatlas (Head Take)", seconds, q, info["charts"]),
-            ("Smart UV Project", smart_s, sq, None),
+        heads[str(n)] = build_head(n)
+    cases = [(str(n), heads[str(n)].vertices, heads[str(n)].faces) for n in (10000, 36942)]
+    cases.append(("facemask", *face_mask(heads["36942"])))
+    for tag, verts, faces in cases:
+        ours_s, ours_cpu, (uvs, _info) = timed(lambda v=verts, f=faces: uv.unwrap(v, f), args.runs)
+        q = uv.uv_quality(verts, faces, uvs)
+        rows.append((tag, len(verts), "Head Take (few charts)", ours_s, ours_cpu, q))
+        seams = uv.seams_of(faces, uvs)
+        methods = [
+            (
+                "xatlas defaults",
+                lambda v=verts, f=faces: uv.unwrap(v, f, uv.UnwrapOptions(method="xatlas"))[0],
+            )
+        ]
+        methods.append(("Smart UV Project", lambda v=verts, f=faces: smart_project(bpy, v, f)))
+        for method, label in (
+            ("CONFORMAL", "Conformal"),
+            ("ANGLE_BASED", "Angle Based"),
+            ("MINIMUM_STRETCH", "Min Stretch"),
         ):
-            rows.append(
+            methods.append(
                 (
-                    n,
-                    name,
-                    sec,
-                    qq["angle_mean"],
-                    qq["area_distortion_mean"],
-                    qq["texel_use"],
-                    qq["overlap_texels"],
-                    charts,
+                    f"Unwrap {label}, our seams",
+                    lambda v=verts, f=faces, m=method, c=seams: blender_unwrap(bpy, v, f, c, m),
                 )
             )
-        if n == 10000:
+        for name, fn in methods:
+            wall, cpu, other = timed(fn, args.runs)
+            rows.append((tag, len(verts), name, wall, cpu, uv.uv_quality(verts, faces, other)))
+        if tag == "36942":
             figures.update(
+                charts_36942=q["charts"],
+                angle_36942=round(q["angle_mean"], 5),
+                area_36942=round(q["area_distortion_mean"], 4),
+                texel_use_36942=round(q["texel_use"], 4),
+                flipped_36942=q["flipped_faces"],
+                overlap_texels_36942=q["overlap_texels"],
+                unwrap_36942_s=round(ours_s, 2),
+                unwrap_36942_cpu_s=round(ours_cpu, 2),
+            )
+        elif tag == "facemask":
+            figures.update(
+                charts_facemask=q["charts"],
+                area_facemask=round(q["area_distortion_mean"], 4),
+                texel_use_facemask=round(q["texel_use"], 4),
+                flipped_facemask=q["flipped_faces"],
+                overlap_texels_facemask=q["overlap_texels"],
+                unwrap_facemask_s=round(ours_s, 2),
+            )
+        else:
+            figures.update(
+                charts_10k=q["charts"],
                 angle_10k=round(q["angle_mean"], 5),
                 area_distortion_10k=round(q["area_distortion_mean"], 4),
                 texel_use_10k=round(q["texel_use"], 4),
                 overlap_texels_10k=q["overlap_texels"],
-                charts_10k=info["charts"],
+                unwrap_10k_s=round(ours_s, 2),
             )
+        print(f"{tag}: {len(verts)} vertices done", flush=True)
 
     # Projection: 12 flat Cycles views of the sample take's albedo, into 1024 x 1024.
     work = Path(tempfile.mkdtemp(prefix="headtake-unwrap-"))
@@ -147,7 +210,7 @@ def main() -> None:
     images = [read_texture(p)[..., :3] for p in paths]
     verts = np.asarray(take.vertices[0], np.float64)
     surface = surface_map(verts, take.faces, take.uvs, 1024)
-    project_s, (got, weight, _) = timed(
+    project_s, _cpu, (got, weight, _) = timed(
         lambda: project_views(verts, take.faces, take.uvs, rig["cameras"], images, 1024, surface=surface),
         args.runs,
     )
@@ -162,11 +225,13 @@ def main() -> None:
 
     print(f"\nmachine: {machine()}")
     print(
-        f"{'vertices':>8}  {'unwrap':<20} {'median s':>8} {'angle':>8} {'area':>7} {'texel use':>9} {'overlaps':>8} {'charts':>6}"
+        f"{'mesh':>8} {'vertices':>8}  {'unwrap':<28} {'wall s':>7} {'CPU s':>7} {'charts':>6} {'angle':>7} "
+        f"{'area':>6} {'texel use':>9} {'overlaps':>8} {'flipped':>7}"
     )
-    for n, name, sec, ang, area, use, ov, charts in rows:
+    for tag, n, name, wall, cpu, q in rows:
         print(
-            f"{n:>8}  {name:<20} {sec:>8.3f} {ang:>8.4f} {area:>7.3f} {use:>9.1%} {ov:>8} {charts if charts else '':>6}"
+            f"{tag:>8} {n:>8}  {name:<28} {wall:>7.2f} {cpu:>7.2f} {q['charts']:>6} {q['angle_mean']:>7.4f} "
+            f"{q['area_distortion_mean']:>6.3f} {q['texel_use']:>9.1%} {q['overlap_texels']:>8} {q['flipped_faces']:>7}"
         )
     print(
         f"projection: 12 views 512x374 -> 1024x1024 in {project_s:.3f} s (median of {args.runs}), "

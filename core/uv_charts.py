@@ -25,6 +25,7 @@ import numpy as np
 
 from . import raster
 
+MERGE_SPREAD = 0.2  # joined charts whose normals leave the cone more than this are not tried
 TOLERANCE = 1e-5  # conjugate gradients stop at this residual, relative to the right-hand side
 
 
@@ -35,6 +36,7 @@ class ChartOptions:
     small_share: float = 0.006  # charts under this share of the surface accept any fold-free flattening
     min_faces: int = 24  # below this a split piece is merged into a neighbour
     max_depth: int = 10
+    try_every_split: bool = False  # flatten the pieces of every kind of cut and keep the best (slow)
     closed_share: float = 0.03  # a closed part under this share (an eyeball) is cut open as one chart
 
 
@@ -247,6 +249,9 @@ def flatten_chart(vertices, faces, face_ids, corners, iterations: int = 4000):
     boundary = np.stack([a[border], b[border]], 1)
     unit, area = _face_geometry(vertices, np.asarray(faces)[face_ids])
     normal = (unit * area[:, None]).sum(0)
+    if np.linalg.norm(normal) < 0.3 * area.sum():  # a closed part opened by a seam: no main side
+        centred = p - p.mean(0)
+        normal = np.linalg.eigh(centred.T @ centred)[1][:, 0]
     normal /= max(np.linalg.norm(normal), 1e-30)
     e1 = np.cross(normal, [1.0, 0, 0] if abs(normal[0]) < 0.9 else [0, 1.0, 0])
     e1 /= np.linalg.norm(e1)
@@ -257,6 +262,9 @@ def flatten_chart(vertices, faces, face_ids, corners, iterations: int = 4000):
     far1 = bverts[np.argmax(np.linalg.norm(p[bverts] - p[far0], axis=1))]
     if far0 == far1:
         return None
+    gap = np.linalg.norm(p[far1] - p[far0])
+    if np.linalg.norm(start[far1] - start[far0]) < 0.1 * gap:  # the pins would start on one place
+        start[far1] = start[far0] + [gap, 0.0]
     uv = lscm(p, lf, boundary, start, (int(far0), int(far1)), iterations)
     t = uv[lf]
     s = _signed_uv_area(t)
@@ -267,23 +275,71 @@ def flatten_chart(vertices, faces, face_ids, corners, iterations: int = 4000):
     return t
 
 
-def chart_report(area3d: np.ndarray, t: np.ndarray, texels_per_metre: float):
-    """(area distortion, flipped faces, overlapping texels) of one flattened chart (UVs in metres):
+def chart_report(area3d: np.ndarray, t: np.ndarray):
+    """(area distortion, flipped faces, border crossings) of one flattened chart (UVs (m, 3, 2)):
     mean |log2| of its faces' UV-to-surface area ratios about the chart's own, faces of wrong
-    winding, and texels covered twice at `texels_per_metre`."""
+    winding, and pairs of its border's edges that cross. With no face flipped and no crossing the
+    chart covers no point twice, at any resolution."""
     s = _signed_uv_area(t)
     flipped = int((s <= 0).sum())
+    if not np.isfinite(t).all():
+        return np.inf, flipped, 1
     ratio = np.maximum(s, 1e-30) / np.maximum(area3d, 1e-30)
     w = area3d / area3d.sum()
     log = np.log2(ratio / (s.sum() / area3d.sum()))
     distortion = float(w @ np.abs(np.clip(log, -20, 20)))
-    lo, hi = t.reshape(-1, 2).min(0), t.reshape(-1, 2).max(0)
-    size = np.ceil((hi - lo) * texels_per_metre).astype(int) + 2
-    if size.max() > 8192:  # a stray spike: no texels to count, but no good chart either
-        return distortion, flipped, 1
-    pts = (t.reshape(-1, 2) - lo) * texels_per_metre + 0.5
-    counts = raster.coverage_counts(pts, np.arange(len(pts)).reshape(-1, 3), int(size[1]), int(size[0]))
-    return distortion, flipped, int((counts > 1).sum())
+    return distortion, flipped, border_crossings(t)
+
+
+def border_crossings(t: np.ndarray) -> int:
+    """Pairs of border edges of a chart (UVs (m, 3, 2)) that cross, ends shared aside. The border:
+    the half-edges whose reverse (the same two UVs the other way) no face of the chart holds."""
+    a, b = t.reshape(-1, 2), np.roll(t, -1, axis=1).reshape(-1, 2)
+    _, ids = np.unique(np.concatenate([a, b]), axis=0, return_inverse=True)
+    ids = ids.ravel()
+    ia, ib = ids[: len(a)], ids[len(a) :]
+    n = int(ids.max()) + 1
+    border = ~np.isin(ia * n + ib, ib * n + ia)
+    p, q, pi, qi = a[border], b[border], ia[border], ib[border]
+    if len(p) < 4:
+        return 0
+    # broad phase: a grid of cells about two edges long; edges meet their cells' other edges
+    length = np.linalg.norm(q - p, axis=1)
+    cell = max(float(np.median(length)) * 2, 1e-12)
+    lo = np.floor(np.minimum(p, q) / cell).astype(np.int64)
+    hi = np.floor(np.maximum(p, q) / cell).astype(np.int64)
+    span = hi - lo + 1
+    count = span[:, 0] * span[:, 1]
+    edge = np.repeat(np.arange(len(p)), count)
+    k = np.arange(count.sum()) - np.repeat(np.cumsum(count) - count, count)
+    cx = lo[edge, 0] + k % span[edge, 0]
+    cy = lo[edge, 1] + k // span[edge, 0]
+    key = (cx - cx.min()) * (int(cy.max() - cy.min()) + 1) + (cy - cy.min())
+    order = np.argsort(key, kind="stable")
+    key, edge = key[order], edge[order]
+    starts = np.flatnonzero(np.concatenate([[True], key[1:] != key[:-1]]))
+    sizes = np.diff(np.concatenate([starts, [len(key)]]))
+    first, second = [], []
+    for size in np.unique(sizes[sizes > 1]):
+        group = starts[sizes == size][:, None] + np.arange(size)
+        i, j = np.triu_indices(size, 1)
+        first.append(edge[group[:, i]].ravel())
+        second.append(edge[group[:, j]].ravel())
+    if not first:
+        return 0
+    e, f = np.concatenate(first), np.concatenate(second)
+    pairs = np.unique(np.stack([np.minimum(e, f), np.maximum(e, f)], 1), axis=0)
+    e, f = pairs[:, 0], pairs[:, 1]
+    keep = (pi[e] != pi[f]) & (pi[e] != qi[f]) & (qi[e] != pi[f]) & (qi[e] != qi[f])
+    e, f = e[keep], f[keep]
+
+    def side(o, d, x):
+        return (d[:, 0] - o[:, 0]) * (x[:, 1] - o[:, 1]) - (d[:, 1] - o[:, 1]) * (x[:, 0] - o[:, 0])
+
+    d1, d2 = side(p[e], q[e], p[f]), side(p[e], q[e], q[f])
+    d3, d4 = side(p[f], q[f], p[e]), side(p[f], q[f], q[e])
+    crossing = (d1 * d2 <= 0) & (d3 * d4 <= 0) & ~((d1 == 0) & (d2 == 0))
+    return int(crossing.sum())
 
 
 # ----------------------------------------------------------------------------- segmentation
@@ -373,7 +429,7 @@ class _Mesh:
         cut |= np.where(self.twins >= 0, cut[np.maximum(self.twins, 0)], False)  # both sides of a seam
         self.cut = cut
         self.seams = cut.copy()  # the mesh's own: never joined over
-        self.texels_per_metre = 0.5 * resolution / np.sqrt(self.total)  # below the packed density: cheap
+        self.texels_per_metre = resolution / np.sqrt(self.total)  # above the packed density: strict
 
     def adjacency(self, ids):
         """Local face pairs (i, j) over the uncut edges inside the piece `ids`, and the local
@@ -397,7 +453,7 @@ class _Mesh:
         t = flatten_chart(self.vertices, self.faces, ids, corner_vertices(len(ids), lh, lt))
         if t is None:
             return None, np.inf, True
-        distortion, flipped, overlaps = chart_report(self.area[ids], t, self.texels_per_metre)
+        distortion, flipped, overlaps = chart_report(self.area[ids], t)
         return t, distortion, bool(flipped or overlaps)
 
     def cut_between(self, ids, split):
@@ -518,16 +574,24 @@ def segment_and_flatten(vertices, faces, triangle_polygons=None, seams=None, opt
             label = _smooth(_sector_labels(u, a, m.vertices, m.faces[ids]), adjacency, a)
             options = [m.pieces(ids, label, max(o.min_faces, len(ids) // 200))]
         else:
-            labels = [_split_by_normals(u, a, adjacency, None, o.min_faces)]
+            kinds = ["normals", "position"]
             if result is not None and result[0] is not None:
-                labels.append(_smooth(_scale_labels(result[0], a), adjacency, a))
-            labels.append(_split_by_position(m.vertices, m.faces[ids], a, None))
+                # stretched but not folded: cut where the stretch changes first
+                kinds.insert(0 if not result[2] else 1, "scale")
             options = []
-            for label in labels:
+            for kind in kinds:
+                if kind == "normals":
+                    label = _split_by_normals(u, a, adjacency, None, o.min_faces)
+                elif kind == "scale":
+                    label = _smooth(_scale_labels(result[0], a), adjacency, a)
+                else:
+                    label = _split_by_position(m.vertices, m.faces[ids], a, None)
                 if label is not None and label.min() != label.max():
                     split = m.pieces(ids, label, max(o.min_faces, len(ids) // 50))
                     if len(split) > 1:
                         options.append(split)
+                        if not o.try_every_split:
+                            break
             if not options:
                 options = [[ids[: len(ids) // 2], ids[len(ids) // 2 :]]]
         best = None
@@ -590,7 +654,7 @@ def _within_cone(m, ids, o) -> bool:
     w = a / a.sum()
     mean = w @ u
     mean /= max(np.linalg.norm(mean), 1e-30)
-    return float(w @ (u @ mean < np.cos(np.radians(o.max_cone_degrees)))) < 0.02
+    return float(w @ (u @ mean < np.cos(np.radians(o.max_cone_degrees)))) < MERGE_SPREAD
 
 
 def _merge(m, charts, o, attempts: int = 60):
@@ -604,6 +668,9 @@ def _merge(m, charts, o, attempts: int = 60):
         h = np.flatnonzero((m.twins >= 0) & m.cut & ~m.seams)
         a, b = owner[h // 3], owner[m.twins[h] // 3]
         pairs = {(int(x), int(y)) for x, y in zip(a, b) if x < y} - tried
+        pairs = {
+            p for p in pairs if _within_cone(m, np.concatenate([alive[p[0]].faces, alive[p[1]].faces]), o)
+        }
         if not pairs:
             break
         area = np.bincount(owner, m.area, len(alive))
@@ -708,6 +775,9 @@ def _footprint(t: np.ndarray, scale: float, cell: int, pad_cells: int) -> np.nda
     return grid.astype(np.float32)
 
 
+TURNS = (0, 1, 2, 3)  # quarter turns each chart is tried at
+
+
 def pack(vertices, faces, charts, resolution: int, padding: int, cell: int = 4):
     """Per-corner UVs (F, 3, 2) float32 in [0, 1] of the charts (UVs at surface scale) packed into
     a square of `resolution` texels with `padding` texels or more between charts (half of it at the
@@ -732,6 +802,11 @@ def pack(vertices, faces, charts, resolution: int, padding: int, cell: int = 4):
             hi = mid
         if hi - lo < 0.008:
             break
+    for up in (0.012, 0.024, 0.036, 0.048):  # greedy placing is not monotonic in scale: look above
+        share = lo + up
+        placed = _place(upright_uv, order, np.sqrt(share) * full, cell, grid_n, pad_cells, edge)
+        if placed is not None:
+            best = (placed, np.sqrt(share) * full)
     lo = 0.3
     while best is None:  # tiny atlases with much padding
         lo = lo * 0.5 if lo else hi * 0.5
@@ -763,7 +838,7 @@ def _place(upright_uv, order, scale, cell, grid_n, pad_cells, edge):
     out = {}
     for k in order:
         best = None
-        for turn in (0, 1):
+        for turn in TURNS:
             t = _rot90(upright_uv[k], turn)
             foot = _footprint(t, scale, cell, pad_cells)
             h, w = foot.shape

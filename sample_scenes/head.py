@@ -359,3 +359,15 @@ def build_head(vertex_count: int = 10000) -> Head:
         lower_side=lower,
         uv_grid=(u_cols, v_rows),
     )
+
+
+def face_mask(head: Head, vertex_count: int | None = None):
+    """An open face-mask mesh cut from the head's skin: the faces in front of the ears, from the
+    chin to the forehead, as one connected piece (its eyes and mouth stay slits). Returns vertices
+    (n, 3) float64 and faces (f, 3) int32 renumbered onto them."""
+    skin = np.isin(head.faces, head.parts["skin"]).all(1)
+    c = head.vertices[head.faces].mean(1)
+    keep = skin & (c[:, 1] < -0.035) & (c[:, 2] > -0.115) & (c[:, 2] < 0.075) & (np.abs(c[:, 0]) < 0.065)
+    faces = head.faces[keep]
+    used, inverse = np.unique(faces, return_inverse=True)
+    return head.vertices[used], inverse.reshape(-1, 3).astype(np.int32)

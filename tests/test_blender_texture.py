@@ -21,8 +21,8 @@ def test_unwrapped_uvs_are_identical_on_every_frame_and_through_edits(blender, s
     folder, take, _ = sample_take_dir
     import_take(bpy, folder)
     s = take_settings(bpy)
-    assert bpy.ops.headtake.unwrap(resolution=512) == {"FINISHED"}
-    assert s.head.data.uv_layers.active.name == "Head Take Atlas" and s.uv_charts > 1
+    assert bpy.ops.headtake.unwrap(resolution=512, use_take_uvs=False) == {"FINISHED"}
+    assert s.head.data.uv_layers.active.name == "Head Take Atlas" and 1 < s.uv_charts <= 16
     stored = np.empty(len(s.head.data.loops) * 2, np.float32)
     s.head.data.uv_layers.active.data.foreach_get("uv", stored)
     bpy.context.scene.frame_set(s.first_frame + 10)
@@ -46,13 +46,33 @@ def test_quality_checker_and_texture_files(blender, sample_take_dir, tmp_path):
     folder, take, _ = sample_take_dir
     import_take(bpy, folder)
     s = take_settings(bpy)
-    bpy.ops.headtake.unwrap(resolution=512)
+    bpy.ops.headtake.unwrap(resolution=512, use_take_uvs=False)
+    charts = s.uv_charts
     assert bpy.ops.headtake.uv_quality() == {"FINISHED"}
     assert s.uv_overlaps == 0 and 0 <= s.uv_angle < 0.05 and s.uv_texel_use > 0.4
+    assert s.uv_charts == charts and 1 < charts <= 16 and s.uv_flipped == 0
     assert "ht_uv_distortion" in s.head.data.color_attributes
     albedo = s.head.data.materials[0]
     bpy.ops.headtake.uv_checker(show=True)
     assert s.head.data.materials[0].name == "Head Take Checker" and s.checker
+    # the checker outlines the charts: orange texels where the core draws this layout's borders
+    from headtake.core import uv
+
+    mesh = s.head.data
+    faces = np.empty(len(mesh.loop_triangles) * 3, np.int32)
+    mesh.loop_triangles.foreach_get("vertices", faces)
+    tri_loops = np.empty(len(mesh.loop_triangles) * 3, np.int32)
+    mesh.loop_triangles.foreach_get("loops", tri_loops)
+    loop_uv = np.empty(len(mesh.loops) * 2, np.float32)
+    mesh.uv_layers.active.data.foreach_get("uv", loop_uv)
+    layout = loop_uv.reshape(-1, 2)[tri_loops].reshape(-1, 3, 2)
+    image = bpy.data.images["Head Take UV Checker"]
+    pixels = np.empty(image.size[0] * image.size[1] * 4, np.float32)
+    image.pixels.foreach_get(pixels)
+    pixels = pixels.reshape(image.size[1], image.size[0], 4)[::-1]  # row 0 at the top
+    drawn = uv.border_mask(uv.chart_borders(faces.reshape(-1, 3), layout), image.size[0])
+    orange = (np.abs(pixels[..., :3] - [1.0, 140 / 255, 0.0]) < 0.02).all(-1)
+    assert drawn.sum() > 1000 and np.array_equal(orange, drawn)
     bpy.ops.headtake.uv_checker(show=False)
     assert s.head.data.materials[0] == albedo and not s.checker
     assert bpy.ops.headtake.new_texture(size=64) == {"FINISHED"}
@@ -125,6 +145,44 @@ def test_texture_projected_from_twelve_cycles_views(blender, ext, sample_take_di
     blended = weight > 0
     assert not (seen & ~blended).any() and blended.sum() >= seen.sum()
     assert np.abs(got[blended] - expected[blended]).max() <= 0.5 / 255 + 1e-6
+
+
+def test_unwrap_keeps_the_take_s_own_uvs_by_default(blender, sample_take_dir):
+    """A take that came with UVs keeps them unless asked (bit for bit: the layer is the take's)."""
+    bpy = blender
+    folder, take, _ = sample_take_dir
+    import_take(bpy, folder)
+    s = take_settings(bpy)
+    mesh = s.head.data
+    before = np.empty(len(mesh.loops) * 2, np.float32)
+    mesh.uv_layers["UVMap"].data.foreach_get("uv", before)
+    assert bpy.ops.headtake.unwrap() == {"FINISHED"}
+    assert mesh.uv_layers.active.name == "UVMap" and "Head Take Atlas" not in mesh.uv_layers
+    after = np.empty(len(mesh.loops) * 2, np.float32)
+    mesh.uv_layers.active.data.foreach_get("uv", after)
+    tri_loops = np.empty(len(mesh.loop_triangles) * 3, np.int32)
+    mesh.loop_triangles.foreach_get("loops", tri_loops)
+    assert np.array_equal(after, before)
+    assert np.array_equal(after.reshape(-1, 2)[tri_loops].reshape(-1, 3, 2), take.uvs)  # the file's UVs
+    assert bpy.ops.headtake.unwrap(use_take_uvs=False, resolution=256) == {"FINISHED"}
+    assert mesh.uv_layers.active.name == "Head Take Atlas"
+
+
+def test_a_take_without_uvs_is_unwrapped_by_default(blender, tmp_path):
+    bpy = blender
+    from headtake.core.take import write_take
+    from headtake.sample_scenes.sample_take import build_sample_take
+
+    bare, _texture, _truth = build_sample_take(vertex_count=2500, frame_count=3, texture_size=16)
+    bare.uvs = None
+    write_take(bare, tmp_path / "bare")
+    import_take(bpy, tmp_path / "bare")
+    s = take_settings(bpy)
+    assert "UVMap" not in s.head.data.uv_layers
+    with pytest.raises(RuntimeError, match="came without UVs"):
+        bpy.ops.headtake.unwrap(use_take_uvs=True)
+    assert bpy.ops.headtake.unwrap(resolution=256) == {"FINISHED"}
+    assert s.head.data.uv_layers.active.name == "Head Take Atlas" and 1 < s.uv_charts <= 16
 
 
 def files_of(folder):

@@ -74,12 +74,120 @@ def head():
     return build_head(4000)
 
 
-def test_unwrap_of_the_sample_head(head):
-    uvs, info = uv.unwrap(head.vertices, head.faces, uv.UnwrapOptions(resolution=512))
+def uv_islands(faces, uvs):
+    """Charts of a layout by a plain union-find over faces sharing an edge whose two ends keep
+    their UVs (the reference for uv_quality's count)."""
+    parent = list(range(len(faces)))
+
+    def root(i):
+        while parent[i] != i:
+            parent[i] = parent[parent[i]]
+            i = parent[i]
+        return i
+
+    seen = {}
+    for f, tri in enumerate(faces):
+        for k in range(3):
+            a, b = int(tri[k]), int(tri[(k + 1) % 3])
+            ua, ub = tuple(uvs[f, k]), tuple(uvs[f, (k + 1) % 3])
+            key = (min(a, b), max(a, b), *(ua + ub if a < b else ub + ua))
+            if key in seen:
+                parent[root(f)] = root(seen[key])
+            else:
+                seen[key] = f
+    return len({root(f) for f in range(len(faces))})
+
+
+def test_unwrap_of_the_sample_head_meets_the_painting_targets(head):
+    """Few charts (face, back, sides, neck, eyeballs, mouth), conformal, fair in area, well packed
+    at 1024 x 1024 with 4 texels of padding, nothing flipped or overlapping."""
+    uvs, info = uv.unwrap(head.vertices, head.faces)
     assert uvs.shape == (len(head.faces), 3, 2) and (uvs >= 0).all() and (uvs <= 1).all()
     q = uv.uv_quality(head.vertices, head.faces, uvs)
-    assert q["overlap_texels"] == 0
-    assert q["angle_mean"] < 0.05 and q["texel_use"] > 0.4 and info["charts"] > 1
+    print({k: q[k] for k in ("charts", "angle_mean", "area_distortion_mean", "texel_use")})
+    assert q["charts"] == info["charts"] == uv_islands(head.faces, uvs)
+    assert 3 < q["charts"] <= 12
+    # angle: 0.02 is the target at 36,942 vertices (benchmarks/unwrap.py); this coarse head's
+    # triangles cannot all keep their angles as well (0.0203 here, 0.016 at 10,000)
+    assert q["angle_mean"] <= 0.021 and q["area_distortion_mean"] <= 0.25 and q["texel_use"] >= 0.55
+    assert q["flipped_faces"] == 0 and q["overlap_texels"] == 0
+    # every face keeps its winding (the minority count would hide a chart mirrored whole)
+    t = uvs.astype(np.float64)
+    signed = (t[:, 1, 0] - t[:, 0, 0]) * (t[:, 2, 1] - t[:, 0, 1]) - (t[:, 2, 0] - t[:, 0, 0]) * (
+        t[:, 1, 1] - t[:, 0, 1]
+    )
+    assert (signed > 0).all()
+    # charts at least 4 texels apart: each chart's texels dilated by 3 never meet another's
+    import cv2
+
+    chart = uv.uv_charts.chart_ids(head.faces, uvs)
+    pts = t.reshape(-1, 2) * 1024 - 0.5
+    owner = np.full((1024, 1024), -1)
+    for k in range(q["charts"]):
+        tri = np.arange(len(pts)).reshape(-1, 3)[chart == k]
+        mine = raster.coverage_counts(pts, tri, 1024, 1024, margin=-1e-3) > 0
+        grown = cv2.dilate(mine.astype(np.uint8), np.ones((7, 7), np.uint8)) > 0
+        assert not ((owner >= 0) & grown).any(), f"chart {k} comes within 4 texels of another"
+        owner[mine] = k
+
+
+def test_face_mask_unwraps_into_at_most_three_charts():
+    """An open face mask (one piece) cut from the sample head: <= 3 charts, fair area, >= 60% of
+    the texture used, no flips or overlaps."""
+    from headtake.sample_scenes.head import build_head, face_mask
+
+    v, f = face_mask(build_head(2500))
+    tw = uv.uv_charts.half_edge_twins(f)
+    inner = np.flatnonzero(tw >= 0)
+    assert uv.uv_charts.components(len(f), inner // 3, tw[inner] // 3).max() == 0  # one piece
+    uvs, info = uv.unwrap(v, f)
+    q = uv.uv_quality(v, f, uvs)
+    assert q["charts"] == uv_islands(f, uvs) <= 3
+    assert q["area_distortion_mean"] <= 0.35 and q["texel_use"] >= 0.60
+    assert q["flipped_faces"] == 0 and q["overlap_texels"] == 0
+
+
+def test_lscm_lays_a_developable_piece_flat_without_distortion():
+    """A quarter cylinder (developable) flattened by our LSCM: its unrolled rectangle, every edge
+    keeping its length."""
+    rows, cols, radius = 8, 12, 0.1
+    a = np.linspace(0, np.pi / 2, cols)
+    z = np.linspace(0, 0.12, rows)
+    aa, zz = np.meshgrid(a, z)
+    v = np.stack([radius * np.cos(aa), radius * np.sin(aa), zz], -1).reshape(-1, 3)
+    vid = np.arange(rows * cols).reshape(rows, cols)
+    quads = np.stack([vid[:-1, :-1], vid[:-1, 1:], vid[1:, 1:], vid[1:, :-1]], -1).reshape(-1, 4)
+    faces = np.concatenate([quads[:, [0, 1, 2]], quads[:, [0, 2, 3]]])
+    m = uv.uv_charts._Mesh(v, faces, None, None, 1024)
+    t, distortion, bad = m.flatten(np.arange(len(faces)))
+    assert not bad and distortion < 1e-3
+    for k in range(3):
+        e3 = np.linalg.norm(v[faces[:, (k + 1) % 3]] - v[faces[:, k]], axis=1)
+        e2 = np.linalg.norm(t[:, (k + 1) % 3] - t[:, k], axis=1)
+        assert np.allclose(e2, e3, rtol=2e-3)  # unrolled: chords of the arc keep their length
+
+
+def test_chart_count_borders_and_checker_outline():
+    """Two unit squares side by side: one chart when their shared edge keeps its UVs, two when
+    the second square is moved; the checker draws the outline where the borders are."""
+    v = np.array([[0, 0, 0], [1, 0, 0], [1, 1, 0], [0, 1, 0], [2, 0, 0], [2, 1, 0.0]])
+    f = np.array([[0, 1, 2], [0, 2, 3], [1, 4, 5], [1, 5, 2]])
+    joined = (v[f][:, :, :2] * np.array([0.4, 0.8]) + 0.1).astype(np.float32)
+    q = uv.uv_quality(v, f, joined, resolution=64)
+    assert q["charts"] == 1 and not q["border"].any() and q["area_distortion_mean"] < 1e-6
+    apart = joined.copy()
+    apart[2:, :, 0] += 0.05
+    q = uv.uv_quality(v, f, apart, resolution=64)
+    assert q["charts"] == 2 and q["border"].tolist() == [True, False, False, True]  # over edge 1-2
+    colours = uv.distortion_colours(q["angle"], q["area"], q["border"])
+    assert (colours[q["border"], :3] < 0.2).all() and (colours[~q["border"], 1] > 0.5).all()
+    segments = uv.chart_borders(f, apart)
+    assert len(segments) == 4 + 4  # each square's outline: 4 edges (the mesh's open edges included)
+    img = uv.checker_texture(64, 4, segments)
+    orange = (img == (255, 140, 0)).all(-1)
+    # the first square's left side, u = 0.1, rows of v in (0.1, 0.9): texel column 6, row 0 at v = 1
+    assert orange[10:50, 6].all() and not orange[30, 20]
+    assert not (uv.checker_texture(64, 4) == (255, 140, 0)).all(-1).any()
 
 
 def test_unwrap_keeps_each_polygon_in_one_chart(head):
@@ -92,7 +200,7 @@ def test_unwrap_keeps_each_polygon_in_one_chart(head):
     polygons = quads_of_triangle_pairs(head.faces, head.uvs)
     owners = polygons.triangle_polygons
     assert (polygons.sizes == 4).sum() > 1000
-    options = uv.UnwrapOptions(resolution=512)
+    options = uv.UnwrapOptions(resolution=512, method="xatlas")
     plain, _ = uv.unwrap(head.vertices, head.faces, options)
     cut = uv.split_polygons(head.faces, plain, owners)
     assert len(cut) > 5, "xatlas should cut through some quads: else this test shows nothing"
@@ -106,6 +214,17 @@ def test_unwrap_keeps_each_polygon_in_one_chart(head):
     assert after["angle"][moved].max() < 1e-4  # each moved triangle keeps its shape
     assert after["overlap_texels"] <= 4 and (whole >= -0.01).all() and (whole <= 1.01).all()
     assert after["angle_mean"] <= before["angle_mean"] + 1e-4
+
+
+def test_few_charts_never_cut_a_polygon(head):
+    """With the triangles' polygons, our charts keep every quad whole (no polygon moved after)."""
+    from take_fields import quads_of_triangle_pairs
+
+    owners = quads_of_triangle_pairs(head.faces, head.uvs).triangle_polygons
+    uvs, info = uv.unwrap(head.vertices, head.faces, triangle_polygons=owners)
+    assert info["polygons_moved"] == 0 and len(uv.split_polygons(head.faces, uvs, owners)) == 0
+    q = uv.uv_quality(head.vertices, head.faces, uvs)
+    assert q["flipped_faces"] == 0 and q["overlap_texels"] == 0 and q["charts"] <= 14
 
 
 def test_a_quad_split_across_charts_is_unfolded_into_one():
