@@ -161,7 +161,7 @@ def test_unwrap_quality_and_radiance_field_of_a_quad_head(blender, ext, tmp_path
     import_take(bpy, tmp_path / "made")
     s = take_settings(bpy)
     mesh = s.head.data
-    assert bpy.ops.headtake.unwrap(resolution=256) == {"FINISHED"}
+    assert bpy.ops.headtake.unwrap(resolution=256, use_take_uvs=False) == {"FINISHED"}
     assert mesh.uv_layers.active.name == "Head Take Atlas"
     corner_uv = np.array([tuple(d.uv) for d in mesh.uv_layers.active.data], np.float32)
     loops = np.array([tuple(t.loops) for t in mesh.loop_triangles])

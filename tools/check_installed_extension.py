@@ -88,7 +88,10 @@ findings["imported_objects"] = len(bpy.data.objects)
 check(len(bpy.data.objects) == 3 + len(take.control_points), "head, tracks, pose and control points")
 # The bundled wheels and Blender's own OpenImageIO at work: unwrap (xatlas), quality (NumPy),
 # a texture saved as PNG and EXR (OpenImageIO), an edit propagated (geometry nodes).
-check(bpy.ops.headtake.unwrap(resolution=256) == {"FINISHED"}, "unwrap with the bundled xatlas")
+check(
+    bpy.ops.headtake.unwrap(resolution=256, use_take_uvs=False, method="xatlas") == {"FINISHED"},
+    "unwrap with the bundled xatlas",
+)
 check(bpy.ops.headtake.uv_quality() == {"FINISHED"}, "UV quality")
 check(bpy.ops.headtake.new_texture(size=32) == {"FINISHED"}, "new texture")
 for name in ("t.png", "t.exr"):

@@ -255,10 +255,10 @@ def main() -> None:
     )
     log(f"contact sheet: {sheet} ({time.perf_counter() - t0:.1f} s)")
 
-    # One UV layout for the whole take: unwrap frame 0 with xatlas, show the checker on three frames.
+    # One UV layout for the whole take: unwrap frame 0 into a few charts, show the checker on three frames.
     t0 = time.perf_counter()
     bpy.context.view_layer.objects.active = settings.head
-    bpy.ops.headtake.unwrap(resolution=1024)
+    bpy.ops.headtake.unwrap(resolution=1024, use_take_uvs=False)
     bpy.ops.headtake.uv_quality()
     bpy.ops.headtake.uv_checker(show=True)
     checker = out / "uv_checker.png"
