@@ -168,6 +168,45 @@ def test_unwrap_keeps_the_take_s_own_uvs_by_default(blender, sample_take_dir):
     assert mesh.uv_layers.active.name == "Head Take Atlas"
 
 
+def test_a_quad_take_keeps_its_own_uvs_and_seam_by_default(blender, tmp_path):
+    """A take in the artist's topology (quads, an n-gon, a UV seam along polygon edges, as a
+    MakeHuman take comes): Unwrap keeps its own per-corner UVs, bit for bit, unless asked; asked,
+    Few Charts along the take's own seams keeps that seam a chart border."""
+    bpy = blender
+    from quad_takes import quad_take
+
+    from headtake.core import uv
+    from headtake.core.take import take_corner_uvs, write_take
+
+    take = quad_take()
+    write_take(take, tmp_path / "quads")
+    import_take(bpy, tmp_path / "quads")
+    s = take_settings(bpy)
+    mesh = s.head.data
+    assert bpy.ops.headtake.unwrap() == {"FINISHED"}
+    assert mesh.uv_layers.active.name == "UVMap"
+    got = np.empty(len(mesh.loops) * 2, np.float32)
+    mesh.uv_layers.active.data.foreach_get("uv", got)
+    assert np.array_equal(got.reshape(-1, 2), take_corner_uvs(take))
+    assert bpy.ops.headtake.unwrap(use_take_uvs=False, keep_take_seams=True, resolution=256) == {"FINISHED"}
+    assert mesh.uv_layers.active.name == "Head Take Atlas"
+    tri = np.empty(len(mesh.loop_triangles) * 3, np.int32)
+    mesh.loop_triangles.foreach_get("vertices", tri)
+    tri = tri.reshape(-1, 3)
+    tri_loops = np.empty(len(mesh.loop_triangles) * 3, np.int32)
+    mesh.loop_triangles.foreach_get("loops", tri_loops)
+    own = got.reshape(-1, 2)[tri_loops].reshape(-1, 3, 2)
+    ours = np.empty(len(mesh.loops) * 2, np.float32)
+    mesh.uv_layers.active.data.foreach_get("uv", ours)
+    ours = ours.reshape(-1, 2)[tri_loops].reshape(-1, 3, 2)
+    own_seams, our_seams = uv.seams_of(tri, own), uv.seams_of(tri, ours)
+    inner = uv.uv_charts.half_edge_twins(tri) >= 0
+    assert (own_seams & inner).sum() >= 8  # the take's seam inside the grid, not only its open edges
+    assert not (own_seams & ~our_seams).any()  # every edge of the take's seams is cut in ours
+    q = uv.uv_quality(take.vertices[0], tri, ours, 256)
+    assert q["flipped_faces"] == 0 and q["overlap_texels"] == 0
+
+
 def test_a_take_without_uvs_is_unwrapped_by_default(blender, tmp_path):
     bpy = blender
     from headtake.core.take import write_take
