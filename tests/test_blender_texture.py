@@ -164,7 +164,7 @@ def test_unwrap_keeps_the_take_s_own_uvs_by_default(blender, sample_take_dir):
     mesh.loop_triangles.foreach_get("loops", tri_loops)
     assert np.array_equal(after, before)
     assert np.array_equal(after.reshape(-1, 2)[tri_loops].reshape(-1, 3, 2), take.uvs)  # the file's UVs
-    assert bpy.ops.headtake.unwrap(use_take_uvs=False, resolution=256) == {"FINISHED"}
+    assert bpy.ops.headtake.unwrap(use_take_uvs=False, resolution=256, method="xatlas") == {"FINISHED"}
     assert mesh.uv_layers.active.name == "Head Take Atlas"
 
 
