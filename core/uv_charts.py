@@ -36,6 +36,7 @@ class ChartOptions:
     small_share: float = 0.006  # charts under this share of the surface accept any fold-free flattening
     min_faces: int = 24  # below this a split piece is merged into a neighbour
     max_depth: int = 10
+    merge_attempts: int = 60  # joins of neighbouring charts tried at most
     try_every_split: bool = False  # flatten the pieces of every kind of cut and keep the best (slow)
     closed_share: float = 0.03  # a closed part under this share (an eyeball) is cut open as one chart
 
@@ -609,7 +610,7 @@ def segment_and_flatten(vertices, faces, triangle_polygons=None, seams=None, opt
         for p, r in zip(split, results):
             pending.append((p, depth + 1, r))
         m.cut_between(ids, split)
-    return _merge(m, done, o)
+    return _merge(m, done, o, o.merge_attempts)
 
 
 def _open_closed(m, ids, u, a, o):
