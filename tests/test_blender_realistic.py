@@ -85,7 +85,7 @@ def test_import_keeps_every_frame_the_quads_and_makehumans_uvs(blender, realisti
         bpy.context.scene.frame_set(s.first_frame + t)
         assert np.abs(evaluated_vertices(bpy, s.head) - take.vertices[t]).max() < 1e-6, t
     bpy.context.view_layer.objects.active = s.head
-    assert bpy.ops.headtake.unwrap(use_take_uvs=True) == {"FINISHED"}
+    assert bpy.ops.headtake.unwrap() == {"FINISHED"}  # a take with its own UVs keeps them by default
     assert mesh.uv_layers.active.name == "UVMap"
     uv = np.empty(len(mesh.loops) * 2, np.float32)
     mesh.uv_layers.active.data.foreach_get("uv", uv)
