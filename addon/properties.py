@@ -166,15 +166,38 @@ class HeadTakeCollectionSettings(bpy.types.PropertyGroup):
     )
 
 
-classes = (HeadTakeObjectSettings, HeadTakeEdit, HeadTakeCollectionSettings)
+class HeadTakeFarmSettings(bpy.types.PropertyGroup):
+    """Where Capture on Dask sends a capture (addon/farm.py), kept with the scene."""
+
+    scheduler: StringProperty(
+        name="Scheduler",
+        description="Dask scheduler address, tcp://host:8786; empty: a local cluster on this machine",
+    )
+    workers: IntProperty(name="Workers", default=2, min=1, max=256, description="Local cluster size")
+    python: StringProperty(
+        name="Farm Python",
+        subtype="FILE_PATH",
+        description="A Python with bpy 5.0.1 and dask[distributed] (the headless pipeline's "
+        ".venv/bin/python); empty: $HEADTAKE_FARM_PYTHON",
+    )
+    repository: StringProperty(
+        name="Farm Repository",
+        subtype="DIR_PATH",
+        description="The Head Take repository holding tools/capture.py; empty: $HEADTAKE_REPOSITORY",
+    )
+
+
+classes = (HeadTakeObjectSettings, HeadTakeEdit, HeadTakeCollectionSettings, HeadTakeFarmSettings)
 
 
 def register_properties():
     bpy.types.Object.headtake = PointerProperty(type=HeadTakeObjectSettings)
     bpy.types.Collection.headtake = PointerProperty(type=HeadTakeCollectionSettings)
+    bpy.types.Scene.headtake_farm = PointerProperty(type=HeadTakeFarmSettings)
 
 
 def unregister_properties():
+    del bpy.types.Scene.headtake_farm
     del bpy.types.Collection.headtake
     del bpy.types.Object.headtake
 

@@ -1,21 +1,25 @@
-"""Benchmark: captures on a local Dask cluster against the same jobs run serially, and a makespan
-simulation for farms of 10, 100 and 1,000 workers.
+"""Benchmark: captures on a local Dask cluster against the same jobs run serially and against a bare
+Blender render loop, all in one run, and a makespan simulation for farms of 10, 100 and 1,000 workers.
 
-    .venv/bin/python benchmarks/dask_capture.py [--frames 2] [--samples 16] [--workers 2]
+    .venv/bin/python benchmarks/dask_capture.py [--frames 4] [--samples 16] [--workers 2]
 
 The 10,000-vertex sample take from NeP's rig (512 x 374, 12 cameras) with every output. Serial: one
 tools/capture.py process rendering with every core (Cycles' AUTO threads); Dask: --workers process workers,
-each Blender with one render thread (--deterministic), so both use the same total threads.
-dask_overhead_fraction = Dask wall time / serial wall time - 1 (target <= 0.05). The scheduler's
-per-task cost is measured on the same cluster size with empty tasks; the simulation replays the
-measured per-frame task times (Blender's start included) for a 1,000-frame take. Prints a table,
-then one JSON line.
+each Blender with one render thread (--deterministic), so both use the same total threads. The serial
+run is made before and after the Dask one (the machine is shared: its load changes) and
+dask_overhead_fraction = Dask wall time / mean serial wall time - 1 (target <= 0.05). The bare loop:
+one Blender rendering the same views as plain PNGs (no passes, no writers), every core. The Dask run's
+own lines give where its time goes: the cluster's start, each worker's Blender start (once per worker:
+it renders all its tasks), the tasks, the client's calibrations and manifest. The scheduler's per-task
+cost is measured on the same cluster size with empty tasks; the simulation replays the measured task
+times, with one Blender start per worker, for a 1,000-frame take. Prints a table, then one JSON line.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import os
 import re
 import subprocess
 import sys
@@ -25,7 +29,42 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT / "tools"))
+sys.path.insert(0, str(ROOT / "benchmarks"))
 TOOL = ROOT / "tools" / "capture.py"
+
+# The bare loop: the same take, NeP's rig placed as tools/capture.py places it, plain PNG renders.
+BARE = """
+import sys, time
+sys.path.insert(0, {tools!r})
+import package
+ext = package.load()
+import bpy
+bpy.ops.wm.read_factory_settings(use_empty=True)
+ext.register()
+from headtake.addon import rig_objects
+from headtake.core import cameras
+bpy.ops.headtake.import_take(filepath={take!r})
+s = next(c for c in bpy.data.collections if c.headtake.is_take).headtake
+rig, _head = rig_objects.place_around_head(bpy.context, s, cameras.PRESETS["NEP"](), 0)
+scene = bpy.context.scene
+coll = bpy.data.collections.new("bare")
+scene.collection.children.link(coll)
+cams = rig_objects.create_rig(rig, coll, scene)
+scene.render.engine = "CYCLES"
+scene.cycles.samples = {samples}
+scene.cycles.use_denoising = False
+scene.cycles.use_adaptive_sampling = False
+scene.render.film_transparent = True
+scene.render.image_settings.file_format = "PNG"
+started = time.perf_counter()
+for f in range({frames}):
+    scene.frame_set(s.first_frame + f)
+    for cam in cams:
+        scene.camera = cam
+        scene.render.filepath = {out!r} + f"/{{cam.name}}_{{f}}.png"
+        bpy.ops.render.render(write_still=True)
+print("bare-seconds", time.perf_counter() - started)
+"""
 
 
 def timed(cmd: list[str]) -> tuple[float, str]:
@@ -53,9 +92,21 @@ def dispatch_seconds(workers: int, tasks: int = 400) -> float:
         cluster.close()
 
 
+def where_the_time_goes(out: str) -> dict:
+    """The Dask run's lines: cluster start, Blender starts, task seconds (starts left out), finish."""
+    tasks = re.findall(r"done in ([0-9.]+) s(?:, Blender started in ([0-9.]+) s)?", out)
+    starts = [float(b) for _, b in tasks if b]
+    return {
+        "connect": float(re.search(r"connected in ([0-9.]+) s", out)[1]),
+        "blender_starts": starts,
+        "task_seconds": [float(a) - float(b or 0) for a, b in tasks],
+        "finish": float(re.search(r"calibrations and manifest in ([0-9.]+) s", out)[1]),
+    }
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--frames", type=int, default=2)
+    parser.add_argument("--frames", type=int, default=4)
     parser.add_argument("--samples", type=int, default=16)
     parser.add_argument("--workers", type=int, default=2)
     args = parser.parse_args()
@@ -64,6 +115,7 @@ def main() -> None:
 
     package.load()
     import dask_capture
+    from import_take import machine
 
     from headtake.core.take import write_take
     from headtake.sample_scenes.sample_take import build_sample_take
@@ -71,26 +123,53 @@ def main() -> None:
     root = Path(tempfile.mkdtemp(prefix="headtake-dask-bench-"))
     take, _texture, _truth = build_sample_take(vertex_count=10000, frame_count=max(args.frames, 2))
     write_take(take, root / "take")
+    load_before = os.getloadavg()
     common = [sys.executable, str(TOOL), str(root / "take")]
     options = ["--preset", "NEP", "--frames", f"0:{args.frames}", "--samples", str(args.samples)]
+    (root / "bare").mkdir()
+    bare_script = BARE.format(
+        tools=str(ROOT / "tools"),
+        take=str(root / "take" / "take.json"),
+        samples=args.samples,
+        frames=args.frames,
+        out=str(root / "bare"),
+    )
+    bare_wall, bare_out = timed([sys.executable, "-c", bare_script])
+    bare_s = float(re.search(r"bare-seconds ([0-9.]+)", bare_out)[1])
     # Serial: one Blender, Cycles' AUTO threads (every core: the same total as --workers = cores).
-    serial_s, _ = timed([*common, str(root / "serial"), *options])
+    serial_before, _ = timed([*common, str(root / "serial-1"), *options])
     dask_s, out = timed(
         [*common, str(root / "dask"), *options, "--deterministic", "--dask", "--workers", str(args.workers)]
     )
-    task_s = [float(s) for s in re.findall(r"done in ([0-9.]+) s", out)]
+    serial_after, _ = timed([*common, str(root / "serial-2"), *options])
+    load_after = os.getloadavg()
+    serial_s = (serial_before + serial_after) / 2
+    parts = where_the_time_goes(out)
+    fixed = parts["connect"] + max(parts["blender_starts"], default=0.0) + parts["finish"]
     images = args.frames * 12
     dispatch = dispatch_seconds(args.workers)
+    start = sum(parts["blender_starts"]) / max(len(parts["blender_starts"]), 1)
     frames_1000 = 1000
-    serial_total = sum(task_s[k % len(task_s)] for k in range(frames_1000))
+    task_s = parts["task_seconds"]
+    serial_total = start + sum(task_s[k % len(task_s)] for k in range(frames_1000))
     sim = {
-        w: serial_total / dask_capture.simulate_makespan(task_s, frames_1000, w, dispatch)
+        w: serial_total / dask_capture.simulate_makespan(task_s, frames_1000, w, dispatch, start)
         for w in (10, 100, 1000)
     }
     result = {
         "dask_images_per_min_512x374": images / dask_s * 60,
         "serial_images_per_min_512x374": images / serial_s * 60,
+        "bare_images_per_min_512x374": images / bare_s * 60,
         "dask_overhead_fraction": dask_s / serial_s - 1,
+        "dask_overhead_fraction_beyond_fixed": (dask_s - fixed) / serial_s - 1,
+        "dask_vs_bare": dask_s / bare_s,
+        "serial_vs_bare": serial_s / bare_s,
+        "serial_seconds_before_after": [serial_before, serial_after],
+        "dask_seconds": dask_s,
+        "dask_cluster_start_seconds": parts["connect"],
+        "dask_blender_start_seconds": parts["blender_starts"],
+        "dask_finish_seconds": parts["finish"],
+        "dask_fixed_seconds": fixed,
         "dask_task_seconds": task_s,
         "dask_dispatch_ms_per_task": dispatch * 1000,
         "dask_sim_speedup_10": sim[10],
@@ -99,9 +178,12 @@ def main() -> None:
         "workers": args.workers,
         "frames": args.frames,
         "samples": args.samples,
+        "load_average_before_after": [round(load_before[0], 2), round(load_after[0], 2)],
+        "machine": machine(),
     }
     for key, value in result.items():
-        print(f"{key:34s} {value}")
+        shown = [round(v, 2) for v in value] if isinstance(value, list) else value
+        print(f"{key:38s} {round(shown, 3) if isinstance(shown, float) else shown}")
     print(json.dumps(result))
 
 

@@ -74,13 +74,7 @@ class HEADTAKE_OT_add_rig(_RigOptions, _TakeOperator, bpy.types.Operator):
         return {"FINISHED"}
 
 
-class HEADTAKE_OT_capture(_RigOptions, _TakeOperator, Work, bpy.types.Operator):
-    """Render the take from a camera rig with Cycles: colour, mattes, depth, normals, UV, cameras (Esc cancels; run again to resume)"""
-
-    bl_idname = "headtake.capture"
-    bl_label = "Capture"
-    bl_options = {"REGISTER"}
-
+class _CaptureOptions(_RigOptions):
     directory: StringProperty(name="Folder", subtype="DIR_PATH")
     rig_file: StringProperty(
         name="Rig File",
@@ -100,9 +94,6 @@ class HEADTAKE_OT_capture(_RigOptions, _TakeOperator, Work, bpy.types.Operator):
         name="Edited Take", default=True, description="Capture with the edits (off: the original)"
     )
     shard: StringProperty(name="Shard", default="0/1", description="i/N: this process's share of the jobs")
-
-    stepped = True
-    cancelled_report = "Capture cancelled: run it again to resume"
 
     def _prepare(self, context):
         from ..core import capture
@@ -129,6 +120,17 @@ class HEADTAKE_OT_capture(_RigOptions, _TakeOperator, Work, bpy.types.Operator):
     def invoke(self, context, event):
         self.browse = not self.directory  # a folder already chosen (a preset, a script): straight on
         return super().invoke(context, event)
+
+
+class HEADTAKE_OT_capture(_CaptureOptions, _TakeOperator, Work, bpy.types.Operator):
+    """Render the take from a camera rig with Cycles: colour, mattes, depth, normals, UV, cameras (Esc cancels; run again to resume)"""
+
+    bl_idname = "headtake.capture"
+    bl_label = "Capture"
+    bl_options = {"REGISTER"}
+
+    stepped = True
+    cancelled_report = "Capture cancelled: run it again to resume"
 
     def work(self, context):
         from ..addon import capture_scene
@@ -157,6 +159,45 @@ class HEADTAKE_OT_capture(_RigOptions, _TakeOperator, Work, bpy.types.Operator):
             f"in {summary['seconds']:.1f} s"
             + (f"; {len(summary['empty_views'])} views empty" if warning else "")
         )
+
+
+class HEADTAKE_OT_capture_dask(_CaptureOptions, _TakeOperator, Work, bpy.types.Operator):
+    """Save the scene and send its capture to a Dask scheduler (the panel's address; empty: a local cluster), showing its progress (Esc cancels the workers' renders; run again to resume)"""
+
+    bl_idname = "headtake.capture_dask"
+    bl_label = "Capture on Dask"
+    bl_options = {"REGISTER"}
+
+    deterministic: BoolProperty(
+        name="One Thread per Worker",
+        default=False,
+        description="Each worker's Blender renders with one thread: bit-exact passes; run one worker per core",
+    )
+
+    stepped = True
+    cancelled_report = "Capture on Dask cancelled, the workers' renders stopped: run it again to resume"
+
+    def work(self, context):
+        from ..addon import farm
+        from ..core.rig import load_rig_file
+
+        if not self.directory:
+            raise ValueError("choose a folder to capture into (one every worker sees)")
+        settings = context.scene.headtake_farm
+        python = farm.farm_python(settings.python)
+        tool = farm.capture_tool(settings.repository)
+        s = _take(context).headtake
+        if self.rig_file:
+            rig, rig_frame = load_rig_file(Path(bpy.path.abspath(self.rig_file))), None
+        else:
+            rig, _head = self.rig(context)
+            rig_frame = self.rig_frame
+        out = Path(bpy.path.abspath(self.directory))
+        options = farm.tool_options(self)
+        said = yield from farm.dask_capture_steps(
+            context, s, python, tool, out, rig, rig_frame, options, settings
+        )
+        return f"Captured on Dask: {said}"
 
 
 class HEADTAKE_OT_import_rig(Work, bpy.types.Operator):
@@ -222,4 +263,10 @@ class HEADTAKE_OT_export_rig(Work, bpy.types.Operator):
         return f"Wrote {len(cams)} cameras to {folder}"
 
 
-classes = (HEADTAKE_OT_add_rig, HEADTAKE_OT_import_rig, HEADTAKE_OT_export_rig, HEADTAKE_OT_capture)
+classes = (
+    HEADTAKE_OT_add_rig,
+    HEADTAKE_OT_import_rig,
+    HEADTAKE_OT_export_rig,
+    HEADTAKE_OT_capture,
+    HEADTAKE_OT_capture_dask,
+)

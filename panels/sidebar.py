@@ -182,6 +182,15 @@ class HEADTAKE_PT_capture(_TakePanel, bpy.types.Panel):
         row.operator("headtake.import_rig", icon="IMPORT")
         row.operator("headtake.export_rig", icon="EXPORT")
         layout.operator("headtake.capture", icon="RENDER_ANIMATION")
+        farm = context.scene.headtake_farm
+        box = layout.box()
+        box.prop(farm, "scheduler")
+        row = box.row()
+        row.active = not farm.scheduler  # the size of a local cluster only
+        row.prop(farm, "workers")
+        box.prop(farm, "python")
+        box.prop(farm, "repository")
+        box.operator("headtake.capture_dask", icon="NETWORK_DRIVE")
         layout.operator("headtake.preview", icon="SHADING_RENDERED")
         layout.operator("headtake.export_field", icon="EXPORT")
 

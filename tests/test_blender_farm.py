@@ -6,6 +6,7 @@ and the extension never imports Dask."""
 from __future__ import annotations
 
 import hashlib
+import importlib
 import os
 import re
 import signal
@@ -72,7 +73,7 @@ def test_a_two_worker_dask_capture_is_byte_identical_to_a_serial_one(serial):
 
 
 def _running_tasks(tool_pid: int) -> list:
-    """The Blender processes of farm tasks under the capture tool: (worker, task) psutil pairs."""
+    """The Blender processes serving farm tasks under the capture tool: (worker, Blender) psutil pairs."""
     import psutil
 
     found = []
@@ -82,7 +83,7 @@ def _running_tasks(tool_pid: int) -> list:
         return found
     for child in children:
         try:
-            if "--no-finish" in child.cmdline():
+            if "--serve" in child.cmdline():  # a worker's long-lived Blender
                 found.append((child.parent(), child))
         except psutil.NoSuchProcess:
             pass
@@ -176,3 +177,148 @@ def test_the_extension_never_imports_dask_when_blender_starts():
         if p.relative_to(ROOT).parts[0] not in outside and importing.search(p.read_text())
     ]
     assert offenders == []
+
+
+# ----------------------------------------------------------------------------- the Capture panel
+
+
+@pytest.fixture(scope="module")
+def cluster():
+    """A real LocalCluster of 2 process workers (one thread each) whose scheduler the panel sends to."""
+    needs_dask()
+    from distributed import LocalCluster
+
+    local = LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None)
+    yield local
+    local.close()
+
+
+def farm_of(bpy, ext, address):
+    """The scene's farm settings pointed at `address`, with this Python and repository; the module."""
+    farm = bpy.context.scene.headtake_farm
+    farm.scheduler, farm.python, farm.repository = address, sys.executable, str(ROOT)
+    return importlib.import_module(f"{ext.__name__}.addon.farm")
+
+
+def serving_blenders() -> list:
+    """The workers' long-lived Blender processes (tools/capture.py --serve) under this process."""
+    import psutil
+
+    found = []
+    for child in psutil.Process().children(recursive=True):
+        try:
+            if "--serve" in child.cmdline():
+                found.append(child)
+        except psutil.NoSuchProcess:
+            pass
+    return found
+
+
+def test_capture_on_dask_from_the_panel_reaches_100_percent_with_the_serial_files(
+    blender, ext, serial, cluster
+):
+    from test_blender_import import import_take
+
+    from headtake.core.rig import load_rig_file
+
+    bpy = blender
+    root, reference = serial
+    assert import_take(bpy, root / "take") == {"FINISHED"}
+    s = next(c for c in bpy.data.collections if c.headtake.is_take).headtake
+    farm = farm_of(bpy, ext, cluster.scheduler_address)
+    out = root / "panel"
+    # Capture on Dask's steps, as the operator runs them from the panel (its options as tool options).
+    options = ["--frames", "0,3", "--samples", "4", "--seed", "7", "--lighting", "STUDIO"]
+    options += ["--colour-bits", "8", "--shard", "0/1", "--deterministic"]
+    steps = farm.dask_capture_steps(
+        bpy.context,
+        s,
+        sys.executable,
+        TOOL,
+        out,
+        load_rig_file(root / "rig.json"),
+        None,
+        options,
+        bpy.context.scene.headtake_farm,
+    )
+    fractions = []
+    try:
+        while True:
+            fractions.append(next(steps)[0])
+    except StopIteration as done:
+        said = done.value
+    assert fractions == sorted(fractions) and fractions[-1] == 1.0
+    assert {round(f * 6) for f in fractions if f > 0} == {3, 6}  # one step per frame task of 3 jobs
+    assert "6 rendered on Dask" in said
+    assert digests(out) == reference  # the same bytes as the serial capture, no farm files left
+    assert serving_blenders() == []  # the workers' Blender processes end with the capture
+    # The operator itself, run again over the finished folder: nothing to render, the same manifest.
+    result = bpy.ops.headtake.capture_dask(
+        directory=str(out),
+        rig_file=str(root / "rig.json"),
+        frames="0,3",
+        samples=4,
+        seed=7,
+        deterministic=True,
+    )
+    assert result == {"FINISHED"}
+    assert digests(out) == reference
+
+
+def test_cancelling_capture_on_dask_stops_the_workers_renders(blender, ext, serial, cluster):
+    import psutil
+    from distributed import Client
+    from test_blender_import import import_take
+
+    from headtake.core.rig import load_rig_file
+
+    bpy = blender
+    root, _reference = serial
+    assert import_take(bpy, root / "take") == {"FINISHED"}
+    s = next(c for c in bpy.data.collections if c.headtake.is_take).headtake
+    farm = farm_of(bpy, ext, cluster.scheduler_address)
+    out = root / "cancelled"
+    options = ["--frames", "0:6", "--samples", "64", "--seed", "7", "--deterministic"]
+    steps = farm.dask_capture_steps(
+        bpy.context,
+        s,
+        sys.executable,
+        TOOL,
+        out,
+        load_rig_file(root / "rig.json"),
+        None,
+        options,
+        bpy.context.scene.headtake_farm,
+    )
+    deadline = time.monotonic() + 240
+    while not serving_blenders() and time.monotonic() < deadline:  # a task is running on a worker
+        next(steps)
+    running = serving_blenders()
+    assert running, "no worker started its Blender"
+    steps.close()  # Esc: the client is told to cancel, and waited for
+    gone, alive = psutil.wait_procs(running, timeout=30)
+    assert alive == [] and serving_blenders() == []
+    with Client(cluster.scheduler_address, timeout="30s") as client:
+        assert len(client.scheduler_info()["workers"]) == 2  # the workers live on, idle
+        assert all(not keys for keys in client.processing().values())
+    assert len(list((out / "images").rglob("*.png"))) < 18  # stopped before the end
+    assert not list(out.rglob("*.partial*")) and not (out / ".headtake_farm").exists()
+    assert not (out / "manifest.json").exists()
+
+
+def test_capture_on_dask_names_a_farm_python_without_dask(blender, ext, serial):
+    from test_blender_import import import_take
+
+    bpy = blender
+    root, _reference = serial
+    artists_python = ROOT / ".venv-bpy" / "bin" / "python"  # bpy alone, as in an artist's Blender
+    if not artists_python.exists():
+        pytest.skip(".venv-bpy (tools/setup.sh) is not there")
+    assert import_take(bpy, root / "take") == {"FINISHED"}
+    farm_of(bpy, ext, "tcp://127.0.0.1:1")
+    bpy.context.scene.headtake_farm.python = str(artists_python)
+    with pytest.raises(
+        RuntimeError, match=r"has no distributed: install the headless pipeline's requirements"
+    ):
+        bpy.ops.headtake.capture_dask(directory=str(root / "never"), rig_file=str(root / "rig.json"))
+    assert not (root / "never").exists()

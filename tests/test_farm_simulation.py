@@ -19,3 +19,8 @@ def test_the_scheduler_dispatch_bounds_many_workers():
 def test_a_long_task_goes_beside_the_short_ones():
     # Durations 5, 1, 1, 1, 1, 1 on 2 workers: one runs the 5 s task, the other the five 1 s ones.
     assert dask_capture.simulate_makespan([5.0, 1.0, 1.0, 1.0, 1.0, 1.0], 6, 2, 0.0) == 5.0
+
+
+def test_each_worker_starts_its_blender_once():
+    # 6 tasks of 1 s on 2 workers that each take 4 s to start Blender: 4 + 3 x 1 = 7 s.
+    assert dask_capture.simulate_makespan([1.0], 6, 2, 0.0, start_seconds=4.0) == 7.0

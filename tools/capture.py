@@ -10,7 +10,8 @@
 TAKE_DIR is a take folder (take.json); with --blend, a .blend holding an imported (and maybe edited)
 take is opened instead. The rig is a rig.json, an OpenCV calibration (cameras.yaml) or a
 transforms.json; by default NeP's 12-camera preset, placed around the take's head as it is on
-take frame --rig-frame (default: the scene's current frame; 0 for a take folder). Views whose matte
+take frame --rig-frame (default: the scene's current frame; 0 for a take folder); a rig file is used
+as it is, lit around the sample head's place, or with --rig-frame around the head on that frame. Views whose matte
 is empty are printed and listed in the manifest. Run it again to resume a killed capture; run
 shards 0/N .. N-1/N in parallel (processes or machines) to split the work. With --dask, the jobs
 run on a Dask cluster (tools/dask_capture.py): a new local one of --workers processes, or the scheduler at
@@ -56,8 +57,7 @@ def main(argv=None) -> int:
     parser.add_argument(
         "--missing", action="store_true", help="list the jobs whose files are absent; render none"
     )
-    parser.add_argument("--jobs", help=argparse.SUPPRESS)  # a farm task's [[frame, camera], ...]
-    parser.add_argument("--no-finish", action="store_true", help=argparse.SUPPRESS)  # farm task: no manifest
+    parser.add_argument("--serve", action="store_true", help=argparse.SUPPRESS)  # a farm worker's Blender
     parser.add_argument(
         "--frame-split",
         default="",
@@ -94,6 +94,8 @@ def main(argv=None) -> int:
         head = None  # a rig file is used as it is, lit as before
         if args.rig:
             rig = load_rig_file(args.rig)
+            if args.rig_frame is not None:  # a rig placed around that frame's head (the Capture panel's)
+                head = rig_objects.head_frame(bpy.context, s, args.rig_frame)
         else:
             frame = (
                 rig_objects.current_take_frame(bpy.context.scene, s)
@@ -132,7 +134,8 @@ def main(argv=None) -> int:
                 flush=True,
             )
 
-        only = None if args.jobs is None else [tuple(j) for j in json.loads(args.jobs)]
+        if args.serve:
+            return _serve(bpy.context, s, rig, args.out, cs, shard, head, capture_scene)
         summary = capture_scene.run_capture(
             bpy.context,
             s,
@@ -142,8 +145,6 @@ def main(argv=None) -> int:
             shard,
             progress=progress,
             around=head,
-            only=only,
-            finish=not args.no_finish,
         )
     except (TakeError, ValueError, OSError) as exc:
         print(f"capture: {exc}", file=sys.stderr)
@@ -174,8 +175,44 @@ def _list_missing(out: Path, rig: dict, cs, shard) -> int:
     return 0
 
 
+SERVE_REPLY = "headtake-farm: "  # the prefix of a serving Blender's replies on stdout
+
+
+def _serve(context, s, rig, out: Path, cs, shard, head, capture_scene) -> int:
+    """A farm worker's long-lived Blender (tools/dask_capture.py): the scene is set up once, then each
+    line on stdin, [[frame, camera], ...], is rendered (no manifest) and answered with one line
+    SERVE_REPLY + {"done": jobs, "seconds": s} or {"error": message}; ends at the end of stdin, or
+    when the worker that started it is gone."""
+    import threading
+
+    from headtake.core.errors import TakeError
+
+    parent = os.getppid()
+
+    def watch_parent():  # PR_SET_PDEATHSIG as well; this also covers a parent that is not Linux
+        while os.getppid() == parent:
+            time.sleep(0.5)
+        os._exit(3)
+
+    threading.Thread(target=watch_parent, daemon=True).start()
+    print(SERVE_REPLY + json.dumps({"ready": True}), flush=True)
+    for line in sys.stdin:
+        if not line.strip():
+            continue
+        jobs = [tuple(j) for j in json.loads(line)]
+        started = time.perf_counter()
+        try:
+            capture_scene.run_capture(context, s, rig, out, cs, shard, around=head, only=jobs, finish=False)
+        except (TakeError, ValueError, OSError) as exc:  # this batch fails; the scene is put back
+            print(SERVE_REPLY + json.dumps({"error": str(exc)}), flush=True)
+            continue
+        reply = {"done": [list(j) for j in jobs], "seconds": time.perf_counter() - started}
+        print(SERVE_REPLY + json.dumps(reply), flush=True)
+    return 0
+
+
 def worker_argv(args) -> list[str]:
-    """This capture's options for a farm task (tools/dask_capture.run_jobs adds --jobs and --no-finish)."""
+    """This capture's options for a farm worker's Blender (tools/dask_capture.BlenderServer adds --serve)."""
     argv = [str(args.take), str(args.out), "--preset", args.preset, "--frames", args.frames]
     argv += ["--samples", str(args.samples), "--lighting", args.lighting, "--seed", str(args.seed)]
     argv += ["--colour-bits", str(args.colour_bits), "--shard", args.shard]
@@ -205,37 +242,62 @@ def _on_dask(args, context, s, rig, cs, shard, head, capture_scene) -> int:
         for j in capture.jobs(cs.frames, names, shard)
         if not capture.job_done(capture.output_paths(out, *j, cs))
     ]
-    readable = [args.blend if args.blend else args.take / "take.json"] + ([args.rig] if args.rig else [])
-    client = dask_capture.connect(args.dask or None, args.workers)
+    tool_argv, scene_copy = worker_argv(args), None
+    if not args.blend and todo:  # the workers open the scene built here: no take import on each
+        import bpy
+
+        scene_copy = out / dask_capture.FARM_FOLDER / f"take-{os.getpid()}.blend"
+        scene_copy.parent.mkdir(exist_ok=True)
+        bpy.ops.wm.save_as_mainfile(filepath=str(scene_copy), copy=True)  # Blender writes it atomically
+        tool_argv += ["--blend", str(scene_copy)]
+    readable = [scene_copy or args.blend or args.take / "take.json"] + ([args.rig] if args.rig else [])
+    dask_capture.cancel_on_sigterm()
+    started = time.perf_counter()
+    cancelled, progress = False, dask_capture.Progress(len(todo))
     try:
+        client = dask_capture.connect(args.dask or None, args.workers)
         where = args.dask or f"a local cluster of {args.workers} workers"
-        print(f"capture: {len(todo)} jobs on {where}", flush=True)
-        failed = dask_capture.capture(
-            client, worker_argv(args), todo, readable, out, args.retries, progress=_say
+        print(
+            f"capture: {len(todo)} jobs on {where} (connected in {time.perf_counter() - started:.2f} s)",
+            flush=True,
         )
+        try:
+            failed = dask_capture.capture(client, tool_argv, todo, readable, out, args.retries, progress)
+        finally:
+            cluster = client.cluster
+            client.close()
+            if cluster is not None:
+                cluster.close()
+    except KeyboardInterrupt:
+        cancelled = True
     finally:
-        cluster = client.cluster
-        client.close()
-        if cluster is not None:
-            cluster.close()
+        if scene_copy is not None:
+            scene_copy.unlink(missing_ok=True)
+            if not any(scene_copy.parent.iterdir()):
+                scene_copy.parent.rmdir()
     capture.remove_partials(out)  # what killed workers left
     for leftover in (out / capture_scene.TMP).glob("*.exr"):
         leftover.unlink()
+    if cancelled:
+        print(
+            f"capture: cancelled after {progress.done} of {len(todo)} jobs; the workers' renders are "
+            "stopped; run again to resume",
+            file=sys.stderr,
+        )
+        return 130
     if failed:
         for frame, camera, error in failed:
             print(f"capture: frame {frame} camera {camera} failed on every try: {error}", file=sys.stderr)
         print(f"capture: {len(failed)} of {len(todo)} jobs failed; run again to retry them", file=sys.stderr)
         return 1
+    finishing = time.perf_counter()
     summary = capture_scene.run_capture(context, s, rig, out, cs, shard, around=head)  # all done: manifest
     print(
         f"capture: {len(todo)} rendered on Dask, {summary['skipped'] - len(todo)} already there, "
-        f"{'complete' if summary['complete'] else 'incomplete'} -> {out}"
+        f"{'complete' if summary['complete'] else 'incomplete'} -> {out} (calibrations and manifest "
+        f"in {time.perf_counter() - finishing:.2f} s)"
     )
     return 0 if summary["complete"] else 1
-
-
-def _say(line: str) -> None:
-    print(line, flush=True)
 
 
 if __name__ == "__main__":

@@ -26,6 +26,8 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
 CAPTURE_TOOL = ROOT / "tools" / "capture.py"
+FARM_FOLDER = ".headtake_farm"  # in OUT: the scene copy the workers open (addon/farm.py's too)
+SERVE_REPLY = "headtake-farm: "  # tools/capture.py's SERVE_REPLY (that module imports bpy)
 
 
 def _die_with_parent() -> None:
@@ -38,21 +40,111 @@ def _die_with_parent() -> None:
         pass  # not Linux: the orphan finishes its frame, writing the same bytes atomically
 
 
-def run_jobs(tool_argv: list[str], jobs: list[list]) -> tuple[list[list], float]:
-    """On a worker: render `jobs` [[frame, camera], ...] in one Blender process; returns them and
-    the task's wall seconds (Blender's start included)."""
+class BlenderServer:
+    """On a worker: one long-lived Blender (tools/capture.py --serve) set up for one capture's
+    options, rendering the batches of jobs it is sent, so a task costs no Blender start and no scene
+    rebuild. Its stdout is read on a thread: the protocol's replies go to a queue, the rest is kept
+    as the last lines of its log (for error messages)."""
+
+    def __init__(self, tool_argv: list[str]):
+        import collections
+        import queue
+        import threading
+
+        self.argv = list(tool_argv)
+        self.replies: queue.Queue = queue.Queue()
+        self.log = collections.deque(maxlen=12)
+        self.lock = threading.Lock()
+        started = time.perf_counter()
+        self.proc = subprocess.Popen(
+            [sys.executable, str(CAPTURE_TOOL), *tool_argv, "--serve"],
+            stdin=subprocess.PIPE,
+            stdout=subprocess.PIPE,
+            stderr=subprocess.STDOUT,
+            text=True,
+            bufsize=1,
+            preexec_fn=_die_with_parent if os.name == "posix" else None,
+        )
+        threading.Thread(target=self._read, daemon=True).start()
+        self.reply(None)  # {"ready": true}: the scene is set up
+        self.start_seconds = time.perf_counter() - started
+
+    def _read(self) -> None:
+        for line in self.proc.stdout:
+            if line.startswith(SERVE_REPLY):
+                self.replies.put(json.loads(line[len(SERVE_REPLY) :]))
+            elif line.strip():
+                self.log.append(line.rstrip())
+        self.replies.put(None)  # the end of its output: Blender has exited
+
+    def reply(self, jobs) -> dict:
+        """Send `jobs` (None: send nothing) and wait for the answer; RuntimeError when Blender ends."""
+        if jobs is not None:
+            self.proc.stdin.write(json.dumps(jobs) + "\n")
+            self.proc.stdin.flush()
+        answer = self.replies.get()
+        if answer is None:
+            code = self.proc.wait()
+            tail = " | ".join(list(self.log)[-3:])
+            raise RuntimeError(f"on {socket.gethostname()}: Blender exited ({code}): {tail}")
+        return answer
+
+    def alive(self) -> bool:
+        return self.proc.poll() is None
+
+    def stop(self) -> None:
+        """End it now (a cancelled capture): a batch being rendered fails at once."""
+        if self.alive():
+            self.proc.kill()
+        self.proc.wait()
+
+
+def _servers(worker=None):
+    """This worker's {"servers": {capture_id: BlenderServer}, "stopped": {capture_id}}, kept on the
+    distributed Worker object (this module is pickled by value: its globals do not last)."""
+    if worker is None:
+        from distributed import get_worker
+
+        worker = get_worker()
+    if not hasattr(worker, "_headtake_farm"):
+        worker._headtake_farm = {"servers": {}, "stopped": set()}
+    return worker._headtake_farm
+
+
+def run_jobs(tool_argv: list[str], jobs: list[list], capture_id: str = "") -> tuple[list[list], float, float]:
+    """On a worker: render `jobs` [[frame, camera], ...] in this worker's Blender for the capture
+    `capture_id` (started on its first task); returns them, the task's wall seconds and the seconds
+    spent starting Blender (0 when it was already running)."""
     started = time.perf_counter()
-    cmd = [sys.executable, str(CAPTURE_TOOL), *tool_argv, "--jobs", json.dumps(jobs), "--no-finish"]
-    proc = subprocess.run(
-        cmd,
-        capture_output=True,
-        text=True,
-        preexec_fn=_die_with_parent if os.name == "posix" else None,
-    )
-    if proc.returncode != 0:
-        tail = (proc.stderr or proc.stdout).strip().splitlines()[-3:]
-        raise RuntimeError(f"on {socket.gethostname()}: exit {proc.returncode}: {' | '.join(tail)}")
-    return jobs, time.perf_counter() - started
+    state = _servers()
+    if capture_id in state["stopped"]:
+        raise RuntimeError(f"on {socket.gethostname()}: the capture was cancelled")
+    server = state["servers"].get(capture_id)
+    start_seconds = 0.0
+    if server is None or not server.alive() or server.argv != list(tool_argv):
+        for other in list(state["servers"].values()):  # one capture's Blender per worker at a time
+            other.stop()
+        state["servers"].clear()
+        server = BlenderServer(tool_argv)
+        state["servers"][capture_id] = server
+        start_seconds = server.start_seconds
+    with server.lock:
+        answer = server.reply(jobs)
+    if "error" in answer:
+        raise RuntimeError(f"on {socket.gethostname()}: {answer['error']}")
+    return jobs, time.perf_counter() - started, start_seconds
+
+
+def stop_servers(capture_id: str, dask_worker=None) -> int:
+    """On a worker (client.run): end the capture's Blender and refuse its later tasks; returns how
+    many Blender processes it ended."""
+    state = _servers(dask_worker)
+    state["stopped"].add(capture_id)
+    server = state["servers"].pop(capture_id, None)
+    if server is None:
+        return 0
+    server.stop()
+    return 1
 
 
 def check_worker(readable: list[str], out: str) -> list[str]:
@@ -82,6 +174,45 @@ def connect(address: str | None, workers: int):
     return Client(cluster)
 
 
+class Progress:
+    """The capture's progress in the terminal: a bar redrawn in place when stdout is a terminal,
+    else one line per change, `capture: D/T jobs (...)` (what the Capture panel's operator reads)."""
+
+    def __init__(self, total: int, stream=None, width: int = 30):
+        self.total, self.width, self.done = total, width, 0
+        self.stream = stream or sys.stdout
+        self.bar = self.stream.isatty()
+        self.started = time.perf_counter()
+
+    def update(self, done: int, note: str = "") -> None:
+        self.done = done
+        if not self.bar:
+            print(
+                f"capture: {done}/{self.total} jobs" + (f" ({note})" if note else ""),
+                file=self.stream,
+                flush=True,
+            )
+            return
+        share = done / max(self.total, 1)
+        seconds = time.perf_counter() - self.started
+        rate = done / max(seconds, 1e-9) * 60
+        left = (self.total - done) / (done / seconds) if done and seconds > 0 else None
+        eta = (
+            f", {left / 60:.0f} min left"
+            if left is not None and left >= 60
+            else (f", {left:.0f} s left" if left is not None else "")
+        )
+        filled = round(share * self.width)
+        line = f"capture [{'#' * filled}{'.' * (self.width - filled)}] {done}/{self.total} jobs {share:4.0%} "
+        line += f"{rate:.1f} images/min{eta}"
+        end = "\n" if done >= self.total else ""
+        print("\r" + line.ljust(100)[:110] + end, end="", file=self.stream, flush=True)
+
+    def say(self, line: str) -> None:
+        """A message that is not progress, on its own line above the bar."""
+        print(("\n" if self.bar and 0 < self.done < self.total else "") + line, file=self.stream, flush=True)
+
+
 def capture(
     client,
     tool_argv: list[str],
@@ -89,14 +220,19 @@ def capture(
     readable: list[Path],
     out: Path,
     retries: int = 2,
-    progress=print,
+    progress: Progress | None = None,
 ) -> list[tuple[int, str, str]]:
-    """Run `jobs` (frame, camera) on the cluster, one task per frame; returns the jobs that failed on
-    every try as (frame, camera, error). Raises ValueError, before any job, if a worker cannot read
-    the take or write the output."""
+    """Run `jobs` (frame, camera) on the cluster, one task per frame, each worker rendering them in
+    one long-lived Blender; returns the jobs that failed on every try as (frame, camera, error).
+    Raises ValueError, before any job, if a worker cannot read the take or write the output.
+    KeyboardInterrupt (Ctrl-C, or SIGTERM through `cancel_on_sigterm`) cancels the tasks and ends
+    every worker's Blender for this capture before it is raised again."""
+    import uuid
+
     import cloudpickle
     from distributed import as_completed
 
+    progress = progress or Progress(len(jobs))
     cloudpickle.register_pickle_by_value(sys.modules[__name__])  # workers need not import tools/
     found = client.run(check_worker, [str(p) for p in readable], str(out))
     bad = [f"worker {w}: {'; '.join(p)}" for w, p in sorted(found.items()) if p]
@@ -107,47 +243,73 @@ def capture(
     by_frame: dict[int, list] = {}
     for frame, camera in jobs:
         by_frame.setdefault(frame, []).append([frame, camera])
+    capture_id = uuid.uuid4().hex
 
     def submit(batch, key):
-        return client.submit(run_jobs, tool_argv, batch, key=key, retries=retries, pure=False)
+        key = f"{key}-{capture_id[:8]}"
+        return client.submit(run_jobs, tool_argv, batch, capture_id, key=key, retries=retries, pure=False)
 
     futures = [submit(b, f"capture-frame-{f:05d}") for f, b in by_frame.items()]
-    total, done, failed = len(jobs), 0, []
+    done, failed = 0, []
     pending = as_completed(futures)
-    for future in pending:
-        batch = (
-            by_frame.get(int(future.key.rsplit("-", 1)[1]))
-            if future.key.startswith("capture-frame-")
-            else None
-        )
-        if future.status == "finished":
-            finished, seconds = future.result()
-            done += len(finished)
-            progress(f"capture: {done}/{total} jobs ({future.key} done in {seconds:.2f} s)")
-        elif batch is not None and len(batch) > 1:  # a frame failed: retry its cameras one by one
-            progress(f"capture: {future.key} failed ({future.exception()}); its cameras one by one")
-            for frame, camera in batch:
-                pending.add(submit([[frame, camera]], f"capture-job-{frame:05d}-{camera}"))
-        else:
-            job = batch[0] if batch else None
-            frame, camera = job if job else _job_of(future.key)
-            failed.append((frame, camera, str(future.exception())))
-            done += 1
-            progress(f"capture: {done}/{total} jobs (frame {frame} camera {camera} FAILED)")
+    try:
+        for future in pending:
+            kind, frame, camera = _task_of(future.key)
+            batch = by_frame.get(frame) if kind == "frame" else None
+            if future.status == "finished":
+                finished, seconds, start_seconds = future.result()
+                done += len(finished)
+                started = f", Blender started in {start_seconds:.2f} s" if start_seconds else ""
+                progress.update(done, f"{_short(future.key)} done in {seconds:.2f} s{started}")
+            elif batch is not None and len(batch) > 1:  # a frame failed: retry its cameras one by one
+                progress.say(
+                    f"capture: {_short(future.key)} failed ({future.exception()}); its cameras one by one"
+                )
+                for frame, camera in batch:
+                    pending.add(submit([[frame, camera]], f"capture-job-{frame:05d}-{camera}"))
+            else:
+                camera = camera if camera is not None else batch[0][1]
+                failed.append((frame, camera, str(future.exception())))
+                done += 1
+                progress.update(done, f"frame {frame} camera {camera} FAILED")
+    except BaseException:  # Ctrl-C, SIGTERM, the client lost: stop what runs for this capture
+        client.cancel([f for f in futures if not f.done()] + list(pending.futures))
+        client.run(stop_servers, capture_id)
+        raise
+    client.run(stop_servers, capture_id)  # the workers' Blender processes are not kept past the capture
     return failed
 
 
-def _job_of(key: str) -> tuple[int, str]:
-    """'capture-job-00003-cam_04' -> (3, 'cam_04')."""
-    _, _, frame, camera = key.split("-", 3)
-    return int(frame), camera
+def cancel_on_sigterm() -> None:
+    """Make SIGTERM (the Capture panel's Esc, a scheduler's kill) a KeyboardInterrupt, so `capture`
+    cancels its tasks on the way out."""
+
+    def interrupt(signum, frame):
+        raise KeyboardInterrupt(f"signal {signum}")
+
+    signal.signal(signal.SIGTERM, interrupt)
 
 
-def simulate_makespan(task_seconds: list[float], tasks: int, workers: int, dispatch_seconds: float) -> float:
+def _short(key: str) -> str:
+    """'capture-frame-00003-1a2b3c4d' -> 'capture-frame-00003' (the capture's id left out)."""
+    return key.rsplit("-", 1)[0]
+
+
+def _task_of(key: str) -> tuple[str, int, str | None]:
+    """'capture-frame-00003-<id>' -> ('frame', 3, None); 'capture-job-00003-cam_04-<id>' ->
+    ('job', 3, 'cam_04')."""
+    parts = _short(key).split("-", 3)
+    return parts[1], int(parts[2]), parts[3] if len(parts) > 3 else None
+
+
+def simulate_makespan(
+    task_seconds: list[float], tasks: int, workers: int, dispatch_seconds: float, start_seconds: float = 0.0
+) -> float:
     """Wall seconds for `tasks` tasks on `workers` workers, each task taking the measured durations
     in turn, the scheduler handing out one task per `dispatch_seconds` (its measured per-task cost,
-    serial in one scheduler): list scheduling onto the earliest free worker."""
-    free = [0.0] * workers  # when each worker is next free (a heap)
+    serial in one scheduler), each worker first starting its Blender (`start_seconds`, once): list
+    scheduling onto the earliest free worker."""
+    free = [start_seconds] * workers  # when each worker is next free (a heap)
     end = 0.0
     for k in range(tasks):
         start = max(heapq.heappop(free), (k + 1) * dispatch_seconds)
