@@ -29,7 +29,6 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT / "tools"))
-sys.path.insert(0, str(ROOT / "benchmarks"))
 TOOL = ROOT / "tools" / "capture.py"
 
 # The bare loop: the same take, NeP's rig placed as tools/capture.py places it, plain PNG renders.

@@ -24,3 +24,25 @@ def test_a_long_task_goes_beside_the_short_ones():
 def test_each_worker_starts_its_blender_once():
     # 6 tasks of 1 s on 2 workers that each take 4 s to start Blender: 4 + 3 x 1 = 7 s.
     assert dask_capture.simulate_makespan([1.0], 6, 2, 0.0, start_seconds=4.0) == 7.0
+
+
+def test_the_progress_is_a_bar_in_a_terminal_and_lines_in_a_pipe():
+    import os
+    import pty
+
+    master, slave = pty.openpty()  # a real terminal
+    with os.fdopen(slave, "w") as terminal:
+        bar = dask_capture.Progress(12, stream=terminal, width=12)
+        bar.update(3, "frame 0")
+        bar.update(12, "frame 3")
+    shown = os.read(master, 4096).decode()
+    os.close(master)
+    frames = [part.strip() for part in shown.replace("\r\n", "\n").split("\r") if part.strip()]
+    assert frames[0].startswith("capture [###.........] 3/12 jobs  25%")
+    assert frames[1].startswith("capture [############] 12/12 jobs 100%") and shown.endswith("\n")
+    read, write = os.pipe()
+    with os.fdopen(write, "w") as pipe:
+        lines = dask_capture.Progress(12, stream=pipe)
+        lines.update(3, "frame 0")
+    with os.fdopen(read) as got:
+        assert got.read() == "capture: 3/12 jobs (frame 0)\n"  # what Capture on Dask reads
