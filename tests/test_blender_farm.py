@@ -1,7 +1,9 @@
 """Captures on Dask (tools/capture.py --dask, tools/dask_capture.py): a 2-worker local cluster writes the same
 bytes as a serial capture, a worker killed mid-job costs nothing, a job failing on every try is named
 by frame and camera while the rest finishes (and --missing lists it), workers that cannot see the take are refused first,
-and the extension never imports Dask."""
+and the extension never imports Dask. From the Capture panel (Capture on Dask, addon/farm.py) against a
+real LocalCluster: the progress reaches 100% with the serial bytes, Esc stops the workers' renders, and
+a Farm Python without Dask is named."""
 
 from __future__ import annotations
 

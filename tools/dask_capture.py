@@ -1,12 +1,14 @@
 """Captures on a Dask cluster (tools/capture.py --dask): one task per take frame, run by any worker.
 
-Each task starts its own Blender process (tools/capture.py on just that frame's (frame, camera)
-jobs, no manifest), so a worker never imports bpy: bpy is not thread-safe and a crashed or killed
-Blender takes only its own task down. The per-job seeds (core/capture.job_seed) make the files the
-same bytes on any worker; files are written atomically, so a killed task leaves nothing half-written
-that looks finished. A task that fails is retried (`retries`); a frame that fails on every try is
-split into one task per camera, so only the jobs that truly fail are reported. The client writes the
-calibrations and manifest afterwards, as a serial capture resumed over finished files would.
+Each worker renders its tasks in one long-lived Blender process of its own (tools/capture.py --serve,
+started on its first task, opening the scene copy the client saved), so a worker never imports bpy
+(bpy is not thread-safe), a crashed or killed Blender takes only its task down, and a task costs no
+Blender start and no scene rebuild. The per-job seeds (core/capture.job_seed) make the files the same
+bytes on any worker; files are written atomically, so a killed task leaves nothing half-written that
+looks finished. A task that fails is retried (`retries`); a frame that fails on every try is split
+into one task per camera, so only the jobs that truly fail are reported. The client writes the
+calibrations and manifest afterwards, as a serial capture resumed over finished files would. A
+cancelled capture (Ctrl-C, SIGTERM) cancels its tasks and ends its Blender on every worker.
 
 Dask (`dask[distributed]`) is a headless dependency: the extension never imports this module.
 """
