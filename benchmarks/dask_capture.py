@@ -7,7 +7,9 @@ The 10,000-vertex sample take from NeP's rig (512 x 374, 12 cameras) with every 
 tools/capture.py process rendering with every core (Cycles' AUTO threads); Dask: --workers process workers,
 each Blender with one render thread (--deterministic), so both use the same total threads. The serial
 run is made before and after the Dask one (the machine is shared: its load changes) and
-dask_overhead_fraction = Dask wall time / mean serial wall time - 1 (target <= 0.05). The bare loop:
+dask_overhead_fraction = Dask wall time / mean serial wall time - 1 (target <= 0.05); the same in
+CPU seconds of all the processes of each run (dask_cpu_overhead_fraction: what the farm costs beyond
+the renders, less swayed by the other work on a shared machine than wall time). The bare loop:
 one Blender rendering the same views as plain PNGs (no passes, no writers), every core. The Dask run's
 own lines give where its time goes: the cluster's start, each worker's Blender start (once per worker:
 it renders all its tasks), the tasks, the client's calibrations and manifest. The scheduler's per-task
@@ -21,6 +23,7 @@ import argparse
 import json
 import os
 import re
+import resource
 import subprocess
 import sys
 import tempfile
@@ -66,13 +69,21 @@ print("bare-seconds", time.perf_counter() - started)
 """
 
 
-def timed(cmd: list[str]) -> tuple[float, str]:
-    started = time.perf_counter()
+def cpu_of_children() -> float:
+    """CPU seconds (user + system) of every ended and reaped process below this one."""
+    used = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return used.ru_utime + used.ru_stime
+
+
+def timed(cmd: list[str]) -> tuple[float, str, float]:
+    """Wall seconds, stdout and CPU seconds of `cmd` with all its processes (the Dask run's client,
+    cluster, workers and their Blender processes are all reaped before it ends)."""
+    started, cpu = time.perf_counter(), cpu_of_children()
     done = subprocess.run(cmd, capture_output=True, text=True)
     seconds = time.perf_counter() - started
     if done.returncode != 0:
         raise SystemExit(f"{' '.join(cmd)} failed:\n{done.stderr[-2000:]}")
-    return seconds, done.stdout
+    return seconds, done.stdout, cpu_of_children() - cpu
 
 
 def dispatch_seconds(workers: int, tasks: int = 400) -> float:
@@ -133,14 +144,14 @@ def main() -> None:
         frames=args.frames,
         out=str(root / "bare"),
     )
-    bare_wall, bare_out = timed([sys.executable, "-c", bare_script])
+    _bare_wall, bare_out, _bare_cpu = timed([sys.executable, "-c", bare_script])
     bare_s = float(re.search(r"bare-seconds ([0-9.]+)", bare_out)[1])
     # Serial: one Blender, Cycles' AUTO threads (every core: the same total as --workers = cores).
-    serial_before, _ = timed([*common, str(root / "serial-1"), *options])
-    dask_s, out = timed(
+    serial_before, _, cpu_before = timed([*common, str(root / "serial-1"), *options])
+    dask_s, out, dask_cpu = timed(
         [*common, str(root / "dask"), *options, "--deterministic", "--dask", "--workers", str(args.workers)]
     )
-    serial_after, _ = timed([*common, str(root / "serial-2"), *options])
+    serial_after, _, cpu_after = timed([*common, str(root / "serial-2"), *options])
     load_after = os.getloadavg()
     serial_s = (serial_before + serial_after) / 2
     parts = where_the_time_goes(out)
@@ -161,6 +172,8 @@ def main() -> None:
         "bare_images_per_min_512x374": images / bare_s * 60,
         "dask_overhead_fraction": dask_s / serial_s - 1,
         "dask_overhead_fraction_beyond_fixed": (dask_s - fixed) / serial_s - 1,
+        "dask_cpu_overhead_fraction": dask_cpu / ((cpu_before + cpu_after) / 2) - 1,
+        "cpu_seconds_serial_dask_serial": [cpu_before, dask_cpu, cpu_after],
         "dask_vs_bare": dask_s / bare_s,
         "serial_vs_bare": serial_s / bare_s,
         "serial_seconds_before_after": [serial_before, serial_after],

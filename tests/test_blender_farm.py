@@ -308,19 +308,19 @@ def test_cancelling_capture_on_dask_stops_the_workers_renders(blender, ext, seri
     assert not (out / "manifest.json").exists()
 
 
-def test_capture_on_dask_names_a_farm_python_without_dask(blender, ext, serial):
+def test_capture_on_dask_names_a_farm_python_without_dask(blender, ext, small_take, tmp_path):
     from test_blender_import import import_take
 
     bpy = blender
-    root, _reference = serial
+    folder, _take = small_take
     artists_python = ROOT / ".venv-bpy" / "bin" / "python"  # bpy alone, as in an artist's Blender
     if not artists_python.exists():
         pytest.skip(".venv-bpy (tools/setup.sh) is not there")
-    assert import_take(bpy, root / "take") == {"FINISHED"}
+    assert import_take(bpy, folder) == {"FINISHED"}
     farm_of(bpy, ext, "tcp://127.0.0.1:1")
     bpy.context.scene.headtake_farm.python = str(artists_python)
     with pytest.raises(
         RuntimeError, match=r"has no distributed: install the headless pipeline's requirements"
     ):
-        bpy.ops.headtake.capture_dask(directory=str(root / "never"), rig_file=str(root / "rig.json"))
-    assert not (root / "never").exists()
+        bpy.ops.headtake.capture_dask(directory=str(tmp_path / "never"))
+    assert not (tmp_path / "never").exists()
