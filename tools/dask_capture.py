@@ -68,8 +68,12 @@ class BlenderServer:
             preexec_fn=_die_with_parent if os.name == "posix" else None,
         )
         threading.Thread(target=self._read, daemon=True).start()
-        self.reply(None)  # {"ready": true}: the scene is set up
-        self.start_seconds = time.perf_counter() - started
+        self.started = started
+
+    def ready(self) -> float:
+        """Wait for its {"ready": true} (the scene is set up); the seconds it took to start."""
+        self.reply(None)
+        return time.perf_counter() - self.started
 
     def _read(self) -> None:
         for line in self.proc.stdout:
@@ -128,8 +132,11 @@ def run_jobs(tool_argv: list[str], jobs: list[list], capture_id: str = "") -> tu
             other.stop()
         state["servers"].clear()
         server = BlenderServer(tool_argv)
-        state["servers"][capture_id] = server
-        start_seconds = server.start_seconds
+        state["servers"][capture_id] = server  # before the check: stop_servers adds, then ends
+        if capture_id in state["stopped"]:  # cancelled while it was being started
+            server.stop()
+            raise RuntimeError(f"on {socket.gethostname()}: the capture was cancelled")
+        start_seconds = server.ready()  # ended meanwhile by stop_servers: RuntimeError
     with server.lock:
         answer = server.reply(jobs)
     if "error" in answer:
@@ -165,11 +172,25 @@ def check_worker(readable: list[str], out: str) -> list[str]:
     return problems
 
 
+# What an idle 2-worker LocalCluster spends less on with these (measured here: 0.18 CPU seconds per
+# second, 9% of this 2-core machine, down to 0.02): the statistical profiler's 10 ms stack samples,
+# the 20 ms event-loop tick, the 100 ms memory monitor and the 0.5 s system monitor. A farm task
+# waits on its Blender for minutes; none of these is needed at that pace.
+QUIET = {
+    "distributed.worker.profile.enabled": False,
+    "distributed.admin.tick.interval": "1s",
+    "distributed.worker.memory.monitor-interval": "1s",
+    "distributed.admin.system-monitor.interval": "5s",
+}
+
+
 def connect(address: str | None, workers: int):
     """A distributed Client: to the scheduler at `address`, or to a new LocalCluster of `workers`
-    process workers running one task each (nthreads=1)."""
+    process workers running one task each (nthreads=1), QUIET."""
+    import dask
     from distributed import Client, LocalCluster
 
+    dask.config.set(QUIET)  # this process (the client, a local scheduler) and the workers it spawns
     if address:
         return Client(address, timeout="30s")
     cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=None)
