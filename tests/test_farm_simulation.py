@@ -35,8 +35,17 @@ def test_the_progress_is_a_bar_in_a_terminal_and_lines_in_a_pipe():
         bar = dask_capture.Progress(12, stream=terminal, width=12)
         bar.update(3, "frame 0")
         bar.update(12, "frame 3")
-    shown = os.read(master, 4096).decode()
+    chunks = []
+    while True:  # a terminal hands its output over in pieces; it ends (EIO) once the other side is closed
+        try:
+            chunk = os.read(master, 4096)
+        except OSError:
+            break
+        if not chunk:
+            break
+        chunks.append(chunk)
     os.close(master)
+    shown = b"".join(chunks).decode()
     frames = [part.strip() for part in shown.replace("\r\n", "\n").split("\r") if part.strip()]
     assert frames[0].startswith("capture [###.........] 3/12 jobs  25%")
     assert frames[1].startswith("capture [############] 12/12 jobs 100%") and shown.endswith("\n")
