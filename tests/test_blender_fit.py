@@ -5,6 +5,7 @@ from __future__ import annotations
 import importlib
 import json
 import shutil
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -168,3 +169,80 @@ def test_fit_field_operator_writes_the_band_and_the_engine_renders_it(blender, e
     )
     away_rgba, _ = engine.render_camera(bpy.context.evaluated_depsgraph_get(), scene, away[0], s, 64, 48)
     assert (away_rgba == 0).all()
+
+
+def _tiny_capture(bpy, ext, folder, out, frames=(0, 3)):
+    """A 5-camera, 64 x 48 albedo capture of the take in `folder` (unedited), for the field's tests."""
+    from headtake.core.cameras import arc_rig
+
+    import_take(bpy, folder)
+    s = take_settings(bpy)
+    capture_scene = importlib.import_module(f"{ext.__name__}.addon.capture_scene")
+    core_capture = importlib.import_module(f"{ext.__name__}.core.capture")
+    rig = arc_rig(count=5, arc_degrees=90, distance=0.6, width=64, height=48, fov_degrees=30)
+    cs = core_capture.CaptureSettings(
+        frames=list(frames), samples=2, seed=1, lighting="ALBEDO", use_edits=False
+    )
+    capture_scene.run_capture(bpy.context, s, rig, out, cs, (0, 1))
+    return s, rig
+
+
+def test_fit_field_tool_writes_its_documented_files_and_scores_as_recomputed(
+    blender, ext, small_take, tmp_path
+):
+    """tools/fit_field.py on a tiny capture: field.npz (a band, T_E, T_I) and fit_field.json with the
+    README's keys, and a held-out view's band PSNR as recomputed here from the written field
+    (render_band) and the capture's PNGs read with OpenCV."""
+    import subprocess
+    import sys
+
+    import cv2
+
+    from headtake.core.field import file as field_file
+    from headtake.core.field.render_band import render_band
+
+    folder, take = small_take
+    _s, rig = _tiny_capture(blender, ext, folder, tmp_path / "cap")
+    out = tmp_path / "out"
+    root = Path(__file__).resolve().parent.parent
+    done = subprocess.run(
+        [sys.executable, str(root / "tools" / "fit_field.py"), str(folder), str(tmp_path / "cap")]
+        + ["--size", "16", "--layers", "8", "--texture-size", "32", "--sh-size", "8"]
+        + ["--iterations", "8", "--rays-per-view", "2000", "--test-frames", "3", "--out", str(out)],
+        capture_output=True,
+        text=True,
+    )
+    assert done.returncode == 0, done.stderr
+    assert json.loads(done.stdout.strip().splitlines()[-1])["held_out_views"] == 5 + 1
+    assert (out / "fitted_field_texture.png").is_file() and not (tmp_path / "cap" / "field.npz").exists()
+    report = json.loads((out / "fit_field.json").read_text())
+    keys = {"training_views", "held_out_views", "held_out_cameras", "held_out_frames", "lighting"}
+    keys |= {"band_settings", "texture_size", "sh_size", "rays", "adam_iterations", "final_loss", "fit_s"}
+    keys |= {"mesh_only", "band_no_sh", "band", "per_view"}
+    assert keys <= set(report)
+    assert (
+        report["training_views"] == 4 and report["held_out_frames"] == [3] and report["adam_iterations"] == 8
+    )
+    assert report["band_settings"]["size"] == 16 and report["band_settings"]["layers"] == 8
+    assert 0 < report["rays"] <= 4 * 2000
+    for kind in ("mesh_only", "band_no_sh", "band"):
+        assert {"psnr_db", "ssim", "iou", "face_psnr_db", "face_ssim"} <= set(report[kind])
+    field = field_file.load(out / "field.npz")
+    band = field.band
+    assert band is not None and band.density.shape == (16, 16, 8) and band.sh.shape == (8, 8, 3, 3)
+    assert field.texture.shape[:2] == (32, 32)
+    # one held-out view (camera 2 on the held-out frame 3), recomputed independently
+    cam = rig["cameras"][2]
+    row = next(r for r in report["per_view"] if r["frame"] == 3 and r["camera"] == cam["name"])
+    colour, alpha, _ = render_band(
+        field, np.asarray(take.vertices[3], np.float64), cam["K"], cam["camera_to_world"], 64, 48
+    )
+    image = cv2.imread(str(tmp_path / "cap" / "images" / cam["name"] / "00003.png"))[..., ::-1] / 255.0
+    matte = cv2.imread(str(tmp_path / "cap" / "masks" / cam["name"] / "00003.png"), cv2.IMREAD_UNCHANGED)
+    matte = (matte[..., 0] if matte.ndim == 3 else matte) / float(np.iinfo(matte.dtype).max)
+    head = (alpha > 0.01) | (matte > 0.01)
+    mse = np.mean((colour[head].astype(np.float64) - image[head]) ** 2)
+    assert row["band"]["psnr_db"] == pytest.approx(10 * np.log10(1 / mse), abs=0.05)
+    assert row["band"]["psnr_db"] > 15.0  # a sane fit of the head, not noise
+    iou = ((alpha > 0.5) & (matte > 0.5)).sum() / ((alpha > 0.5) | (matte > 0.5)).sum()
+    assert row["band"]["iou"] == pytest.approx(iou, abs=1e-4) and iou > 0.8

@@ -84,6 +84,7 @@ def main(argv=None) -> int:
         return 1
     report["seconds"] = round(time.perf_counter() - start, 1)
     out = args.out or args.capture
+    out.mkdir(parents=True, exist_ok=True)
     field_file.save(field, out / "field.npz")
     write_texture(out / "fitted_field_texture.png", field.texture, bits=8)
     atomic.write_json(out / "fit_field.json", report, indent=2)
