@@ -246,3 +246,68 @@ def test_fit_field_tool_writes_its_documented_files_and_scores_as_recomputed(
     assert row["band"]["psnr_db"] > 15.0  # a sane fit of the head, not noise
     iou = ((alpha > 0.5) & (matte > 0.5)).sum() / ((alpha > 0.5) | (matte > 0.5)).sum()
     assert row["band"]["iou"] == pytest.approx(iou, abs=1e-4) and iou > 0.8
+
+
+def test_after_a_nose_edit_the_fitted_field_renders_the_edited_head(blender, ext, tmp_path):
+    """The issue's edit check on a tiny fit: a field fitted to an unedited capture, then a 10 mm nose
+    edit; the render engine's band (around the modifier-warped head) has a silhouette IoU >= 0.97,
+    inside a box around the nose seen in profile, against Cycles' flat render of the warped mesh,
+    and below that against Cycles' render of the unedited one."""
+    bpy = blender
+    import cv2
+    from test_blender_warp import cp_object
+
+    from headtake.core.cameras import arc_rig, project
+    from headtake.core.field import file as field_file
+    from headtake.core.field.fit_band import BandFitSettings, fit_field_from_capture_steps
+    from headtake.core.steps import run
+    from headtake.core.take import write_take
+    from headtake.core.texture_io import read_texture
+    from headtake.sample_scenes.sample_take import build_sample_take
+
+    take, texture, _ = build_sample_take(vertex_count=2500, frame_count=6, texture_size=32)
+    folder = tmp_path / "take"  # small_take's, with a texture (the flat renders need its material)
+    write_take(take, folder, texture_bytes=cv2.imencode(".png", texture[..., ::-1])[1].tobytes())
+    cap = tmp_path / "cap"
+    s, _rig = _tiny_capture(bpy, ext, folder, cap)
+    settings = BandFitSettings(size=16, texture_size=32, sh_size=0, iterations=8, rays_per_view=2000)
+    field, _report = run(fit_field_from_capture_steps(cap, take, settings, test_frames=[3], layers=8))
+    field_file.save(field, tmp_path / "field.npz")
+    s.radiance_field = str(tmp_path / "field.npz")
+    s.use_band = True
+    scene = bpy.context.scene
+    scene.frame_set(s.first_frame)
+    cp_object(s, "nose_tip").location = (0.0, -0.010, 0.0)
+    assert bpy.ops.headtake.propagate_edit(name="nose") == {"FINISHED"}
+    rig_objects = importlib.import_module(f"{ext.__name__}.addon.rig_objects")
+    engine = importlib.import_module(f"{ext.__name__}.addon.radiance_engine")
+    # the nose in profile, 10 mm about 6 pixels here
+    cam = arc_rig(count=2, arc_degrees=150, distance=0.7, width=200, height=150, fov_degrees=26)["cameras"][0]
+    coll = bpy.data.collections.new("rig")
+    scene.collection.children.link(coll)
+    cams = rig_objects.create_rig({"cameras": [cam]}, coll, scene)
+    scene.frame_set(s.first_frame + 5)
+    nose = next(cp.vertex for cp in take.control_points if cp.name == "nose_tip")
+    mesh = s.head.evaluated_get(bpy.context.evaluated_depsgraph_get()).data
+    edited_tip = np.array(mesh.vertices[nose].co, np.float64)
+    tips = project(np.stack([edited_tip, take.vertices[5][nose]]), cam["K"], cam["camera_to_world"])[0]
+    assert np.linalg.norm(edited_tip - take.vertices[5][nose]) > 0.008  # the edit reaches frame 5
+    lo = np.maximum(np.floor(tips.min(0)).astype(int) - 12, 0)
+    hi = np.minimum(np.ceil(tips.max(0)).astype(int) + 13, (200, 150))
+    box = np.zeros((150, 200), bool)
+    box[lo[1] : hi[1], lo[0] : hi[0]] = True
+    rgba, _ = engine.render_camera(bpy.context.evaluated_depsgraph_get(), scene, cams[0], s, 200, 150)
+    got = (rgba[..., 3] > 0.5) & box
+    rig_objects.render_flat_views(scene, s.head, cams, tmp_path / "edited")
+    edited = (read_texture(tmp_path / "edited" / f"{cams[0].name}.png")[..., :3].sum(-1) > 0) & box
+    s.edits[0].muted = True
+    scene.frame_set(s.first_frame + 5)
+    rig_objects.render_flat_views(scene, s.head, cams, tmp_path / "unedited")
+    unedited = (read_texture(tmp_path / "unedited" / f"{cams[0].name}.png")[..., :3].sum(-1) > 0) & box
+    assert got.sum() > 100 and edited.sum() > 100  # the nose, and cheek behind it, in the box
+
+    def iou(a, b):
+        return (a & b).sum() / (a | b).sum()
+
+    assert iou(got, edited) >= 0.97, (iou(got, edited), iou(got, unedited))
+    assert iou(got, unedited) < 0.97 and iou(got, unedited) < iou(got, edited) - 0.02
