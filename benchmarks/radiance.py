@@ -62,6 +62,9 @@ def main() -> None:
     )
     parser.add_argument("--band-only", action="store_true", help="only the hybrid field's figures")
     parser.add_argument("--band-iterations", type=int, default=300)
+    parser.add_argument(
+        "--hair", action="store_true", help="band_figures' own capture with hair and the skin material"
+    )
     args = parser.parse_args()
     if args.band_only:
         band = band_figures(args)
@@ -471,11 +474,13 @@ def band_figures(args, work: Path | None = None) -> dict:
                 "--preset",
                 "NEP",
             ]
-            + ["--frames", "0,20,38", "--samples", "16", "--lighting", "STUDIO", "--original"],
+            + ["--frames", "0,20,38", "--samples", "16", "--lighting", "STUDIO", "--original"]
+            + (["--hair", "--skin"] if getattr(args, "hair", False) else []),
             check=True,
             stdout=subprocess.DEVNULL,
         )
-        print(f"Studio capture, 36 views at 512 x 374: {time.perf_counter() - t0:.0f} s")
+        hair = " with hair and skin" if getattr(args, "hair", False) else ""
+        print(f"Studio capture{hair}, 36 views at 512 x 374: {time.perf_counter() - t0:.0f} s")
     settings = BandFitSettings(iterations=args.band_iterations)
     field, report = run(fit_field_from_capture_steps(capture, take, settings, test_frames=[20]))
     cam = PRESETS["NEP"]()["cameras"][4]
