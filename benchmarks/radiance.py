@@ -1,6 +1,6 @@
 """Benchmark: the NumPy radiance core at NeP's size (512 x 374, 64 + 64 samples per ray).
 
-    .venv/bin/python benchmarks/radiance.py [--runs 3] [--dense-runs 3]
+    .venv/bin/python benchmarks/radiance.py [--runs 3] [--dense-runs 3] [--capture DIR] [--band-only] [--hair]
 
 On the 10,000-vertex sample take, from NeP's held-out camera (index 4 of 12 over 120 degrees):
 - core: core/field/render_fast.render_view_fast (empty space skipped by rasterizing the frame's mesh),
