@@ -59,7 +59,7 @@ class _Range:
         return f"frames {self.start}-{self.end}" if self.use_range else "every frame"
 
 
-class HEADTAKE_OT_sculpt_frame(bpy.types.Operator):
+class HEADTAKE_OT_sculpt_frame(Work, bpy.types.Operator):
     """Sculpt the head on this frame: a copy of the head as shown here, in Sculpt Mode; then Propagate Sculpt"""
 
     bl_idname = "headtake.sculpt_frame"
@@ -80,25 +80,17 @@ class HEADTAKE_OT_sculpt_frame(bpy.types.Operator):
             return False
         return True
 
-    def execute(self, context):
+    def work(self, context):
         from ..addon import take_edits
 
-        s = _take(context).headtake
-        try:
-            obj = take_edits.start_sculpt(context, s)
-        except ValueError as exc:
-            self.report({"ERROR"}, f"Head Take: {exc}")
-            return {"CANCELLED"}
+        obj = take_edits.start_sculpt(context, _take(context).headtake)  # refusals reported by Work
         for o in context.selected_objects:
             o.select_set(False)
         obj.select_set(True)
         context.view_layer.objects.active = obj
         with contextlib.suppress(RuntimeError):  # no Sculpt Mode here (no window): the copy stays
             bpy.ops.object.mode_set(mode="SCULPT")
-        self.report(
-            {"INFO"}, f"Sculpt '{obj.name}', then Propagate Sculpt (frame {obj['headtake_sculpt_frame']})"
-        )
-        return {"FINISHED"}
+        return f"Sculpt '{obj.name}', then Propagate Sculpt (frame {obj['headtake_sculpt_frame']})"
 
 
 class HEADTAKE_OT_propagate_sculpt(_Range, Work, bpy.types.Operator):
