@@ -78,6 +78,8 @@ def test_part_weights_are_one_on_the_part_and_fall_to_zero():
     assert (w[d >= 0.02] == 0).all() and (w[(d > 0) & (d < 0.02)] > 0).all()
     halfway = np.isclose(d, 0.01)
     assert halfway.any() and np.allclose(w[halfway], 0.5)  # the smoothstep's middle
+    quarter = np.isclose(d, 0.015)  # u = 1/4: 3/16 - 2/64 by hand (a linear falloff gives 1/4)
+    assert quarter.any() and np.allclose(w[quarter], 0.15625)
 
 
 def test_euler_matrix_is_blenders_xyz_order():
