@@ -324,3 +324,47 @@ def test_capture_on_dask_names_a_farm_python_without_dask(blender, ext, small_ta
     ):
         bpy.ops.headtake.capture_dask(directory=str(tmp_path / "never"))
     assert not (tmp_path / "never").exists()
+
+
+def test_capture_on_dask_passes_every_capture_option_the_tool_accepts(blender, ext, small_take, tmp_path):
+    """Capture on Dask hands Capture's options to tools/capture.py: each one is there and the tool's
+    own parser takes them all (it exits 2 on an unknown option, 1 on a bad value)."""
+    from types import SimpleNamespace
+
+    from headtake.core.cameras import arc_rig
+    from headtake.core.rig import write_rig
+
+    farm = importlib.import_module(f"{ext.__name__}.addon.farm")
+    folder, _take = small_take
+    op = SimpleNamespace(
+        frames="0,3",
+        samples=1,
+        seed=3,
+        lighting="STUDIO",
+        colour_bits="8",
+        shard="0/1",
+        denoise=False,
+        colour_exr=True,
+        use_edits=False,
+        deterministic=True,
+        face_parsing=True,
+        hair=True,
+        skin=True,
+        frame_split=" every:2 ",
+        mesh_files="BOTH",
+        nep_dataset=True,
+        nep_factor=2,
+        directory=str(tmp_path / "cap"),
+    )
+    argv = farm.tool_options(op)
+    for flag in ("--colour-exr", "--original", "--deterministic", "--face-parsing", "--hair", "--skin"):
+        assert flag in argv, flag
+    assert "--denoise" not in argv
+    pairs = {a: b for a, b in zip(argv, argv[1:])}
+    assert pairs["--frame-split"] == "every:2" and pairs["--mesh-files"] == "npy,ply"
+    assert pairs["--nep-dataset"] == str(tmp_path / "cap" / "nep_dataset") and pairs["--nep-factor"] == "2"
+    write_rig(arc_rig(count=3, arc_degrees=90, distance=0.55, width=32, height=24), tmp_path / "rig.json")
+    cmd = [sys.executable, str(TOOL), str(folder), str(tmp_path / "cap"), "--rig", str(tmp_path / "rig.json")]
+    done = subprocess.run([*cmd, *argv, "--missing"], capture_output=True, text=True, timeout=300)
+    assert done.returncode == 0, done.stderr
+    assert "capture: 6 of 6 jobs missing" in done.stdout, done.stdout
