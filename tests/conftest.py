@@ -58,6 +58,7 @@ SLOW_TESTS = {
     "test_pp_metrics_remove_a_similarity",
     "test_a_nose_push_tells_the_per_part_story",
     "test_compare_takes_tool_prints_one_json_object",
+    "test_the_printed_exports_give_a_remote_worker_the_quiet_settings",
 }
 
 

@@ -184,6 +184,16 @@ QUIET = {
 }
 
 
+def quiet_environment() -> dict[str, str]:
+    """QUIET as the environment variables Dask reads at start-up (`DASK_` + the key's parts joined by
+    `__`, upper case), for workers and schedulers this process does not start: `dask ssh`, `dask
+    worker` in a SLURM job, a Kubernetes pod. `python tools/dask_capture.py --quiet-env` prints them
+    as shell `export` lines."""
+    return {
+        "DASK_" + key.upper().replace(".", "__").replace("-", "_"): str(value) for key, value in QUIET.items()
+    }
+
+
 def connect(address: str | None, workers: int):
     """A distributed Client: to the scheduler at `address`, or to a new LocalCluster of `workers`
     process workers running one task each (nthreads=1), QUIET."""
@@ -340,3 +350,12 @@ def simulate_makespan(
         heapq.heappush(free, finish)
         end = max(end, finish)
     return end
+
+
+if __name__ == "__main__":
+    if sys.argv[1:] != ["--quiet-env"]:
+        sys.exit(
+            "usage: python tools/dask_capture.py --quiet-env  (prints the quiet Dask settings as export lines)"
+        )
+    for name, value in quiet_environment().items():
+        print(f"export {name}={value}")
