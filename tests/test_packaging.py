@@ -23,7 +23,7 @@ PLATFORMS = ("linux-x64", "windows-x64", "macos-arm64")
 # The oldest systems the README promises: the glibc of manylinux2014, and Blender 5's macOS floor.
 GLIBC_FLOOR = (2, 17)
 MACOS_FLOOR = (13, 0)
-DEPENDENCIES = {"trimesh", "xatlas", "opencv-contrib-python-headless"}
+DEPENDENCIES = {"trimesh", "xatlas", "opencv-contrib-python-headless", "scipy"}
 # sha256 of the GPL-3.0 text as Debian ships it in /usr/share/common-licenses/GPL-3.
 GPL3_SHA256 = "3972dc9744f6499f0f9b2dbf76696f2ae7ad8af9b23dde66d6af86c9dfb36986"
 
