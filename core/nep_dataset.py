@@ -161,8 +161,8 @@ def vertex_uvs(faces: np.ndarray, uvs: np.ndarray, vertex_count: int) -> np.ndar
     corners = np.asarray(faces).ravel()
     flat = np.asarray(uvs, np.float64).reshape(-1, 2)
     first = np.full(vertex_count, -1, np.int64)
-    order = np.arange(len(corners))[::-1]
-    first[corners[order]] = order  # written last to first: the first corner of each vertex wins
+    held, at = np.unique(corners, return_index=True)  # each vertex's first corner
+    first[held] = at
     if (first < 0).any():
         v = int(np.argmax(first < 0))
         raise TakeError(f"vertex {v} is on no face, so it has no UV for NeP's position maps")

@@ -15,7 +15,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..core import nep
+from ..core import nep, nep_dataset
 from ..core.warp import nep_code_warp
 
 
@@ -45,13 +45,9 @@ def bundle_arrays(take, truth, scale: float = 0.25) -> dict:
 
 
 def vertex_uvs(take) -> np.ndarray:
-    """NeP's per-vertex UVs (N, 2) in [-1, 1]: each vertex takes its first corner's (a seam vertex
-    keeps one side's); u = 2 vt_u - 1, v = 1 - 2 vt_v."""
-    vt = np.zeros((take.vertex_count, 2))
-    corners = np.asarray(take.faces).ravel()
-    first = np.unique(corners[::-1], return_index=True)[1]  # index in the reversed list: the first
-    order = len(corners) - 1 - first
-    vt[corners[order]] = np.asarray(take.uvs, np.float64).reshape(-1, 2)[order]
+    """NeP's per-vertex UVs (N, 2) in [-1, 1] from each vertex's first corner (core/nep_dataset's
+    rule: a seam vertex keeps one side's): u = 2 vt_u - 1, v = 1 - 2 vt_v."""
+    vt = nep_dataset.vertex_uvs(take.faces, take.uvs, take.vertex_count)
     return np.stack([2 * vt[:, 0] - 1, 1 - 2 * vt[:, 1]], axis=1)
 
 
