@@ -4,15 +4,20 @@ The layout is made of seams (edges where the texture is cut) and, per chart, a f
 
 - segmentation: each connected piece of the mesh (or each piece between the mesh's own seams) is a
   chart to begin with; a chart whose surface turns too far (its normals spread past a cone) or whose
-  flattening is not good enough (area distortion, a flipped or overlapping face) is split in two
-  along the silhouette of its main bend (2-means of its face normals, smoothed), and so on. On a head
-  this gives the cuts artists make: face, back and top of the head, sides with the ears, neck,
-  and the eyeballs and the mouth's inside in halves.
-- flattening: least-squares conformal maps (LSCM, Levy et al. 2002) solved by conjugate gradients on
-  the cotangent Laplacian with the chart's boundary area term, warm-started from a projection onto
-  the chart's mean plane; NumPy only.
-- packing: xatlas packs the finished charts (its input-UV mode keeps each chart's shape), each scaled
-  to its surface area, at the largest texel density that fits one atlas of the asked resolution.
+  flattening is not good enough (area distortion of its least stretched flattening, a flipped or
+  overlapping face) is split in two along the silhouette of its main bend (2-means of its face
+  normals, smoothed), and so on; neighbours are then joined while the join still flattens well. On
+  a head this gives the cuts artists make: face, back and top of the head, sides with the ears, and
+  the eyeballs and the mouth's inside opened.
+- flattening: least-squares conformal maps (LSCM, Levy et al. 2002) by one sparse direct solve
+  (SciPy's SuperLU) of the cotangent Laplacian with the chart's boundary area term; from it ARAP
+  (Liu et al. 2008, local/global, the Laplacian factored once per chart), and from ARAP blends that
+  bring the angles back while keeping ARAP's spread of scale (each triangle's target: its closest
+  similarity with the scale shrunk towards 1 by a rigidity). Each chart takes one of these by
+  measured quality: the least angle distortion while the layout's area distortion stays within a
+  budget (`_choose_flattenings`); a flattening with a flipped face or a crossing border is never taken.
+- packing: every chart at one texel density, turned by quarter turns, placed greedily on a grid of
+  cells with conservative footprints (`pack`).
 
 Polygons are never cut: a polygon's triangles take one chart (`triangle_polygons`).
 """
@@ -26,7 +31,8 @@ import numpy as np
 from . import raster
 
 MERGE_SPREAD = 0.2  # joined charts whose normals leave the cone more than this are not tried
-TOLERANCE = 1e-5  # conjugate gradients stop at this residual, relative to the right-hand side
+ARAP_ITERATIONS = 10  # local/global steps of ARAP from the conformal start, and of each blend from ARAP
+RIGIDITIES = (0.0, 0.05, 0.12, 0.25, 0.45)  # the blends tried per final chart, from ARAP
 
 
 @dataclass
@@ -39,6 +45,7 @@ class ChartOptions:
     merge_attempts: int = 60  # joins of neighbouring charts tried at most
     try_every_split: bool = False  # flatten the pieces of every kind of cut and keep the best (slow)
     closed_share: float = 0.03  # a closed part under this share (an eyeball) is cut open as one chart
+    area_budget: float = 0.22  # the layout's area distortion: charts as conformal as keeps it within
 
 
 # ----------------------------------------------------------------------------- mesh connectivity
@@ -144,65 +151,137 @@ def _laplacian_terms(p: np.ndarray, faces: np.ndarray):
     return np.concatenate(rows), np.concatenate(cols), np.concatenate(vals)
 
 
-class _Sparse:
-    """A square sparse matrix as sorted, summed COO arrays; matvec by bincount."""
+def _solver(n, rows, cols, vals, free):
+    """A factorization of the square sparse matrix (COO, summed) restricted to the `free` unknowns:
+    a function of a right-hand side (k,) or (k, c) over them. SuperLU (scipy), factored once."""
+    import scipy.sparse as sp
+    from scipy.sparse.linalg import splu
 
-    def __init__(self, n, rows, cols, vals):
-        key = rows.astype(np.int64) * n + cols
-        uniq, inv = np.unique(key, return_inverse=True)
-        self.vals = np.bincount(inv, weights=vals, minlength=len(uniq))
-        self.rows, self.cols, self.n = uniq // n, uniq % n, n
-        self.diag = np.bincount(self.rows[self.rows == self.cols], self.vals[self.rows == self.cols], n)
-
-    def __matmul__(self, x):
-        return np.bincount(self.rows, weights=self.vals * x[self.cols], minlength=self.n)
+    A = sp.csc_matrix((vals, (rows, cols)), shape=(n, n))[free][:, free]
+    lu = splu(sp.csc_matrix(A), permc_spec="COLAMD")
+    return lu.solve
 
 
-def lscm(p: np.ndarray, faces: np.ndarray, boundary: np.ndarray, start: np.ndarray, pins, iterations: int):
+def lscm(p: np.ndarray, faces: np.ndarray, boundary: np.ndarray, start: np.ndarray, pins):
     """Conformal UVs (n, 2) of a disk-like chart: local vertices p (n, 3), faces (m, 3), boundary
-    half-edges (b, 2) in face order, a starting layout (n, 2), two pinned vertices `pins` kept
-    where `start` puts them. Conjugate gradients with a Jacobi preconditioner."""
+    half-edges (b, 2) in face order, two pinned vertices `pins` kept where `start` (n, 2) puts them.
+    The conformal energy (Dirichlet energy less the UV area, the area as a sum over the border)
+    minimised by one sparse direct solve."""
     n = len(p)
     r, c, v = _laplacian_terms(p, faces)
     bi, bj = boundary[:, 0], boundary[:, 1]
     # E = 1/2 u'Lu + 1/2 v'Lv - u'Sv, S_ij = 1/2 on boundary i -> j: H = [[L, -S], [S, L]]
     rows = np.concatenate([r, r + n, bi, bj, bi + n, bj + n])
     cols = np.concatenate([c, c + n, bj + n, bi + n, bj, bi])
-    vals = np.concatenate([v, v, np.full(len(bi), -0.5), np.full(len(bi), 0.5), np.full(len(bi), 0.5)])
-    vals = np.concatenate([vals, np.full(len(bi), -0.5)])
-    H = _Sparse(2 * n, rows, cols, vals)
+    half = np.full(len(bi), 0.5)
+    vals = np.concatenate([v, v, -half, half, half, -half])
     free = np.ones(2 * n, bool)
-    free[list(pins)] = False
-    free[[pins[0] + n, pins[1] + n]] = False
+    free[[pins[0], pins[1], pins[0] + n, pins[1] + n]] = False
     x = np.concatenate([start[:, 0], start[:, 1]]).astype(np.float64)
     pinned = np.where(free, 0.0, x)
-    b = -(H @ pinned) * free
-    x = x * free
-    diag = np.where(free & (H.diag > 0), H.diag, 1.0)
-    res = b - (H @ x) * free
-    z = res / diag
-    d = z.copy()
-    rz = res @ z
-    norm_b = max(np.linalg.norm(b), 1e-30)
-    for _ in range(iterations):
-        Ad = (H @ d) * free
-        alpha = rz / max(d @ Ad, 1e-300)
-        x += alpha * d
-        res -= alpha * Ad
-        if np.linalg.norm(res) < TOLERANCE * norm_b:
-            break
-        z = res / diag
-        rz_new = res @ z
-        d = z + (rz_new / rz) * d
-        rz = rz_new
-    x = x + pinned
+    import scipy.sparse as sp
+
+    H = sp.csr_matrix((vals, (rows, cols)), shape=(2 * n, 2 * n))
+    b = -(H @ pinned)[free]
+    x = pinned.copy()
+    x[free] = _solver(2 * n, rows, cols, vals, free)(b)
     return np.stack([x[:n], x[n:]], 1)
+
+
+def _triangle_frames(p: np.ndarray, faces: np.ndarray):
+    """Each triangle laid flat at its true shape: gradient operators G (m, 2, 3) (the gradient of a
+    linear function of corner values f (3,) is G @ f, in the triangle's own 2D frame) and areas (m,)."""
+    x = p[faces]
+    e1, e2 = x[:, 1] - x[:, 0], x[:, 2] - x[:, 0]
+    l1 = np.maximum(np.linalg.norm(e1, axis=1), 1e-30)
+    along = np.einsum("ij,ij->i", e1, e2) / l1
+    up = np.linalg.norm(np.cross(e1, e2), axis=1) / l1
+    q = np.zeros((len(faces), 3, 2))
+    q[:, 1, 0], q[:, 2, 0], q[:, 2, 1] = l1, along, up
+    area = 0.5 * l1 * up
+    inv = 1.0 / np.maximum(2 * area, 1e-30)
+    G = np.empty((len(faces), 2, 3))
+    for k in range(3):
+        a, b = q[:, (k + 1) % 3], q[:, (k + 2) % 3]
+        G[:, 0, k] = (a[:, 1] - b[:, 1]) * inv
+        G[:, 1, k] = (b[:, 0] - a[:, 0]) * inv
+    return G, area
+
+
+def arap(p: np.ndarray, faces: np.ndarray, start: np.ndarray, iterations: int, rigidity: float = 1.0):
+    """As-rigid-as-possible UVs (n, 2) of a chart after `iterations` steps (ArapSystem.steps)."""
+    if iterations < 1:
+        return np.array(start, np.float64)
+    return _run(ArapSystem(p, faces).steps(start, rigidity), iterations)
+
+
+class ArapSystem:
+    """As-rigid-as-possible flattening of a chart (Liu et al. 2008, local/global) over local vertices
+    p (n, 3) and faces (m, 3): every triangle is pulled towards a rotation of its true shape. The
+    global step's matrix (the cotangent Laplacian, vertex 0 pinned) is factored once, here; each
+    iteration is a closed-form 2 x 2 rotation per triangle and a back-substitution."""
+
+    def __init__(self, p: np.ndarray, faces: np.ndarray):
+        self.n, self.faces = len(p), faces
+        self.G, self.area = _triangle_frames(p, faces)
+        K = np.einsum("t,tak,tal->tkl", self.area, self.G, self.G).ravel()  # L = sum_t A_t G_t' G_t
+        rows = np.repeat(faces, 3, axis=1).ravel()
+        cols = np.tile(faces, (1, 3)).ravel()
+        self.free = np.ones(self.n, bool)
+        self.free[0] = False
+        self.solve = _solver(self.n, rows, cols, K, self.free)
+        self.column0 = np.bincount(rows, K * (cols == 0), self.n)  # L's column of the pinned vertex
+
+    def steps(self, start: np.ndarray, rigidity: float = 1.0):
+        """Layouts (n, 2), one per iteration, from `start` (n, 2). With `rigidity` r < 1 each
+        triangle's target is its closest similarity s R with the scale s taken to the power 1 - r:
+        r = 0 keeps angles only (as-similar-as-possible: conformal), r = 1 keeps areas too (ARAP);
+        between, area is traded for angle."""
+        faces, G, n = self.faces, self.G, self.n
+        uv = np.array(start, np.float64)
+        AG = self.area[:, None, None] * G
+        flat = faces.ravel()
+        while True:
+            J = _jacobians(uv[faces], G)
+            theta = np.arctan2(J[:, 1, 0] - J[:, 0, 1], J[:, 0, 0] + J[:, 1, 1])  # the closest rotation
+            c, s = np.cos(theta), np.sin(theta)
+            if rigidity < 1:  # the closest similarity's scale, shrunk towards 1 in log
+                scale = 0.5 * np.hypot(J[:, 0, 0] + J[:, 1, 1], J[:, 1, 0] - J[:, 0, 1])
+                scale = np.maximum(scale, 1e-12) ** (1.0 - rigidity)
+                c, s = c * scale, s * scale
+            # sum_t A_t G_t' R_t': per corner, the rotated gradient weights (R rows u, v)
+            ru = c[:, None] * AG[:, 0] - s[:, None] * AG[:, 1]
+            rv = s[:, None] * AG[:, 0] + c[:, None] * AG[:, 1]
+            rhs = np.stack([np.bincount(flat, ru.ravel(), n), np.bincount(flat, rv.ravel(), n)], 1)
+            rhs -= np.outer(self.column0, uv[0])
+            uv = uv.copy()
+            uv[self.free] = self.solve(rhs[self.free])
+            yield uv
+
+
+def _jacobians(t: np.ndarray, G: np.ndarray) -> np.ndarray:
+    """(m, 2, 2) Jacobians of UVs t (m, 3, 2) over triangles with gradient operators G (m, 2, 3):
+    rows grad u, grad v in each triangle's own frame."""
+    J = np.empty((len(t), 2, 2))
+    for c in (0, 1):
+        for a in (0, 1):
+            J[:, c, a] = t[:, 0, c] * G[:, a, 0] + t[:, 1, c] * G[:, a, 1] + t[:, 2, c] * G[:, a, 2]
+    return J
+
+
+def angle_distortion(G: np.ndarray, t: np.ndarray) -> np.ndarray:
+    """(m,) NeP's angle error |grad u . grad v| / (|grad u| |grad v|) of each face of a chart: UVs
+    t (m, 3, 2), gradient operators G (m, 2, 3) of its triangles (_triangle_frames)."""
+    J = _jacobians(t, G)
+    dot = np.abs(np.einsum("ta,ta->t", J[:, 0], J[:, 1]))
+    return dot / np.maximum(np.linalg.norm(J[:, 0], axis=1) * np.linalg.norm(J[:, 1], axis=1), 1e-30)
 
 
 @dataclass
 class Chart:
     faces: np.ndarray  # (m,) face ids into the mesh
     uv: np.ndarray | None = None  # (m, 3, 2) float64 per corner, area-true scale
+    border: np.ndarray | None = None  # (m, 3) bool: corner k to k + 1 of the face is on the border
 
 
 def _face_geometry(vertices, faces):
@@ -220,10 +299,19 @@ def _signed_uv_area(t):
     )
 
 
-def flatten_chart(vertices, faces, face_ids, corners, iterations: int = 4000):
-    """Per-corner UVs (m, 3, 2) of the chart of faces `face_ids` (their corners' vertex ids once the
-    chart is cut out, `corners` (m, 3)), scaled so its UV area equals its surface area; None when
-    the chart has no boundary."""
+def _run(steps, iterations: int) -> np.ndarray:
+    """The layout after `iterations` of a generator's steps."""
+    for k, uv in enumerate(steps, 1):
+        if k >= iterations:
+            return uv
+
+
+def flatten_chart(vertices, faces, face_ids, corners, rigidities=RIGIDITIES, iterations=ARAP_ITERATIONS):
+    """Flattenings of the chart of faces `face_ids` (their corners' vertex ids once the chart is cut
+    out, `corners` (m, 3)): [(method, per-corner UVs (m, 3, 2))], the conformal one ("lscm"); unless
+    `rigidities` is None, ARAP from it ("arap", `iterations` local/global steps) and from ARAP a
+    blend for each rigidity r of `rigidities` ("rigid<r>", ArapSystem.steps), each scaled so its UV area equals the surface area, [] when the chart has no
+    boundary; and the corners' vertex ids (m, 3) in the flattened chart (welded)."""
     uniq, inv = np.unique(corners, return_inverse=True)
     vid = np.asarray(faces, np.int64)[face_ids].ravel()
     vert_of = np.empty(len(uniq), np.int64)
@@ -246,7 +334,7 @@ def flatten_chart(vertices, faces, face_ids, corners, iterations: int = 4000):
     fwd, rev = a * n + b, b * n + a
     border = ~np.isin(fwd, rev)
     if not border.any():
-        return None
+        return lf, []
     boundary = np.stack([a[border], b[border]], 1)
     unit, area = _face_geometry(vertices, np.asarray(faces)[face_ids])
     normal = (unit * area[:, None]).sum(0)
@@ -262,21 +350,32 @@ def flatten_chart(vertices, faces, face_ids, corners, iterations: int = 4000):
     far0 = bverts[np.argmax(np.linalg.norm(p[bverts] - p[bverts[0]], axis=1))]
     far1 = bverts[np.argmax(np.linalg.norm(p[bverts] - p[far0], axis=1))]
     if far0 == far1:
-        return None
+        return lf, []
     gap = np.linalg.norm(p[far1] - p[far0])
     if np.linalg.norm(start[far1] - start[far0]) < 0.1 * gap:  # the pins would start on one place
         start[far1] = start[far0] + [gap, 0.0]
-    uv = lscm(p, lf, boundary, start, (int(far0), int(far1)), iterations)
-    t = uv[lf]
-    s = _signed_uv_area(t)
-    if s.sum() < 0:  # mirrored: the conformal term's orientation came out the other way
-        t[..., 0] *= -1
-        s = -s
-    t *= np.sqrt(area.sum() / max(s.sum(), 1e-30))
-    return t
+    uv = lscm(p, lf, boundary, start, (int(far0), int(far1)))
+    if _signed_uv_area(uv[lf]).sum() < 0:  # mirrored: the conformal term's orientation came out the other way
+        uv[:, 0] *= -1
+    out = [("lscm", uv)]
+    if rigidities is not None:
+        # ARAP from the conformal layout at true size; each blend from ARAP (it converges in a few
+        # steps from there, and keeps ARAP's spread of scale while the angles come back)
+        system = ArapSystem(p, lf)
+        start = uv * np.sqrt(area.sum() / max(_signed_uv_area(uv[lf]).sum(), 1e-30))
+        rigid = _run(system.steps(start, 1.0), iterations)
+        out.append(("arap", rigid))
+        for r in rigidities:
+            out.append((f"rigid{r:g}", _run(system.steps(rigid, r), iterations)))
+    result = []
+    for name, uv in out:
+        t = uv[lf]
+        t = t * np.sqrt(area.sum() / max(abs(_signed_uv_area(t).sum()), 1e-30))
+        result.append((name, t))
+    return lf, result
 
 
-def chart_report(area3d: np.ndarray, t: np.ndarray):
+def chart_report(area3d: np.ndarray, t: np.ndarray, corners: np.ndarray | None = None):
     """(area distortion, flipped faces, border crossings) of one flattened chart (UVs (m, 3, 2)):
     mean |log2| of its faces' UV-to-surface area ratios about the chart's own, faces of wrong
     winding, and pairs of its border's edges that cross. With no face flipped and no crossing the
@@ -289,16 +388,21 @@ def chart_report(area3d: np.ndarray, t: np.ndarray):
     w = area3d / area3d.sum()
     log = np.log2(ratio / (s.sum() / area3d.sum()))
     distortion = float(w @ np.abs(np.clip(log, -20, 20)))
-    return distortion, flipped, border_crossings(t)
+    return distortion, flipped, border_crossings(t, corners)
 
 
-def border_crossings(t: np.ndarray) -> int:
+def border_crossings(t: np.ndarray, corners: np.ndarray | None = None) -> int:
     """Pairs of border edges of a chart (UVs (m, 3, 2)) that cross, ends shared aside. The border:
-    the half-edges whose reverse (the same two UVs the other way) no face of the chart holds."""
+    the half-edges whose reverse no face of the chart holds, the corners named by their vertex ids
+    `corners` (m, 3) in the chart (flatten_chart's), or else by their UVs (one UV, one vertex)."""
     a, b = t.reshape(-1, 2), np.roll(t, -1, axis=1).reshape(-1, 2)
-    _, ids = np.unique(np.concatenate([a, b]), axis=0, return_inverse=True)
-    ids = ids.ravel()
-    ia, ib = ids[: len(a)], ids[len(a) :]
+    if corners is None:
+        _, ids = np.unique(np.concatenate([a, b]), axis=0, return_inverse=True)
+        ids = ids.ravel()
+        ia, ib = ids[: len(a)], ids[len(a) :]
+    else:
+        ia, ib = corners.ravel(), np.roll(corners, -1, axis=1).ravel()
+        ids = ia
     n = int(ids.max()) + 1
     border = ~np.isin(ia * n + ib, ib * n + ia)
     p, q, pi, qi = a[border], b[border], ia[border], ib[border]
@@ -419,7 +523,8 @@ def _pieces(label, adjacency, area, min_faces, owners):
 class _Mesh:
     """The mesh's face geometry and connectivity, and the chart pieces cut from it."""
 
-    def __init__(self, vertices, faces, owners, seams, resolution):
+    def __init__(self, vertices, faces, owners, seams, resolution, max_area_distortion=0.3):
+        self.max_area_distortion = max_area_distortion
         self.vertices = np.asarray(vertices, np.float64)
         self.faces = np.asarray(faces, np.int64)
         self.twins = half_edge_twins(self.faces)
@@ -445,17 +550,42 @@ class _Mesh:
         lt = local[tw[inside] // 3] * 3 + tw[inside] % 3
         return (lh // 3, lt // 3), (lh, lt)
 
-    def flatten(self, ids):
-        """(uv (m, 3, 2) or None, area distortion, bad) of the piece `ids`: bad when a face is
-        flipped or two overlap (at the strict density), or it has no boundary."""
+    def flattenings(self, ids, rigidities=RIGIDITIES, iterations=ARAP_ITERATIONS):
+        """The fold-free flattenings of the piece `ids` (flatten_chart): [(angle distortion, area
+        distortion, uv (m, 3, 2))] (the first of all if every one folds, marked bad), bad, and the
+        border half-edges (m, 3) bool. Bad: every flattening has a flipped face or a border crossing,
+        or the piece has no boundary."""
         if len(ids) == 1:
-            return _single(self.vertices, self.faces[ids]), 0.0, False
+            return [(0.0, 0.0, _single(self.vertices, self.faces[ids]))], False, np.ones((1, 3), bool)
         _, (lh, lt) = self.adjacency(ids)
-        t = flatten_chart(self.vertices, self.faces, ids, corner_vertices(len(ids), lh, lt))
-        if t is None:
+        lf, found = flatten_chart(
+            self.vertices, self.faces, ids, corner_vertices(len(ids), lh, lt), rigidities, iterations
+        )
+        a, b = lf.ravel(), lf[:, [1, 2, 0]].ravel()
+        n = int(lf.max()) + 1
+        border = (~np.isin(a * n + b, b * n + a)).reshape(-1, 3)
+        if not found:
+            return [], True, border
+        G, _ = _triangle_frames(self.vertices, self.faces[ids])
+        w = self.area[ids] / self.area[ids].sum()
+        good, first = [], None
+        for _name, t in found:
+            distortion, flipped, crossings = chart_report(self.area[ids], t, lf)
+            option = (float(w @ angle_distortion(G, t)), distortion, t)
+            first = first or option
+            if not (flipped or crossings):
+                good.append(option)
+        return (good or [first]), not good, border
+
+    def flatten(self, ids):
+        """(uv (m, 3, 2) or None, area distortion, bad) of the piece `ids` flattened with the least
+        area distortion of the conformal and rigid flattenings that do not fold (bad: all fold, or
+        the piece has no boundary). Cutting asks only this: can the piece be a chart at all."""
+        options, bad, _ = self.flattenings(ids, ())
+        if not options:
             return None, np.inf, True
-        distortion, flipped, overlaps = chart_report(self.area[ids], t)
-        return t, distortion, bool(flipped or overlaps)
+        _, distortion, t = min(options, key=lambda o: o[1])
+        return t, distortion, bad
 
     def cut_between(self, ids, split):
         """Mark the edges between the pieces `split` of `ids` as seams."""
@@ -540,7 +670,7 @@ def segment_and_flatten(vertices, faces, triangle_polygons=None, seams=None, opt
     directions of its principal frame."""
     o = options or ChartOptions()
     owners = None if triangle_polygons is None else np.asarray(triangle_polygons, np.int64)
-    m = _Mesh(vertices, faces, owners, seams, resolution)
+    m = _Mesh(vertices, faces, owners, seams, resolution, o.max_area_distortion)
     h = np.flatnonzero((m.twins >= 0) & ~m.cut)
     start = components(len(m.faces), h // 3, m.twins[h] // 3)
     pending = [(np.flatnonzero(start == k), 0, None) for k in range(int(start.max()) + 1)]
@@ -610,7 +740,44 @@ def segment_and_flatten(vertices, faces, triangle_polygons=None, seams=None, opt
         for p, r in zip(split, results):
             pending.append((p, depth + 1, r))
         m.cut_between(ids, split)
-    return _merge(m, done, o, o.merge_attempts)
+    charts = _merge(m, done, o, o.merge_attempts)
+    return _choose_flattenings(m, charts, o.area_budget)
+
+
+def _choose_flattenings(m, charts, budget: float):
+    """The charts flattened again with every blend of conformal and rigid (flatten_chart), each
+    taking one by measured quality: the least angle distortion of the layout whose area distortion
+    (the area-weighted mean of the charts') stays within `budget`, by a Lagrange multiplier on area
+    (each chart minimises angle + lambda area, lambda bisected); with no such choice, the least
+    area distortion."""
+    options, out = [], []
+    for ch in charts:
+        found, bad, border = m.flattenings(ch.faces)
+        if bad or not found:  # keep the cut's own fold-free flattening
+            found = [(0.0, 0.0, ch.uv)]
+        options.append(found)
+        out.append(Chart(ch.faces, ch.uv, border))
+    w = np.array([m.area[ch.faces].sum() for ch in charts]) / m.total
+
+    def pick(lam):
+        chosen = [min(o, key=lambda c: (c[0] + lam * c[1], c[1])) for o in options]
+        return chosen, float(sum(wi * c[1] for wi, c in zip(w, chosen)))
+
+    chosen, area = pick(0.0)
+    if area > budget:
+        lo, hi = 0.0, 1.0
+        while pick(hi)[1] > budget and hi < 1e6:
+            hi *= 4
+        for _ in range(40):
+            mid = 0.5 * (lo + hi)
+            if pick(mid)[1] > budget:
+                lo = mid
+            else:
+                hi = mid
+        chosen, _ = pick(hi)
+    for ch, c in zip(out, chosen):
+        ch.uv = c[2]
+    return out
 
 
 def _open_closed(m, ids, u, a, o):
@@ -747,11 +914,12 @@ def _rot90(t: np.ndarray, k: int) -> np.ndarray:
     return out - out.reshape(-1, 2).min(0)
 
 
-def _footprint(t: np.ndarray, scale: float, cell: int, pad_cells: int) -> np.ndarray:
+def _footprint(t: np.ndarray, scale: float, cell: int, pad_cells: int, border=None) -> np.ndarray:
     """(h, w) float32 0/1 cells of `cell` texels a chart (UVs (m, 3, 2) from 0, metres) touches at
     `scale` texels per metre, grown by `pad_cells` on every side: every texel centre inside a
-    triangle and points along every edge mark their cell. The chart's UV origin is the corner of
-    cell (pad_cells, pad_cells)."""
+    triangle and points along every edge mark their cell (along the border edges alone when
+    `border` (m, 3) bool names them: a cell the chart touches holds a texel centre inside it or
+    is crossed by its border). The chart's UV origin is the corner of cell (pad_cells, pad_cells)."""
     import cv2
 
     # a triangle touching a cell holds its centre, or an edge of it crosses the cell
@@ -760,6 +928,8 @@ def _footprint(t: np.ndarray, scale: float, cell: int, pad_cells: int) -> np.nda
     inside = raster.coverage_counts(pts - 0.5, np.arange(len(pts)).reshape(-1, 3), size[1], size[0]) > 0
     ys, xs = np.nonzero(inside)
     seg = np.stack([t, np.roll(t, -1, axis=1)], 2).reshape(-1, 2, 2) * (scale / cell)
+    if border is not None:
+        seg = seg[np.asarray(border, bool).ravel()]
     seg = seg[seg[:, 0, 0] < seg[:, 1, 0] + (seg[:, 0, 0] == seg[:, 1, 0]) * (seg[:, 0, 1] <= seg[:, 1, 1])]
     length = np.linalg.norm(seg[:, 1] - seg[:, 0], axis=1)
     n = np.maximum(np.ceil(length * 4).astype(np.int64), 1) + 1
@@ -777,6 +947,7 @@ def _footprint(t: np.ndarray, scale: float, cell: int, pad_cells: int) -> np.nda
 
 
 TURNS = (0, 1, 2, 3)  # quarter turns each chart is tried at
+UP_STEPS = tuple(np.round(np.arange(1, 13) * 0.01, 3))  # fills tried above the bisection's
 
 
 def pack(vertices, faces, charts, resolution: int, padding: int, cell: int = 4):
@@ -790,28 +961,30 @@ def pack(vertices, faces, charts, resolution: int, padding: int, cell: int = 4):
     pad_cells = int(np.ceil(padding / cell))
     edge = int(np.ceil(np.ceil(padding / 2) / cell))
     upright_uv = [upright(ch.uv) for ch in charts]
+    borders = [ch.border for ch in charts]
+    turned = [[_rot90(t, k) for k in TURNS] for t in upright_uv]
     areas = [float(np.abs(_signed_uv_area(t)).sum()) for t in upright_uv]
     order = np.argsort(-np.asarray(areas), kind="stable")
     full = resolution / np.sqrt(sum(areas))  # texels per metre if the charts filled the square
     lo, hi, best = 0.3, 0.9, None
     for _attempt in range(7):  # bisection on the share of the square the charts fill
         mid = 0.5 * (lo + hi)
-        placed = _place(upright_uv, order, np.sqrt(mid) * full, cell, grid_n, pad_cells, edge)
+        placed = _place(turned, order, np.sqrt(mid) * full, cell, grid_n, pad_cells, edge, borders)
         if placed is not None:
             lo, best = mid, (placed, np.sqrt(mid) * full)
         else:
             hi = mid
         if hi - lo < 0.008:
             break
-    for up in (0.012, 0.024, 0.036, 0.048):  # greedy placing is not monotonic in scale: look above
+    for up in UP_STEPS:  # greedy placing is not monotonic in scale: look above
         share = lo + up
-        placed = _place(upright_uv, order, np.sqrt(share) * full, cell, grid_n, pad_cells, edge)
+        placed = _place(turned, order, np.sqrt(share) * full, cell, grid_n, pad_cells, edge, borders)
         if placed is not None:
             best = (placed, np.sqrt(share) * full)
     lo = 0.3
     while best is None:  # tiny atlases with much padding
         lo = lo * 0.5 if lo else hi * 0.5
-        placed = _place(upright_uv, order, np.sqrt(lo) * full, cell, grid_n, pad_cells, edge)
+        placed = _place(turned, order, np.sqrt(lo) * full, cell, grid_n, pad_cells, edge, borders)
         if placed is not None:
             best = (placed, np.sqrt(lo) * full)
         elif lo < 1e-6:
@@ -830,8 +1003,9 @@ def pack(vertices, faces, charts, resolution: int, padding: int, cell: int = 4):
     return uvs.astype(np.float32), info
 
 
-def _place(upright_uv, order, scale, cell, grid_n, pad_cells, edge):
-    """{chart: (UVs turned, u cell, v cell)} for every chart at `scale`, or None if one does not fit."""
+def _place(turned, order, scale, cell, grid_n, pad_cells, edge, borders):
+    """{chart: (UVs turned, u cell, v cell)} for every chart at `scale`, or None if one does not fit;
+    `turned`: per chart, the turns it is tried at."""
     import cv2
 
     occupied = np.zeros((grid_n, grid_n), np.float32)
@@ -839,9 +1013,8 @@ def _place(upright_uv, order, scale, cell, grid_n, pad_cells, edge):
     out = {}
     for k in order:
         best = None
-        for turn in TURNS:
-            t = _rot90(upright_uv[k], turn)
-            foot = _footprint(t, scale, cell, pad_cells)
+        for t in turned[k]:
+            foot = _footprint(t, scale, cell, pad_cells, borders[k])
             h, w = foot.shape
             # the footprint's padding may hang over the square's edge margin, the chart may not
             lo, hi = edge - pad_cells, grid_n - edge + pad_cells
