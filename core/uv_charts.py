@@ -28,11 +28,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from . import raster
-
 MERGE_SPREAD = 0.2  # joined charts whose normals leave the cone more than this are not tried
-ARAP_ITERATIONS = 10  # local/global steps of ARAP from the conformal start, and of each blend from ARAP
-RIGIDITIES = (0.0, 0.05, 0.12, 0.25, 0.45)  # the blends tried per final chart, from ARAP
+ARAP_ITERATIONS = 10  # local/global steps of ARAP from the conformal start or the projection
+BLEND_ITERATIONS = 6  # and of each blend from ARAP (they converge in a few)
+RIGIDITIES = (0.0, 0.05, 0.15, 0.4)  # the blends tried per final chart, from ARAP
 
 
 @dataclass
@@ -232,6 +231,13 @@ class ArapSystem:
         self.solve = _solver(self.n, rows, cols, K, self.free)
         self.column0 = np.bincount(rows, K * (cols == 0), self.n)  # L's column of the pinned vertex
 
+    def energy(self, uv: np.ndarray) -> float:
+        """The ARAP energy sum_t A_t |J_t - R_t|^2 of a layout (n, 2), R_t the closest rotation."""
+        J = _jacobians(uv[self.faces], self.G)
+        a, b = J[:, 0, 0] + J[:, 1, 1], J[:, 1, 0] - J[:, 0, 1]
+        # |J - R|^2 = |J|^2 - 2 tr(R'J) + 2, max tr(R'J) = hypot(a, b)
+        return float(self.area @ ((J**2).sum((1, 2)) - 2 * np.hypot(a, b) + 2))
+
     def steps(self, start: np.ndarray, rigidity: float = 1.0):
         """Layouts (n, 2), one per iteration, from `start` (n, 2). With `rigidity` r < 1 each
         triangle's target is its closest similarity s R with the scale s taken to the power 1 - r:
@@ -306,12 +312,15 @@ def _run(steps, iterations: int) -> np.ndarray:
             return uv
 
 
-def flatten_chart(vertices, faces, face_ids, corners, rigidities=RIGIDITIES, iterations=ARAP_ITERATIONS):
+def flatten_chart(
+    vertices, faces, face_ids, corners, rigidities=RIGIDITIES, iterations=ARAP_ITERATIONS, conformal=True
+):
     """Flattenings of the chart of faces `face_ids` (their corners' vertex ids once the chart is cut
     out, `corners` (m, 3)): [(method, per-corner UVs (m, 3, 2))], the conformal one ("lscm"); unless
     `rigidities` is None, ARAP from it ("arap", `iterations` local/global steps) and from ARAP a
     blend for each rigidity r of `rigidities` ("rigid<r>", ArapSystem.steps), each scaled so its UV area equals the surface area, [] when the chart has no
-    boundary; and the corners' vertex ids (m, 3) in the flattened chart (welded)."""
+    boundary; and the corners' vertex ids (m, 3) in the flattened chart (welded). With `conformal`
+    False, only ARAP from the chart's projection onto its mean plane."""
     uniq, inv = np.unique(corners, return_inverse=True)
     vid = np.asarray(faces, np.int64)[face_ids].ravel()
     vert_of = np.empty(len(uniq), np.int64)
@@ -354,19 +363,27 @@ def flatten_chart(vertices, faces, face_ids, corners, rigidities=RIGIDITIES, ite
     gap = np.linalg.norm(p[far1] - p[far0])
     if np.linalg.norm(start[far1] - start[far0]) < 0.1 * gap:  # the pins would start on one place
         start[far1] = start[far0] + [gap, 0.0]
+    system = ArapSystem(p, lf)
+    projected = _run(system.steps(start, 1.0), iterations)  # ARAP from the projection
+    if not conformal:  # quick: no conformal solve
+        t = projected[lf]
+        return lf, [("arap", t * np.sqrt(area.sum() / max(abs(_signed_uv_area(t).sum()), 1e-30)))]
     uv = lscm(p, lf, boundary, start, (int(far0), int(far1)))
     if _signed_uv_area(uv[lf]).sum() < 0:  # mirrored: the conformal term's orientation came out the other way
         uv[:, 0] *= -1
     out = [("lscm", uv)]
     if rigidities is not None:
-        # ARAP from the conformal layout at true size; each blend from ARAP (it converges in a few
-        # steps from there, and keeps ARAP's spread of scale while the angles come back)
-        system = ArapSystem(p, lf)
+        # ARAP from the conformal layout at true size and from the projection; each blend from the
+        # better of the two (blends converge in a few steps from ARAP, and keep its spread of scale
+        # while the angles come back)
         start = uv * np.sqrt(area.sum() / max(_signed_uv_area(uv[lf]).sum(), 1e-30))
         rigid = _run(system.steps(start, 1.0), iterations)
-        out.append(("arap", rigid))
+        out += [("arap", rigid), ("arap-projected", projected)]
+        rigid = min(
+            (rigid, projected), key=lambda x: (int((_signed_uv_area(x[lf]) <= 0).sum()), system.energy(x))
+        )
         for r in rigidities:
-            out.append((f"rigid{r:g}", _run(system.steps(rigid, r), iterations)))
+            out.append((f"rigid{r:g}", _run(system.steps(rigid, r), BLEND_ITERATIONS)))
     result = []
     for name, uv in out:
         t = uv[lf]
@@ -550,7 +567,7 @@ class _Mesh:
         lt = local[tw[inside] // 3] * 3 + tw[inside] % 3
         return (lh // 3, lt // 3), (lh, lt)
 
-    def flattenings(self, ids, rigidities=RIGIDITIES, iterations=ARAP_ITERATIONS):
+    def flattenings(self, ids, rigidities=RIGIDITIES, iterations=ARAP_ITERATIONS, conformal=True):
         """The fold-free flattenings of the piece `ids` (flatten_chart): [(angle distortion, area
         distortion, uv (m, 3, 2))] (the first of all if every one folds, marked bad), bad, and the
         border half-edges (m, 3) bool. Bad: every flattening has a flipped face or a border crossing,
@@ -559,7 +576,13 @@ class _Mesh:
             return [(0.0, 0.0, _single(self.vertices, self.faces[ids]))], False, np.ones((1, 3), bool)
         _, (lh, lt) = self.adjacency(ids)
         lf, found = flatten_chart(
-            self.vertices, self.faces, ids, corner_vertices(len(ids), lh, lt), rigidities, iterations
+            self.vertices,
+            self.faces,
+            ids,
+            corner_vertices(len(ids), lh, lt),
+            rigidities,
+            iterations,
+            conformal,
         )
         a, b = lf.ravel(), lf[:, [1, 2, 0]].ravel()
         n = int(lf.max()) + 1
@@ -581,7 +604,9 @@ class _Mesh:
         """(uv (m, 3, 2) or None, area distortion, bad) of the piece `ids` flattened with the least
         area distortion of the conformal and rigid flattenings that do not fold (bad: all fold, or
         the piece has no boundary). Cutting asks only this: can the piece be a chart at all."""
-        options, bad, _ = self.flattenings(ids, ())
+        options, bad, _ = self.flattenings(ids, (), conformal=False)  # quick: ARAP from a projection
+        if bad:
+            options, bad, _ = self.flattenings(ids, ())
         if not options:
             return None, np.inf, True
         _, distortion, t = min(options, key=lambda o: o[1])
@@ -925,12 +950,25 @@ def _footprint(t: np.ndarray, scale: float, cell: int, pad_cells: int, border=No
     # a triangle touching a cell holds its centre, or an edge of it crosses the cell
     pts = t.reshape(-1, 2) * (scale / cell)
     size = np.ceil(pts.max(0)).astype(int) + 1
-    inside = raster.coverage_counts(pts - 0.5, np.arange(len(pts)).reshape(-1, 3), size[1], size[0]) > 0
+    # Cells holding a corner; a triangle narrower than a cell covers no cell without a corner of its
+    # own or of a neighbour in it, unless the border crosses the cell (below). Wider triangles are
+    # filled (OpenCV, 8 bits of subcell precision, cell centres at integer coordinates).
+    tri = pts.reshape(-1, 3, 2)
+    wide = (tri.max(1) - tri.min(1)).max(1) >= 1.0
+    inside = np.zeros((size[1], size[0]), np.uint8)
+    if wide.any():
+        corners = np.round((tri[wide] - 0.5) * 256).astype(np.int32).reshape(-1, 3, 1, 2)
+        cv2.fillPoly(inside, list(corners), 1, lineType=cv2.LINE_8, shift=8)
+    corner_cells = np.floor(pts).astype(np.int64)
+    inside[corner_cells[:, 1], corner_cells[:, 0]] = 1
     ys, xs = np.nonzero(inside)
     seg = np.stack([t, np.roll(t, -1, axis=1)], 2).reshape(-1, 2, 2) * (scale / cell)
     if border is not None:
         seg = seg[np.asarray(border, bool).ravel()]
-    seg = seg[seg[:, 0, 0] < seg[:, 1, 0] + (seg[:, 0, 0] == seg[:, 1, 0]) * (seg[:, 0, 1] <= seg[:, 1, 1])]
+    else:  # each inner edge once
+        seg = seg[
+            seg[:, 0, 0] < seg[:, 1, 0] + (seg[:, 0, 0] == seg[:, 1, 0]) * (seg[:, 0, 1] <= seg[:, 1, 1])
+        ]
     length = np.linalg.norm(seg[:, 1] - seg[:, 0], axis=1)
     n = np.maximum(np.ceil(length * 4).astype(np.int64), 1) + 1
     owner = np.repeat(np.arange(len(seg)), n)
@@ -947,7 +985,7 @@ def _footprint(t: np.ndarray, scale: float, cell: int, pad_cells: int, border=No
 
 
 TURNS = (0, 1, 2, 3)  # quarter turns each chart is tried at
-UP_STEPS = tuple(np.round(np.arange(1, 13) * 0.01, 3))  # fills tried above the bisection's
+UP_STEPS = (0.012, 0.024, 0.036, 0.048)  # fills tried above the bisection's
 
 
 def pack(vertices, faces, charts, resolution: int, padding: int, cell: int = 4):
