@@ -28,6 +28,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from . import raster
+
 MERGE_SPREAD = 0.2  # joined charts whose normals leave the cone more than this are not tried
 ARAP_ITERATIONS = 10  # local/global steps of ARAP from the conformal start or the projection
 BLEND_ITERATIONS = 6  # and of each blend from ARAP (they converge in a few)
@@ -313,14 +315,16 @@ def _run(steps, iterations: int) -> np.ndarray:
 
 
 def flatten_chart(
-    vertices, faces, face_ids, corners, rigidities=RIGIDITIES, iterations=ARAP_ITERATIONS, conformal=True
+    vertices, faces, face_ids, corners, rigidities=RIGIDITIES, iterations=ARAP_ITERATIONS, conformal="auto"
 ):
     """Flattenings of the chart of faces `face_ids` (their corners' vertex ids once the chart is cut
-    out, `corners` (m, 3)): [(method, per-corner UVs (m, 3, 2))], the conformal one ("lscm"); unless
-    `rigidities` is None, ARAP from it ("arap", `iterations` local/global steps) and from ARAP a
-    blend for each rigidity r of `rigidities` ("rigid<r>", ArapSystem.steps), each scaled so its UV area equals the surface area, [] when the chart has no
-    boundary; and the corners' vertex ids (m, 3) in the flattened chart (welded). With `conformal`
-    False, only ARAP from the chart's projection onto its mean plane."""
+    out, `corners` (m, 3)): ([(method, per-corner UVs (m, 3, 2))], the corners' vertex ids (m, 3) in
+    the flattened chart, welded), each layout scaled so its UV area equals the surface area; no
+    layout when the chart has no boundary. First ARAP from the chart's projection onto its mean
+    plane ("arap-projected", `iterations` local/global steps); with `conformal` False that is all.
+    With True (or "auto" when that ARAP flips a face): the conformal map ("lscm") and ARAP from it
+    ("arap"). Then from the better ARAP (fewest flips, then ARAP energy) a blend for each rigidity r
+    of `rigidities` ("rigid<r>", ArapSystem.steps). `rigidities` None: the conformal map alone."""
     uniq, inv = np.unique(corners, return_inverse=True)
     vid = np.asarray(faces, np.int64)[face_ids].ravel()
     vert_of = np.empty(len(uniq), np.int64)
@@ -368,22 +372,26 @@ def flatten_chart(
     if not conformal:  # quick: no conformal solve
         t = projected[lf]
         return lf, [("arap", t * np.sqrt(area.sum() / max(abs(_signed_uv_area(t).sum()), 1e-30)))]
-    uv = lscm(p, lf, boundary, start, (int(far0), int(far1)))
-    if _signed_uv_area(uv[lf]).sum() < 0:  # mirrored: the conformal term's orientation came out the other way
-        uv[:, 0] *= -1
-    out = [("lscm", uv)]
-    if rigidities is not None:
-        # ARAP from the conformal layout at true size and from the projection; each blend from the
-        # better of the two (blends converge in a few steps from ARAP, and keep its spread of scale
-        # while the angles come back)
-        start = uv * np.sqrt(area.sum() / max(_signed_uv_area(uv[lf]).sum(), 1e-30))
-        rigid = _run(system.steps(start, 1.0), iterations)
-        out += [("arap", rigid), ("arap-projected", projected)]
-        rigid = min(
-            (rigid, projected), key=lambda x: (int((_signed_uv_area(x[lf]) <= 0).sum()), system.energy(x))
-        )
-        for r in rigidities:
-            out.append((f"rigid{r:g}", _run(system.steps(rigid, r), BLEND_ITERATIONS)))
+    folded = bool((_signed_uv_area(projected[lf]) <= 0).any())
+    out, rigid = [("arap-projected", projected)], projected
+    if conformal is True or folded or rigidities is None:
+        uv = lscm(p, lf, boundary, start, (int(far0), int(far1)))
+        if (
+            _signed_uv_area(uv[lf]).sum() < 0
+        ):  # mirrored: the conformal term's orientation came out the other way
+            uv[:, 0] *= -1
+        out = [("lscm", uv)]
+        if rigidities is not None:
+            # ARAP from the conformal layout at true size too; the blends from the better ARAP
+            start = uv * np.sqrt(area.sum() / max(_signed_uv_area(uv[lf]).sum(), 1e-30))
+            rigid = _run(system.steps(start, 1.0), iterations)
+            out += [("arap", rigid), ("arap-projected", projected)]
+            rigid = min(
+                (rigid, projected), key=lambda x: (int((_signed_uv_area(x[lf]) <= 0).sum()), system.energy(x))
+            )
+    # blends converge in a few steps from ARAP, and keep its spread of scale while the angles come back
+    for r in rigidities or ():
+        out.append((f"rigid{r:g}", _run(system.steps(rigid, r), BLEND_ITERATIONS)))
     result = []
     for name, uv in out:
         t = uv[lf]
@@ -567,7 +575,7 @@ class _Mesh:
         lt = local[tw[inside] // 3] * 3 + tw[inside] % 3
         return (lh // 3, lt // 3), (lh, lt)
 
-    def flattenings(self, ids, rigidities=RIGIDITIES, iterations=ARAP_ITERATIONS, conformal=True):
+    def flattenings(self, ids, rigidities=RIGIDITIES, iterations=ARAP_ITERATIONS, conformal="auto"):
         """The fold-free flattenings of the piece `ids` (flatten_chart): [(angle distortion, area
         distortion, uv (m, 3, 2))] (the first of all if every one folds, marked bad), bad, and the
         border half-edges (m, 3) bool. Bad: every flattening has a flipped face or a border crossing,
@@ -606,7 +614,7 @@ class _Mesh:
         the piece has no boundary). Cutting asks only this: can the piece be a chart at all."""
         options, bad, _ = self.flattenings(ids, (), conformal=False)  # quick: ARAP from a projection
         if bad:
-            options, bad, _ = self.flattenings(ids, ())
+            options, bad, _ = self.flattenings(ids, (), conformal=True)
         if not options:
             return None, np.inf, True
         _, distortion, t = min(options, key=lambda o: o[1])
@@ -931,6 +939,36 @@ def upright(t: np.ndarray, steps: int = 90) -> np.ndarray:
     return out - out.reshape(-1, 2).min(0)
 
 
+def border_loops(t: np.ndarray, border: np.ndarray) -> list[np.ndarray]:
+    """The border of a chart (UVs (m, 3, 2), border half-edges (m, 3) bool) as closed walks: lists
+    of corner ids (f * 3 + k, each the start of a border half-edge), corners joined by their UVs."""
+    a, b = t.reshape(-1, 2), np.roll(t, -1, axis=1).reshape(-1, 2)
+    h = np.flatnonzero(np.asarray(border, bool).ravel())
+    _, ids = np.unique(np.concatenate([a[h], b[h]]), axis=0, return_inverse=True)
+    ids = ids.ravel()
+    start, end = ids[: len(h)], ids[len(h) :]
+    order = np.argsort(start, kind="stable")
+    first = np.searchsorted(start[order], np.arange(int(ids.max()) + 2))
+    taken = np.zeros(len(h), bool)
+    cursor = first[:-1].copy()  # the next unused half-edge leaving each point
+    loops = []
+    for e0 in range(len(h)):
+        if taken[e0]:
+            continue
+        loop, e = [], e0
+        while not taken[e]:
+            taken[e] = True
+            loop.append(h[e])
+            p = end[e]
+            while cursor[p] < first[p + 1] and taken[order[cursor[p]]]:
+                cursor[p] += 1
+            if cursor[p] >= first[p + 1]:
+                break
+            e = order[cursor[p]]
+        loops.append(np.asarray(loop, np.int64))
+    return loops
+
+
 def _rot90(t: np.ndarray, k: int) -> np.ndarray:
     """UVs (m, 3, 2) turned by k quarter turns (a rotation, never a mirror), moved to start at 0."""
     out = t.copy()
@@ -939,28 +977,24 @@ def _rot90(t: np.ndarray, k: int) -> np.ndarray:
     return out - out.reshape(-1, 2).min(0)
 
 
-def _footprint(t: np.ndarray, scale: float, cell: int, pad_cells: int, border=None) -> np.ndarray:
+def _footprint(t: np.ndarray, scale: float, cell: int, pad_cells: int, border=None, loops=None) -> np.ndarray:
     """(h, w) float32 0/1 cells of `cell` texels a chart (UVs (m, 3, 2) from 0, metres) touches at
     `scale` texels per metre, grown by `pad_cells` on every side: every texel centre inside a
-    triangle and points along every edge mark their cell (along the border edges alone when
-    `border` (m, 3) bool names them: a cell the chart touches holds a texel centre inside it or
-    is crossed by its border). The chart's UV origin is the corner of cell (pad_cells, pad_cells)."""
+    triangle (or inside the border's `loops`, border_loops) and points along every edge mark their
+    cell (along the border edges alone when `border` (m, 3) bool names them: a cell the chart touches
+    holds a texel centre inside it or is crossed by its border). The chart's UV origin is the corner
+    of cell (pad_cells, pad_cells)."""
     import cv2
 
     # a triangle touching a cell holds its centre, or an edge of it crosses the cell
     pts = t.reshape(-1, 2) * (scale / cell)
     size = np.ceil(pts.max(0)).astype(int) + 1
-    # Cells holding a corner; a triangle narrower than a cell covers no cell without a corner of its
-    # own or of a neighbour in it, unless the border crosses the cell (below). Wider triangles are
-    # filled (OpenCV, 8 bits of subcell precision, cell centres at integer coordinates).
-    tri = pts.reshape(-1, 3, 2)
-    wide = (tri.max(1) - tri.min(1)).max(1) >= 1.0
     inside = np.zeros((size[1], size[0]), np.uint8)
-    if wide.any():
-        corners = np.round((tri[wide] - 0.5) * 256).astype(np.int32).reshape(-1, 3, 1, 2)
-        cv2.fillPoly(inside, list(corners), 1, lineType=cv2.LINE_8, shift=8)
-    corner_cells = np.floor(pts).astype(np.int64)
-    inside[corner_cells[:, 1], corner_cells[:, 0]] = 1
+    if loops is not None:  # the region the border loops enclose (even-odd: holes stay out)
+        polys = [np.round((pts[loop] - 0.5) * 256).astype(np.int32).reshape(-1, 1, 2) for loop in loops]
+        cv2.fillPoly(inside, polys, 1, lineType=cv2.LINE_8, shift=8)
+    else:
+        inside = raster.coverage_counts(pts - 0.5, np.arange(len(pts)).reshape(-1, 3), size[1], size[0]) > 0
     ys, xs = np.nonzero(inside)
     seg = np.stack([t, np.roll(t, -1, axis=1)], 2).reshape(-1, 2, 2) * (scale / cell)
     if border is not None:
@@ -1000,6 +1034,7 @@ def pack(vertices, faces, charts, resolution: int, padding: int, cell: int = 4):
     edge = int(np.ceil(np.ceil(padding / 2) / cell))
     upright_uv = [upright(ch.uv) for ch in charts]
     borders = [ch.border for ch in charts]
+    loops = [None if b is None else border_loops(t, b) for t, b in zip(upright_uv, borders)]
     turned = [[_rot90(t, k) for k in TURNS] for t in upright_uv]
     areas = [float(np.abs(_signed_uv_area(t)).sum()) for t in upright_uv]
     order = np.argsort(-np.asarray(areas), kind="stable")
@@ -1007,7 +1042,7 @@ def pack(vertices, faces, charts, resolution: int, padding: int, cell: int = 4):
     lo, hi, best = 0.3, 0.9, None
     for _attempt in range(7):  # bisection on the share of the square the charts fill
         mid = 0.5 * (lo + hi)
-        placed = _place(turned, order, np.sqrt(mid) * full, cell, grid_n, pad_cells, edge, borders)
+        placed = _place(turned, order, np.sqrt(mid) * full, cell, grid_n, pad_cells, edge, borders, loops)
         if placed is not None:
             lo, best = mid, (placed, np.sqrt(mid) * full)
         else:
@@ -1016,13 +1051,13 @@ def pack(vertices, faces, charts, resolution: int, padding: int, cell: int = 4):
             break
     for up in UP_STEPS:  # greedy placing is not monotonic in scale: look above
         share = lo + up
-        placed = _place(turned, order, np.sqrt(share) * full, cell, grid_n, pad_cells, edge, borders)
+        placed = _place(turned, order, np.sqrt(share) * full, cell, grid_n, pad_cells, edge, borders, loops)
         if placed is not None:
             best = (placed, np.sqrt(share) * full)
     lo = 0.3
     while best is None:  # tiny atlases with much padding
         lo = lo * 0.5 if lo else hi * 0.5
-        placed = _place(turned, order, np.sqrt(lo) * full, cell, grid_n, pad_cells, edge, borders)
+        placed = _place(turned, order, np.sqrt(lo) * full, cell, grid_n, pad_cells, edge, borders, loops)
         if placed is not None:
             best = (placed, np.sqrt(lo) * full)
         elif lo < 1e-6:
@@ -1041,7 +1076,7 @@ def pack(vertices, faces, charts, resolution: int, padding: int, cell: int = 4):
     return uvs.astype(np.float32), info
 
 
-def _place(turned, order, scale, cell, grid_n, pad_cells, edge, borders):
+def _place(turned, order, scale, cell, grid_n, pad_cells, edge, borders, loops):
     """{chart: (UVs turned, u cell, v cell)} for every chart at `scale`, or None if one does not fit;
     `turned`: per chart, the turns it is tried at."""
     import cv2
@@ -1052,7 +1087,7 @@ def _place(turned, order, scale, cell, grid_n, pad_cells, edge, borders):
     for k in order:
         best = None
         for t in turned[k]:
-            foot = _footprint(t, scale, cell, pad_cells, borders[k])
+            foot = _footprint(t, scale, cell, pad_cells, borders[k], loops[k])
             h, w = foot.shape
             # the footprint's padding may hang over the square's edge margin, the chart may not
             lo, hi = edge - pad_cells, grid_n - edge + pad_cells
