@@ -367,31 +367,33 @@ def flatten_chart(
     gap = np.linalg.norm(p[far1] - p[far0])
     if np.linalg.norm(start[far1] - start[far0]) < 0.1 * gap:  # the pins would start on one place
         start[far1] = start[far0] + [gap, 0.0]
-    system = ArapSystem(p, lf)
-    projected = _run(system.steps(start, 1.0), iterations)  # ARAP from the projection
-    if not conformal:  # quick: no conformal solve
-        t = projected[lf]
-        return lf, [("arap", t * np.sqrt(area.sum() / max(abs(_signed_uv_area(t).sum()), 1e-30)))]
-    folded = bool((_signed_uv_area(projected[lf]) <= 0).any())
-    out, rigid = [("arap-projected", projected)], projected
-    if conformal is True or folded or rigidities is None:
-        uv = lscm(p, lf, boundary, start, (int(far0), int(far1)))
-        if (
-            _signed_uv_area(uv[lf]).sum() < 0
-        ):  # mirrored: the conformal term's orientation came out the other way
-            uv[:, 0] *= -1
-        out = [("lscm", uv)]
-        if rigidities is not None:
-            # ARAP from the conformal layout at true size too; the blends from the better ARAP
-            start = uv * np.sqrt(area.sum() / max(_signed_uv_area(uv[lf]).sum(), 1e-30))
-            rigid = _run(system.steps(start, 1.0), iterations)
-            out += [("arap", rigid), ("arap-projected", projected)]
-            rigid = min(
-                (rigid, projected), key=lambda x: (int((_signed_uv_area(x[lf]) <= 0).sum()), system.energy(x))
-            )
-    # blends converge in a few steps from ARAP, and keep its spread of scale while the angles come back
-    for r in rigidities or ():
-        out.append((f"rigid{r:g}", _run(system.steps(rigid, r), BLEND_ITERATIONS)))
+    try:  # a singular system (faces of no area holding a vertex alone): no flattening, the piece is cut
+        system = ArapSystem(p, lf)
+        projected = _run(system.steps(start, 1.0), iterations)  # ARAP from the projection
+        if not conformal:  # quick: no conformal solve
+            t = projected[lf]
+            return lf, [("arap", t * np.sqrt(area.sum() / max(abs(_signed_uv_area(t).sum()), 1e-30)))]
+        folded = bool((_signed_uv_area(projected[lf]) <= 0).any())
+        out, rigid = [("arap-projected", projected)], projected
+        if conformal is True or folded or rigidities is None:
+            uv = lscm(p, lf, boundary, start, (int(far0), int(far1)))
+            if _signed_uv_area(uv[lf]).sum() < 0:  # mirrored: the area term's orientation the other way
+                uv[:, 0] *= -1
+            out = [("lscm", uv)]
+            if rigidities is not None:
+                # ARAP from the conformal layout at true size too; the blends from the better ARAP
+                start = uv * np.sqrt(area.sum() / max(_signed_uv_area(uv[lf]).sum(), 1e-30))
+                rigid = _run(system.steps(start, 1.0), iterations)
+                out += [("arap", rigid), ("arap-projected", projected)]
+                rigid = min(
+                    (rigid, projected),
+                    key=lambda x: (int((_signed_uv_area(x[lf]) <= 0).sum()), system.energy(x)),
+                )
+        # blends converge in a few steps from ARAP, and keep its spread of scale while the angles come back
+        for r in rigidities or ():
+            out.append((f"rigid{r:g}", _run(system.steps(rigid, r), BLEND_ITERATIONS)))
+    except RuntimeError:
+        return lf, []
     result = []
     for name, uv in out:
         t = uv[lf]
