@@ -33,6 +33,7 @@ from . import raster
 MERGE_SPREAD = 0.2  # joined charts whose normals leave the cone more than this are not tried
 ARAP_ITERATIONS = 10  # local/global steps of ARAP from the conformal start or the projection
 BLEND_ITERATIONS = 6  # and of each blend from ARAP (they converge in a few)
+SEGMENT_ITERATIONS = 5  # of ARAP from the projection while cutting and joining (a yes or no)
 RIGIDITIES = (0.0, 0.05, 0.15, 0.4)  # the blends tried per final chart, from ARAP
 
 
@@ -159,7 +160,8 @@ def _solver(n, rows, cols, vals, free):
     from scipy.sparse.linalg import splu
 
     A = sp.csc_matrix((vals, (rows, cols)), shape=(n, n))[free][:, free]
-    lu = splu(sp.csc_matrix(A), permc_spec="COLAMD")
+    # symmetric (both systems here are): minimum degree on A + A', pivots on the diagonal
+    lu = splu(sp.csc_matrix(A), permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.0)
     return lu.solve
 
 
@@ -614,7 +616,7 @@ class _Mesh:
         """(uv (m, 3, 2) or None, area distortion, bad) of the piece `ids` flattened with the least
         area distortion of the conformal and rigid flattenings that do not fold (bad: all fold, or
         the piece has no boundary). Cutting asks only this: can the piece be a chart at all."""
-        options, bad, _ = self.flattenings(ids, (), conformal=False)  # quick: ARAP from a projection
+        options, bad, _ = self.flattenings(ids, (), SEGMENT_ITERATIONS, conformal=False)  # quick
         if bad:
             options, bad, _ = self.flattenings(ids, (), conformal=True)
         if not options:
