@@ -1046,7 +1046,7 @@ def pack(vertices, faces, charts, resolution: int, padding: int, cell: int = 4):
     lo, hi, best = 0.3, 0.9, None
     for _attempt in range(7):  # bisection on the share of the square the charts fill
         mid = 0.5 * (lo + hi)
-        placed = _place(turned, order, np.sqrt(mid) * full, cell, grid_n, pad_cells, edge, borders, loops)
+        placed = _place_any(turned, order, np.sqrt(mid) * full, cell, grid_n, pad_cells, edge, borders, loops)
         if placed is not None:
             lo, best = mid, (placed, np.sqrt(mid) * full)
         else:
@@ -1055,13 +1055,15 @@ def pack(vertices, faces, charts, resolution: int, padding: int, cell: int = 4):
             break
     for up in UP_STEPS:  # greedy placing is not monotonic in scale: look above
         share = lo + up
-        placed = _place(turned, order, np.sqrt(share) * full, cell, grid_n, pad_cells, edge, borders, loops)
+        placed = _place_any(
+            turned, order, np.sqrt(share) * full, cell, grid_n, pad_cells, edge, borders, loops
+        )
         if placed is not None:
             best = (placed, np.sqrt(share) * full)
     lo = 0.3
     while best is None:  # tiny atlases with much padding
         lo = lo * 0.5 if lo else hi * 0.5
-        placed = _place(turned, order, np.sqrt(lo) * full, cell, grid_n, pad_cells, edge, borders, loops)
+        placed = _place_any(turned, order, np.sqrt(lo) * full, cell, grid_n, pad_cells, edge, borders, loops)
         if placed is not None:
             best = (placed, np.sqrt(lo) * full)
         elif lo < 1e-6:
@@ -1080,18 +1082,37 @@ def pack(vertices, faces, charts, resolution: int, padding: int, cell: int = 4):
     return uvs.astype(np.float32), info
 
 
-def _place(turned, order, scale, cell, grid_n, pad_cells, edge, borders, loops):
+def _place_any(turned, order, scale, cell, grid_n, pad_cells, edge, borders, loops):
+    """_place with the largest chart at its best turn, else at each turn in turn (the greedy layout
+    hangs on the first chart's turn); the footprints, made once at this scale, shared."""
+    footprints = {}
+    for first in (None, *range(len(TURNS))):
+        placed = _place(
+            turned, order, scale, cell, grid_n, pad_cells, edge, borders, loops, first, footprints
+        )
+        if placed is not None:
+            return placed
+    return None
+
+
+def _place(turned, order, scale, cell, grid_n, pad_cells, edge, borders, loops, first=None, footprints=None):
     """{chart: (UVs turned, u cell, v cell)} for every chart at `scale`, or None if one does not fit;
-    `turned`: per chart, the turns it is tried at."""
+    `turned`: per chart, the turns it is tried at (the first chart's only at turn `first` if given);
+    `footprints`: a cache {(chart, turn): footprint} at this scale."""
     import cv2
 
+    footprints = {} if footprints is None else footprints
     occupied = np.zeros((grid_n, grid_n), np.float32)
     used = 0  # the filled square's side, in cells
     out = {}
-    for k in order:
+    for rank, k in enumerate(order):
         best = None
-        for t in turned[k]:
-            foot = _footprint(t, scale, cell, pad_cells, borders[k], loops[k])
+        for j, t in enumerate(turned[k]):
+            if rank == 0 and first is not None and j != first:
+                continue
+            if (k, j) not in footprints:
+                footprints[k, j] = _footprint(t, scale, cell, pad_cells, borders[k], loops[k])
+            foot = footprints[k, j]
             h, w = foot.shape
             # the footprint's padding may hang over the square's edge margin, the chart may not
             lo, hi = edge - pad_cells, grid_n - edge + pad_cells

@@ -107,11 +107,10 @@ def test_unwrap_of_the_sample_head_meets_the_painting_targets(head):
     print({k: q[k] for k in ("charts", "angle_mean", "area_distortion_mean", "texel_use")})
     assert q["charts"] == info["charts"] == uv_islands(head.faces, uvs)
     assert 3 < q["charts"] <= 12
-    # angle and texel use: 0.02 and 55% are the targets at 36,942 vertices (benchmarks/unwrap.py);
-    # this coarse head's eyeballs (a few dozen triangles each, opened as one chart) keep angles
-    # worst (0.0239 here, 0.0205 at 10,000, 0.015 at 36,942); its 6 charts, three long ones, fill 51%
-    # (61% at 36,942)
-    assert q["angle_mean"] <= 0.025 and q["area_distortion_mean"] <= 0.25 and q["texel_use"] >= 0.50
+    # angle: 0.02 is the target at 36,942 vertices (benchmarks/unwrap.py); this coarse head's
+    # eyeballs (a few dozen triangles each, opened as one chart) keep angles worst (0.0240 here,
+    # 0.0205 at 10,000, 0.0151 at 36,942)
+    assert q["angle_mean"] <= 0.025 and q["area_distortion_mean"] <= 0.25 and q["texel_use"] >= 0.55
     assert q["flipped_faces"] == 0 and q["overlap_texels"] == 0
     # every face keeps its winding (the minority count would hide a chart mirrored whole)
     t = uvs.astype(np.float64)
