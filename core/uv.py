@@ -3,8 +3,9 @@
 A take has one topology, so per-corner UVs made on one frame are the UVs of every frame: the unwrap
 runs once, on the rest frame, and the result is shared by construction. Two methods:
 
-- "charts" (default): a few charts cut as artists cut heads, each flattened conformally with no
-  flipped or overlapping face, packed by xatlas (core/uv_charts.py); polygons are never cut.
+- "charts" (default): a few charts cut as artists cut heads, each flattened by the best of a
+  conformal map, ARAP and blends by measured quality, with no flipped or overlapping face, packed
+  at one texel density (core/uv_charts.py); polygons are never cut.
 - "xatlas": xatlas's own charts. xatlas unwraps triangles and may cut a chart seam through a quad
   (its diagonal); a polygon has one UV per corner, so such a polygon's triangles are then moved
   into one chart (keep_polygons_whole).

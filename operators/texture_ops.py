@@ -23,7 +23,11 @@ class HEADTAKE_OT_unwrap(_TakeOperator, Work, bpy.types.Operator):
     method: EnumProperty(
         name="Method",
         items=(
-            ("charts", "Few Charts", "Face, back of the head, sides, neck, eyes, mouth: conformal, no folds"),
+            (
+                "charts",
+                "Few Charts",
+                "Face, back, sides, eyes, mouth: fair angles and areas, no folds",
+            ),
             ("xatlas", "xatlas", "xatlas's own charts (many small ones)"),
         ),
         default="charts",
