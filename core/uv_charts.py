@@ -317,7 +317,14 @@ def _run(steps, iterations: int) -> np.ndarray:
 
 
 def flatten_chart(
-    vertices, faces, face_ids, corners, rigidities=RIGIDITIES, iterations=ARAP_ITERATIONS, conformal="auto"
+    vertices,
+    faces,
+    face_ids,
+    corners,
+    rigidities=RIGIDITIES,
+    iterations=ARAP_ITERATIONS,
+    conformal="auto",
+    places=None,
 ):
     """Flattenings of the chart of faces `face_ids` (their corners' vertex ids once the chart is cut
     out, `corners` (m, 3)): ([(method, per-corner UVs (m, 3, 2))], the corners' vertex ids (m, 3) in
@@ -326,7 +333,8 @@ def flatten_chart(
     plane ("arap-projected", `iterations` local/global steps); with `conformal` False that is all.
     With True (or "auto" when that ARAP flips a face): the conformal map ("lscm") and ARAP from it
     ("arap"). Then from the better ARAP (fewest flips, then ARAP energy) a blend for each rigidity r
-    of `rigidities` ("rigid<r>", ArapSystem.steps). `rigidities` None: the conformal map alone."""
+    of `rigidities` ("rigid<r>", ArapSystem.steps). `rigidities` None: the conformal map alone.
+    `places` (N,) int: one id per distinct position of the mesh's vertices (found if not given)."""
     uniq, inv = np.unique(corners, return_inverse=True)
     vid = np.asarray(faces, np.int64)[face_ids].ravel()
     vert_of = np.empty(len(uniq), np.int64)
@@ -335,9 +343,13 @@ def flatten_chart(
     # as one: a closed slit stays closed in UV instead of opening into a hole or crossing itself.
     # Copies of one mesh vertex a cut made stay apart: a place holding such copies is not welded.
     p_all = np.asarray(vertices, np.float64)[vert_of]
-    _, weld = np.unique(p_all, axis=0, return_inverse=True)
+    if places is None:
+        places = np.unique(np.asarray(vertices, np.float64), axis=0, return_inverse=True)[1].ravel()
+    _, weld = np.unique(places[vert_of], return_inverse=True)
     weld = weld.ravel()
-    copies = np.bincount(weld) > np.bincount(np.unique(np.stack([weld, vert_of], 1), axis=0)[:, 0])
+    span = int(vert_of.max()) + 1
+    distinct = np.bincount(np.unique(weld * span + vert_of) // span, minlength=int(weld.max()) + 1)
+    copies = np.bincount(weld) > distinct
     weld = np.where(copies[weld], len(weld) + np.arange(len(weld)), weld)
     weld = np.unique(weld, return_inverse=True)[1].ravel()
     lf = weld[inv].reshape(-1, 3)
@@ -559,6 +571,7 @@ class _Mesh:
         self.twins = half_edge_twins(self.faces)
         self.owners = owners
         self.unit, self.area = _face_geometry(self.vertices, self.faces)
+        self.places = np.unique(self.vertices, axis=0, return_inverse=True)[1].ravel()  # welds by place
         self.total = float(self.area.sum())
         cut = np.zeros(len(self.twins), bool) if seams is None else np.asarray(seams, bool).copy()
         cut |= np.where(self.twins >= 0, cut[np.maximum(self.twins, 0)], False)  # both sides of a seam
@@ -595,6 +608,7 @@ class _Mesh:
             rigidities,
             iterations,
             conformal,
+            self.places,
         )
         a, b = lf.ravel(), lf[:, [1, 2, 0]].ravel()
         n = int(lf.max()) + 1
@@ -929,12 +943,17 @@ def _single(vertices, tri):
 def upright(t: np.ndarray, steps: int = 90) -> np.ndarray:
     """A chart's UVs (m, 3, 2) turned (not mirrored) to the least bounding-box area, its longer
     side along u, moved to start at 0."""
+    import cv2
+
     pts = t.reshape(-1, 2)
     q = pts - pts.mean(0)
+    # the bounding box of the points is the box of their convex hull (found in float32, measured in
+    # float64)
+    hull = q[cv2.convexHull(q.astype(np.float32), returnPoints=False).ravel()] if len(q) > 3 else q
     angles = np.radians(np.arange(steps) * (90.0 / steps))
     c, s = np.cos(angles), np.sin(angles)
-    x = q[:, 0:1] * c + q[:, 1:2] * s
-    y = -q[:, 0:1] * s + q[:, 1:2] * c
+    x = hull[:, 0:1] * c + hull[:, 1:2] * s
+    y = -hull[:, 0:1] * s + hull[:, 1:2] * c
     w, h = x.max(0) - x.min(0), y.max(0) - y.min(0)
     k = int(np.argmin(w * h))
     a = angles[k] + (np.pi / 2 if w[k] < h[k] else 0.0)
