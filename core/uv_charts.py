@@ -804,8 +804,12 @@ def _choose_flattenings(m, charts, budget: float):
     options, out = [], []
     for ch in charts:
         found, bad, border = m.flattenings(ch.faces)
-        if bad or not found:  # keep the cut's own fold-free flattening
-            found = [(0.0, 0.0, ch.uv)]
+        if bad or not found:  # the conformal path too, as cutting did when the quick one folded
+            found, bad, border = m.flattenings(ch.faces, conformal=True)
+        if bad or not found:  # keep the cut's own fold-free flattening, measured
+            G, _ = _triangle_frames(m.vertices, m.faces[ch.faces])
+            a = m.area[ch.faces]
+            found = [(float((a / a.sum()) @ angle_distortion(G, ch.uv)), chart_report(a, ch.uv)[0], ch.uv)]
         options.append(found)
         out.append(Chart(ch.faces, ch.uv, border))
     w = np.array([m.area[ch.faces].sum() for ch in charts]) / m.total
