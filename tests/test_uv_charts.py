@@ -123,3 +123,32 @@ def test_flattenings_are_scored_and_the_layout_keeps_within_its_area_budget():
     assert q["flipped_faces"] == 0 and q["overlap_texels"] == 0
     assert q["area_distortion_mean"] <= C.ChartOptions().area_budget + 1e-9
     assert q["texel_use"] >= 0.60
+
+
+def test_packing_footprint_holds_every_cell_a_chart_touches():
+    """A flattened patch with a hole (a ring): its footprint from the border loops (even-odd fill and
+    the border's cells, no padding) holds every cell that dense samples of its triangles and edges
+    touch, at several scales, and leaves the hole's inside out."""
+    rows, cols = 12, 12
+    x, y = np.meshgrid(np.linspace(-1, 1, cols), np.linspace(-1, 1, rows))
+    v = np.stack([x, y, 0.1 * (x**2 - y**2)], -1).reshape(-1, 3)
+    faces = grid(rows, cols)
+    c = v[faces].mean(1)
+    faces = faces[np.abs(c[:, :2]).max(1) > 0.4]  # a square hole in the middle
+    m = C._Mesh(v, faces, None, None, 1024)
+    options, bad, border = m.flattenings(np.arange(len(faces)))
+    assert not bad
+    t = C.upright(options[0][2])
+    loops = C.border_loops(t, border)
+    assert len(loops) == 2  # the outer border and the hole's
+    s = np.linspace(0, 1, 24)
+    a, b = np.meshgrid(s, s)
+    keep = a + b <= 1
+    bary = np.stack([1 - a[keep] - b[keep], a[keep], b[keep]], 1)  # (k, 3) points in a triangle
+    for scale in (3.0, 7.5, 20.0):
+        foot = C._footprint(t, scale, 1, 0, border, loops)
+        pts = np.einsum("kc,mcd->mkd", bary, t * scale).reshape(-1, 2)
+        cells = np.floor(pts).astype(int)
+        assert foot[cells[:, 1], cells[:, 0]].all(), f"a touched cell left out at scale {scale}"
+        hole = np.floor(np.median(t.reshape(-1, 2), 0) * scale).astype(int)  # the ring's middle
+        assert foot[hole[1], hole[0]] == 0
