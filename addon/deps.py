@@ -32,6 +32,7 @@ def check_dependencies() -> dict[str, str]:
     import cv2
     import numpy
     import OpenImageIO
+    import scipy
     import trimesh
     import xatlas
 
@@ -41,4 +42,5 @@ def check_dependencies() -> dict[str, str]:
         "cv2": cv2.__version__,
         "OpenImageIO": OpenImageIO.VERSION_STRING,
         "xatlas": getattr(xatlas, "__version__", "present"),
+        "scipy": scipy.__version__,
     }

@@ -85,6 +85,7 @@ def test_install_enable_use_disable_uninstall_in_an_artists_blender(extension_zi
     findings = json.loads(last)
     assert result.returncode == 0 and findings.get("ok"), result.stdout[-3000:] + result.stderr[-3000:]
     assert findings["versions"]["OpenImageIO"]  # Blender's own copy
+    assert findings["versions"]["scipy"] == "1.15.3"  # the bundled wheel
 
 
 def test_import_uses_the_prebuilt_current_node_groups(blender, ext, small_take):

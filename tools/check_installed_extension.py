@@ -57,17 +57,18 @@ check(
     "export menu entries",
 )
 
-heavy = [m for m in ("cv2", "trimesh", "xatlas", "OpenImageIO") if m in sys.modules]
+heavy = [m for m in ("cv2", "trimesh", "xatlas", "OpenImageIO", "scipy") if m in sys.modules]
 check(not heavy, f"enabling imports nothing heavy (imported: {heavy})")
 from bl_ext.user_default.headtake.addon import deps  # noqa: E402
 
 findings["versions"] = deps.check_dependencies()
 import cv2  # noqa: E402
+import scipy  # noqa: E402
 import trimesh  # noqa: E402
 import xatlas  # noqa: E402
 
 site = Path(bpy.utils.user_resource("EXTENSIONS")) / ".local"
-for mod in (cv2, trimesh, xatlas):
+for mod in (cv2, scipy, trimesh, xatlas):
     findings[f"{mod.__name__}_from"] = mod.__file__
     check(
         Path(mod.__file__).resolve().is_relative_to(site.resolve()),
@@ -91,6 +92,10 @@ check(len(bpy.data.objects) == 3 + len(take.control_points), "head, tracks, pose
 check(
     bpy.ops.headtake.unwrap(resolution=256, use_take_uvs=False, method="xatlas") == {"FINISHED"},
     "unwrap with the bundled xatlas",
+)
+check(
+    bpy.ops.headtake.unwrap(resolution=256, use_take_uvs=False, method="charts") == {"FINISHED"},
+    "unwrap into few charts with the bundled SciPy",
 )
 check(bpy.ops.headtake.uv_quality() == {"FINISHED"}, "UV quality")
 check(bpy.ops.headtake.new_texture(size=32) == {"FINISHED"}, "new texture")
