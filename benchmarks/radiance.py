@@ -298,36 +298,42 @@ def main() -> None:
 # --- peers doing the same task: a plain ray cast of the textured mesh, and Cycles -------------------
 
 
-def raycast(faces, face_uvs, texture, vertices, K, camera_to_world, width, height):
-    """A plain textured-mesh ray cast: the rasterizer finds the face each pixel sees, the pixel's
-    ray meets that face's plane exactly, T_E is read bilinearly at the hit's barycentric UV.
-    Colour (H, W, 3) (black where no face) and coverage (H, W) float (0 or 1)."""
+def ray_hits(faces, vertices, K, camera_to_world, width, height):
+    """The plain ray cast's hits: the rasterizer finds the face each pixel sees, the pixel's ray
+    meets that face's plane exactly (hits behind the camera dropped), barycentrics of the hit point.
+    Returns pixels (n,) (row-major), faces (n,) and barycentrics (n, 3)."""
     from headtake.core import raster
     from headtake.core.cameras import project
+    from headtake.core.field.closest import barycentric
     from headtake.core.field.volume import camera_rays
-    from headtake.core.project import bilinear
 
-    px, z = project(vertices, K, camera_to_world)
+    v = np.asarray(vertices, np.float64)
+    faces = np.asarray(faces, np.int64)
+    px, z = project(v, K, camera_to_world)
     face = raster.rasterize(px, faces, height, width, depth=z)[0].ravel()
     o, d = camera_rays(K, camera_to_world, width, height)
-    hit = np.flatnonzero(face >= 0)
-    f = face[hit]
-    tri = vertices[faces[f]]
-    e1, e2 = tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]
-    n = np.cross(e1, e2)
-    t = np.einsum("nc,nc->n", tri[:, 0] - o[hit], n) / np.einsum("nc,nc->n", d[hit], n)
-    p = o[hit] + t[:, None] * d[hit] - tri[:, 0]
-    # barycentrics of the hit point (Cramer's rule in the face's plane)
-    d00, d01, d11 = (e1 * e1).sum(1), (e1 * e2).sum(1), (e2 * e2).sum(1)
-    r0, r1 = (p * e1).sum(1), (p * e2).sum(1)
-    den = d00 * d11 - d01 * d01
-    b1, b2 = (d11 * r0 - d01 * r1) / den, (d00 * r1 - d01 * r0) / den
-    uv = (1 - b1 - b2)[:, None] * face_uvs[f, 0] + b1[:, None] * face_uvs[f, 1] + b2[:, None] * face_uvs[f, 2]
+    pix = np.flatnonzero(face >= 0)
+    tri = v[faces[face[pix]]]
+    n = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
+    t = np.einsum("nc,nc->n", tri[:, 0] - o[pix], n) / np.einsum("nc,nc->n", d[pix], n)
+    ahead = t > 0
+    pix, tri, t = pix[ahead], tri[ahead], t[ahead]
+    bary = barycentric(o[pix] + t[:, None] * d[pix], tri[:, 0], tri[:, 1], tri[:, 2])
+    return pix, face[pix], bary
+
+
+def raycast(faces, face_uvs, texture, vertices, K, camera_to_world, width, height):
+    """A plain textured-mesh ray cast (ray_hits), T_E read bilinearly at the hit's barycentric UV.
+    Colour (H, W, 3) (black where no face) and coverage (H, W) float (0 or 1)."""
+    from headtake.core.project import bilinear
+
+    pix, face, bary = ray_hits(faces, vertices, K, camera_to_world, width, height)
+    uv = np.einsum("nk,nkc->nc", bary, np.asarray(face_uvs, np.float64)[face])
     th, tw = texture.shape[:2]
     colour = np.zeros((height * width, 3))
-    colour[hit] = bilinear(texture, uv[:, 0] * tw - 0.5, (1.0 - uv[:, 1]) * th - 0.5)
+    colour[pix] = bilinear(texture, uv[:, 0] * tw - 0.5, (1.0 - uv[:, 1]) * th - 0.5)
     alpha = np.zeros(height * width)
-    alpha[hit] = 1.0
+    alpha[pix] = 1.0
     return colour.reshape(height, width, 3), alpha.reshape(height, width)
 
 
@@ -410,30 +416,9 @@ def _machine():
 
 
 def _plain_raycast(head, vertices, K, camera_to_world, width, height):
-    """The textured mesh by a plain NumPy ray cast: rasterize for the first face, the exact ray-plane
-    hit there, T_E at its barycentrics. Colour (H, W, 3), alpha (H, W). (The ray-cast baseline of
-    the band's own figure; raycast_s_512x374 is measured by its own function.)"""
-    from headtake.core import raster
-    from headtake.core.cameras import project
-    from headtake.core.field.closest import barycentric
-    from headtake.core.field.volume import camera_rays
-
-    v = np.asarray(vertices, np.float64)
-    vp, vz = project(v, K, camera_to_world)
-    face = raster.rasterize(vp, head.faces, height, width, depth=vz)[0].ravel()
-    o, d = camera_rays(K, camera_to_world, width, height)
-    pix = np.flatnonzero(face >= 0)
-    tri = v[head.faces[face[pix]]]
-    n = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
-    t = np.einsum("nc,nc->n", tri[:, 0] - o[pix], n) / np.einsum("nc,nc->n", d[pix], n)
-    ahead = t > 0
-    pix, tri, t = pix[ahead], tri[ahead], t[ahead]
-    bary = barycentric(o[pix] + t[:, None] * d[pix], tri[:, 0], tri[:, 1], tri[:, 2])
-    colour = np.zeros((height * width, 3))
-    alpha = np.zeros(height * width)
-    colour[pix] = head.colour_at(face[pix], bary)
-    alpha[pix] = 1.0
-    return colour.reshape(height, width, 3), alpha.reshape(height, width)
+    """The textured mesh of a HeadField by the plain ray cast (ray_hits, T_E at the hit's
+    barycentrics): the ray-cast baseline of the band's own figure. Colour (H, W, 3), alpha (H, W)."""
+    return raycast(head.faces, head.face_uvs, head.texture, vertices, K, camera_to_world, width, height)
 
 
 def band_figures(args, work: Path | None = None) -> dict:

@@ -44,6 +44,55 @@ def rasterize(
     face_map = np.full(height * width, -1, np.int32)
     z_map = np.full(height * width, np.inf)
     bary_map = np.zeros((height * width, 3), np.float32)
+
+    best = None if zt is None else np.full(height * width, np.inf)  # a group's nearest, reset after
+
+    def draw(pix, fid, w0, w1, w2):
+        """Write one group's candidate pixels (inside the triangle, in face order): the last drawn
+        wins without depth; with depth the nearest, ties to the lower face index (as drawing the
+        faces in order would)."""
+        if zt is None:
+            face_map[pix] = fid
+            bary_map[pix] = np.stack([w0, w1, w2], 1)
+            return
+        zf = zt[fid]
+        z = 1.0 / (w0 / zf[:, 0] + w1 / zf[:, 1] + w2 / zf[:, 2])  # perspective-correct: 1 / z is linear
+        np.minimum.at(best, pix, z)  # the group's nearest per pixel
+        win = np.flatnonzero(z == best[pix])
+        best[pix] = np.inf
+        held = z_map[pix[win]]
+        win = win[(z[win] < held) | ((z[win] == held) & (fid[win] < face_map[pix[win]]))][::-1]
+        # reversed: where faces tie, the lowest is written last and stays
+        pix, fid, zf = pix[win], fid[win], zf[win]
+        inv = np.stack([w0[win] / zf[:, 0], w1[win] / zf[:, 1], w2[win] / zf[:, 2]], 1)
+        face_map[pix], bary_map[pix], z_map[pix] = fid, inv * z[win][:, None], z[win]
+
+    if zt is not None:
+        # faces whose bounding box fits in small x small pixels (most of a mesh's, at a render's
+        # size): their candidate pixels on a fixed block, by broadcasting, with no per-pixel gathers
+        small = 4
+        fits = (nx[keep] <= small) & (ny[keep] <= small)
+        dx, dy = np.arange(small * small) % small, np.arange(small * small) // small
+        block = keep[fits]
+        step = max(1, chunk // (small * small))
+        for s0 in range(0, len(block), step):
+            f = block[s0 : s0 + step]
+            x = lo[f, 0][:, None] + dx
+            y = lo[f, 1][:, None] + dy
+            t = tri[f]
+            a = area[f][:, None]
+            x0, y0, x1, y1, x2, y2 = (t[:, i, j][:, None] for i in range(3) for j in range(2))
+            w0 = ((x1 - x) * (y2 - y) - (x2 - x) * (y1 - y)) / a
+            w1 = ((x2 - x) * (y0 - y) - (x0 - x) * (y2 - y)) / a
+            w2 = 1.0 - w0 - w1
+            inside = (w0 >= 0) & (w1 >= 0) & (w2 >= 0) & (dx < nx[f][:, None]) & (dy < ny[f][:, None])
+            if inside.any():
+                draw(
+                    (y * width + x)[inside],
+                    np.broadcast_to(f[:, None], x.shape)[inside],
+                    *(w[inside] for w in (w0, w1, w2)),
+                )
+        keep = keep[~fits]
     counts = (nx[keep] * ny[keep]).astype(np.int64)
     # process triangles in groups whose pixel candidates fit in `chunk`
     bounds = np.searchsorted(np.cumsum(counts), np.arange(chunk, counts.sum() + chunk, chunk))
@@ -64,26 +113,8 @@ def rasterize(
         w1 = ((t[:, 2, 0] - x) * (t[:, 0, 1] - y) - (t[:, 0, 0] - x) * (t[:, 2, 1] - y)) / a
         w2 = 1.0 - w0 - w1
         inside = (w0 >= 0) & (w1 >= 0) & (w2 >= 0)
-        if not inside.any():
-            continue
-        pix = (y * width + x)[inside]
-        fid = f[owner[inside]]
-        bw = np.stack([w0, w1, w2], 1)[inside]
-        if zt is None:
-            face_map[pix] = fid
-            bary_map[pix] = bw
-            continue
-        inv = bw / zt[fid]  # perspective-correct: weights over depth interpolate linearly on screen
-        z = 1.0 / inv.sum(1)
-        bw = inv * z[:, None]
-        order = np.lexsort((z, pix))  # nearest first within each pixel
-        pix, fid, bw, z = pix[order], fid[order], bw[order], z[order]
-        first = np.ones(len(pix), bool)
-        first[1:] = pix[1:] != pix[:-1]
-        pix, fid, bw, z = pix[first], fid[first], bw[first], z[first]
-        nearer = z < z_map[pix]
-        pix, fid, bw, z = pix[nearer], fid[nearer], bw[nearer], z[nearer]
-        face_map[pix], bary_map[pix], z_map[pix] = fid, bw, z
+        if inside.any():
+            draw((y * width + x)[inside], f[owner[inside]], w0[inside], w1[inside], w2[inside])
     return (
         face_map.reshape(height, width),
         bary_map.reshape(height, width, 3),

@@ -220,6 +220,7 @@ def test_band_files_round_trip_every_field_and_version_2_files_load(tmp_path):
     for k in ("heights", "density", "colour", "sh", "rest", "stable"):
         assert np.array_equal(getattr(back.band, k), getattr(head.band, k)), k
     assert (back.band.smoothing, back.band.min_cos) == (4, 0.3)
+    assert back.band.sh_direction == head.band.sh_direction == "reflected_world"
     assert np.array_equal(back.extras["later_field"], np.arange(5))
     field_file.save(back, tmp_path / "again.npz")  # a writer keeps every field it read
     again = dict(np.load(tmp_path / "again.npz"))
@@ -230,6 +231,16 @@ def test_band_files_round_trip_every_field_and_version_2_files_load(tmp_path):
     np.savez(tmp_path / "v2.npz", format_version=np.array(2), **v2)
     old = field_file.load(tmp_path / "v2.npz")
     assert old.band is None and np.array_equal(old.texture, head.texture) and not old.extras
+    # a version 3 file (its residual a function of the view direction in the head's frame) keeps
+    # that meaning, and writing it back says so
+    v3 = {k: a for k, a in first.items() if k != "band_sh_direction"}
+    v3["format_version"] = np.array(3)
+    np.savez(tmp_path / "v3.npz", **v3)
+    old = field_file.load(tmp_path / "v3.npz")
+    assert old.band.sh_direction == "view_head" and np.array_equal(old.band.sh, head.band.sh)
+    field_file.save(old, tmp_path / "v3_again.npz")
+    assert str(np.load(tmp_path / "v3_again.npz")["band_sh_direction"]) == "view_head"
+    assert field_file.load(tmp_path / "v3_again.npz").band.sh_direction == "view_head"
     # a broken band is refused naming the file
     bad = dict(first)
     bad["band_density"] = -bad["band_density"]
@@ -242,3 +253,119 @@ def test_band_files_round_trip_every_field_and_version_2_files_load(tmp_path):
     np.savez(tmp_path / "part.npz", **bad)
     with pytest.raises(TakeError, match=r"part\.npz.*band_colour"):
         field_file.load(tmp_path / "part.npz")
+
+
+def _turned(angle_y, angle_x=0.0):
+    """The rotation (3, 3) turning the square (the head) by angle_y about y, then angle_x about x."""
+    cy, sy, cx, sx = np.cos(angle_y), np.sin(angle_y), np.cos(angle_x), np.sin(angle_x)
+    ry = np.array([[cy, 0, sy], [0, 1, 0], [-sy, 0, cy]])
+    rx = np.array([[1, 0, 0], [0, cx, -sx], [0, sx, cx]])
+    return rx @ ry
+
+
+GLOSSY_K = np.array([[150.0, 0, 31.5], [0, 150.0, 23.5], [0, 0, 1]])  # 64 x 48: the square ~30 px wide
+
+
+def _glossy(rotation, c2w, light, strength, w=64, h=48):
+    """The square turned by rotation, seen from c2w, by hand: ray-plane hits, colour 0.5 (T_E) plus a
+    highlight strength * (r . light) that a light fixed in the world puts on it, r the direction
+    toward the camera mirrored about the plane's normal R e_z. Colour (H, W, 3), coverage (H, W)."""
+    o, d = camera_rays(GLOSSY_K, c2w, w, h)
+    n = rotation[:, 2]
+    t = -(o @ n) / (d @ n)
+    local = (o + t[:, None] * d) @ rotation  # R^T x: the hit in the square's own frame
+    inside = (t > 0) & (np.abs(local[:, :2]) < 0.1).all(1)
+    toward = -d
+    r = 2.0 * (toward @ n)[:, None] * n - toward
+    colour = (0.5 + strength * (r @ light))[:, None] * np.ones(3) * inside[:, None]
+    return colour.reshape(h, w, 3), inside.reshape(h, w).astype(np.float64)
+
+
+def test_a_reflected_world_residual_explains_a_turned_head_that_a_head_frame_one_does_not():
+    """A glossy highlight from a light fixed in the world, on a square (the head) turned between
+    frames: the band's render with the exact residual in the reflected direction matches the analytic
+    highlight; T_E and T_I solved from four cameras on two poses predict a held-out third pose to
+    > 45 dB with the residual a function of the reflected world direction, and not with it a function
+    of the view direction in the head's frame (nor without a residual)."""
+    from headtake.core.field.fit import View
+    from headtake.core.project import psnr
+
+    thin = B.layer_heights(inner=0.001, outer=0.002, count=4, inner_count=1)  # an opaque surface only
+    light = np.array([0.2, 0.6, 0.77])
+    light /= np.linalg.norm(light)
+    strength = 0.2
+    cams = [
+        look_at((x, y, 1.0), (0.0, 0.0, 0.0)) for x, y in ((-0.3, 0.1), (0.3, 0.1), (0.0, -0.3), (0.1, 0.3))
+    ]
+    train_poses = [_turned(-0.5), _turned(0.5)]
+    held_pose, held_cam = _turned(0.15, 0.45), look_at((0.15, -0.1, 1.0), (0.0, 0.0, 0.0))
+
+    def field(texture, sh, direction):
+        head = from_take(SQUARE_FACES, SQUARE_UVS, texture.astype(np.float32))
+        head.band = B.empty_band(4, thin)
+        head.band.sh, head.band.sh_direction = sh, direction
+        head.band.rest, head.band.stable = SQUARE.copy(), np.arange(4)
+        return head
+
+    # the renderer's reflected direction, against the analytic highlight: the exact residual is
+    # strength / SH_C1 * light in the harmonics' (y, z, x) order, the same on every texel
+    exact = np.broadcast_to((strength / B.SH_C1 * light[[1, 2, 0]])[:, None], (4, 4, 3, 3)).astype(np.float32)
+    truth = field(np.full((4, 4, 3), 0.5), exact, "reflected_world")
+    want, want_alpha = _glossy(held_pose, held_cam, light, strength)
+    got, got_alpha, _ = render_band(truth, SQUARE @ held_pose.T, GLOSSY_K, held_cam, 64, 48)
+    both = (want_alpha > 0) & (got_alpha > 0)
+    assert both.sum() > 300 and np.abs(got[both] - want[both]).max() < 1e-4
+    assert np.ptp(want[both]) > 0.03  # the highlight varies over the square
+
+    views, rotations = [], []
+    for rot in train_poses:
+        for c2w in cams:
+            image, matte = _glossy(rot, c2w, light, strength)
+            views.append(View(SQUARE @ rot.T, GLOSSY_K, c2w, image, matte))
+            rotations.append(rot)
+    settings = FB.BandFitSettings(smoothness=1e-4, sh_smoothness=1e-3, sh_ridge=1e-5, cg_iterations=300)
+    scores = {}
+    for direction in ("reflected_world", "view_head", None):
+        band = B.empty_band(4, thin)
+        band.sh_direction = direction or "reflected_world"
+        pool = FB.run_steps(
+            FB.gather_rays(SQUARE_UVS, SQUARE_FACES, band, views, 10**6, np.random.default_rng(0), rotations)
+        )
+        system = FB.surface_system(band, pool, 4, 4)
+        texture, sh = FB.run_steps(FB.solve_surface(*system, 4, 0 if direction is None else 4, settings))
+        head = field(texture, sh, band.sh_direction)
+        colour, alpha, _ = render_band(head, SQUARE @ held_pose.T, GLOSSY_K, held_cam, 64, 48)
+        scores[direction] = psnr(colour, want, (alpha > 0) | (want_alpha > 0))
+    assert scores["reflected_world"] > 45.0, scores
+    assert scores["view_head"] < scores["reflected_world"] - 10.0, scores
+    assert scores[None] < scores["reflected_world"] - 10.0, scores
+
+
+def test_occupied_faces_are_those_near_a_texel_with_density():
+    """The faces each layer draws (render_band.occupied_layers, all layers at once): those with a
+    corner or centre within two texels of a texel whose slab has an opacity over 1e-4, found again
+    per layer with OpenCV's 5 x 5 dilation."""
+    import cv2
+
+    from headtake.core.field.render_band import occupied_faces, occupied_layers
+
+    rng = np.random.default_rng(8)
+    heights = B.layer_heights(inner=0.002, outer=0.010, count=6, inner_count=2)
+    band = B.empty_band(32, heights)
+    band.density[:] = np.where(
+        rng.random(band.density.shape) < 0.004, rng.uniform(0.0, 2.0, band.density.shape), 0.0
+    )
+    band.density[0, :, 4] = 1.0  # the texture's edge
+    face_uvs = rng.random((500, 3, 2)).astype(np.float32)
+    got = occupied_layers(band, face_uvs)
+    assert got.shape == (500, 6)
+    points = np.concatenate([face_uvs, face_uvs.mean(1, keepdims=True)], 1).astype(np.float64)
+    x = np.clip(np.rint(points[..., 0] * 32 - 0.5), 0, 31).astype(int)
+    y = np.clip(np.rint((1.0 - points[..., 1]) * 32 - 0.5), 0, 31).astype(int)
+    for k in range(6):
+        busy = (band.density[..., k] * band.slabs[k] > 1e-4).astype(np.uint8)
+        near = cv2.dilate(busy, np.ones((5, 5), np.uint8)) > 0
+        want = near[y, x].any(1)
+        assert np.array_equal(got[:, k], want), k
+        assert np.array_equal(occupied_faces(band, face_uvs, k), np.flatnonzero(want))
+    assert (got.sum(0) > 10).all() and (got.sum(0) < 490).all()

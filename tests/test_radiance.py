@@ -436,3 +436,66 @@ def test_a_field_with_a_warp_renders_the_edited_take(small_take, tmp_path):
     edited = read_texture(tmp_path / "edited" / "cam00" / "00002.png")[..., 3] > 0.5
     plain = read_texture(tmp_path / "plain" / "cam00" / "00002.png")[..., 3] > 0.5
     assert (edited != plain).sum() >= 4  # the pushed nose shows in the silhouette (deterministic core)
+
+
+def test_the_rasterizer_matches_a_per_pixel_brute_force():
+    """Small and large triangles, overlapping at random depths, duplicates (exact depth ties) and a
+    triangle behind the camera: every pixel's nearest face (ties to the lower index), its depth
+    (1 / z interpolated linearly) and its perspective-correct barycentrics, found per pixel by a loop
+    over every triangle, as the vectorized rasterizer (broadcast blocks for small faces, candidate
+    lists for large ones, in groups: a tiny chunk too) finds them."""
+    from headtake.core import raster
+
+    rng = np.random.default_rng(7)
+    h, w = 30, 40
+    centres = rng.uniform(-5, 45, (120, 2))
+    sizes = np.where(rng.random(120) < 0.7, rng.uniform(1, 4, 120), rng.uniform(4, 30, 120))
+    points = (centres[:, None] + sizes[:, None, None] * rng.uniform(-1, 1, (120, 3, 2))).reshape(-1, 2)
+    depth = rng.uniform(0.5, 3.0, len(points))
+    depth[:3] = (-1.0, 1.0, 1.0)  # the first triangle crosses the camera plane: not drawn
+    faces = np.arange(len(points)).reshape(-1, 3)
+    twice = np.flatnonzero(sizes >= 4)[:20]
+    faces = np.concatenate([faces, faces[twice]])  # the same triangles again: ties, the first wins
+    want_face = np.full((h, w), -1)
+    want_z = np.full((h, w), np.inf)
+    want_bary = np.zeros((h, w, 3))
+    clear = np.ones((h, w), bool)  # pixels not on an edge nor at a near-tie, where the result is exact
+    tri, zt = points[faces], depth[faces]
+    for i in range(h):
+        for j in range(w):
+            x, y = float(j), float(i)
+            a = (tri[:, 1, 0] - tri[:, 0, 0]) * (tri[:, 2, 1] - tri[:, 0, 1]) - (
+                tri[:, 2, 0] - tri[:, 0, 0]
+            ) * (tri[:, 1, 1] - tri[:, 0, 1])
+            e = (
+                np.stack(
+                    [
+                        (tri[:, 1, 0] - x) * (tri[:, 2, 1] - y) - (tri[:, 2, 0] - x) * (tri[:, 1, 1] - y),
+                        (tri[:, 2, 0] - x) * (tri[:, 0, 1] - y) - (tri[:, 0, 0] - x) * (tri[:, 2, 1] - y),
+                    ],
+                    1,
+                )
+                / a[:, None]
+            )
+            s = np.concatenate([e, 1.0 - e.sum(1, keepdims=True)], 1)
+            ok = (s >= 0).all(1) & (zt > 0).all(1) & (np.abs(a) > 1e-12)
+            if (np.abs(s) < 1e-9).any(1).any():
+                clear[i, j] = False
+            if not ok.any():
+                continue
+            z = 1.0 / (s / zt).sum(1)
+            z[~ok] = np.inf
+            best = int(np.argmin(z))  # the first of equal minima: the lowest face index
+            near = np.abs(z - z[best]) < 1e-9
+            if (near & (faces[:, 0] != faces[best, 0])).any():  # a tie between different triangles
+                clear[i, j] = False
+            want_face[i, j], want_z[i, j] = best, z[best]
+            want_bary[i, j] = s[best] / zt[best] * z[best]
+    assert clear.sum() > 0.9 * h * w and (want_face[clear] >= 0).sum() > 300
+    assert np.isin(want_face[clear], twice).sum() > 20  # nearest faces with a duplicate
+    for chunk in (400_000, 64):
+        face, bary, z = raster.rasterize(points, faces, h, w, depth=depth, chunk=chunk)
+        assert np.array_equal(face[clear], want_face[clear]), chunk
+        hit = clear & (want_face >= 0)
+        assert np.abs(z[hit] - want_z[hit]).max() < 1e-5 and np.abs(bary[hit] - want_bary[hit]).max() < 1e-5
+        assert np.isinf(z[clear & (want_face < 0)]).all()

@@ -2,11 +2,12 @@
 
     .venv/bin/python tools/fit_field.py TAKE_DIR CAPTURE_DIR [--size 128] [--layers 16]
         [--inner 0.003] [--outer 0.030] [--texture-size 512] [--sh-size 128] [--iterations 300]
-        [--rays-per-view 60000] [--test-cameras cam04,...] [--test-frames 20,...] [--out DIR]
+        [--rays-per-view 60000] [--sh-direction reflected_world|view_head]
+        [--test-cameras cam04,...] [--test-frames 20,...] [--out DIR]
 
 CAPTURE_DIR is a capture of the take's unedited geometry (tools/capture.py --original). Held out:
 the capture's test cameras (unless given) on every frame, and every camera on --test-frames. Writes
-field.npz (core/field/file.py, version 3: the band, T_E, the residual), fitted_field_texture.png (T_E)
+field.npz (core/field/file.py, version 4: the band, T_E, the residual), fitted_field_texture.png (T_E)
 and fit_field.json into --out (default CAPTURE_DIR); prints the held-out scores of the mesh-only
 fit (tools/fit_texture.py's), the band without the residual and the band with it, and ends with
 one JSON line. No Blender needed.
@@ -36,6 +37,12 @@ def main(argv=None) -> int:
     parser.add_argument("--sh-size", type=int, default=128)
     parser.add_argument("--iterations", type=int, default=300)
     parser.add_argument("--rays-per-view", type=int, default=60000)
+    parser.add_argument(
+        "--sh-direction",
+        default="reflected_world",
+        choices=("reflected_world", "view_head"),
+        help="what the SH residual is a function of (core/field/band.py)",
+    )
     parser.add_argument("--test-cameras")
     parser.add_argument("--test-frames")
     parser.add_argument("--out", type=Path)
@@ -57,6 +64,7 @@ def main(argv=None) -> int:
         sh_size=args.sh_size,
         iterations=args.iterations,
         rays_per_view=args.rays_per_view,
+        sh_direction=args.sh_direction,
     )
     shown = [0.0]
 

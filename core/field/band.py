@@ -12,9 +12,17 @@ itself (lips, nostrils, ears) and it moves with the mesh: the warp and the per-f
 
 Per layer k, the 3D texture holds a density sigma (1 / m) and a colour; at h = 0 the colour is the
 explicit texture T_E (what artists paint) plus a view-dependent residual T_I(u, d), first-order
-spherical harmonics per texel of the direction toward the camera in the head's frame (NeP's eq. 7
-without its MLP, added rather than multiplied so that T_E and T_I are linear in the pixels). NeP's T_I
-also varies with time; this one does not.
+spherical harmonics per texel (NeP's eq. 7 without its MLP, added rather than multiplied so that T_E
+and T_I are linear in the pixels). NeP's T_I also varies with time; this one does not. The direction
+d the harmonics are evaluated on (Band.sh_direction):
+
+    "reflected_world"  r = 2 (t . n) n - t, in the world frame, with t the unit direction from the
+                       surface point toward the camera and n the frame's (unsmoothed, interpolated)
+                       vertex normal there: the mirror direction, where a glossy highlight's light
+                       is. For lights fixed in the world, a texel's highlight is a function of r
+                       alone whatever the head's pose, so one residual explains new poses.
+    "view_head"        t in the head's frame (R^T t, R the head's rotation, head_rotation()): field
+                       files of version 3 meant this; they still load with it.
 """
 
 from __future__ import annotations
@@ -25,6 +33,7 @@ import numpy as np
 
 SH_C1 = float(np.sqrt(3.0 / (4.0 * np.pi)))  # the real l = 1 harmonics: SH_C1 * (y, z, x)
 SIGMA_MAX = 1.0e6  # 1 / m: far beyond opaque for any layer
+SH_DIRECTIONS = ("reflected_world", "view_head")  # what T_I's harmonics are evaluated on (module doc)
 
 
 @dataclass
@@ -39,6 +48,7 @@ class Band:
     stable: np.ndarray | None = None  # (M,) int64 their indices: the head's frame on any frame
     smoothing: int = 10  # normal smoothing iterations
     min_cos: float = 0.2  # path length through a layer is its slab / max(|cos|, min_cos)
+    sh_direction: str = "reflected_world"  # one of SH_DIRECTIONS (the module's docstring)
 
     @property
     def surface(self) -> int:
@@ -71,6 +81,8 @@ class Band:
             a = getattr(self, name)
             if a is not None and not np.isfinite(a).all():
                 raise ValueError(f"{where}: {name} is not finite")
+        if self.sh_direction not in SH_DIRECTIONS:
+            raise ValueError(f"{where}: sh_direction {self.sh_direction!r} is not one of {SH_DIRECTIONS}")
         if (self.density < 0).any():
             raise ValueError(f"{where}: negative density")
         if (self.rest is None) != (self.stable is None):
@@ -148,6 +160,19 @@ def sh_basis(directions: np.ndarray) -> np.ndarray:
     """The real l = 1 spherical harmonics (n, 3) of unit directions (n, 3): SH_C1 * (y, z, x)."""
     d = np.asarray(directions, np.float64)
     return SH_C1 * d[:, [1, 2, 0]]
+
+
+def sh_directions(kind: str, toward: np.ndarray, normal: np.ndarray, view: np.ndarray) -> np.ndarray:
+    """The unit directions (n, 3) T_I is evaluated on (SH_DIRECTIONS): "reflected_world", toward (n, 3)
+    (unit, toward the camera, world) mirrored about normal (n, 3) (unit, world): 2 (t . n) n - t;
+    "view_head", view (n, 3) (toward the camera in the head's frame) as it is."""
+    if kind == "view_head":
+        return np.asarray(view, np.float64)
+    if kind != "reflected_world":
+        raise ValueError(f"sh_direction {kind!r} is not one of {SH_DIRECTIONS}")
+    t = np.asarray(toward, np.float64)
+    n = np.asarray(normal, np.float64)
+    return 2.0 * np.einsum("nc,nc->n", t, n)[:, None] * n - t
 
 
 def texel_taps(uv: np.ndarray, size: int):

@@ -1,5 +1,7 @@
 """The field's file (.npz): save() and load() of a HeadField (shell.py) with its warp and its band
-(band.py). Version 3 adds the band; version 2 files (no band) still load."""
+(band.py). Version 3 adds the band; version 4 the band's band_sh_direction (what its SH residual is a
+function of: band.SH_DIRECTIONS). Version 3 files (their residual in the head's frame: "view_head")
+and version 2 files (no band) still load."""
 
 from __future__ import annotations
 
@@ -9,12 +11,19 @@ from .. import atomic
 from .shell import FrameWarp, HeadField
 
 FORMAT = "headtake.field"
-FORMAT_VERSION = 3
-READABLE_VERSIONS = (2, 3)
+FORMAT_VERSION = 4
+READABLE_VERSIONS = (2, 3, 4)
 _KEYS = ("faces", "face_uvs", "texture")
 _WARP_KEYS = ("warp_controls", "warp_displacements", "warp_radii", "head_rotations", "head_translations")
 _BAND_KEYS = ("band_heights", "band_density", "band_colour")
-_BAND_OPTIONAL = ("band_sh", "band_rest", "band_stable", "band_smoothing", "band_min_cos")
+_BAND_OPTIONAL = (
+    "band_sh",
+    "band_rest",
+    "band_stable",
+    "band_smoothing",
+    "band_min_cos",
+    "band_sh_direction",
+)
 _KNOWN = (
     ("format", "format_version", "width", "optical_depth", "box", "warp_mode", "warp_background")
     + _KEYS
@@ -31,7 +40,8 @@ def save(field: HeadField, path) -> None:
     (T, K, 3), warp_radii (T, K), head_rotations (T, 3, 3), head_translations (T, 3) float32,
     warp_mode ("LOCAL" or "NEP"), warp_background; optionally the band: band_heights (D,) float64
     metres, band_density (S, S, D) float32 1 / m, band_colour (S, S, D, 3) float32, band_smoothing,
-    band_min_cos, and when it has them band_sh (Q, Q, 3, 3) float32, band_rest (M, 3) float64 and
+    band_min_cos, band_sh_direction (a string of band.SH_DIRECTIONS: what band_sh's harmonics are
+    evaluated on) and when it has them band_sh (Q, Q, 3, 3) float32, band_rest (M, 3) float64 and
     band_stable (M,) int64. Arrays a load() found but does not know (field.extras) are written back."""
     from pathlib import Path
 
@@ -59,6 +69,7 @@ def save(field: HeadField, path) -> None:
             band_colour=np.asarray(b.colour, np.float32),
             band_smoothing=np.array(int(b.smoothing)),
             band_min_cos=np.array(float(b.min_cos)),
+            band_sh_direction=np.array(str(b.sh_direction)),
         )
         if b.sh is not None:
             extra["band_sh"] = np.asarray(b.sh, np.float32)
@@ -119,7 +130,7 @@ def load(path) -> HeadField:
                 warp_arrays = {k: data[k].astype(np.float32) for k in _WARP_KEYS}
                 mode = str(data["warp_mode"]) if "warp_mode" in data.files else "LOCAL"
                 background = float(data["warp_background"]) if "warp_background" in data.files else 0.1
-            band = _read_band(data, path)
+            band = _read_band(data, path, int(data["format_version"]))
             extras = {k: data[k] for k in data.files if k not in _KNOWN}
         except TakeError:
             raise
@@ -186,8 +197,9 @@ def load(path) -> HeadField:
     )
 
 
-def _read_band(data, path):
-    """The band of an open .npz, or None; errors name the file."""
+def _read_band(data, path, version: int = FORMAT_VERSION):
+    """The band of an open .npz of this format version, or None; errors name the file. Before
+    version 4 the residual was a function of the view direction in the head's frame."""
     from ..errors import TakeError
     from .band import Band
 
@@ -207,6 +219,9 @@ def _read_band(data, path):
         stable=data["band_stable"].astype(np.int64) if "band_stable" in data.files else None,
         smoothing=int(data["band_smoothing"]) if "band_smoothing" in data.files else 10,
         min_cos=float(data["band_min_cos"]) if "band_min_cos" in data.files else 0.2,
+        sh_direction=str(data["band_sh_direction"])
+        if "band_sh_direction" in data.files
+        else ("view_head" if version < 4 else "reflected_world"),
     )
     try:
         band.validate()

@@ -8,7 +8,9 @@ render_band.band_samples) are computed once, for a random subset of each view's 
    texel's opacity, against the images and their mattes (an alpha term);
 2. with density fixed, a pixel's colour is linear in T_E and the SH residual T_I at its h = 0 sample
    (weight w_s) plus what the other layers add: both by conjugate gradients on the least-squares
-   system, with a smoothness term on each and a ridge pulling T_I to 0.
+   system, with a smoothness term on each and a ridge pulling T_I to 0. T_I's harmonics are
+   evaluated on the direction settings.sh_direction names (band.py; by default the direction toward
+   the camera mirrored about the surface normal, in the world frame).
 
 Parametrization: sigma = SIGMA_SCALE * softplus(s) (1 / m), so s ~ optical depth per millimetre;
 colours clipped to [0, 1] after each step.
@@ -22,7 +24,7 @@ import numpy as np
 
 from ..steps import part
 from ..steps import run as run_steps
-from .band import Band, sh_basis, texel_taps
+from .band import Band, sh_basis, sh_directions, texel_taps
 from .fit import _laplacian
 from .render_band import band_samples
 
@@ -50,6 +52,7 @@ class BandFitSettings:
     sh_smoothness: float = 0.5
     sh_ridge: float = 0.05
     cg_iterations: int = 60
+    sh_direction: str = "reflected_world"  # band.SH_DIRECTIONS: what T_I is a function of
     seed: int = 0
 
 
@@ -63,6 +66,8 @@ class RayPool:
     view: np.ndarray  # (R, 3) float32 toward the camera, head frame
     target: np.ndarray  # (R, 3) float32 image colour
     matte: np.ndarray  # (R,) float32
+    toward: np.ndarray  # (R, 3) float32 toward the camera, world frame
+    normal: np.ndarray  # (R, 3) float32 world normal at the h = 0 crossing (0: none)
 
 
 @dataclass
@@ -130,6 +135,8 @@ def gather_rays(face_uvs, faces, band: Band, views, rays_per_view: int, rng, rot
                 s.view[pick],
                 view.image.reshape(-1, view.image.shape[2])[pix, :3].astype(np.float32),
                 matte[pix].astype(np.float32),
+                s.toward[pick],
+                s.normal[pick],
             )
         )
         yield (n + 1) / len(views)
@@ -244,9 +251,9 @@ def adam_steps(band: Band, pool: RayPool, settings: BandFitSettings, rng, losses
 
 
 def surface_system(band: Band, pool: RayPool, texture_size: int, sh_size: int, chunk: int = 65536):
-    """With density fixed: each ray's h = 0 sample weight w_s, its uv and view, and its colour left
-    when the other layers' are taken out. Returns (w_s (R,), uv (R, 2), view (R, 3), rhs (R, 3)),
-    rays whose w_s is negligible left out."""
+    """With density fixed: each ray's h = 0 sample weight w_s, its uv, the direction its residual is
+    evaluated on (band.sh_direction), and its colour left when the other layers' are taken out.
+    Returns (w_s (R,), uv (R, 2), direction (R, 3), rhs (R, 3)), rays whose w_s is negligible left out."""
     size, depth = band.density.shape[0], band.density.shape[2]
     out = []
     for s in range(0, len(pool.layer), chunk):
@@ -268,7 +275,9 @@ def surface_system(band: Band, pool: RayPool, texture_size: int, sh_size: int, c
             (
                 w_s[keep],
                 pool.uv[sl][rows, col][keep].astype(np.float64),
-                pool.view[sl][keep].astype(np.float64),
+                sh_directions(
+                    band.sh_direction, pool.toward[sl][keep], pool.normal[sl][keep], pool.view[sl][keep]
+                ),
                 (pool.target[sl] - others)[keep],
             )
         )
@@ -346,6 +355,7 @@ def fit_band_steps(
     if band is None:
         band = empty_band(settings.size)
         band.density[..., band.surface] = 5.0 / band.slabs[band.surface]  # opaque, yet with a gradient
+    band.sh_direction = settings.sh_direction
     band.validate()
     if not views:
         raise ValueError("no training views: nothing to fit")
@@ -492,6 +502,7 @@ def fit_field_from_capture_steps(
         "band_settings": {"size": settings.size, "layers": layers, "inner_m": inner, "outer_m": outer},
         "texture_size": settings.texture_size,
         "sh_size": settings.sh_size,
+        "sh_direction": settings.sh_direction,
         "rays": result.rays,
         "adam_iterations": settings.iterations,
         "final_loss": round(result.losses[-1], 6) if result.losses else None,

@@ -9,7 +9,9 @@ over a path of slab / max(|cos|, min_cos) at |cos| to the layer's face:
     tau_i = sigma(u_i, v_i, h_i) delta_i,   w_i = exp(-sum_{j<i} tau_j) (1 - exp(-tau_i))
     colour = sum_i w_i c_i,   alpha = sum_i w_i           (premultiplied on black)
 
-with c_i the band's colour, or T_E(u) + T_I(u, d) at h = 0. With the band off only the h = 0 layer is
+with c_i the band's colour, or T_E(u) + T_I(u, d) at h = 0, d the direction band.sh_direction names
+(band.py: by default the direction toward the camera mirrored about the surface normal, in the world
+frame). With the band off only the h = 0 layer is
 drawn, opaque: the textured mesh, as a plain ray cast renders it. A camera facing away sees no
 layer (the rasterizer draws no triangle behind the camera), so it renders nothing.
 """
@@ -21,7 +23,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from . import volume
-from .band import Band, sh_basis, smoothed_normals, texel_taps
+from .band import Band, sh_basis, sh_directions, smoothed_normals, texel_taps
 
 
 @dataclass
@@ -34,6 +36,10 @@ class Samples:
     delta: np.ndarray  # (P, D) float32 path length (m), 0 where missing
     depth: np.ndarray  # (P, D) float32 camera-axis depth (m), inf where missing
     view: np.ndarray  # (P, 3) float32 unit direction toward the camera, in the head's frame
+    toward: np.ndarray | None = None  # (P, 3) float32 the same in the world frame
+    normal: np.ndarray | None = (
+        None  # (P, 3) float32 world unit vertex normal at the h = 0 crossing (0: none)
+    )
 
 
 def band_samples(
@@ -58,81 +64,118 @@ def band_samples(
     crossing of the same layer further along the ray that an empty face hid."""
     from .. import cameras as cam_math
     from .. import raster
+    from ..project import vertex_normals
 
     v = np.asarray(vertices, np.float64)
     f = np.asarray(faces, np.int64)
+    uvs = np.asarray(face_uvs, np.float64)
     slabs = band.slabs
     which = range(len(band.heights)) if layers is None else list(layers)
     flat = all(band.heights[k] == 0 for k in which)  # the surface alone needs no normals
     normals = np.zeros_like(v) if flat else smoothed_normals(v, f, band.smoothing)
+    shading = vertex_normals(v, f)  # the surface's own normals (unsmoothed) for the residual's direction
     o, d = volume.camera_rays(K, camera_to_world, width, height)
+    occupied = occupied_layers(band, face_uvs) if skip_empty else None  # (F, D) faces worth drawing
     hits = []
+    surface_normal = None
     for n, k in enumerate(which):
         if cancelled is not None and cancelled():
             break
-        vk = v + band.heights[k] * normals
-        vp, vz = cam_math.project(vk, K, camera_to_world)
-        drawn = occupied_faces(band, face_uvs, k) if skip_empty and k != band.surface else None
+        drawn = np.flatnonzero(occupied[:, k]) if skip_empty and k != band.surface else None
         if drawn is not None and not len(drawn):
             if progress is not None:
                 progress((n + 1) / len(which))
             continue
-        face, bary, z = raster.rasterize(vp, f if drawn is None else f[drawn], height, width, depth=vz)
-        pix = np.flatnonzero(face.ravel() >= 0)
-        fid = face.ravel()[pix]
-        if drawn is not None:
-            fid = drawn[fid]
-        tri = vk[f[fid]]
-        fn = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
+        vk = v + band.heights[k] * normals
+        vp, vz = cam_math.project(vk, K, camera_to_world)
+        fk = f if drawn is None else f[drawn]
+        face, bary, z = raster.rasterize(vp, fk, height, width, depth=vz)
+        face = face.ravel()
+        pix = np.flatnonzero(face >= 0)
+        local = face[pix]  # index into fk
+        tri = vk[fk]
+        fn = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])  # the drawn faces' normals, once
         fn /= np.maximum(np.linalg.norm(fn, axis=1, keepdims=True), 1e-30)
-        cos = np.abs(np.einsum("nc,nc->n", fn, d[pix]))
+        cos = np.abs(np.einsum("nc,nc->n", fn[local], d[pix]))
+        fid = local if drawn is None else drawn[local]
         b = bary.reshape(-1, 3)[pix].astype(np.float64)
-        uv = np.einsum("nk,nkc->nc", b, np.asarray(face_uvs, np.float64)[fid])
+        uv = np.einsum("nk,nkc->nc", b, uvs[fid])
         delta = slabs[k] / np.maximum(cos, band.min_cos)
         hits.append((k, pix, uv, delta, z.ravel()[pix]))
+        if k == band.surface:
+            nrm = np.einsum("nk,nkc->nc", b, shading[f[fid]])
+            surface_normal = (pix, nrm / np.maximum(np.linalg.norm(nrm, axis=1, keepdims=True), 1e-30))
         if progress is not None:
             progress((n + 1) / len(which))
-    all_pix = np.unique(np.concatenate([h[1] for h in hits])) if hits else np.zeros(0, np.int64)
+    covered = np.zeros(height * width, bool)
+    for h in hits:
+        covered[h[1]] = True
+    all_pix = np.flatnonzero(covered)
+    row_of = np.cumsum(covered) - 1  # a covered pixel's row among all_pix
     P, D = len(all_pix), max(len(hits), 1)
     layer = np.full((P, D), -1, np.int8)
     uv = np.zeros((P, D, 2), np.float32)
     delta = np.zeros((P, D), np.float32)
     depth = np.full((P, D), np.inf, np.float32)
     for col, (k, pix, uvk, dk, zk) in enumerate(hits):
-        row = np.searchsorted(all_pix, pix)
+        row = row_of[pix]
         layer[row, col], uv[row, col], delta[row, col], depth[row, col] = k, uvk, dk, zk
     order = np.argsort(depth, axis=1, kind="stable")
     take = lambda a: np.take_along_axis(a, order if a.ndim == 2 else order[..., None], 1)  # noqa: E731
     layer, uv, delta, depth = take(layer), take(uv), take(delta), take(depth)
     if rotation is not None:
         rot = np.asarray(rotation, np.float64)
-    else:  # only the residual looks at the view direction
-        rot = band.head_rotation(v) if band.sh is not None else np.eye(3)
+    else:  # only a residual in the head's frame looks at the head's rotation
+        rot = band.head_rotation(v) if band.sh is not None and band.sh_direction == "view_head" else np.eye(3)
     toward = -d[all_pix]
-    return Samples(all_pix, layer, uv, delta, depth, (toward @ rot).astype(np.float32))  # R^T d per row
+    normal = np.zeros((P, 3), np.float32)
+    if surface_normal is not None:
+        normal[row_of[surface_normal[0]]] = surface_normal[1]
+    return Samples(
+        all_pix,
+        layer,
+        uv,
+        delta,
+        depth,
+        (toward @ rot).astype(np.float32),  # R^T d per row
+        toward.astype(np.float32),
+        normal,
+    )
 
 
-def occupied_faces(band: Band, face_uvs: np.ndarray, k: int, opacity: float = 1e-4) -> np.ndarray:
-    """Faces (n,) of layer k whose texels may hold density: an opacity through the slab over
+def occupied_layers(band: Band, face_uvs: np.ndarray, opacity: float = 1e-4) -> np.ndarray:
+    """Which faces (F, D) of each layer may hold density: an opacity through the layer's slab over
     `opacity` at one of the texels within two of the face's corners or centre (faces a few texels
     wide, as a head's are at 256 texels). The others are empty space: their samples add nothing."""
-    import cv2
-
     size = band.density.shape[0]
-    busy = (band.density[..., k] * band.slabs[k] > opacity).astype(np.uint8)
-    if not busy.any():
-        return np.zeros(0, np.int64)
-    busy = cv2.dilate(busy, np.ones((5, 5), np.uint8)) > 0
+    busy = band.density * band.slabs.astype(np.float32) > opacity  # (S, S, D)
+    # dilated by a 5 x 5 square (texels within two), clipped at the texture's edge
+    pad = np.pad(busy, ((2, 2), (0, 0), (0, 0)))
+    rows = pad[0:size] | pad[1 : size + 1] | pad[2 : size + 2] | pad[3 : size + 3] | pad[4 : size + 4]
+    pad = np.pad(rows, ((0, 0), (2, 2), (0, 0)))
+    busy = (
+        pad[:, 0:size]
+        | pad[:, 1 : size + 1]
+        | pad[:, 2 : size + 2]
+        | pad[:, 3 : size + 3]
+        | pad[:, 4 : size + 4]
+    )
     uv = np.asarray(face_uvs, np.float64)
     points = np.concatenate([uv, uv.mean(1, keepdims=True)], 1)  # (F, 4, 2)
     x = np.clip(np.rint(points[..., 0] * size - 0.5), 0, size - 1).astype(np.int64)
     y = np.clip(np.rint((1.0 - points[..., 1]) * size - 0.5), 0, size - 1).astype(np.int64)
-    return np.flatnonzero(busy[y, x].any(1))
+    return busy[y, x].any(1)  # (F, D)
+
+
+def occupied_faces(band: Band, face_uvs: np.ndarray, k: int, opacity: float = 1e-4) -> np.ndarray:
+    """Faces (n,) of layer k whose texels may hold density (occupied_layers)."""
+    return np.flatnonzero(occupied_layers(band, face_uvs, opacity)[:, k])
 
 
 def sample_values(head, samples: Samples):
     """Density sigma (P, D) (0 where missing) and colour (P, D, 3) of the samples of a HeadField with
-    a band: the band's 3D texture, and T_E + T_I at h = 0."""
+    a band: the band's 3D texture, and T_E + T_I at h = 0. Off the surface, samples of no density
+    (which add nothing: eq. 9 weighs them 0) get colour 0 rather than a lookup."""
     band = head.band
     layer = samples.layer.astype(np.int64)
     valid = np.nonzero(layer >= 0)
@@ -141,19 +184,34 @@ def sample_values(head, samples: Samples):
     ids3 = ids * count + layer[valid][:, None]
     sigma = np.zeros(layer.shape)
     colour = np.zeros(layer.shape + (3,))
-    sigma[valid] = (band.density.reshape(-1)[ids3] * wts).sum(1)
-    colour[valid] = np.einsum("nk,nkc->nc", wts, band.colour.reshape(-1, 3)[ids3])
+    sig = (band.density.reshape(-1)[ids3] * wts).sum(1)
+    sigma[valid] = sig
+    look = np.flatnonzero((sig > 0) & (layer[valid] != band.surface))
+    colour[valid[0][look], valid[1][look]] = np.einsum(
+        "nk,nkc->nc", wts[look], band.colour.reshape(-1, 3)[ids3[look]]
+    )
     surface = np.nonzero(layer == band.surface)
     if len(surface[0]):
+        rows = surface[0]
         colour[surface] = surface_colour(
-            head, samples.uv[surface].astype(np.float64), samples.view[surface[0]]
+            head,
+            samples.uv[surface].astype(np.float64),
+            residual_directions(band, samples, rows),
         )
     return sigma, colour
 
 
-def surface_colour(head, uv: np.ndarray, view: np.ndarray) -> np.ndarray:
-    """T_E(uv) + T_I(uv, view) (n, 3): the explicit texture and the SH residual of the head's band, at
-    uv (n, 2), toward the camera along view (n, 3) in the head's frame."""
+def residual_directions(band: Band, samples: Samples, rows=slice(None)) -> np.ndarray:
+    """The directions (n, 3) the band's residual is evaluated on (band.sh_direction) for the samples'
+    rays `rows` (indices or a slice)."""
+    if band.sh_direction == "view_head":
+        return samples.view[rows]
+    return sh_directions(band.sh_direction, samples.toward[rows], samples.normal[rows], None)
+
+
+def surface_colour(head, uv: np.ndarray, direction: np.ndarray) -> np.ndarray:
+    """T_E(uv) + T_I(uv, direction) (n, 3): the explicit texture and the SH residual of the head's band,
+    at uv (n, 2), the residual's harmonics evaluated on direction (n, 3) (residual_directions)."""
     from ..project import bilinear
 
     tex = head.texture
@@ -163,7 +221,7 @@ def surface_colour(head, uv: np.ndarray, view: np.ndarray) -> np.ndarray:
     if sh is not None:
         ids, wts = texel_taps(uv, sh.shape[0])
         coef = np.einsum("nk,nkmc->nmc", wts, sh.reshape(-1, 3, 3)[ids])  # (n, 3 harmonics, RGB)
-        out += np.einsum("nm,nmc->nc", sh_basis(view), coef)
+        out += np.einsum("nm,nmc->nc", sh_basis(direction), coef)
     return out
 
 
@@ -216,7 +274,10 @@ def render_band(
             w, c, a = composite(sigma, s.delta, col)
         else:
             valid = s.layer[:, 0] >= 0
-            c = surface_colour(head, s.uv[:, 0].astype(np.float64), s.view) * valid[:, None]
+            c = (
+                surface_colour(head, s.uv[:, 0].astype(np.float64), residual_directions(b, s))
+                * valid[:, None]
+            )
             a = valid.astype(np.float64)
             w = a[:, None]
         colour[s.pixels], alpha[s.pixels] = c, a
