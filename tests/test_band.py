@@ -369,3 +369,42 @@ def test_occupied_faces_are_those_near_a_texel_with_density():
         assert np.array_equal(got[:, k], want), k
         assert np.array_equal(occupied_faces(band, face_uvs, k), np.flatnonzero(want))
     assert (got.sum(0) > 10).all() and (got.sum(0) < 490).all()
+
+
+def test_skipping_empty_space_changes_no_pixel():
+    """A sparse band (a few texels of each layer hold density) on the square cut into 512 triangles
+    about a texel each (a head's are at 128 texels), seen obliquely: the render (empty faces not
+    drawn, samples of no density left out) against every layer's every sample composited by eq. 9
+    (band_samples without skipping, the densities looked up again)."""
+    from headtake.core.field.render_band import band_samples, composite, sample_values
+
+    n = 16
+    g = np.linspace(-0.1, 0.1, n + 1)
+    xs, ys = np.meshgrid(g, g)
+    vertices = np.stack([xs.ravel(), ys.ravel(), np.zeros(xs.size)], 1)
+    i = np.arange(n * n) // n * (n + 1) + np.arange(n * n) % n  # each cell's lower-left corner
+    faces = np.concatenate([np.stack([i, i + 1, i + n + 2], 1), np.stack([i, i + n + 2, i + n + 1], 1)])
+    face_uvs = ((vertices[faces][..., :2] + 0.1) / 0.2).astype(np.float32)
+    heights = B.layer_heights(inner=0.002, outer=0.010, count=6, inner_count=2)
+    rng = np.random.default_rng(9)
+    head = from_take(faces, face_uvs, rng.uniform(0.1, 0.9, (16, 16, 3)).astype(np.float32))
+    head.band = band = B.empty_band(16, heights)
+    band.density[:] = np.where(
+        rng.random(band.density.shape) < 0.05, rng.uniform(50, 400, band.density.shape), 0
+    )
+    band.density[..., band.surface] = 1e5
+    band.colour[:] = rng.uniform(0.1, 0.9, band.colour.shape)
+    c2w = look_at((0.25, 0.3, 0.8), (0.0, 0.0, 0.0))
+    colour, alpha, depth = render_band(head, vertices, K, c2w, 48, 36)
+    s = band_samples(face_uvs, faces, band, vertices, K, c2w, 48, 36)
+    assert s.sigma is None and (s.layer >= 0).sum() > 900  # every layer's every crossing
+    sigma, col = sample_values(head, s)
+    _w, c, a = composite(sigma, s.delta, col)
+    want, want_alpha = np.zeros((36 * 48, 3)), np.zeros(36 * 48)
+    want[s.pixels], want_alpha[s.pixels] = c, a
+    assert (
+        np.abs(colour.reshape(-1, 3) - want).max() < 1e-12
+        and np.abs(alpha.ravel() - want_alpha).max() < 1e-12
+    )
+    bare, _a, _d = render_band(head, vertices, K, c2w, 48, 36, band=False)
+    assert (sigma > 0).mean() < 0.5 and np.abs(colour - bare).max() > 0.1  # sparse, and it shows

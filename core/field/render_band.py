@@ -37,9 +37,8 @@ class Samples:
     depth: np.ndarray  # (P, D) float32 camera-axis depth (m), inf where missing
     view: np.ndarray  # (P, 3) float32 unit direction toward the camera, in the head's frame
     toward: np.ndarray | None = None  # (P, 3) float32 the same in the world frame
-    normal: np.ndarray | None = (
-        None  # (P, 3) float32 world unit vertex normal at the h = 0 crossing (0: none)
-    )
+    normal: np.ndarray | None = None  # (P, 3) float32 world vertex normal at the h = 0 crossing, or 0
+    sigma: np.ndarray | None = None  # (P, D) float64 the band's density there, if band_samples looked
 
 
 def band_samples(
@@ -61,7 +60,9 @@ def band_samples(
     (N, 3) from an OpenCV camera. rotation (3, 3): the head's (band.head_rotation by default).
     skip_empty: draw only the faces of each layer where the band may have density (occupied_faces):
     empty space skipped. Their samples add nothing; leaving them out can only bring forward a
-    crossing of the same layer further along the ray that an empty face hid."""
+    crossing of the same layer further along the ray that an empty face hid. With skip_empty the
+    samples off the surface where the density is 0 are left out too (eq. 9 weighs them 0: the
+    image is the same) and Samples.sigma holds the others' density."""
     from .. import cameras as cam_math
     from .. import raster
     from ..project import vertex_normals
@@ -76,6 +77,7 @@ def band_samples(
     shading = vertex_normals(v, f)  # the surface's own normals (unsmoothed) for the residual's direction
     o, d = volume.camera_rays(K, camera_to_world, width, height)
     occupied = occupied_layers(band, face_uvs) if skip_empty else None  # (F, D) faces worth drawing
+    size, count = band.density.shape[0], band.density.shape[2]
     hits = []
     surface_normal = None
     for n, k in enumerate(which):
@@ -101,7 +103,14 @@ def band_samples(
         b = bary.reshape(-1, 3)[pix].astype(np.float64)
         uv = np.einsum("nk,nkc->nc", b, uvs[fid])
         delta = slabs[k] / np.maximum(cos, band.min_cos)
-        hits.append((k, pix, uv, delta, z.ravel()[pix]))
+        sig = None
+        if skip_empty and not flat:  # the density, as sample_values will look it up (uv as float32)
+            ids, wts = texel_taps(uv.astype(np.float32).astype(np.float64), size)
+            sig = (band.density.reshape(-1)[ids * count + k] * wts).sum(1)
+            if k != band.surface:
+                some = np.flatnonzero(sig > 0)
+                pix, fid, b, uv, delta, sig = pix[some], fid[some], b[some], uv[some], delta[some], sig[some]
+        hits.append((k, pix, uv, delta, z.ravel()[pix], sig))
         if k == band.surface:
             nrm = np.einsum("nk,nkc->nc", b, shading[f[fid]])
             surface_normal = (pix, nrm / np.maximum(np.linalg.norm(nrm, axis=1, keepdims=True), 1e-30))
@@ -117,12 +126,17 @@ def band_samples(
     uv = np.zeros((P, D, 2), np.float32)
     delta = np.zeros((P, D), np.float32)
     depth = np.full((P, D), np.inf, np.float32)
-    for col, (k, pix, uvk, dk, zk) in enumerate(hits):
+    sigma = np.zeros((P, D)) if skip_empty and not flat else None
+    for col, (k, pix, uvk, dk, zk, sk) in enumerate(hits):
         row = row_of[pix]
         layer[row, col], uv[row, col], delta[row, col], depth[row, col] = k, uvk, dk, zk
+        if sk is not None:
+            sigma[row, col] = sk
     order = np.argsort(depth, axis=1, kind="stable")
     take = lambda a: np.take_along_axis(a, order if a.ndim == 2 else order[..., None], 1)  # noqa: E731
     layer, uv, delta, depth = take(layer), take(uv), take(delta), take(depth)
+    if sigma is not None:
+        sigma = take(sigma)
     if rotation is not None:
         rot = np.asarray(rotation, np.float64)
     else:  # only a residual in the head's frame looks at the head's rotation
@@ -140,6 +154,7 @@ def band_samples(
         (toward @ rot).astype(np.float32),  # R^T d per row
         toward.astype(np.float32),
         normal,
+        sigma,
     )
 
 
@@ -180,16 +195,22 @@ def sample_values(head, samples: Samples):
     layer = samples.layer.astype(np.int64)
     valid = np.nonzero(layer >= 0)
     size, count = band.density.shape[0], band.density.shape[2]
-    ids, wts = texel_taps(samples.uv[valid].astype(np.float64), size)
-    ids3 = ids * count + layer[valid][:, None]
+    uv, at = samples.uv[valid], layer[valid]
     sigma = np.zeros(layer.shape)
     colour = np.zeros(layer.shape + (3,))
-    sig = (band.density.reshape(-1)[ids3] * wts).sum(1)
+    if samples.sigma is not None:  # band_samples looked it up
+        sig = samples.sigma[valid]
+        look = np.flatnonzero((sig > 0) & (at != band.surface))
+        ids, wts = texel_taps(uv[look].astype(np.float64), size)
+        ids3 = ids * count + at[look][:, None]
+    else:
+        ids, wts = texel_taps(uv.astype(np.float64), size)
+        ids3 = ids * count + at[:, None]
+        sig = (band.density.reshape(-1)[ids3] * wts).sum(1)
+        look = np.flatnonzero((sig > 0) & (at != band.surface))
+        ids3, wts = ids3[look], wts[look]
     sigma[valid] = sig
-    look = np.flatnonzero((sig > 0) & (layer[valid] != band.surface))
-    colour[valid[0][look], valid[1][look]] = np.einsum(
-        "nk,nkc->nc", wts[look], band.colour.reshape(-1, 3)[ids3[look]]
-    )
+    colour[valid[0][look], valid[1][look]] = np.einsum("nk,nkc->nc", wts, band.colour.reshape(-1, 3)[ids3])
     surface = np.nonzero(layer == band.surface)
     if len(surface[0]):
         rows = surface[0]
