@@ -423,7 +423,8 @@ def _plain_raycast(head, vertices, K, camera_to_world, width, height):
 
 def band_figures(args, work: Path | None = None) -> dict:
     """The hybrid field's figures (see the module's docstring); prints its table, returns its JSON
-    keys: core_s_512x374 (band on), mesh_only_vs_raycast, fit_s, psnr_heldout_band_db,
+    keys: core_s_512x374 (band on; beside it core_cpu_s_512x374, its CPU seconds, and
+    load_average_during_renders, before and after), mesh_only_vs_raycast, fit_s, psnr_heldout_band_db,
     psnr_heldout_mesh_only_db, psnr_gain_sh_db, iou_band, iou_mesh_only and the face-only scores."""
     import subprocess
 
@@ -470,20 +471,25 @@ def band_figures(args, work: Path | None = None) -> dict:
     field, report = run(fit_field_from_capture_steps(capture, take, settings, test_frames=[20]))
     cam = PRESETS["NEP"]()["cameras"][4]
     v0 = np.asarray(take.vertices[0], np.float64)
-    times = {"band": [], "mesh": [], "raycast": []}
+    times = {"band": [], "mesh": [], "raycast": [], "band_cpu": []}
+    load = [os.getloadavg()[0]]
     for _ in range(args.runs):
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         band_c, band_a, _ = render_band(field, v0, cam["K"], cam["camera_to_world"], W, H)
         times["band"].append(time.perf_counter() - t0)
+        times["band_cpu"].append(time.process_time() - c0)
         t0 = time.perf_counter()
         mesh_c, _a, _ = render_band(field, v0, cam["K"], cam["camera_to_world"], W, H, band=False)
         times["mesh"].append(time.perf_counter() - t0)
         t0 = time.perf_counter()
         ray_c, _a = _plain_raycast(field, v0, cam["K"], cam["camera_to_world"], W, H)
         times["raycast"].append(time.perf_counter() - t0)
+    load.append(os.getloadavg()[0])
     med = {k: statistics.median(t) for k, t in times.items()}
     out = {
         "core_s_512x374": round(med["band"], 3),
+        "core_cpu_s_512x374": round(med["band_cpu"], 3),  # CPU seconds: what a shared machine's load hides
+        "load_average_during_renders": [round(x, 2) for x in load],
         "mesh_only_core_s_512x374": round(med["mesh"], 3),
         "mesh_only_vs_raycast": round(med["mesh"] / med["raycast"], 2),
         "mesh_only_vs_raycast_psnr_db": round(min(psnr(mesh_c, ray_c), 999.0), 1),
@@ -510,7 +516,8 @@ def band_figures(args, work: Path | None = None) -> dict:
             f"{kind:<24} {r['psnr_db']:>8.2f} {r['ssim']:>7.4f} {r['face_psnr_db'] or float('nan'):>10.2f} {r['iou']:>7.4f}"
         )
     print(
-        f"band render {med['band']:.3f} s, band off {med['mesh']:.3f} s, plain ray cast {med['raycast']:.3f} s "
+        f"band render {med['band']:.3f} s ({med['band_cpu']:.3f} CPU s; load average {load[0]:.2f} then "
+        f"{load[1]:.2f}), band off {med['mesh']:.3f} s, plain ray cast {med['raycast']:.3f} s "
         f"(ratio {med['mesh'] / med['raycast']:.2f}, same image to {out['mesh_only_vs_raycast_psnr_db']} dB); "
         f"fit {report['fit_s']} s"
     )
