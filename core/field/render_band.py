@@ -38,7 +38,7 @@ class Samples:
     view: np.ndarray  # (P, 3) float32 unit direction toward the camera, in the head's frame
     toward: np.ndarray | None = None  # (P, 3) float32 the same in the world frame
     normal: np.ndarray | None = None  # (P, 3) float32 world vertex normal at the h = 0 crossing, or 0
-    sigma: np.ndarray | None = None  # (P, D) float64 the band's density there, if band_samples looked
+    sigma: np.ndarray | None = None  # (P, D) float64 their density, when band_samples looked it up
 
 
 def band_samples(
