@@ -241,6 +241,14 @@ def test_band_files_round_trip_every_field_and_version_2_files_load(tmp_path):
     field_file.save(old, tmp_path / "v3_again.npz")
     assert str(np.load(tmp_path / "v3_again.npz")["band_sh_direction"]) == "view_head"
     assert field_file.load(tmp_path / "v3_again.npz").band.sh_direction == "view_head"
+    # a residual of the normal too: six harmonics a texel, only with the reflected direction
+    head.band.sh = rng.normal(size=(3, 3, 6, 3)).astype(np.float32)
+    field_file.save(head, tmp_path / "six.npz")
+    assert np.array_equal(field_file.load(tmp_path / "six.npz").band.sh, head.band.sh)
+    head.band.sh_direction = "view_head"
+    with pytest.raises(ValueError, match="reflected_world"):
+        field_file.save(head, tmp_path / "bad.npz")
+    assert not (tmp_path / "bad.npz").exists()
     # a broken band is refused naming the file
     bad = dict(first)
     bad["band_density"] = -bad["band_density"]
@@ -266,10 +274,11 @@ def _turned(angle_y, angle_x=0.0):
 GLOSSY_K = np.array([[150.0, 0, 31.5], [0, 150.0, 23.5], [0, 0, 1]])  # 64 x 48: the square ~30 px wide
 
 
-def _glossy(rotation, c2w, light, strength, w=64, h=48):
+def _glossy(rotation, c2w, light, strength, diffuse, w=64, h=48):
     """The square turned by rotation, seen from c2w, by hand: ray-plane hits, colour 0.5 (T_E) plus a
-    highlight strength * (r . light) that a light fixed in the world puts on it, r the direction
-    toward the camera mirrored about the plane's normal R e_z. Colour (H, W, 3), coverage (H, W)."""
+    highlight strength * (r . light) and a diffuse change diffuse * (n . light) that a light fixed in
+    the world puts on it, n = R e_z the plane's normal, r the direction toward the camera mirrored
+    about it. Colour (H, W, 3), coverage (H, W)."""
     o, d = camera_rays(GLOSSY_K, c2w, w, h)
     n = rotation[:, 2]
     t = -(o @ n) / (d @ n)
@@ -277,27 +286,28 @@ def _glossy(rotation, c2w, light, strength, w=64, h=48):
     inside = (t > 0) & (np.abs(local[:, :2]) < 0.1).all(1)
     toward = -d
     r = 2.0 * (toward @ n)[:, None] * n - toward
-    colour = (0.5 + strength * (r @ light))[:, None] * np.ones(3) * inside[:, None]
+    colour = (0.5 + strength * (r @ light) + diffuse * (n @ light))[:, None] * np.ones(3) * inside[:, None]
     return colour.reshape(h, w, 3), inside.reshape(h, w).astype(np.float64)
 
 
 def test_a_reflected_world_residual_explains_a_turned_head_that_a_head_frame_one_does_not():
-    """A glossy highlight from a light fixed in the world, on a square (the head) turned between
-    frames: the band's render with the exact residual in the reflected direction matches the analytic
-    highlight; T_E and T_I solved from four cameras on two poses predict a held-out third pose to
-    > 45 dB with the residual a function of the reflected world direction, and not with it a function
-    of the view direction in the head's frame (nor without a residual)."""
+    """A glossy highlight and a diffuse change from a light fixed in the world, on a square (the head)
+    turned between frames: the band's render with the exact residual (of the reflected direction and
+    the normal, world frame) matches the analytic shading; T_E and T_I solved from four cameras on
+    four poses predict a held-out pose to > 45 dB with the residual a function of the reflected world
+    direction and the normal, and not with it of the reflected direction alone, of the view direction
+    in the head's frame, nor without a residual."""
     from headtake.core.field.fit import View
     from headtake.core.project import psnr
 
     thin = B.layer_heights(inner=0.001, outer=0.002, count=4, inner_count=1)  # an opaque surface only
     light = np.array([0.2, 0.6, 0.77])
     light /= np.linalg.norm(light)
-    strength = 0.2
+    strength, diffuse = 0.2, 0.15
     cams = [
         look_at((x, y, 1.0), (0.0, 0.0, 0.0)) for x, y in ((-0.3, 0.1), (0.3, 0.1), (0.0, -0.3), (0.1, 0.3))
     ]
-    train_poses = [_turned(-0.5), _turned(0.5)]
+    train_poses = [_turned(-0.5), _turned(0.5), _turned(0.0, 0.4), _turned(0.1, -0.4)]
     held_pose, held_cam = _turned(0.15, 0.45), look_at((0.15, -0.1, 1.0), (0.0, 0.0, 0.0))
 
     def field(texture, sh, direction):
@@ -307,11 +317,12 @@ def test_a_reflected_world_residual_explains_a_turned_head_that_a_head_frame_one
         head.band.rest, head.band.stable = SQUARE.copy(), np.arange(4)
         return head
 
-    # the renderer's reflected direction, against the analytic highlight: the exact residual is
-    # strength / SH_C1 * light in the harmonics' (y, z, x) order, the same on every texel
-    exact = np.broadcast_to((strength / B.SH_C1 * light[[1, 2, 0]])[:, None], (4, 4, 3, 3)).astype(np.float32)
+    # the renderer's directions, against the analytic shading: the exact residual is strength /
+    # SH_C1 * light (then diffuse / SH_C1 * light) in the harmonics' (y, z, x) order, on every texel
+    per_texel = np.concatenate([strength * light[[1, 2, 0]], diffuse * light[[1, 2, 0]]]) / B.SH_C1
+    exact = np.broadcast_to(per_texel[:, None], (4, 4, 6, 3)).astype(np.float32)
     truth = field(np.full((4, 4, 3), 0.5), exact, "reflected_world")
-    want, want_alpha = _glossy(held_pose, held_cam, light, strength)
+    want, want_alpha = _glossy(held_pose, held_cam, light, strength, diffuse)
     got, got_alpha, _ = render_band(truth, SQUARE @ held_pose.T, GLOSSY_K, held_cam, 64, 48)
     both = (want_alpha > 0) & (got_alpha > 0)
     assert both.sum() > 300 and np.abs(got[both] - want[both]).max() < 1e-4
@@ -320,25 +331,31 @@ def test_a_reflected_world_residual_explains_a_turned_head_that_a_head_frame_one
     views, rotations = [], []
     for rot in train_poses:
         for c2w in cams:
-            image, matte = _glossy(rot, c2w, light, strength)
+            image, matte = _glossy(rot, c2w, light, strength, diffuse)
             views.append(View(SQUARE @ rot.T, GLOSSY_K, c2w, image, matte))
             rotations.append(rot)
-    settings = FB.BandFitSettings(smoothness=1e-4, sh_smoothness=1e-3, sh_ridge=1e-5, cg_iterations=300)
+    settings = FB.BandFitSettings(smoothness=1e-4, sh_smoothness=1e-3, sh_ridge=1e-5, cg_iterations=400)
     scores = {}
-    for direction in ("reflected_world", "view_head", None):
+    for name, direction, with_normal in (
+        ("reflected and normal", "reflected_world", True),
+        ("reflected", "reflected_world", False),
+        ("head frame", "view_head", False),
+        ("none", None, False),
+    ):
         band = B.empty_band(4, thin)
         band.sh_direction = direction or "reflected_world"
         pool = FB.run_steps(
             FB.gather_rays(SQUARE_UVS, SQUARE_FACES, band, views, 10**6, np.random.default_rng(0), rotations)
         )
-        system = FB.surface_system(band, pool, 4, 4)
+        system = FB.surface_system(band, pool, 4, 4, diffuse=with_normal)
+        assert system[2].shape[1] == (6 if with_normal else 3)
         texture, sh = FB.run_steps(FB.solve_surface(*system, 4, 0 if direction is None else 4, settings))
         head = field(texture, sh, band.sh_direction)
         colour, alpha, _ = render_band(head, SQUARE @ held_pose.T, GLOSSY_K, held_cam, 64, 48)
-        scores[direction] = psnr(colour, want, (alpha > 0) | (want_alpha > 0))
-    assert scores["reflected_world"] > 45.0, scores
-    assert scores["view_head"] < scores["reflected_world"] - 10.0, scores
-    assert scores[None] < scores["reflected_world"] - 10.0, scores
+        scores[name] = psnr(colour, want, (alpha > 0) | (want_alpha > 0))
+    assert scores["reflected and normal"] > 45.0, scores
+    for name in ("reflected", "head frame", "none"):
+        assert scores[name] < scores["reflected and normal"] - 10.0, scores
 
 
 def test_occupied_faces_are_those_near_a_texel_with_density():

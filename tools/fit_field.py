@@ -2,7 +2,7 @@
 
     .venv/bin/python tools/fit_field.py TAKE_DIR CAPTURE_DIR [--size 128] [--layers 16]
         [--inner 0.003] [--outer 0.030] [--texture-size 512] [--sh-size 128] [--iterations 300]
-        [--rays-per-view 60000] [--sh-direction reflected_world|view_head]
+        [--rays-per-view 60000] [--sh-direction reflected_world|view_head] [--no-sh-diffuse]
         [--test-cameras cam04,...] [--test-frames 20,...] [--out DIR]
 
 CAPTURE_DIR is a capture of the take's unedited geometry (tools/capture.py --original). Held out:
@@ -43,6 +43,12 @@ def main(argv=None) -> int:
         choices=("reflected_world", "view_head"),
         help="what the SH residual is a function of (core/field/band.py)",
     )
+    parser.add_argument(
+        "--sh-diffuse",
+        action=argparse.BooleanOptionalAction,
+        default=True,
+        help="with reflected_world, harmonics of the world normal too (the default)",
+    )
     parser.add_argument("--test-cameras")
     parser.add_argument("--test-frames")
     parser.add_argument("--out", type=Path)
@@ -65,6 +71,7 @@ def main(argv=None) -> int:
         iterations=args.iterations,
         rays_per_view=args.rays_per_view,
         sh_direction=args.sh_direction,
+        sh_diffuse=args.sh_diffuse,
     )
     shown = [0.0]
 

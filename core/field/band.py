@@ -23,6 +23,10 @@ d the harmonics are evaluated on (Band.sh_direction):
                        alone whatever the head's pose, so one residual explains new poses.
     "view_head"        t in the head's frame (R^T t, R the head's rotation, head_rotation()): field
                        files of version 3 meant this; they still load with it.
+
+With "reflected_world" the residual may hold three more harmonics per texel (Band.sh (Q, Q, 6, 3)),
+of the world normal n: the diffuse light's change as the head turns in the world's lights, beside
+the highlight's (T_I = Y(r) . A(u) + Y(n) . B(u)).
 """
 
 from __future__ import annotations
@@ -43,7 +47,8 @@ class Band:
     heights: np.ndarray  # (D,) float64 metres, increasing, heights[surface] == 0
     density: np.ndarray  # (S, S, D) float32 sigma in 1 / m, row 0 = v 1 (as T_E)
     colour: np.ndarray  # (S, S, D, 3) float32 in [0, 1] (the h = 0 layer's is unused: T_E is)
-    sh: np.ndarray | None = None  # (Q, Q, 3, 3) float32: per texel, l = 1 coefficients (y, z, x) x RGB
+    sh: np.ndarray | None = None  # (Q, Q, M, 3) float32: per texel, l = 1 coefficients (y, z, x) x RGB
+    # of the direction (M = 3), then (M = 6) of the world normal (module doc)
     rest: np.ndarray | None = None  # (M, 3) float64 rest positions of the head's stable vertices
     stable: np.ndarray | None = None  # (M,) int64 their indices: the head's frame on any frame
     smoothing: int = 10  # normal smoothing iterations
@@ -75,14 +80,18 @@ class Band:
             raise ValueError(f"{where}: density {s} is not (S, S, {d})")
         if self.colour.shape != s + (3,):
             raise ValueError(f"{where}: colour {self.colour.shape} is not {s + (3,)}")
-        if self.sh is not None and (self.sh.ndim != 4 or self.sh.shape[2:] != (3, 3) or self.sh.shape[0] < 2):
-            raise ValueError(f"{where}: sh {self.sh.shape} is not (Q, Q, 3, 3)")
+        if self.sh is not None and (
+            self.sh.ndim != 4 or self.sh.shape[2:] not in ((3, 3), (6, 3)) or self.sh.shape[0] < 2
+        ):
+            raise ValueError(f"{where}: sh {self.sh.shape} is not (Q, Q, 3, 3) or (Q, Q, 6, 3)")
         for name in ("density", "colour", "sh"):
             a = getattr(self, name)
             if a is not None and not np.isfinite(a).all():
                 raise ValueError(f"{where}: {name} is not finite")
         if self.sh_direction not in SH_DIRECTIONS:
             raise ValueError(f"{where}: sh_direction {self.sh_direction!r} is not one of {SH_DIRECTIONS}")
+        if self.sh is not None and self.sh.shape[2] == 6 and self.sh_direction != "reflected_world":
+            raise ValueError(f"{where}: a residual of the normal too goes with reflected_world")
         if (self.density < 0).any():
             raise ValueError(f"{where}: negative density")
         if (self.rest is None) != (self.stable is None):
@@ -157,9 +166,11 @@ def smoothed_normals(vertices: np.ndarray, faces: np.ndarray, iterations: int = 
 
 
 def sh_basis(directions: np.ndarray) -> np.ndarray:
-    """The real l = 1 spherical harmonics (n, 3) of unit directions (n, 3): SH_C1 * (y, z, x)."""
+    """The real l = 1 spherical harmonics (n, 3) of unit directions (n, 3): SH_C1 * (y, z, x); of
+    (n, 3 k), k directions side by side, the k triples side by side."""
     d = np.asarray(directions, np.float64)
-    return SH_C1 * d[:, [1, 2, 0]]
+    order = (np.arange(d.shape[1]) // 3) * 3 + np.tile([1, 2, 0], d.shape[1] // 3)
+    return SH_C1 * d[:, order]
 
 
 def sh_directions(kind: str, toward: np.ndarray, normal: np.ndarray, view: np.ndarray) -> np.ndarray:

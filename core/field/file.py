@@ -41,7 +41,8 @@ def save(field: HeadField, path) -> None:
     warp_mode ("LOCAL" or "NEP"), warp_background; optionally the band: band_heights (D,) float64
     metres, band_density (S, S, D) float32 1 / m, band_colour (S, S, D, 3) float32, band_smoothing,
     band_min_cos, band_sh_direction (a string of band.SH_DIRECTIONS: what band_sh's harmonics are
-    evaluated on) and when it has them band_sh (Q, Q, 3, 3) float32, band_rest (M, 3) float64 and
+    evaluated on) and when it has them band_sh (Q, Q, 3, 3) float32 (or (Q, Q, 6, 3): three more
+    harmonics, of the world normal, after the direction's), band_rest (M, 3) float64 and
     band_stable (M,) int64. Arrays a load() found but does not know (field.extras) are written back."""
     from pathlib import Path
 

@@ -53,6 +53,7 @@ class BandFitSettings:
     sh_ridge: float = 0.05
     cg_iterations: int = 60
     sh_direction: str = "reflected_world"  # band.SH_DIRECTIONS: what T_I is a function of
+    sh_diffuse: bool = True  # with reflected_world, harmonics of the world normal too (band.py)
     seed: int = 0
 
 
@@ -250,10 +251,13 @@ def adam_steps(band: Band, pool: RayPool, settings: BandFitSettings, rng, losses
     band.colour = params[1].reshape(size, size, depth, 3).astype(np.float32)
 
 
-def surface_system(band: Band, pool: RayPool, texture_size: int, sh_size: int, chunk: int = 65536):
+def surface_system(
+    band: Band, pool: RayPool, texture_size: int, sh_size: int, chunk: int = 65536, diffuse: bool = False
+):
     """With density fixed: each ray's h = 0 sample weight w_s, its uv, the direction its residual is
-    evaluated on (band.sh_direction), and its colour left when the other layers' are taken out.
-    Returns (w_s (R,), uv (R, 2), direction (R, 3), rhs (R, 3)), rays whose w_s is negligible left out."""
+    evaluated on (band.sh_direction; with diffuse, the world normal beside it), and its colour left
+    when the other layers' are taken out. Returns (w_s (R,), uv (R, 2), direction (R, 3) or (R, 6),
+    rhs (R, 3)), rays whose w_s is negligible left out."""
     size, depth = band.density.shape[0], band.density.shape[2]
     out = []
     for s in range(0, len(pool.layer), chunk):
@@ -275,37 +279,44 @@ def surface_system(band: Band, pool: RayPool, texture_size: int, sh_size: int, c
             (
                 w_s[keep],
                 pool.uv[sl][rows, col][keep].astype(np.float64),
-                sh_directions(
-                    band.sh_direction, pool.toward[sl][keep], pool.normal[sl][keep], pool.view[sl][keep]
-                ),
+                _directions(band, pool, sl, keep, diffuse),
                 (pool.target[sl] - others)[keep],
             )
         )
     return tuple(np.concatenate([o[k] for o in out]) for k in range(4))
 
 
+def _directions(band: Band, pool: RayPool, sl, keep, diffuse: bool) -> np.ndarray:
+    d = sh_directions(band.sh_direction, pool.toward[sl][keep], pool.normal[sl][keep], pool.view[sl][keep])
+    if diffuse and band.sh_direction == "reflected_world":
+        d = np.concatenate([d, pool.normal[sl][keep].astype(np.float64)], 1)
+    return d
+
+
 def solve_surface(w_s, uv, view, rhs, texture_size: int, sh_size: int, settings: BandFitSettings):
-    """T_E (S_E, S_E, 3) and T_I's SH (Q, Q, 3, 3) (None when sh_size is 0) by conjugate gradients on
-    sum_rays |w_s (T_E(u) + Y(d) . A(u)) - rhs|^2 + smoothness terms + ridge on A; a step per yield."""
+    """T_E (S_E, S_E, 3) and T_I's SH (Q, Q, M, 3) (None when sh_size is 0) by conjugate gradients on
+    sum_rays |w_s (T_E(u) + Y(d) . A(u)) - rhs|^2 + smoothness terms + ridge on A; a step per yield.
+    view (R, 3) gives M = 3 harmonics; (R, 6), a direction and the normal side by side, M = 6."""
     n_e = texture_size * texture_size
     ids_e, wts_e = texel_taps(uv, texture_size)
     ids, wts = [ids_e], [wts_e * w_s[:, None]]
     n = n_e
     if sh_size:
         ids_a, wts_a = texel_taps(uv, sh_size)
-        y = sh_basis(view)  # (R, 3)
-        for k in range(3):
-            ids.append(n_e + ids_a * 3 + k)
+        y = sh_basis(view)  # (R, M)
+        m = y.shape[1]
+        for k in range(m):
+            ids.append(n_e + ids_a * m + k)
             wts.append(wts_a * (w_s * y[:, k])[:, None])
-        n = n_e + sh_size * sh_size * 3
+        n = n_e + sh_size * sh_size * m
     ids, wts = np.concatenate(ids, 1), np.concatenate(wts, 1)
 
     def reg(x):
         out = np.zeros_like(x)
         out[:n_e] = settings.smoothness * _laplacian(x[:n_e], texture_size)
         if sh_size:
-            a = x[n_e:].reshape(sh_size * sh_size, 3, 3)
-            lap = np.stack([_laplacian(a[:, k], sh_size) for k in range(3)], 1)
+            a = x[n_e:].reshape(sh_size * sh_size, m, 3)
+            lap = np.stack([_laplacian(a[:, k], sh_size) for k in range(m)], 1)
             out[n_e:] = (settings.sh_smoothness * lap + settings.sh_ridge * a).reshape(-1, 3)
         return out
 
@@ -338,7 +349,7 @@ def solve_surface(w_s, uv, view, rhs, texture_size: int, sh_size: int, settings:
         p = r + (rs_new / np.maximum(rs, 1e-30)) * p
         rs = rs_new
     texture = np.clip(x[:n_e], 0.0, 1.0).reshape(texture_size, texture_size, 3).astype(np.float32)
-    sh = x[n_e:].reshape(sh_size, sh_size, 3, 3).astype(np.float32) if sh_size else None
+    sh = x[n_e:].reshape(sh_size, sh_size, m, 3).astype(np.float32) if sh_size else None
     return texture, sh
 
 
@@ -374,12 +385,14 @@ def fit_band_steps(
     )
     losses: list = []
     yield from part(adam_steps(band, pool, settings, rng, losses), 0.15, 0.75)
-    w_s, uv, view, rhs = surface_system(band, pool, settings.texture_size, settings.sh_size)
+    w_s, uv, view, rhs = surface_system(
+        band, pool, settings.texture_size, settings.sh_size, diffuse=settings.sh_diffuse
+    )
     texture, sh = yield from part(
         solve_surface(w_s, uv, view, rhs, settings.texture_size, settings.sh_size, settings), 0.75, 0.9
     )
     plain, _ = yield from part(
-        solve_surface(w_s, uv, view, rhs, settings.texture_size, 0, settings), 0.9, 1.0
+        solve_surface(w_s, uv, view[:, :3], rhs, settings.texture_size, 0, settings), 0.9, 1.0
     )
     band.sh = sh
     return BandFitResult(band=band, texture=texture, texture_no_sh=plain, losses=losses, rays=len(pool.layer))
@@ -503,6 +516,7 @@ def fit_field_from_capture_steps(
         "texture_size": settings.texture_size,
         "sh_size": settings.sh_size,
         "sh_direction": settings.sh_direction,
+        "sh_diffuse": bool(settings.sh_diffuse and settings.sh_direction == "reflected_world"),
         "rays": result.rays,
         "adam_iterations": settings.iterations,
         "final_loss": round(result.losses[-1], 6) if result.losses else None,

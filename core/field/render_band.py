@@ -224,10 +224,14 @@ def sample_values(head, samples: Samples):
 
 def residual_directions(band: Band, samples: Samples, rows=slice(None)) -> np.ndarray:
     """The directions (n, 3) the band's residual is evaluated on (band.sh_direction) for the samples'
-    rays `rows` (indices or a slice)."""
+    rays `rows` (indices or a slice); (n, 6) with the world normal beside when the residual has
+    harmonics of it too (band.sh (Q, Q, 6, 3))."""
     if band.sh_direction == "view_head":
         return samples.view[rows]
-    return sh_directions(band.sh_direction, samples.toward[rows], samples.normal[rows], None)
+    d = sh_directions(band.sh_direction, samples.toward[rows], samples.normal[rows], None)
+    if band.sh is not None and band.sh.shape[2] == 6:
+        d = np.concatenate([d, samples.normal[rows].astype(np.float64)], 1)
+    return d
 
 
 def surface_colour(head, uv: np.ndarray, direction: np.ndarray) -> np.ndarray:
@@ -241,7 +245,7 @@ def surface_colour(head, uv: np.ndarray, direction: np.ndarray) -> np.ndarray:
     sh = None if head.band is None else head.band.sh
     if sh is not None:
         ids, wts = texel_taps(uv, sh.shape[0])
-        coef = np.einsum("nk,nkmc->nmc", wts, sh.reshape(-1, 3, 3)[ids])  # (n, 3 harmonics, RGB)
+        coef = np.einsum("nk,nkmc->nmc", wts, sh.reshape(-1, sh.shape[2], 3)[ids])  # (n, harmonics, RGB)
         out += np.einsum("nm,nmc->nc", sh_basis(direction), coef)
     return out
 
