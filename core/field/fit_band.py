@@ -8,7 +8,9 @@ render_band.band_samples) are computed once, for a random subset of each view's 
    texel's opacity, against the images and their mattes (an alpha term);
 2. with density fixed, a pixel's colour is linear in T_E and the SH residual T_I at its h = 0 sample
    (weight w_s) plus what the other layers add: both by conjugate gradients on the least-squares
-   system, with a smoothness term on each and a ridge pulling T_I to 0.
+   system, with a smoothness term on each and a ridge pulling T_I to 0. T_I's harmonics are
+   evaluated on the direction settings.sh_direction names (band.py; by default the direction toward
+   the camera mirrored about the surface normal, in the world frame).
 
 Parametrization: sigma = SIGMA_SCALE * softplus(s) (1 / m), so s ~ optical depth per millimetre;
 colours clipped to [0, 1] after each step.
@@ -22,7 +24,7 @@ import numpy as np
 
 from ..steps import part
 from ..steps import run as run_steps
-from .band import Band, sh_basis, texel_taps
+from .band import Band, sh_basis, sh_directions, texel_taps
 from .fit import _laplacian
 from .render_band import band_samples
 
@@ -50,6 +52,8 @@ class BandFitSettings:
     sh_smoothness: float = 0.5
     sh_ridge: float = 0.05
     cg_iterations: int = 60
+    sh_direction: str = "reflected_world"  # band.SH_DIRECTIONS: what T_I is a function of
+    sh_diffuse: bool = True  # with reflected_world, harmonics of the world normal too (band.py)
     seed: int = 0
 
 
@@ -63,6 +67,8 @@ class RayPool:
     view: np.ndarray  # (R, 3) float32 toward the camera, head frame
     target: np.ndarray  # (R, 3) float32 image colour
     matte: np.ndarray  # (R,) float32
+    toward: np.ndarray  # (R, 3) float32 toward the camera, world frame
+    normal: np.ndarray  # (R, 3) float32 world normal at the h = 0 crossing (0: none)
 
 
 @dataclass
@@ -130,6 +136,8 @@ def gather_rays(face_uvs, faces, band: Band, views, rays_per_view: int, rng, rot
                 s.view[pick],
                 view.image.reshape(-1, view.image.shape[2])[pix, :3].astype(np.float32),
                 matte[pix].astype(np.float32),
+                s.toward[pick],
+                s.normal[pick],
             )
         )
         yield (n + 1) / len(views)
@@ -243,10 +251,13 @@ def adam_steps(band: Band, pool: RayPool, settings: BandFitSettings, rng, losses
     band.colour = params[1].reshape(size, size, depth, 3).astype(np.float32)
 
 
-def surface_system(band: Band, pool: RayPool, texture_size: int, sh_size: int, chunk: int = 65536):
-    """With density fixed: each ray's h = 0 sample weight w_s, its uv and view, and its colour left
-    when the other layers' are taken out. Returns (w_s (R,), uv (R, 2), view (R, 3), rhs (R, 3)),
-    rays whose w_s is negligible left out."""
+def surface_system(
+    band: Band, pool: RayPool, texture_size: int, sh_size: int, chunk: int = 65536, diffuse: bool = False
+):
+    """With density fixed: each ray's h = 0 sample weight w_s, its uv, the direction its residual is
+    evaluated on (band.sh_direction; with diffuse, the world normal beside it), and its colour left
+    when the other layers' are taken out. Returns (w_s (R,), uv (R, 2), direction (R, 3) or (R, 6),
+    rhs (R, 3)), rays whose w_s is negligible left out."""
     size, depth = band.density.shape[0], band.density.shape[2]
     out = []
     for s in range(0, len(pool.layer), chunk):
@@ -268,35 +279,44 @@ def surface_system(band: Band, pool: RayPool, texture_size: int, sh_size: int, c
             (
                 w_s[keep],
                 pool.uv[sl][rows, col][keep].astype(np.float64),
-                pool.view[sl][keep].astype(np.float64),
+                _directions(band, pool, sl, keep, diffuse),
                 (pool.target[sl] - others)[keep],
             )
         )
     return tuple(np.concatenate([o[k] for o in out]) for k in range(4))
 
 
+def _directions(band: Band, pool: RayPool, sl, keep, diffuse: bool) -> np.ndarray:
+    d = sh_directions(band.sh_direction, pool.toward[sl][keep], pool.normal[sl][keep], pool.view[sl][keep])
+    if diffuse and band.sh_direction == "reflected_world":
+        d = np.concatenate([d, pool.normal[sl][keep].astype(np.float64)], 1)
+    return d
+
+
 def solve_surface(w_s, uv, view, rhs, texture_size: int, sh_size: int, settings: BandFitSettings):
-    """T_E (S_E, S_E, 3) and T_I's SH (Q, Q, 3, 3) (None when sh_size is 0) by conjugate gradients on
-    sum_rays |w_s (T_E(u) + Y(d) . A(u)) - rhs|^2 + smoothness terms + ridge on A; a step per yield."""
+    """T_E (S_E, S_E, 3) and T_I's SH (Q, Q, M, 3) (None when sh_size is 0) by conjugate gradients on
+    sum_rays |w_s (T_E(u) + Y(d) . A(u)) - rhs|^2 + smoothness terms + ridge on A; a step per yield.
+    view (R, 3) gives M = 3 harmonics; (R, 6), a direction and the normal side by side, M = 6."""
     n_e = texture_size * texture_size
     ids_e, wts_e = texel_taps(uv, texture_size)
     ids, wts = [ids_e], [wts_e * w_s[:, None]]
     n = n_e
     if sh_size:
         ids_a, wts_a = texel_taps(uv, sh_size)
-        y = sh_basis(view)  # (R, 3)
-        for k in range(3):
-            ids.append(n_e + ids_a * 3 + k)
+        y = sh_basis(view)  # (R, M)
+        m = y.shape[1]
+        for k in range(m):
+            ids.append(n_e + ids_a * m + k)
             wts.append(wts_a * (w_s * y[:, k])[:, None])
-        n = n_e + sh_size * sh_size * 3
+        n = n_e + sh_size * sh_size * m
     ids, wts = np.concatenate(ids, 1), np.concatenate(wts, 1)
 
     def reg(x):
         out = np.zeros_like(x)
         out[:n_e] = settings.smoothness * _laplacian(x[:n_e], texture_size)
         if sh_size:
-            a = x[n_e:].reshape(sh_size * sh_size, 3, 3)
-            lap = np.stack([_laplacian(a[:, k], sh_size) for k in range(3)], 1)
+            a = x[n_e:].reshape(sh_size * sh_size, m, 3)
+            lap = np.stack([_laplacian(a[:, k], sh_size) for k in range(m)], 1)
             out[n_e:] = (settings.sh_smoothness * lap + settings.sh_ridge * a).reshape(-1, 3)
         return out
 
@@ -329,7 +349,7 @@ def solve_surface(w_s, uv, view, rhs, texture_size: int, sh_size: int, settings:
         p = r + (rs_new / np.maximum(rs, 1e-30)) * p
         rs = rs_new
     texture = np.clip(x[:n_e], 0.0, 1.0).reshape(texture_size, texture_size, 3).astype(np.float32)
-    sh = x[n_e:].reshape(sh_size, sh_size, 3, 3).astype(np.float32) if sh_size else None
+    sh = x[n_e:].reshape(sh_size, sh_size, m, 3).astype(np.float32) if sh_size else None
     return texture, sh
 
 
@@ -346,6 +366,7 @@ def fit_band_steps(
     if band is None:
         band = empty_band(settings.size)
         band.density[..., band.surface] = 5.0 / band.slabs[band.surface]  # opaque, yet with a gradient
+    band.sh_direction = settings.sh_direction
     band.validate()
     if not views:
         raise ValueError("no training views: nothing to fit")
@@ -364,12 +385,14 @@ def fit_band_steps(
     )
     losses: list = []
     yield from part(adam_steps(band, pool, settings, rng, losses), 0.15, 0.75)
-    w_s, uv, view, rhs = surface_system(band, pool, settings.texture_size, settings.sh_size)
+    w_s, uv, view, rhs = surface_system(
+        band, pool, settings.texture_size, settings.sh_size, diffuse=settings.sh_diffuse
+    )
     texture, sh = yield from part(
         solve_surface(w_s, uv, view, rhs, settings.texture_size, settings.sh_size, settings), 0.75, 0.9
     )
     plain, _ = yield from part(
-        solve_surface(w_s, uv, view, rhs, settings.texture_size, 0, settings), 0.9, 1.0
+        solve_surface(w_s, uv, view[:, :3], rhs, settings.texture_size, 0, settings), 0.9, 1.0
     )
     band.sh = sh
     return BandFitResult(band=band, texture=texture, texture_no_sh=plain, losses=losses, rays=len(pool.layer))
@@ -492,6 +515,8 @@ def fit_field_from_capture_steps(
         "band_settings": {"size": settings.size, "layers": layers, "inner_m": inner, "outer_m": outer},
         "texture_size": settings.texture_size,
         "sh_size": settings.sh_size,
+        "sh_direction": settings.sh_direction,
+        "sh_diffuse": bool(settings.sh_diffuse and settings.sh_direction == "reflected_world"),
         "rays": result.rays,
         "adam_iterations": settings.iterations,
         "final_loss": round(result.losses[-1], 6) if result.losses else None,
