@@ -229,7 +229,10 @@ def test_fit_field_tool_writes_its_documented_files_and_scores_as_recomputed(
         assert {"psnr_db", "ssim", "iou", "face_psnr_db", "face_ssim"} <= set(report[kind])
     field = field_file.load(out / "field.npz")
     band = field.band
-    assert band is not None and band.density.shape == (16, 16, 8) and band.sh.shape == (8, 8, 3, 3)
+    # reflected-direction harmonics and the normal's (sh_diffuse, the default): 3 + 3 per texel
+    assert band is not None and band.density.shape == (16, 16, 8) and band.sh.shape == (8, 8, 6, 3)
+    assert band.sh_direction == "reflected_world"
+    assert report["sh_direction"] == "reflected_world" and report["sh_diffuse"] is True
     assert field.texture.shape[:2] == (32, 32)
     # one held-out view (camera 2 on the held-out frame 3), recomputed independently
     cam = rig["cameras"][2]
