@@ -26,7 +26,11 @@ On the 10,000-vertex sample take, from NeP's held-out camera (index 4 of 12 over
   --capture DIR), the mesh-only fit (T_E alone, fit.py unchanged) and the band fit
   (core/field/fit_band.py) on it, camera 4 and frame 20 held out; the band's render time at
   512 x 374, the band-off core against a plain NumPy ray cast of the same mesh, and the held-out
-  PSNR and alpha IoU of each fit. --band-only runs just this part.
+  PSNR and alpha IoU of each fit. --band-only runs just this part. With --hair also the edit check
+  at full size (nose_edit_figures): a 10 mm nose push, the fitted field drawn on the warped frame 20
+  from the profile camera 0, its silhouette IoU in a box around the nose against Cycles' render of
+  the warped take with its hair (iou_nose_edit; one more Cycles view) and against the unedited
+  capture (iou_nose_unedited).
 Prints a table, then one JSON line.
 """
 
@@ -497,6 +501,9 @@ def band_figures(args, work: Path | None = None) -> dict:
         ray_c, _a = _plain_raycast(field, v0, cam["K"], cam["camera_to_world"], W, H)
         times["raycast"].append(time.perf_counter() - t0)
     med = {k: statistics.median(t) for k, t in times.items()}
+    nose = {}
+    if getattr(args, "hair", False):
+        nose = nose_edit_figures(field, take, capture, work, texture)
     out = {
         "core_s_512x374": round(med["band"], 3),
         "mesh_only_core_s_512x374": round(med["mesh"], 3),
@@ -513,6 +520,7 @@ def band_figures(args, work: Path | None = None) -> dict:
         "face_psnr_heldout_band_db": report["band"]["face_psnr_db"],
         "face_psnr_heldout_mesh_only_db": report["mesh_only"]["face_psnr_db"],
         "band_heldout_views": report["held_out_views"],
+        **nose,
     }
     print(
         f"\nhybrid field on a {report['lighting']} capture ({report['training_views']} training views, "
@@ -529,7 +537,116 @@ def band_figures(args, work: Path | None = None) -> dict:
         f"(ratio {med['mesh'] / med['raycast']:.2f}, same image to {out['mesh_only_vs_raycast_psnr_db']} dB); "
         f"fit {report['fit_s']} s"
     )
+    if nose:
+        print(
+            f"10 mm nose edit, frame {nose['nose_edit_frame']}, {nose['nose_edit_camera']} (profile), box "
+            f"{nose['nose_edit_box_px']} px: band silhouette IoU {nose['iou_nose_edit']:.4f} against Cycles' "
+            f"render of the warped head with its hair, {nose['iou_nose_unedited']:.4f} against the unedited "
+            f"one (tip moved {nose['nose_edit_tip_mm']:.1f} mm, {nose['nose_edit_cycles_s']:.0f} s of Cycles)"
+        )
     return out
+
+
+def nose_edit_figures(field, take, capture: Path, work: Path, texture, frame=20, camera="cam00") -> dict:
+    """The issue's edit check at full size with hair: the take's nose tip pushed 10 mm forward in the
+    head's frame (core/edits.apply_edits: the warp of the take's control points, rotated by the head's
+    pose), the fitted field drawn on the warped mesh of `frame` from the capture's profile camera, and
+    its silhouette (alpha > 0.5) compared inside a box around the nose (both tips, 24 px margin) with
+    Cycles' matte of the warped take with its hair (tools/capture.py --hair --skin, that one view) and
+    with the capture's own matte of the unedited head. Keys iou_nose_edit, iou_nose_unedited."""
+    import subprocess
+
+    import cv2
+
+    from headtake.core import atomic
+    from headtake.core.cameras import project
+    from headtake.core.edits import Edit, apply_edits
+    from headtake.core.field.render_band import render_band
+    from headtake.core.pose import head_poses
+    from headtake.core.rig import load_rig
+    from headtake.core.take import write_take
+    from headtake.core.texture_io import read_texture
+
+    names = [cp.name for cp in take.control_points]
+    tip = take.control_points[names.index("nose_tip")].vertex
+    deltas = np.zeros((len(names), 3))
+    deltas[names.index("nose_tip")] = (0.0, -0.010, 0.0)  # head space: the face looks down -Y
+    rotations, _t = head_poses(take)
+    radii = np.array([cp.radius for cp in take.control_points], np.float64)
+    vertices = np.asarray(take.vertices, np.float32)
+    edited = apply_edits(
+        vertices, take.control_point_positions(), radii, rotations, [Edit("nose", deltas)], frames=[frame]
+    )[0]
+    moved = vertices.copy()
+    moved[frame] = edited
+    from dataclasses import replace
+
+    warped_dir = work / "nose_take"
+    write_take(
+        replace(take, vertices=moved),
+        warped_dir,
+        texture_bytes=cv2.imencode(".png", texture[..., ::-1])[1].tobytes(),
+    )
+    raw = json.loads((capture / "rig.json").read_text())  # the capture's rig, that one camera
+    rig_path = work / "nose_rig.json"
+    atomic.write_json(
+        rig_path, {**raw, "cameras": [c for c in raw["cameras"] if c["name"] == camera]}, indent=1
+    )
+    cam = load_rig(rig_path)["cameras"][0]
+    out = work / "nose_capture"
+    t0 = time.perf_counter()
+    subprocess.run(
+        [
+            sys.executable,
+            str(ROOT / "tools" / "capture.py"),
+            str(warped_dir),
+            str(out),
+            "--rig",
+            str(rig_path),
+        ]
+        + [
+            "--frames",
+            str(frame),
+            "--samples",
+            "16",
+            "--lighting",
+            "STUDIO",
+            "--original",
+            "--hair",
+            "--skin",
+        ],
+        check=True,
+        stdout=subprocess.DEVNULL,
+    )
+    cycles_s = time.perf_counter() - t0
+
+    def matte(folder):
+        m = read_texture(folder / "masks" / camera / f"{frame:05d}.png")
+        return (m[..., 0] if m.ndim == 3 else m) > 0.5
+
+    w, h = int(cam["width"]), int(cam["height"])
+    _c, alpha, _d = render_band(field, edited.astype(np.float64), cam["K"], cam["camera_to_world"], w, h)
+    tips = project(
+        np.stack([edited[tip], vertices[frame][tip]]).astype(np.float64), cam["K"], cam["camera_to_world"]
+    )[0]
+    lo = np.maximum(np.floor(tips.min(0)).astype(int) - 24, 0)
+    hi = np.minimum(np.ceil(tips.max(0)).astype(int) + 25, (w, h))
+    box = np.zeros((h, w), bool)
+    box[lo[1] : hi[1], lo[0] : hi[0]] = True
+    got = (alpha > 0.5) & box
+
+    def iou(a, b):
+        return float((a & b).sum() / max((a | b).sum(), 1))
+
+    return {
+        "iou_nose_edit": round(iou(got, matte(out) & box), 4),
+        "iou_nose_unedited": round(iou(got, matte(capture) & box), 4),
+        "nose_edit_tip_mm": round(float(np.linalg.norm(edited[tip] - vertices[frame][tip]) * 1000), 2),
+        "nose_edit_frame": frame,
+        "nose_edit_camera": camera,
+        "nose_edit_box_px": [int(hi[0] - lo[0]), int(hi[1] - lo[1])],
+        "nose_edit_cycles_s": round(cycles_s, 1),
+    }
 
 
 if __name__ == "__main__":

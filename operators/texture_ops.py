@@ -289,7 +289,7 @@ class HEADTAKE_OT_fit_field(_TakeOperator, Work, bpy.types.Operator):
         subtype="DIR_PATH",
         description="A capture folder of this take's unedited geometry (manifest.json, rig.json, images, masks)",
     )
-    size: IntProperty(name="Band Size", default=128, min=8, max=1024, description="Band texels a side")
+    size: IntProperty(name="Band Size", default=48, min=8, max=1024, description="Band texels a side")
     texture_size: IntProperty(name="Texture Size", default=512, min=16, max=4096)
     outer: FloatProperty(
         name="Outward",

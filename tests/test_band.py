@@ -36,6 +36,26 @@ def _square_field(heights, sigma, colours, size=4):
     return head
 
 
+def test_layer_heights_cover_the_band_exactly_and_grow_outward_by_the_power():
+    """Even layers by default (the band's layout before the power); with power 2, the outward layers at
+    outer (k / n)^2, worked by hand for 3 mm in over 2 layers, 30 mm out over 5: 1.2, 4.8, 10.8, 19.2,
+    30 mm, spacing 1.2, 3.6, 6, 8.4, 10.8 mm (denser near h = 0, growing outward)."""
+    even = B.layer_heights(0.003, 0.030, 16, 2)
+    assert even == pytest.approx(np.concatenate([[-0.003, -0.0015, 0.0], np.arange(1, 14) * 0.030 / 13]))
+    squared = B.layer_heights(0.003, 0.030, 8, 2, power=2.0)
+    assert squared * 1000 == pytest.approx([-3.0, -1.5, 0.0, 1.2, 4.8, 10.8, 19.2, 30.0], abs=1e-9)
+    for power in (1.0, 1.5, 2.0, 3.0):
+        h = B.layer_heights(0.003, 0.030, 16, 2, power=power)
+        assert len(h) == 16 and h[0] == pytest.approx(-0.003) and h[-1] == pytest.approx(0.030)
+        assert (np.diff(h) > 0).all() and np.count_nonzero(h == 0.0) == 1
+        gaps = np.diff(h[h >= 0])
+        assert (np.diff(gaps) >= -1e-15).all() if power > 1 else np.ptp(gaps) < 1e-12  # grow outward
+        band = B.Band(h, np.zeros((2, 2, 16)), np.zeros((2, 2, 16, 3)))
+        assert band.slabs.sum() == pytest.approx(0.033) and band.surface == 2
+    with pytest.raises(ValueError, match="power"):
+        B.layer_heights(power=0.5)
+
+
 def test_a_constant_density_slab_renders_the_closed_form():
     """alpha = 1 - exp(-sigma T / cos) through a slab of thickness T at cos to its normal; the colour
     is each layer's, weighted front to back (outer layers first seen from the outside, last from

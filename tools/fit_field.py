@@ -1,7 +1,7 @@
 """Fit the hybrid radiance field (band, T_E, SH residual) to a capture, in NumPy, and score it.
 
-    .venv/bin/python tools/fit_field.py TAKE_DIR CAPTURE_DIR [--size 128] [--layers 16]
-        [--inner 0.003] [--outer 0.030] [--texture-size 512] [--sh-size 128] [--iterations 300]
+    .venv/bin/python tools/fit_field.py TAKE_DIR CAPTURE_DIR [--size 48] [--layers 16]
+        [--inner 0.003] [--outer 0.030] [--layer-power 1.5] [--texture-size 512] [--sh-size 128] [--iterations 300]
         [--rays-per-view 60000] [--test-cameras cam04,...] [--test-frames 20,...] [--out DIR]
 
 CAPTURE_DIR is a capture of the take's unedited geometry (tools/capture.py --original). Held out:
@@ -28,10 +28,16 @@ def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("take", type=Path)
     parser.add_argument("capture", type=Path)
-    parser.add_argument("--size", type=int, default=128)
+    parser.add_argument("--size", type=int, default=48)
     parser.add_argument("--layers", type=int, default=16)
     parser.add_argument("--inner", type=float, default=0.003)
     parser.add_argument("--outer", type=float, default=0.030)
+    parser.add_argument(
+        "--layer-power",
+        type=float,
+        default=1.5,
+        help="outward layers at outer (k / n)^power: 1 even, > 1 denser near the surface",
+    )
     parser.add_argument("--texture-size", type=int, default=512)
     parser.add_argument("--sh-size", type=int, default=128)
     parser.add_argument("--iterations", type=int, default=300)
@@ -77,6 +83,7 @@ def main(argv=None) -> int:
             inner=args.inner,
             outer=args.outer,
             layers=args.layers,
+            power=args.layer_power,
         )
         field, report = run(steps, progress)
     except (TakeError, ValueError) as exc:

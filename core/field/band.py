@@ -94,16 +94,20 @@ class Band:
 
 
 def layer_heights(
-    inner: float = 0.003, outer: float = 0.030, count: int = 16, inner_count: int = 2
+    inner: float = 0.003, outer: float = 0.030, count: int = 16, inner_count: int = 2, power: float = 1.0
 ) -> np.ndarray:
-    """Layer heights (count,) metres: `inner_count` layers evenly down to -inner, one at 0, the rest
-    evenly up to +outer."""
-    if not (inner >= 0 and outer > 0 and count >= inner_count + 2 and inner_count >= 0):
-        raise ValueError(f"band: inner {inner} m, outer {outer} m, {count} layers ({inner_count} inside)")
+    """Layer heights (count,) metres: `inner_count` layers evenly down to -inner, one at 0, and the
+    n = count - inner_count - 1 outward ones at outer (k / n)^power, k = 1..n: even for power 1,
+    denser near the surface for power > 1 (spacing growing outward), always ending at +outer."""
+    if not (inner >= 0 and outer > 0 and count >= inner_count + 2 and inner_count >= 0 and power >= 1.0):
+        raise ValueError(
+            f"band: inner {inner} m, outer {outer} m, {count} layers ({inner_count} inside), power {power}"
+        )
     if inner == 0:
         inner_count = 0
     below = -inner * np.arange(inner_count, 0, -1) / max(inner_count, 1)
-    above = outer * np.arange(1, count - inner_count) / (count - inner_count - 1)
+    n = count - inner_count - 1
+    above = outer * (np.arange(1, n + 1) / n) ** power
     return np.concatenate([below, [0.0], above])
 
 

@@ -32,7 +32,7 @@ S_FLOOR = -7.0  # softplus(-7) ~ 1e-3: sigma ~ 1 / m, a haze of a few percent ov
 
 @dataclass
 class BandFitSettings:
-    size: int = 128  # band texels a side
+    size: int = 48  # band texels a side (held out on the hair capture: 256 22.2 dB, 128 22.7, 48 23.0)
     texture_size: int = 512  # T_E
     sh_size: int = 128  # T_I (0: no residual)
     rays_per_view: int = 60000
@@ -42,6 +42,7 @@ class BandFitSettings:
     batch: int = 16384
     learning_rate: float = 0.1
     colour_rate: float = 0.02
+    rate_decay: float = 0.1  # the learning rates fall exponentially to this fraction by the last step
     alpha_weight: float = 1.0  # the matte term against the colour term
     tv_density: float = 2e-4
     tv_colour: float = 1e-4
@@ -227,7 +228,8 @@ def adam_steps(band: Band, pool: RayPool, settings: BandFitSettings, rng, losses
             (grad_sig * SIGMA_SCALE * sigmoid(params[0])).astype(np.float32),
             grad_col.astype(np.float32),
         ]
-        for p, g, mm, vv, lr in zip(params, grads, m, v, rates):
+        fall = settings.rate_decay ** ((it - 1) / max(settings.iterations - 1, 1))
+        for p, g, mm, vv, lr in zip(params, grads, m, v, (r * fall for r in rates)):
             mm *= b1
             mm += (1 - b1) * g
             vv *= b2
@@ -422,6 +424,7 @@ def fit_field_from_capture_steps(
     inner: float = 0.003,
     outer: float = 0.030,
     layers: int = 16,
+    power: float = 1.5,
 ):
     """Fit the hybrid field to a capture of `take` (unedited geometry) and score it, as steps: the
     capture's images; the mesh-only fit (fit.py's T_E, unchanged: the baseline); the band, T_E and T_I
@@ -452,7 +455,7 @@ def fit_field_from_capture_steps(
         0.15,
     )
     head = from_take(take.faces, take.uvs, mesh_fit.texture)
-    band = empty_band(settings.size, layer_heights(inner, outer, layers))
+    band = empty_band(settings.size, layer_heights(inner, outer, layers, power=power))
     band.density[..., band.surface] = 5.0 / band.slabs[band.surface]
     stable = np.asarray(
         take.stable_vertices if take.stable_vertices is not None else np.arange(len(take.vertices[0]))
@@ -489,7 +492,14 @@ def fit_field_from_capture_steps(
         "held_out_cameras": held,
         "held_out_frames": sorted(set(test_frames or ())),
         "lighting": manifest.get("lighting"),
-        "band_settings": {"size": settings.size, "layers": layers, "inner_m": inner, "outer_m": outer},
+        "band_settings": {
+            "size": settings.size,
+            "layers": layers,
+            "inner_m": inner,
+            "outer_m": outer,
+            "power": power,
+            "heights_m": [round(float(h), 6) for h in band.heights],
+        },
         "texture_size": settings.texture_size,
         "sh_size": settings.sh_size,
         "rays": result.rays,
