@@ -6,7 +6,7 @@ millimetres inside to tens of millimetres outside. A point of the band is addres
 UV of the mesh point it was offset from and its height, so it stays right where the band folds onto
 itself (lips, nostrils, ears) and it moves with the mesh: the warp and the per-frame vertices carry it.
 
-    heights = layer_heights(inner, outer, count)      # (D,) with one layer at h = 0 exactly
+    heights = layer_heights(inner, outer, count, power=1.5)  # (D,), one layer at h = 0 exactly
     n = smoothed_normals(vertices, faces)             # (N, 3) the directions the shells are offset along
     layer_k = vertices + heights[k] * n               # drawn layer by layer (render_band.py)
 
