@@ -50,7 +50,7 @@ def test_zip_holds_the_code_and_wheels_and_nothing_else(extension_zip):
     linux = [
         w.removeprefix("./") for w in manifest()["wheels"] if w.endswith(("-any.whl", "linux2014_x86_64.whl"))
     ]
-    assert sorted(wheels) == sorted(linux) and len(linux) == 3
+    assert sorted(wheels) == sorted(linux) and len(linux) == 4  # trimesh, xatlas, OpenCV, SciPy
     assert "__init__.py" in names and "core/take.py" in names and "addon/registry.py" in names
     assert "assets/warp_nodes.blend" in names  # the prebuilt node groups
     for unwanted in ("tests/", "benchmarks/", "tools/", ".venv", ".git/", "out/", "__pycache__"):
