@@ -4,12 +4,14 @@ Blender render loop, all in one run, and a makespan simulation for farms of 10, 
     .venv/bin/python benchmarks/dask_capture.py [--frames 4] [--samples 16] [--workers 2]
 
 The 10,000-vertex sample take from NeP's rig (512 x 374, 12 cameras) with every output. Serial: one
-tools/capture.py process rendering with every core (Cycles' AUTO threads); Dask: --workers process workers,
-each Blender with one render thread (--deterministic), so both use the same total threads. The serial
-run is made before and after the Dask one (the machine is shared: its load changes) and
-dask_overhead_fraction = Dask wall time / mean serial wall time - 1 (target <= 0.05); the same in
-CPU seconds of all the processes of each run (dask_cpu_overhead_fraction: what the farm costs beyond
-the renders, less swayed by the other work on a shared machine than wall time). The bare loop:
+tools/capture.py process rendering with every core (Cycles' AUTO threads). Two Dask runs, each with the
+same total threads: a cluster of one worker whose Blender renders with every core (the recipes' one
+worker per machine: dask_overhead_fraction = its wall time / mean serial wall time - 1, target <= 0.05,
+what the farm itself adds), and --workers process workers each with one render thread
+(--deterministic; dask_overhead_fraction_one_thread_workers: that, plus what processes cost against
+threads in Cycles). The serial run is made before and after the Dask ones (the machine may be shared:
+its load changes); the same ratios in CPU seconds of all the processes of each run
+(dask_cpu_overhead_fraction*: less swayed by other work on a shared machine than wall time). The bare loop:
 one Blender rendering the same views as plain PNGs (no passes, no writers), every core. The Dask run's
 own lines give where its time goes: the cluster's start, each worker's Blender start (once per worker:
 it renders all its tasks), the tasks, the client's calibrations and manifest. The scheduler's per-task
@@ -148,6 +150,11 @@ def main() -> None:
     bare_s = float(re.search(r"bare-seconds ([0-9.]+)", bare_out)[1])
     # Serial: one Blender, Cycles' AUTO threads (every core: the same total as --workers = cores).
     serial_before, _, cpu_before = timed([*common, str(root / "serial-1"), *options])
+    # One worker per machine, Cycles' AUTO threads (every core): what the farm adds to the same
+    # Blender doing the same jobs (the recipes' one worker per machine).
+    whole_s, _whole_out, whole_cpu = timed(
+        [*common, str(root / "dask-1"), *options, "--dask", "--workers", "1"]
+    )
     dask_s, out, dask_cpu = timed(
         [*common, str(root / "dask"), *options, "--deterministic", "--dask", "--workers", str(args.workers)]
     )
@@ -168,12 +175,21 @@ def main() -> None:
     }
     result = {
         "dask_images_per_min_512x374": images / dask_s * 60,
+        "dask_one_worker_images_per_min_512x374": images / whole_s * 60,
         "serial_images_per_min_512x374": images / serial_s * 60,
         "bare_images_per_min_512x374": images / bare_s * 60,
-        "dask_overhead_fraction": dask_s / serial_s - 1,
-        "dask_overhead_fraction_beyond_fixed": (dask_s - fixed) / serial_s - 1,
-        "dask_cpu_overhead_fraction": dask_cpu / ((cpu_before + cpu_after) / 2) - 1,
-        "cpu_seconds_serial_dask_serial": [cpu_before, dask_cpu, cpu_after],
+        "dask_overhead_fraction": whole_s / serial_s - 1,
+        "dask_cpu_overhead_fraction": whole_cpu / ((cpu_before + cpu_after) / 2) - 1,
+        "dask_one_worker_seconds": whole_s,
+        "dask_overhead_fraction_one_thread_workers": dask_s / serial_s - 1,
+        "dask_overhead_fraction_one_thread_workers_beyond_fixed": (dask_s - fixed) / serial_s - 1,
+        "dask_cpu_overhead_fraction_one_thread_workers": dask_cpu / ((cpu_before + cpu_after) / 2) - 1,
+        "cpu_seconds_serial_one_worker_one_thread_workers_serial": [
+            cpu_before,
+            whole_cpu,
+            dask_cpu,
+            cpu_after,
+        ],
         "dask_vs_bare": dask_s / bare_s,
         "serial_vs_bare": serial_s / bare_s,
         "serial_seconds_before_after": [serial_before, serial_after],
