@@ -413,6 +413,17 @@ def peer_figures(peers, core_s, dense_stats) -> dict:
     }
 
 
+def capture_tool(take_dir, out, options: list[str]) -> None:
+    """tools/capture.py TAKE OUT with `options`, its output hidden; raises if it fails."""
+    import subprocess
+
+    subprocess.run(
+        [sys.executable, str(ROOT / "tools" / "capture.py"), str(take_dir), str(out), *options],
+        check=True,
+        stdout=subprocess.DEVNULL,
+    )
+
+
 def _machine():
     from import_take import machine
 
@@ -430,7 +441,6 @@ def band_figures(args, work: Path | None = None) -> dict:
     keys: core_s_512x374 (band on; beside it core_cpu_s_512x374, its CPU seconds, and
     load_average_during_renders, before and after), mesh_only_vs_raycast, fit_s, psnr_heldout_band_db,
     psnr_heldout_mesh_only_db, psnr_gain_sh_db, iou_band, iou_mesh_only and the face-only scores."""
-    import subprocess
 
     import cv2
 
@@ -455,19 +465,21 @@ def band_figures(args, work: Path | None = None) -> dict:
     if capture is None:
         capture = work / "band_capture"
         t0 = time.perf_counter()
-        subprocess.run(
+        capture_tool(
+            take_dir,
+            capture,
             [
-                sys.executable,
-                str(ROOT / "tools" / "capture.py"),
-                str(take_dir),
-                str(capture),
                 "--preset",
                 "NEP",
+                "--frames",
+                "0,20,38",
+                "--samples",
+                "16",
+                "--lighting",
+                "STUDIO",
+                "--original",
             ]
-            + ["--frames", "0,20,38", "--samples", "16", "--lighting", "STUDIO", "--original"]
             + (["--hair", "--skin"] if getattr(args, "hair", False) else []),
-            check=True,
-            stdout=subprocess.DEVNULL,
         )
         hair = " with hair and skin" if getattr(args, "hair", False) else ""
         print(f"Studio capture{hair}, 36 views at 512 x 374: {time.perf_counter() - t0:.0f} s")
@@ -546,7 +558,6 @@ def nose_edit_figures(field, take, capture: Path, work: Path, texture, frame=20,
     its silhouette (alpha > 0.5) compared inside a box around the nose (both tips, 24 px margin) with
     Cycles' matte of the warped take with its hair (tools/capture.py --hair --skin, that one view) and
     with the capture's own matte of the unedited head. Keys iou_nose_edit, iou_nose_unedited."""
-    import subprocess
 
     import cv2
 
@@ -587,28 +598,11 @@ def nose_edit_figures(field, take, capture: Path, work: Path, texture, frame=20,
     cam = load_rig(rig_path)["cameras"][0]
     out = work / "nose_capture"
     t0 = time.perf_counter()
-    subprocess.run(
-        [
-            sys.executable,
-            str(ROOT / "tools" / "capture.py"),
-            str(warped_dir),
-            str(out),
-            "--rig",
-            str(rig_path),
-        ]
-        + [
-            "--frames",
-            str(frame),
-            "--samples",
-            "16",
-            "--lighting",
-            "STUDIO",
-            "--original",
-            "--hair",
-            "--skin",
-        ],
-        check=True,
-        stdout=subprocess.DEVNULL,
+    capture_tool(
+        warped_dir,
+        out,
+        ["--rig", str(rig_path), "--frames", str(frame), "--samples", "16", "--lighting", "STUDIO"]
+        + ["--original", "--hair", "--skin"],
     )
     cycles_s = time.perf_counter() - t0
 
