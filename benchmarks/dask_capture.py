@@ -1,22 +1,25 @@
 """Benchmark: captures on a local Dask cluster against the same jobs run serially and against a bare
 Blender render loop, all in one run, and a makespan simulation for farms of 10, 100 and 1,000 workers.
 
-    .venv/bin/python benchmarks/dask_capture.py [--frames 4] [--samples 16] [--workers 2]
+    .venv/bin/python benchmarks/dask_capture.py [--frames 4] [--samples 16] [--workers 2] [--pairs 3]
 
-The 10,000-vertex sample take from NeP's rig (512 x 374, 12 cameras) with every output. Serial: one
-tools/capture.py process rendering with every core (Cycles' AUTO threads). Two Dask runs, each with the
-same total threads: a cluster of one worker whose Blender renders with every core (the recipes' one
-worker per machine: dask_overhead_fraction = its wall time / mean serial wall time - 1, target <= 0.05,
-what the farm itself adds), and --workers process workers each with one render thread
-(--deterministic; dask_overhead_fraction_one_thread_workers: that, plus what processes cost against
-threads in Cycles). The serial run is made before and after the Dask ones (the machine may be shared:
-its load changes); the same ratios in CPU seconds of all the processes of each run
-(dask_cpu_overhead_fraction*: less swayed by other work on a shared machine than wall time). The bare loop:
-one Blender rendering the same views as plain PNGs (no passes, no writers), every core. The Dask run's
-own lines give where its time goes: the cluster's start, each worker's Blender start (once per worker:
-it renders all its tasks), the tasks, the client's calibrations and manifest. The scheduler's per-task
-cost is measured on the same cluster size with empty tasks; the simulation replays the measured task
-times, with one Blender start per worker, for a 1,000-frame take. Prints a table, then one JSON line.
+(`benchmarks/capture.py --dask` runs it too, its keys joining that benchmark's JSON line.) The
+10,000-vertex sample take from NeP's rig (512 x 374, 12 cameras) with every output. Serial: one
+tools/capture.py process rendering with every core (Cycles' AUTO threads). Against it, with the same
+total threads, a cluster of one worker whose Blender renders with every core (the recipes' one
+worker per machine): dask_overhead_fraction = its wall seconds / the serial runs' - 1 (target <=
+0.05), what the farm itself adds. The two alternate, --pairs times, the order swapped each pair
+(serial, Dask; Dask, serial; ...), so a machine whose speed drifts weighs on both alike; each pair's
+ratio is listed, and the same ratio in CPU seconds of all the processes of each run. Then --workers
+process workers each with one render thread (--deterministic; dask_overhead_fraction_one_thread_workers:
+the farm, plus what processes cost against threads in Cycles). The bare loop: one Blender rendering
+the same views as plain PNGs (no passes, no writers), every core. The Dask runs' own lines give where
+their time goes: how long the client waited for the cluster once its scene was ready, what was left
+of the worker's Blender start (it starts with the cluster, while the client imports the take), the
+tasks, the client's calibrations and manifest. The scheduler's per-task cost is measured on a
+cluster of --workers with empty tasks; the simulation replays the one-worker runs' task times, each
+worker first starting (the cluster and its Blender), for a 1,000-frame take. Prints a table, then
+one JSON line.
 """
 
 from __future__ import annotations
@@ -105,11 +108,16 @@ def dispatch_seconds(workers: int, tasks: int = 400) -> float:
 
 
 def where_the_time_goes(out: str) -> dict:
-    """The Dask run's lines: cluster start, Blender starts, task seconds (starts left out), finish."""
-    tasks = re.findall(r"done in ([0-9.]+) s(?:, Blender started in ([0-9.]+) s)?", out)
+    """A Dask run's lines: when the cluster was connected (from the tool's start), how long the
+    client waited for it once its scene was ready, the Blender starts left to each worker's first
+    task, the task seconds (those starts left out), the client's finish."""
+    tasks = re.findall(
+        r"done in ([0-9.]+) s(?:, Blender (?:started|\(started early\) ready) in ([0-9.]+) s)?", out
+    )
     starts = [float(b) for _, b in tasks if b]
     return {
-        "connect": float(re.search(r"connected in ([0-9.]+) s", out)[1]),
+        "connected": float(re.search(r"connected ([0-9.]+) s from the start", out)[1]),
+        "waited": float(re.search(r"waited ([0-9.]+) s for it", out)[1]),
         "blender_starts": starts,
         "task_seconds": [float(a) - float(b or 0) for a, b in tasks],
         "finish": float(re.search(r"calibrations and manifest in ([0-9.]+) s", out)[1]),
@@ -121,8 +129,13 @@ def main() -> None:
     parser.add_argument("--frames", type=int, default=4)
     parser.add_argument("--samples", type=int, default=16)
     parser.add_argument("--workers", type=int, default=2)
+    parser.add_argument("--pairs", type=int, default=3, help="serial and one-worker runs, alternated")
     args = parser.parse_args()
+    print(json.dumps(measure(args.frames, args.samples, args.workers, args.pairs, show=True)))
 
+
+def measure(frames: int, samples: int, workers: int, pairs: int, show: bool = False) -> dict:
+    """The benchmark's figures (the JSON line's keys); `show`: print them as a table too."""
     import package
 
     package.load()
@@ -133,86 +146,97 @@ def main() -> None:
     from headtake.sample_scenes.sample_take import build_sample_take
 
     root = Path(tempfile.mkdtemp(prefix="headtake-dask-bench-"))
-    take, _texture, _truth = build_sample_take(vertex_count=10000, frame_count=max(args.frames, 2))
+    take, _texture, _truth = build_sample_take(vertex_count=10000, frame_count=max(frames, 2))
     write_take(take, root / "take")
     load_before = os.getloadavg()
     common = [sys.executable, str(TOOL), str(root / "take")]
-    options = ["--preset", "NEP", "--frames", f"0:{args.frames}", "--samples", str(args.samples)]
+    options = ["--preset", "NEP", "--frames", f"0:{frames}", "--samples", str(samples)]
     (root / "bare").mkdir()
     bare_script = BARE.format(
         tools=str(ROOT / "tools"),
         take=str(root / "take" / "take.json"),
-        samples=args.samples,
-        frames=args.frames,
+        samples=samples,
+        frames=frames,
         out=str(root / "bare"),
     )
     _bare_wall, bare_out, _bare_cpu = timed([sys.executable, "-c", bare_script])
     bare_s = float(re.search(r"bare-seconds ([0-9.]+)", bare_out)[1])
-    # Serial: one Blender, Cycles' AUTO threads (every core: the same total as --workers = cores).
-    serial_before, _, cpu_before = timed([*common, str(root / "serial-1"), *options])
-    # One worker per machine, Cycles' AUTO threads (every core): what the farm adds to the same
-    # Blender doing the same jobs (the recipes' one worker per machine).
-    whole_s, _whole_out, whole_cpu = timed(
-        [*common, str(root / "dask-1"), *options, "--dask", "--workers", "1"]
-    )
+    # Serial: one Blender, Cycles' AUTO threads (every core). One worker per machine, AUTO threads:
+    # the same Blender doing the same jobs, what the farm itself adds (the recipes' set-up). The two
+    # alternate, the order swapped each pair, so a machine whose speed drifts weighs on both alike.
+    serial, whole, serial_cpu, whole_cpu, whole_outs = [], [], [], [], []
+    for k in range(pairs):
+        for run in ("serial", "dask") if k % 2 == 0 else ("dask", "serial"):
+            if run == "serial":
+                seconds, _out, cpu = timed([*common, str(root / f"serial-{k}"), *options])
+                serial.append(seconds)
+                serial_cpu.append(cpu)
+            else:
+                seconds, out, cpu = timed(
+                    [*common, str(root / f"dask-1-{k}"), *options, "--dask", "--workers", "1"]
+                )
+                whole.append(seconds)
+                whole_cpu.append(cpu)
+                whole_outs.append(out)
+    # --workers processes of one render thread each: what processes cost against threads in Cycles.
     dask_s, out, dask_cpu = timed(
-        [*common, str(root / "dask"), *options, "--deterministic", "--dask", "--workers", str(args.workers)]
+        [*common, str(root / "dask"), *options, "--deterministic", "--dask", "--workers", str(workers)]
     )
-    serial_after, _, cpu_after = timed([*common, str(root / "serial-2"), *options])
     load_after = os.getloadavg()
-    serial_s = (serial_before + serial_after) / 2
-    parts = where_the_time_goes(out)
-    fixed = parts["connect"] + max(parts["blender_starts"], default=0.0) + parts["finish"]
-    images = args.frames * 12
-    dispatch = dispatch_seconds(args.workers)
-    start = sum(parts["blender_starts"]) / max(len(parts["blender_starts"]), 1)
+    serial_s = sum(serial) / pairs
+    parts = [where_the_time_goes(o) for o in whole_outs]
+    fixed = [p["waited"] + max(p["blender_starts"], default=0.0) + p["finish"] for p in parts]
+    images = frames * 12
+    dispatch = dispatch_seconds(workers)
+    # The simulation: a farm of machines each running the recipes' one worker (all its cores).
+    task_s = [t for p in parts for t in p["task_seconds"]]
+    # A worker's start: from the tool's start to its Blender ready (the cluster's start, then what
+    # was left of the Blender's); more than a farm worker started beforehand pays.
+    start = sum(p["connected"] + max(p["blender_starts"], default=0.0) for p in parts) / len(parts)
     frames_1000 = 1000
-    task_s = parts["task_seconds"]
     serial_total = start + sum(task_s[k % len(task_s)] for k in range(frames_1000))
     sim = {
         w: serial_total / dask_capture.simulate_makespan(task_s, frames_1000, w, dispatch, start)
         for w in (10, 100, 1000)
     }
     result = {
-        "dask_images_per_min_512x374": images / dask_s * 60,
-        "dask_one_worker_images_per_min_512x374": images / whole_s * 60,
+        "dask_images_per_min_512x374": images / (sum(whole) / pairs) * 60,
+        "dask_one_thread_workers_images_per_min_512x374": images / dask_s * 60,
         "serial_images_per_min_512x374": images / serial_s * 60,
         "bare_images_per_min_512x374": images / bare_s * 60,
-        "dask_overhead_fraction": whole_s / serial_s - 1,
-        "dask_cpu_overhead_fraction": whole_cpu / ((cpu_before + cpu_after) / 2) - 1,
-        "dask_one_worker_seconds": whole_s,
-        "dask_overhead_fraction_one_thread_workers": dask_s / serial_s - 1,
-        "dask_overhead_fraction_one_thread_workers_beyond_fixed": (dask_s - fixed) / serial_s - 1,
-        "dask_cpu_overhead_fraction_one_thread_workers": dask_cpu / ((cpu_before + cpu_after) / 2) - 1,
-        "cpu_seconds_serial_one_worker_one_thread_workers_serial": [
-            cpu_before,
-            whole_cpu,
-            dask_cpu,
-            cpu_after,
-        ],
-        "dask_vs_bare": dask_s / bare_s,
-        "serial_vs_bare": serial_s / bare_s,
-        "serial_seconds_before_after": [serial_before, serial_after],
-        "dask_seconds": dask_s,
-        "dask_cluster_start_seconds": parts["connect"],
-        "dask_blender_start_seconds": parts["blender_starts"],
-        "dask_finish_seconds": parts["finish"],
+        "dask_overhead_fraction": sum(whole) / sum(serial) - 1,
+        "dask_overhead_fraction_each_pair": [w / s - 1 for w, s in zip(whole, serial)],
+        "dask_cpu_overhead_fraction": sum(whole_cpu) / sum(serial_cpu) - 1,
+        "serial_seconds": serial,
+        "dask_one_worker_seconds": whole,
+        "cpu_seconds_serial": serial_cpu,
+        "cpu_seconds_one_worker": whole_cpu,
         "dask_fixed_seconds": fixed,
-        "dask_task_seconds": task_s,
+        "dask_waited_for_cluster_seconds": [p["waited"] for p in parts],
+        "dask_blender_start_left_seconds": [max(p["blender_starts"], default=0.0) for p in parts],
+        "dask_finish_seconds": [p["finish"] for p in parts],
+        "dask_overhead_fraction_one_thread_workers": dask_s / serial_s - 1,
+        "dask_cpu_overhead_fraction_one_thread_workers": dask_cpu / (sum(serial_cpu) / pairs) - 1,
+        "dask_one_thread_workers_seconds": dask_s,
+        "dask_vs_bare": sum(whole) / pairs / bare_s,
+        "serial_vs_bare": serial_s / bare_s,
         "dask_dispatch_ms_per_task": dispatch * 1000,
         "dask_sim_speedup_10": sim[10],
         "dask_sim_speedup_100": sim[100],
         "dask_sim_speedup_1000": sim[1000],
-        "workers": args.workers,
-        "frames": args.frames,
-        "samples": args.samples,
+        "workers": workers,
+        "pairs": pairs,
+        "frames": frames,
+        "images": images,
+        "samples": samples,
         "load_average_before_after": [round(load_before[0], 2), round(load_after[0], 2)],
         "machine": machine(),
     }
-    for key, value in result.items():
-        shown = [round(v, 2) for v in value] if isinstance(value, list) else value
-        print(f"{key:38s} {round(shown, 3) if isinstance(shown, float) else shown}")
-    print(json.dumps(result))
+    if show:
+        for key, value in result.items():
+            shown = [round(v, 3) for v in value] if isinstance(value, list) else value
+            print(f"{key:48s} {round(shown, 3) if isinstance(shown, float) else shown}")
+    return result
 
 
 if __name__ == "__main__":

@@ -70,6 +70,9 @@ def test_a_two_worker_dask_capture_is_byte_identical_to_a_serial_one(serial):
     out, err = proc.communicate(timeout=300)
     assert proc.returncode == 0, err
     assert "6/6 jobs" in out
+    # The workers' Blender processes were started with the cluster, before the client's scene was
+    # ready, and given this capture's options at their first task.
+    assert "Blender (started early) ready in" in out and "Blender started in" not in out
     assert "manifest.json" in reference and len(reference) > 6 * 5
     assert digests(root / "dask") == reference  # every image, calibration and the manifest itself
 
@@ -148,14 +151,20 @@ def test_workers_that_cannot_read_the_take_are_refused_before_any_job(tmp_path):
     out = tmp_path / "out"
     client = dask_capture.connect(None, 1)
     try:
+        # As tools/capture.py's Farm does: the worker's Blender is started before the check.
+        assert list(client.run(dask_capture.start_server, "early").values()) == [1]
+        waiting = serving_blenders()
+        assert len(waiting) == 1 and waiting[0].cmdline()[-1] == "--serve"  # no options yet
         with pytest.raises(ValueError) as caught:
-            dask_capture.capture(client, [], [(0, "cam00")], [tmp_path / "nowhere" / "take.json"], out)
+            dask_capture.capture(
+                client, [], [(0, "cam00")], [tmp_path / "nowhere" / "take.json"], out, capture_id="early"
+            )
         message = str(caught.value)
         worker = next(iter(client.scheduler_info()["workers"]))
+        waiting[0].wait(timeout=30)  # the Blender started for a refused capture is ended
+        assert serving_blenders() == []
     finally:
-        cluster = client.cluster
-        client.close()
-        cluster.close()
+        dask_capture.close(client)
     assert f"worker {worker}" in message and f"cannot read {tmp_path / 'nowhere' / 'take.json'}" in message
     assert list(out.iterdir()) == []  # no job started, nothing written
 

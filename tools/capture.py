@@ -37,6 +37,11 @@ sys.path.insert(0, str(ROOT / "tools"))
 
 
 def main(argv=None) -> int:
+    argv = sys.argv[1:] if argv is None else list(argv)
+    if argv == ["--serve"]:  # a farm worker's Blender started before its capture's scene exists
+        argv = _wait_for_options()
+        if argv is None:
+            return 0
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("take", type=Path)
     parser.add_argument("out", type=Path)
@@ -87,6 +92,19 @@ def main(argv=None) -> int:
         if getattr(args, name) is not None:
             setattr(args, name, getattr(args, name).resolve())
 
+    farm = None
+    if args.dask is not None and not (args.missing or args.serve):
+        import dask_capture
+
+        farm = dask_capture.Farm(args.dask or None, args.workers)  # starts while the take is imported
+    try:
+        return _run(args, farm)
+    finally:
+        if farm is not None:
+            farm.close()
+
+
+def _run(args, farm) -> int:
     import package
 
     headtake = package.load()
@@ -147,8 +165,8 @@ def main(argv=None) -> int:
         capture_scene.include_parts(s, cs)  # so a job missing only its part mask counts as missing
         if args.missing:
             return _list_missing(args.out, rig, cs, shard)
-        if args.dask is not None:
-            code = _on_dask(args, bpy.context, s, rig, cs, shard, head, capture_scene)
+        if farm is not None:
+            code = _on_dask(args, farm, bpy.context, s, rig, cs, shard, head, capture_scene)
             if code == 0 and args.nep_dataset is not None:
                 _write_nep(args, s)
             return code
@@ -221,6 +239,19 @@ def _list_missing(out: Path, rig: dict, cs, shard) -> int:
 SERVE_REPLY = "headtake-farm: "  # the prefix of a serving Blender's replies on stdout
 
 
+def _wait_for_options() -> list[str] | None:
+    """A farm worker's Blender started early (tools/dask_capture.start_server): do the slow imports,
+    say so, then read this capture's options from stdin (None: stdin ended, the capture is over)."""
+    import package
+
+    package.load()
+    import bpy  # noqa: F401  (imported now, while the client is still importing the take)
+
+    print(SERVE_REPLY + json.dumps({"waiting": True}), flush=True)
+    line = sys.stdin.readline()
+    return json.loads(line) + ["--serve"] if line.strip() else None
+
+
 def _serve(context, s, rig, out: Path, cs, shard, head, capture_scene) -> int:
     """A farm worker's long-lived Blender (tools/dask_capture.py): the scene is set up once, then each
     line on stdin, [[frame, camera], ...], is rendered (no manifest) and answered with one line
@@ -271,12 +302,22 @@ def worker_argv(args) -> list[str]:
     return argv
 
 
-def _on_dask(args, context, s, rig, cs, shard, head, capture_scene) -> int:
-    """Run the shard's jobs on a Dask cluster, then write the calibrations and manifest here."""
+def _on_dask(args, farm, context, s, rig, cs, shard, head, capture_scene) -> int:
+    """Run the shard's jobs on the Dask cluster `farm` connects to (tools/dask_capture.Farm), then
+    write the calibrations and manifest here."""
     import dask_capture
 
     from headtake.core import capture
 
+    dask_capture.cancel_on_sigterm()
+    waited = time.perf_counter()
+    try:
+        client = farm.client()  # before anything is written: an unreachable scheduler leaves OUT alone
+    except KeyboardInterrupt:
+        print("capture: cancelled before any job", file=sys.stderr)
+        return 130
+    where = args.dask or f"a local cluster of {args.workers} workers"
+    waited = time.perf_counter() - waited
     names = [c["name"] for c in rig["cameras"]]
     out = args.out
     out.mkdir(parents=True, exist_ok=True)
@@ -295,23 +336,19 @@ def _on_dask(args, context, s, rig, cs, shard, head, capture_scene) -> int:
         bpy.ops.wm.save_as_mainfile(filepath=str(scene_copy), copy=True)  # Blender writes it atomically
         tool_argv += ["--blend", str(scene_copy)]
     readable = [scene_copy or args.blend or args.take / "take.json"] + ([args.rig] if args.rig else [])
-    dask_capture.cancel_on_sigterm()
-    started = time.perf_counter()
+    print(
+        f"capture: {len(todo)} jobs on {where} (connected {farm.seconds:.2f} s from the start, "
+        f"waited {waited:.2f} s for it)",
+        flush=True,
+    )
     cancelled, progress = False, dask_capture.Progress(len(todo))
     try:
-        client = dask_capture.connect(args.dask or None, args.workers)
-        where = args.dask or f"a local cluster of {args.workers} workers"
-        print(
-            f"capture: {len(todo)} jobs on {where} (connected in {time.perf_counter() - started:.2f} s)",
-            flush=True,
-        )
         try:
-            failed = dask_capture.capture(client, tool_argv, todo, readable, out, args.retries, progress)
+            failed = dask_capture.capture(
+                client, tool_argv, todo, readable, out, args.retries, progress, farm.capture_id
+            )
         finally:
-            cluster = client.cluster
-            client.close()
-            if cluster is not None:
-                cluster.close()
+            farm.close_soon()  # the cluster closes while the manifest is written
     except KeyboardInterrupt:
         cancelled = True
     finally:

@@ -48,18 +48,20 @@ class BlenderServer:
     rebuild. Its stdout is read on a thread: the protocol's replies go to a queue, the rest is kept
     as the last lines of its log (for error messages)."""
 
-    def __init__(self, tool_argv: list[str]):
+    def __init__(self, tool_argv: list[str] | None):
+        """Start Blender for `tool_argv`, or with None start it waiting for them (`configure`): its
+        imports are done before the capture's scene exists."""
         import collections
         import queue
         import threading
 
-        self.argv = list(tool_argv)
+        self.argv = None if tool_argv is None else list(tool_argv)
         self.replies: queue.Queue = queue.Queue()
         self.log = collections.deque(maxlen=12)
         self.lock = threading.Lock()
         started = time.perf_counter()
         self.proc = subprocess.Popen(
-            [sys.executable, str(CAPTURE_TOOL), *tool_argv, "--serve"],
+            [sys.executable, str(CAPTURE_TOOL), *(tool_argv or []), "--serve"],
             stdin=subprocess.PIPE,
             stdout=subprocess.PIPE,
             stderr=subprocess.STDOUT,
@@ -74,6 +76,15 @@ class BlenderServer:
         """Wait for its {"ready": true} (the scene is set up); the seconds it took to start."""
         self.reply(None)
         return time.perf_counter() - self.started
+
+    def configure(self, tool_argv: list[str]) -> float:
+        """Give a Blender started waiting (tool_argv None) its capture's options and wait until its
+        scene is set up; the seconds this took (what was left of its start)."""
+        started = time.perf_counter()
+        self.reply(None)  # {"waiting": true}: its imports are done
+        self.argv = list(tool_argv)
+        self.reply(self.argv)  # {"ready": true}
+        return time.perf_counter() - started
 
     def _read(self) -> None:
         for line in self.proc.stdout:
@@ -117,17 +128,22 @@ def _servers(worker=None):
     return worker._headtake_farm
 
 
-def run_jobs(tool_argv: list[str], jobs: list[list], capture_id: str = "") -> tuple[list[list], float, float]:
+def run_jobs(
+    tool_argv: list[str], jobs: list[list], capture_id: str = ""
+) -> tuple[list[list], float, float, bool]:
     """On a worker: render `jobs` [[frame, camera], ...] in this worker's Blender for the capture
-    `capture_id` (started on its first task); returns them, the task's wall seconds and the seconds
-    spent starting Blender (0 when it was already running)."""
+    `capture_id` (started on its first task, or given its options if `start_server` started it);
+    returns them, the task's wall seconds, the seconds this task spent starting Blender (0 when it
+    was already running) and whether that Blender had been started early."""
     started = time.perf_counter()
     state = _servers()
     if capture_id in state["stopped"]:
         raise RuntimeError(f"on {socket.gethostname()}: the capture was cancelled")
     server = state["servers"].get(capture_id)
-    start_seconds = 0.0
-    if server is None or not server.alive() or server.argv != list(tool_argv):
+    start_seconds, early = 0.0, server is not None and server.argv is None and server.alive()
+    if early:  # started by start_server, waiting for this capture's options
+        start_seconds = server.configure(tool_argv)  # ended meanwhile by stop_servers: RuntimeError
+    elif server is None or not server.alive() or server.argv != list(tool_argv):
         for other in list(state["servers"].values()):  # one capture's Blender per worker at a time
             other.stop()
         state["servers"].clear()
@@ -141,7 +157,19 @@ def run_jobs(tool_argv: list[str], jobs: list[list], capture_id: str = "") -> tu
         answer = server.reply(jobs)
     if "error" in answer:
         raise RuntimeError(f"on {socket.gethostname()}: {answer['error']}")
-    return jobs, time.perf_counter() - started, start_seconds
+    return jobs, time.perf_counter() - started, start_seconds, early
+
+
+def start_server(capture_id: str, dask_worker=None) -> int:
+    """On a worker (client.run, as the capture starts): start the capture's Blender now, waiting for
+    its options, so its start overlaps the client's own import of the take; 1 if one was started.
+    A worker serving another capture is left alone (its Blender is replaced at this capture's first
+    task, as before)."""
+    state = _servers(dask_worker)
+    if state["servers"] or capture_id in state["stopped"]:
+        return 0
+    state["servers"][capture_id] = BlenderServer(None)
+    return 1
 
 
 def stop_servers(capture_id: str, dask_worker=None) -> int:
@@ -194,17 +222,122 @@ def quiet_environment() -> dict[str, str]:
     }
 
 
+def _pickle_by_value() -> None:
+    """Send this module's functions to the workers by value: they need not import tools/."""
+    import cloudpickle
+
+    cloudpickle.register_pickle_by_value(sys.modules[__name__])
+
+
 def connect(address: str | None, workers: int):
     """A distributed Client: to the scheduler at `address`, or to a new LocalCluster of `workers`
     process workers running one task each (nthreads=1), QUIET."""
     import dask
     from distributed import Client, LocalCluster
 
+    _pickle_by_value()
     dask.config.set(QUIET)  # this process (the client, a local scheduler) and the workers it spawns
     if address:
         return Client(address, timeout="30s")
     cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=None)
     return Client(cluster)
+
+
+def close(client) -> None:
+    """Close `client` and the local cluster it started, if any."""
+    cluster = client.cluster
+    client.close()
+    if cluster is not None:
+        cluster.close()
+
+
+class Farm:
+    """The cluster a capture runs on. A local cluster is started by a process of its own (`python
+    tools/dask_capture.py --start N`) as the capture starts, before this process imports bpy: the
+    cluster's processes, and each worker's Blender (`start_server`, waiting for the scene), start
+    while this process imports the take and saves the scene copy. (Not a thread: nothing may import
+    beside bpy's import.) That cluster lives as long as this process: the starter closes it when
+    its stdin ends. A scheduler at `address` is connected to when `client()` is first called; its
+    workers start their Blender at their first task (one started early for a client that died
+    would wait on a long-lived cluster). `close_soon()` starts closing while the manifest is
+    written; `close()` waits for that."""
+
+    def __init__(self, address: str | None, workers: int):
+        import uuid
+
+        self.capture_id = uuid.uuid4().hex
+        self.address = address
+        self.started = time.perf_counter()
+        self.seconds = None  # until connected
+        self._client = None
+        self.starter = None
+        if not address:
+            self.starter = subprocess.Popen(
+                [sys.executable, __file__, "--start", str(workers), self.capture_id],
+                stdin=subprocess.PIPE,
+                stdout=subprocess.PIPE,
+                text=True,  # not killed with this process: it closes the cluster when its stdin ends
+            )
+
+    def client(self):
+        """The connected client; OSError naming the scheduler when it cannot be reached."""
+        if self._client is None:
+            if self.starter is None:
+                try:
+                    self._client = connect(self.address, 0)
+                except OSError as exc:
+                    raise OSError(f"Dask: cannot reach the scheduler at {self.address}: {exc}") from None
+            else:
+                line = self.starter.stdout.readline()
+                answer = json.loads(line) if line.strip() else {"error": "its starter ended"}
+                if "error" in answer:
+                    raise OSError(f"Dask: the local cluster did not start: {answer['error']}")
+                from distributed import Client
+
+                _pickle_by_value()
+                self._client = Client(answer["address"], timeout="30s")
+            self.seconds = time.perf_counter() - self.started
+        return self._client
+
+    def close_soon(self) -> None:
+        """Close the client, and let the starter close a local cluster (it ends on its stdin's end)."""
+        if self._client is not None:
+            import contextlib
+
+            # A Blender started for a capture that never ran; if the scheduler is gone, its
+            # workers' Blender processes die with them.
+            with contextlib.suppress(Exception):
+                self._client.run(stop_servers, self.capture_id)
+            self._client.close()
+            self._client = None
+        if self.starter is not None and not self.starter.stdin.closed:
+            self.starter.stdin.close()
+
+    def close(self) -> None:
+        self.close_soon()
+        if self.starter is None:
+            return
+        try:
+            self.starter.wait(timeout=60)
+        except subprocess.TimeoutExpired:
+            self.starter.kill()
+            self.starter.wait()
+
+
+def _start(workers: int, capture_id: str) -> int:
+    """`--start N ID`: start a LocalCluster of N workers, start each worker's Blender for the
+    capture ID, print {"address": ...} (or {"error": ...}), keep the cluster until stdin ends
+    (the capture's client closed it, or died), then close it."""
+    try:
+        client = connect(None, workers)
+        client.run(start_server, capture_id)
+    except (OSError, ValueError, RuntimeError) as exc:
+        print(json.dumps({"error": str(exc)}), flush=True)
+        return 1
+    print(json.dumps({"address": client.scheduler.address}), flush=True)
+    sys.stdin.read()
+    close(client)
+    return 0
 
 
 class Progress:
@@ -254,21 +387,24 @@ def capture(
     out: Path,
     retries: int = 2,
     progress: Progress | None = None,
+    capture_id: str | None = None,
 ) -> list[tuple[int, str, str]]:
     """Run `jobs` (frame, camera) on the cluster, one task per frame, each worker rendering them in
     one long-lived Blender; returns the jobs that failed on every try as (frame, camera, error).
     Raises ValueError, before any job, if a worker cannot read the take or write the output.
     KeyboardInterrupt (Ctrl-C, or SIGTERM through `cancel_on_sigterm`) cancels the tasks and ends
-    every worker's Blender for this capture before it is raised again."""
+    every worker's Blender for this capture before it is raised again. `capture_id`: the one
+    `Farm` started the workers' Blender for (default: a new one)."""
     import uuid
 
-    import cloudpickle
     from distributed import as_completed
 
     progress = progress or Progress(len(jobs))
-    cloudpickle.register_pickle_by_value(sys.modules[__name__])  # workers need not import tools/
+    capture_id = capture_id or uuid.uuid4().hex
     found = client.run(check_worker, [str(p) for p in readable], str(out))
     bad = [f"worker {w}: {'; '.join(p)}" for w, p in sorted(found.items()) if p]
+    if not found or bad:
+        client.run(stop_servers, capture_id)  # a Blender started early waits for nothing now
     if not found:
         raise ValueError("the Dask cluster has no workers")
     if bad:
@@ -276,7 +412,6 @@ def capture(
     by_frame: dict[int, list] = {}
     for frame, camera in jobs:
         by_frame.setdefault(frame, []).append([frame, camera])
-    capture_id = uuid.uuid4().hex
 
     def submit(batch, key):
         key = f"{key}-{capture_id[:8]}"
@@ -290,9 +425,12 @@ def capture(
             kind, frame, camera = _task_of(future.key)
             batch = by_frame.get(frame) if kind == "frame" else None
             if future.status == "finished":
-                finished, seconds, start_seconds = future.result()
+                finished, seconds, start_seconds, early = future.result()
                 done += len(finished)
-                started = f", Blender started in {start_seconds:.2f} s" if start_seconds else ""
+                started = ""
+                if start_seconds:
+                    kind = "(started early) ready" if early else "started"
+                    started = f", Blender {kind} in {start_seconds:.2f} s"
                 progress.update(done, f"{_short(future.key)} done in {seconds:.2f} s{started}")
             elif batch is not None and len(batch) > 1:  # a frame failed: retry its cameras one by one
                 progress.say(
@@ -353,6 +491,8 @@ def simulate_makespan(
 
 
 if __name__ == "__main__":
+    if sys.argv[1:2] == ["--start"] and len(sys.argv) == 4:  # tools/capture.py's Farm
+        sys.exit(_start(int(sys.argv[2]), sys.argv[3]))
     if sys.argv[1:] != ["--quiet-env"]:
         sys.exit(
             "usage: python tools/dask_capture.py --quiet-env  (prints the quiet Dask settings as export lines)"
