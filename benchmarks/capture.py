@@ -1,12 +1,16 @@
 """Benchmark: multi-view capture with Cycles at NeP's size.
 
-    .venv/bin/python benchmarks/capture.py [--views 12] [--frames 2] [--samples 16]
+    .venv/bin/python benchmarks/capture.py [--views 12] [--frames 2] [--samples 16] [--dask [--dask-frames 4]]
 
 Captures the 10,000-vertex sample take from NeP's rig (512 x 374) with every output (colour,
 matte, depth, normals, UV) and reports images per minute and the share of wall time spent outside
 Cycles' render calls (scene set-up, frame changes, reading the passes, writing the files). Baseline
 in the same run: Blender rendering the same jobs to single PNGs with no passes and no writers
-(what a bare render loop costs). Prints a table, then one JSON line.
+(what a bare render loop costs). --dask also runs benchmarks/dask_capture.py (NeP's preset rig,
+--dask-frames frames, the same samples) after it: captures on a local Dask cluster against the same
+jobs run serially, and the farm simulation; its keys (dask_images_per_min_512x374,
+dask_overhead_fraction, dask_sim_speedup_100, ...) join this JSON line. Prints a table, then one
+JSON line.
 """
 
 from __future__ import annotations
@@ -15,6 +19,7 @@ import argparse
 import importlib
 import json
 import os
+import subprocess
 import sys
 import tempfile
 import time
@@ -32,6 +37,9 @@ def main() -> None:
     parser.add_argument("--views", type=int, default=12)
     parser.add_argument("--frames", type=int, default=2)
     parser.add_argument("--samples", type=int, default=16)
+    parser.add_argument("--dask", action="store_true", help="also benchmarks/dask_capture.py's figures")
+    parser.add_argument("--dask-frames", type=int, default=4)
+    parser.add_argument("--dask-pairs", type=int, default=3)
     args = parser.parse_args()
 
     import package
@@ -98,9 +106,27 @@ def main() -> None:
     print(
         f"time outside Cycles' render calls: {overhead:.1%}; capture / bare = {summary['seconds'] / bare:.2f}"
     )
+    farm = {}
+    if args.dask:  # its own process (its own Blender processes), after this one's renders
+        print("\ncaptures on Dask (benchmarks/dask_capture.py):", flush=True)
+        done = subprocess.run(
+            [sys.executable, str(ROOT / "benchmarks" / "dask_capture.py"), "--frames", str(args.dask_frames)]
+            + ["--samples", str(args.samples), "--pairs", str(args.dask_pairs)],
+            stdout=subprocess.PIPE,
+            text=True,
+            check=True,
+        )
+        lines = done.stdout.strip().splitlines()
+        print("\n".join(lines[:-1]))  # its table
+        farm = {  # its serial and bare runs are of its own jobs: named as its
+            k if k.startswith("dask_") else f"dask_{k}": v
+            for k, v in json.loads(lines[-1]).items()
+            if k not in ("samples", "machine")
+        }
     print(
         json.dumps(
             {
+                **farm,
                 "images_per_min_512x374": round(per_min, 1),
                 "overhead_fraction": round(overhead, 4),
                 "bare_images_per_min_512x374": round(bare_per_min, 1),
