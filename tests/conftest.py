@@ -41,6 +41,7 @@ SLOW_MODULES = {
 SLOW_TESTS = {
     "test_a_two_worker_dask_capture_is_byte_identical_to_a_serial_one",
     "test_a_worker_killed_mid_job_costs_nothing",
+    "test_a_client_killed_mid_capture_leaves_no_process_behind",
     "test_a_job_that_fails_on_every_try_is_named_and_the_rest_finishes",
     "test_capture_on_dask_from_the_panel_reaches_100_percent_with_the_serial_files",
     "test_cancelling_capture_on_dask_stops_the_workers_renders",

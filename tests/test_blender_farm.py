@@ -123,6 +123,29 @@ def test_a_worker_killed_mid_job_costs_nothing(serial):
     assert not (out_dir / ".capture_tmp").exists()
 
 
+def test_a_client_killed_mid_capture_leaves_no_process_behind(serial):
+    """The local cluster lives in a process of its own (tools/dask_capture.Farm): when the client dies
+    without a word (SIGKILL), the cluster, its workers and their Blender processes end too."""
+    import psutil
+
+    root, _reference = serial
+    out_dir = root / "client-killed"
+    proc = run_tool(root / "take", root / "rig.json", out_dir, "--dask", "--workers", "2")
+    family, deadline = [], time.monotonic() + 120
+    while proc.poll() is None and time.monotonic() < deadline:
+        family = psutil.Process(proc.pid).children(recursive=True)
+        if any((out_dir / "images").rglob("*.png")) and len(_running_tasks(proc.pid)) == 2:
+            break  # mid-capture: both workers' Blender processes are rendering
+        time.sleep(0.05)
+    assert proc.poll() is None, "the capture ended before it could be killed"
+    family = psutil.Process(proc.pid).children(recursive=True)
+    assert len(family) >= 5  # the cluster's starter, 2 nannies, 2 workers, their Blender processes
+    proc.kill()
+    proc.communicate(timeout=60)
+    _gone, alive = psutil.wait_procs(family, timeout=60)
+    assert alive == []
+
+
 def test_a_job_that_fails_on_every_try_is_named_and_the_rest_finishes(serial):
     root, reference = serial
     out_dir = root / "failing"
