@@ -243,15 +243,19 @@ def run_capture(
     around=None,
     only=None,
     finish=True,
+    known=None,
 ) -> dict:
     """Capture the take of `settings` from `rig` into `out`; returns a summary dict.
 
     progress(done, total, frame, camera) is called after each job; should_stop() ends it early
     (what is written stays; a later run resumes). `around`: the HeadFrame the lights stand around
     (add_lighting; default the origin's sample head). `only`: render just these (frame, camera)
-    jobs of the shard; finish=False: no calibrations or manifest (a farm task, tools/dask_capture.py)."""
+    jobs of the shard; finish=False: no calibrations or manifest (a farm task, tools/dask_capture.py).
+    `known`: what a farm's workers reported of the jobs they rendered, {"jobs": {(frame, camera)},
+    "empty": {(frame, camera)}, "checksums": {relative path: sha256}}, so finishing a farm capture
+    reads none of those files again."""
     summary = {}
-    steps = capture_steps(context, settings, rig, out, cs, shard, around, only, finish)
+    steps = capture_steps(context, settings, rig, out, cs, shard, around, only, finish, known)
     try:
         for step in steps:
             summary = step
@@ -274,6 +278,7 @@ def capture_steps(
     around=None,
     only=None,
     finish=True,
+    known=None,
 ):
     """The capture as a generator: yields a summary after each job (a modal operator steps it and
     can stop between jobs); closing it early restores the scene all the same."""
@@ -373,7 +378,11 @@ def capture_steps(
                 if frame not in frame_files and all(p.is_file() for p in geometry):
                     frame_files[frame] = geometry
                 skipped += 1
-                if capture.written_view_is_empty(paths):
+                if known is not None and (frame, cam_name) in known["jobs"]:
+                    is_empty = (frame, cam_name) in known["empty"]
+                else:
+                    is_empty = capture.written_view_is_empty(paths)
+                if is_empty:
                     empty.append((frame, cam_name))
                 continue
             if lit_frame is None or (cs.lighting == "RANDOM" and lit_frame != frame):
@@ -465,7 +474,8 @@ def capture_steps(
             for extra in ("parts.json", "parsing.json"):
                 if (out / extra).is_file():
                     files.append(out / extra)
-            capture.write_manifest(out, cs, shard, files, versions(), empty)
+            checksums = None if known is None else known["checksums"]
+            capture.write_manifest(out, cs, shard, files, versions(), empty, checksums)
     finally:
         writer.shutdown(wait=True)  # a stopped capture still finishes the files it started
         if exr is not None:

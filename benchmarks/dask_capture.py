@@ -18,8 +18,9 @@ their time goes: how long the client waited for the cluster once its scene was r
 of the worker's Blender start (it starts with the cluster, while the client imports the take), the
 tasks, the client's calibrations and manifest. The scheduler's per-task cost is measured on a
 cluster of --workers with empty tasks; the simulation replays the one-worker runs' task times, each
-worker first starting (the cluster and its Blender), for a 1,000-frame take. Prints a table, then
-one JSON line.
+worker first starting (the cluster and its Blender), for a 1,000-frame take, then the client's
+finish (calibrations and manifest) scaled from the measured one by the number of images. Prints a
+table, then one JSON line.
 """
 
 from __future__ import annotations
@@ -194,9 +195,13 @@ def measure(frames: int, samples: int, workers: int, pairs: int, show: bool = Fa
     # was left of the Blender's); more than a farm worker started beforehand pays.
     start = sum(p["connected"] + max(p["blender_starts"], default=0.0) for p in parts) / len(parts)
     frames_1000 = 1000
-    serial_total = start + sum(task_s[k % len(task_s)] for k in range(frames_1000))
+    # The client's calibrations and manifest, after every task: it grows with the images (the
+    # files are listed, and hashed where no worker reported them); a serial capture ends the same way.
+    finish_1000 = sum(p["finish"] for p in parts) / len(parts) / images * frames_1000 * 12
+    serial_total = start + sum(task_s[k % len(task_s)] for k in range(frames_1000)) + finish_1000
     sim = {
-        w: serial_total / dask_capture.simulate_makespan(task_s, frames_1000, w, dispatch, start)
+        w: serial_total
+        / (dask_capture.simulate_makespan(task_s, frames_1000, w, dispatch, start) + finish_1000)
         for w in (10, 100, 1000)
     }
     result = {
@@ -221,6 +226,7 @@ def measure(frames: int, samples: int, workers: int, pairs: int, show: bool = Fa
         "dask_vs_bare": sum(whole) / pairs / bare_s,
         "serial_vs_bare": serial_s / bare_s,
         "dask_dispatch_ms_per_task": dispatch * 1000,
+        "dask_sim_finish_seconds_1000_frames": finish_1000,
         "dask_sim_speedup_10": sim[10],
         "dask_sim_speedup_100": sim[100],
         "dask_sim_speedup_1000": sim[1000],

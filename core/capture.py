@@ -297,8 +297,12 @@ def write_manifest(
     files: list[Path],
     versions: dict,
     empty_views: list[tuple[int, str]] = (),
+    checksums: dict[str, str] | None = None,
 ) -> Path:
-    """The shard's manifest; `empty_views` are its (frame, camera) jobs whose matte is empty."""
+    """The shard's manifest; `empty_views` are its (frame, camera) jobs whose matte is empty.
+    `checksums`: {path relative to `root`: sha256} already known (a farm's workers hash the files
+    they write, so the client need not read them all again); the other files are read and hashed."""
+    checksums = checksums or {}
     name = "manifest.json" if shard[1] == 1 else f"manifest-{shard[0]}-of-{shard[1]}.json"
     doc = {
         "format": FORMAT,
@@ -311,7 +315,11 @@ def write_manifest(
         "seed": settings.seed,
         "shard": list(shard),
         "versions": versions,
-        "files": {p.relative_to(root).as_posix(): sha256(p) for p in sorted(files)},
+        "files": {
+            rel: checksums.get(rel) or sha256(p)
+            for p in sorted(files)
+            for rel in [p.relative_to(root).as_posix()]
+        },
         "empty_views": [{"frame": int(f), "camera": c} for f, c in empty_views],
     }
     return atomic.write_json(root / name, doc)

@@ -69,3 +69,21 @@ def test_calibrations_each_shard_rewrote_are_taken_as_the_last_shard_left_them(t
     with pytest.raises(ValueError, match="transforms.json has another checksum"):
         capture.merge_manifests(tmp_path)
     assert not (tmp_path / "manifest.json").exists()
+
+
+def test_a_manifest_takes_the_checksums_a_farm_reported_and_hashes_the_rest(tmp_path):
+    """A farm's workers report the digests of the files they wrote (tools/capture.py --serve); the
+    client's manifest takes those as they are and hashes only the others (hashlib, by hand here)."""
+    import hashlib
+
+    cs = capture.CaptureSettings(frames=[0], outputs=("images",))
+    (tmp_path / "images").mkdir()
+    written = [atomic.write_bytes(tmp_path / "images" / f"{k}.png", bytes([k]) * 100) for k in range(3)]
+    reported = {"images/0.png": "reported-by-a-worker"}  # not the file's digest: proves it is not read
+    manifest = capture.write_manifest(tmp_path, cs, (0, 1), written, {}, (), reported)
+    files = json.loads(manifest.read_text())["files"]
+    assert files == {
+        "images/0.png": "reported-by-a-worker",
+        "images/1.png": hashlib.sha256(bytes([1]) * 100).hexdigest(),
+        "images/2.png": hashlib.sha256(bytes([2]) * 100).hexdigest(),
+    }

@@ -276,13 +276,32 @@ def _serve(context, s, rig, out: Path, cs, shard, head, capture_scene) -> int:
         jobs = [tuple(j) for j in json.loads(line)]
         started = time.perf_counter()
         try:
-            capture_scene.run_capture(context, s, rig, out, cs, shard, around=head, only=jobs, finish=False)
+            summary = capture_scene.run_capture(
+                context, s, rig, out, cs, shard, around=head, only=jobs, finish=False
+            )
+            checksums = _checksums(out, jobs, cs)
         except (TakeError, ValueError, OSError) as exc:  # this batch fails; the scene is put back
             print(SERVE_REPLY + json.dumps({"error": str(exc)}), flush=True)
             continue
-        reply = {"done": [list(j) for j in jobs], "seconds": time.perf_counter() - started}
+        reply = {
+            "done": [list(j) for j in jobs],
+            "seconds": time.perf_counter() - started,
+            "empty": [list(j) for j in summary["empty_views"]],
+            "checksums": checksums,
+        }
         print(SERVE_REPLY + json.dumps(reply), flush=True)
     return 0
+
+
+def _checksums(out: Path, jobs, cs) -> dict[str, str]:
+    """{path relative to OUT: sha256} of the files of `jobs` and of their frames' meshes and poses
+    (the client's manifest takes them as they are: it need not read the files again)."""
+    from headtake.core import capture
+
+    paths = [p for frame, camera in jobs for p in capture.output_paths(out, frame, camera, cs).values()]
+    for frame in sorted({frame for frame, _ in jobs}):
+        paths += capture.frame_geometry_paths(out, frame, cs.mesh_files)
+    return {p.relative_to(out).as_posix(): capture.sha256(p) for p in paths}
 
 
 def worker_argv(args) -> list[str]:
@@ -342,10 +361,11 @@ def _on_dask(args, farm, context, s, rig, cs, shard, head, capture_scene) -> int
         flush=True,
     )
     cancelled, progress = False, dask_capture.Progress(len(todo))
+    known = {"jobs": set(), "empty": set(), "checksums": {}}  # what the workers report of their jobs
     try:
         try:
             failed = dask_capture.capture(
-                client, tool_argv, todo, readable, out, args.retries, progress, farm.capture_id
+                client, tool_argv, todo, readable, out, args.retries, progress, farm.capture_id, known
             )
         finally:
             farm.close_soon()  # the cluster closes while the manifest is written
@@ -372,7 +392,7 @@ def _on_dask(args, farm, context, s, rig, cs, shard, head, capture_scene) -> int
         print(f"capture: {len(failed)} of {len(todo)} jobs failed; run again to retry them", file=sys.stderr)
         return 1
     finishing = time.perf_counter()
-    summary = capture_scene.run_capture(context, s, rig, out, cs, shard, around=head)  # all done: manifest
+    summary = capture_scene.run_capture(context, s, rig, out, cs, shard, around=head, known=known)
     print(
         f"capture: {len(todo)} rendered on Dask, {summary['skipped'] - len(todo)} already there, "
         f"{'complete' if summary['complete'] else 'incomplete'} -> {out} (calibrations and manifest "

@@ -130,11 +130,12 @@ def _servers(worker=None):
 
 def run_jobs(
     tool_argv: list[str], jobs: list[list], capture_id: str = ""
-) -> tuple[list[list], float, float, bool]:
+) -> tuple[list[list], float, float, bool, dict]:
     """On a worker: render `jobs` [[frame, camera], ...] in this worker's Blender for the capture
     `capture_id` (started on its first task, or given its options if `start_server` started it);
     returns them, the task's wall seconds, the seconds this task spent starting Blender (0 when it
-    was already running) and whether that Blender had been started early."""
+    was already running), whether that Blender had been started early, and its report of the jobs
+    ({"empty": [[frame, camera], ...], "checksums": {relative path: sha256}})."""
     started = time.perf_counter()
     state = _servers()
     if capture_id in state["stopped"]:
@@ -157,7 +158,8 @@ def run_jobs(
         answer = server.reply(jobs)
     if "error" in answer:
         raise RuntimeError(f"on {socket.gethostname()}: {answer['error']}")
-    return jobs, time.perf_counter() - started, start_seconds, early
+    report = {"empty": answer.get("empty", []), "checksums": answer.get("checksums", {})}
+    return jobs, time.perf_counter() - started, start_seconds, early, report
 
 
 def start_server(capture_id: str, dask_worker=None) -> int:
@@ -388,13 +390,16 @@ def capture(
     retries: int = 2,
     progress: Progress | None = None,
     capture_id: str | None = None,
+    known: dict | None = None,
 ) -> list[tuple[int, str, str]]:
     """Run `jobs` (frame, camera) on the cluster, one task per frame, each worker rendering them in
     one long-lived Blender; returns the jobs that failed on every try as (frame, camera, error).
     Raises ValueError, before any job, if a worker cannot read the take or write the output.
     KeyboardInterrupt (Ctrl-C, or SIGTERM through `cancel_on_sigterm`) cancels the tasks and ends
     every worker's Blender for this capture before it is raised again. `capture_id`: the one
-    `Farm` started the workers' Blender for (default: a new one)."""
+    `Farm` started the workers' Blender for (default: a new one). `known`, when given, gathers
+    the workers' reports of the jobs they finished ({"jobs", "empty"}: sets of (frame, camera);
+    "checksums": {relative path: sha256}) for the client's manifest."""
     import uuid
 
     from distributed import as_completed
@@ -425,8 +430,12 @@ def capture(
             kind, frame, camera = _task_of(future.key)
             batch = by_frame.get(frame) if kind == "frame" else None
             if future.status == "finished":
-                finished, seconds, start_seconds, early = future.result()
+                finished, seconds, start_seconds, early, report = future.result()
                 done += len(finished)
+                if known is not None:
+                    known["jobs"].update((int(f), str(c)) for f, c in finished)
+                    known["empty"].update((int(f), str(c)) for f, c in report["empty"])
+                    known["checksums"].update(report["checksums"])
                 started = ""
                 if start_seconds:
                     kind = "(started early) ready" if early else "started"
