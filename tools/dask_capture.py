@@ -1,13 +1,15 @@
 """Captures on a Dask cluster (tools/capture.py --dask): one task per take frame, run by any worker.
 
 Each worker renders its tasks in one long-lived Blender process of its own (tools/capture.py --serve,
-started on its first task, opening the scene copy the client saved), so a worker never imports bpy
+opening the scene copy the client saved; on a local cluster started with the cluster, by `Farm`,
+while the client imports the take; on a running scheduler at its first task), so a worker never imports bpy
 (bpy is not thread-safe), a crashed or killed Blender takes only its task down, and a task costs no
 Blender start and no scene rebuild. The per-job seeds (core/capture.job_seed) make the files the same
 bytes on any worker; files are written atomically, so a killed task leaves nothing half-written that
 looks finished. A task that fails is retried (`retries`); a frame that fails on every try is split
 into one task per camera, so only the jobs that truly fail are reported. The client writes the
-calibrations and manifest afterwards, as a serial capture resumed over finished files would. A
+calibrations and manifest afterwards, as a serial capture resumed over finished files would, from
+the empty views and file checksums the workers report (it reads none of their files again). A
 cancelled capture (Ctrl-C, SIGTERM) cancels its tasks and ends its Blender on every worker.
 
 Dask (`dask[distributed]`) is a headless dependency: the extension never imports this module.
