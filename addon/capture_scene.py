@@ -251,8 +251,8 @@ def run_capture(
     (what is written stays; a later run resumes). `around`: the HeadFrame the lights stand around
     (add_lighting; default the origin's sample head). `only`: render just these (frame, camera)
     jobs of the shard; finish=False: no calibrations or manifest (a farm task, tools/dask_capture.py).
-    `known`: what a farm's workers reported of the jobs they rendered, {"jobs": {(frame, camera)},
-    "empty": {(frame, camera)}, "checksums": {relative path: sha256}}, so finishing a farm capture
+    `known`: what a farm's workers reported of the jobs they rendered, {"empty": {(frame, camera):
+    whether its view is empty}, "checksums": {relative path: sha256}}, so finishing a farm capture
     reads none of those files again."""
     summary = {}
     steps = capture_steps(context, settings, rig, out, cs, shard, around, only, finish, known)
@@ -378,11 +378,8 @@ def capture_steps(
                 if frame not in frame_files and all(p.is_file() for p in geometry):
                     frame_files[frame] = geometry
                 skipped += 1
-                if known is not None and (frame, cam_name) in known["jobs"]:
-                    is_empty = (frame, cam_name) in known["empty"]
-                else:
-                    is_empty = capture.written_view_is_empty(paths)
-                if is_empty:
+                reported = None if known is None else known["empty"].get((frame, cam_name))
+                if capture.written_view_is_empty(paths) if reported is None else reported:
                     empty.append((frame, cam_name))
                 continue
             if lit_frame is None or (cs.lighting == "RANDOM" and lit_frame != frame):

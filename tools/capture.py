@@ -335,8 +335,8 @@ def _on_dask(args, farm, context, s, rig, cs, shard, head, capture_scene) -> int
     except KeyboardInterrupt:
         print("capture: cancelled before any job", file=sys.stderr)
         return 130
-    where = args.dask or f"a local cluster of {args.workers} workers"
     waited = time.perf_counter() - waited
+    where = args.dask or f"a local cluster of {args.workers} workers"
     names = [c["name"] for c in rig["cameras"]]
     out = args.out
     out.mkdir(parents=True, exist_ok=True)
@@ -361,7 +361,7 @@ def _on_dask(args, farm, context, s, rig, cs, shard, head, capture_scene) -> int
         flush=True,
     )
     cancelled, progress = False, dask_capture.Progress(len(todo))
-    known = {"jobs": set(), "empty": set(), "checksums": {}}  # what the workers report of their jobs
+    known = {"empty": {}, "checksums": {}}  # what the workers report of their jobs
     try:
         try:
             failed = dask_capture.capture(

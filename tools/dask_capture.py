@@ -226,20 +226,14 @@ def quiet_environment() -> dict[str, str]:
     }
 
 
-def _pickle_by_value() -> None:
-    """Send this module's functions to the workers by value: they need not import tools/."""
-    import cloudpickle
-
-    cloudpickle.register_pickle_by_value(sys.modules[__name__])
-
-
 def connect(address: str | None, workers: int):
     """A distributed Client: to the scheduler at `address`, or to a new LocalCluster of `workers`
     process workers running one task each (nthreads=1), QUIET."""
+    import cloudpickle
     import dask
     from distributed import Client, LocalCluster
 
-    _pickle_by_value()
+    cloudpickle.register_pickle_by_value(sys.modules[__name__])  # workers need not import tools/
     dask.config.set(QUIET)  # this process (the client, a local scheduler) and the workers it spawns
     if address:
         return Client(address, timeout="30s")
@@ -296,10 +290,7 @@ class Farm:
                 answer = json.loads(line) if line.strip() else {"error": "its starter ended"}
                 if "error" in answer:
                     raise OSError(f"Dask: the local cluster did not start: {answer['error']}")
-                from distributed import Client
-
-                _pickle_by_value()
-                self._client = Client(answer["address"], timeout="30s")
+                self._client = connect(answer["address"], 0)
             self.seconds = time.perf_counter() - self.started
         return self._client
 
@@ -400,8 +391,8 @@ def capture(
     KeyboardInterrupt (Ctrl-C, or SIGTERM through `cancel_on_sigterm`) cancels the tasks and ends
     every worker's Blender for this capture before it is raised again. `capture_id`: the one
     `Farm` started the workers' Blender for (default: a new one). `known`, when given, gathers
-    the workers' reports of the jobs they finished ({"jobs", "empty"}: sets of (frame, camera);
-    "checksums": {relative path: sha256}) for the client's manifest."""
+    the workers' reports of the jobs they finished ({"empty": {(frame, camera): whether its view is
+    empty}, "checksums": {relative path: sha256}}) for the client's manifest."""
     import uuid
 
     from distributed import as_completed
@@ -435,8 +426,9 @@ def capture(
                 finished, seconds, start_seconds, early, report = future.result()
                 done += len(finished)
                 if known is not None:
-                    known["jobs"].update((int(f), str(c)) for f, c in finished)
-                    known["empty"].update((int(f), str(c)) for f, c in report["empty"])
+                    empty = {(int(f), str(c)) for f, c in report["empty"]}
+                    for job in ((int(f), str(c)) for f, c in finished):
+                        known["empty"][job] = job in empty
                     known["checksums"].update(report["checksums"])
                 started = ""
                 if start_seconds:
