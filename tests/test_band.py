@@ -384,7 +384,7 @@ def test_occupied_faces_are_those_near_a_texel_with_density():
     per layer with OpenCV's 5 x 5 dilation."""
     import cv2
 
-    from headtake.core.field.render_band import occupied_faces, occupied_layers
+    from headtake.core.field.render_band import occupied_layers
 
     rng = np.random.default_rng(8)
     heights = B.layer_heights(inner=0.002, outer=0.010, count=6, inner_count=2)
@@ -404,7 +404,6 @@ def test_occupied_faces_are_those_near_a_texel_with_density():
         near = cv2.dilate(busy, np.ones((5, 5), np.uint8)) > 0
         want = near[y, x].any(1)
         assert np.array_equal(got[:, k], want), k
-        assert np.array_equal(occupied_faces(band, face_uvs, k), np.flatnonzero(want))
     assert (got.sum(0) > 10).all() and (got.sum(0) < 490).all()
 
 

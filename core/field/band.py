@@ -196,3 +196,11 @@ def texel_taps(uv: np.ndarray, size: int):
     from .fit import bilinear_taps
 
     return bilinear_taps(uv, size)
+
+
+def volume_taps(uv: np.ndarray, layer, size: int, depth: int):
+    """Bilinear taps of uv (n, 2) on layer `layer` ((n,), or one layer for all) of a size x size x
+    depth texture (the band's density and colour): flat ids (n, 4) into the texture's ravel and
+    weights (n, 4)."""
+    ids, wts = texel_taps(uv, size)
+    return ids * depth + np.reshape(layer, (-1, 1)), wts

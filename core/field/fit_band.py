@@ -24,7 +24,7 @@ import numpy as np
 
 from ..steps import part
 from ..steps import run as run_steps
-from .band import Band, sh_basis, sh_directions, texel_taps
+from .band import Band, sh_basis, sh_directions, texel_taps, volume_taps
 from .fit import _laplacian
 from .render_band import band_samples
 
@@ -190,8 +190,7 @@ def adam_steps(band: Band, pool: RayPool, settings: BandFitSettings, rng, losses
         idx = np.sort(rng.integers(0, count, min(settings.batch, count)))
         layer = pool.layer[idx].astype(np.int64)
         valid = layer >= 0
-        ids, wts = texel_taps(pool.uv[idx].reshape(-1, 2), size)
-        ids3 = ids * depth + np.maximum(layer.reshape(-1, 1), 0)
+        ids3, wts = volume_taps(pool.uv[idx].reshape(-1, 2), np.maximum(layer, 0), size, depth)
         wts = wts * valid.reshape(-1, 1)
         sig_t = SIGMA_SCALE * softplus(params[0])
         sigma = (sig_t[ids3] * wts).sum(1).reshape(layer.shape)
@@ -266,8 +265,7 @@ def surface_system(
         sl = slice(s, s + chunk)
         layer = pool.layer[sl].astype(np.int64)
         valid = layer >= 0
-        ids, wts = texel_taps(pool.uv[sl].reshape(-1, 2), size)
-        ids3 = ids * depth + np.maximum(layer.reshape(-1, 1), 0)
+        ids3, wts = volume_taps(pool.uv[sl].reshape(-1, 2), np.maximum(layer, 0), size, depth)
         sigma = (band.density.reshape(-1)[ids3] * wts).sum(1).reshape(layer.shape) * valid
         colour = np.einsum("nk,nkc->nc", wts, band.colour.reshape(-1, 3)[ids3]).reshape(layer.shape + (3,))
         _c, _a, (w, _t) = forward(sigma, pool.delta[sl].astype(np.float64), colour)

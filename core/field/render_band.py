@@ -23,7 +23,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from . import volume
-from .band import Band, sh_basis, sh_directions, smoothed_normals, texel_taps
+from .band import Band, sh_basis, sh_directions, smoothed_normals, texel_taps, volume_taps
 
 
 @dataclass
@@ -58,7 +58,7 @@ def band_samples(
 ) -> Samples:
     """Rasterize the band's layers (all, or the indices `layers`) of the frame with these vertices
     (N, 3) from an OpenCV camera. rotation (3, 3): the head's (band.head_rotation by default).
-    skip_empty: draw only the faces of each layer where the band may have density (occupied_faces):
+    skip_empty: draw only the faces of each layer where the band may have density (occupied_layers):
     empty space skipped. Their samples add nothing; leaving them out can only bring forward a
     crossing of the same layer further along the ray that an empty face hid. With skip_empty the
     samples off the surface where the density is 0 are left out too (eq. 9 weighs them 0: the
@@ -105,8 +105,8 @@ def band_samples(
         delta = slabs[k] / np.maximum(cos, band.min_cos)
         sig = None
         if skip_empty and not flat:  # the density, as sample_values will look it up (uv as float32)
-            ids, wts = texel_taps(uv.astype(np.float32).astype(np.float64), size)
-            sig = (band.density.reshape(-1)[ids * count + k] * wts).sum(1)
+            ids3, wts = volume_taps(uv.astype(np.float32).astype(np.float64), k, size, count)
+            sig = (band.density.reshape(-1)[ids3] * wts).sum(1)
             if k != band.surface:
                 some = np.flatnonzero(sig > 0)
                 pix, fid, b, uv, delta, sig = pix[some], fid[some], b[some], uv[some], delta[some], sig[some]
@@ -182,11 +182,6 @@ def occupied_layers(band: Band, face_uvs: np.ndarray, opacity: float = 1e-4) -> 
     return busy[y, x].any(1)  # (F, D)
 
 
-def occupied_faces(band: Band, face_uvs: np.ndarray, k: int, opacity: float = 1e-4) -> np.ndarray:
-    """Faces (n,) of layer k whose texels may hold density (occupied_layers)."""
-    return np.flatnonzero(occupied_layers(band, face_uvs, opacity)[:, k])
-
-
 def sample_values(head, samples: Samples):
     """Density sigma (P, D) (0 where missing) and colour (P, D, 3) of the samples of a HeadField with
     a band: the band's 3D texture, and T_E + T_I at h = 0. Off the surface, samples of no density
@@ -201,11 +196,9 @@ def sample_values(head, samples: Samples):
     if samples.sigma is not None:  # band_samples looked it up
         sig = samples.sigma[valid]
         look = np.flatnonzero((sig > 0) & (at != band.surface))
-        ids, wts = texel_taps(uv[look].astype(np.float64), size)
-        ids3 = ids * count + at[look][:, None]
+        ids3, wts = volume_taps(uv[look].astype(np.float64), at[look], size, count)
     else:
-        ids, wts = texel_taps(uv.astype(np.float64), size)
-        ids3 = ids * count + at[:, None]
+        ids3, wts = volume_taps(uv.astype(np.float64), at, size, count)
         sig = (band.density.reshape(-1)[ids3] * wts).sum(1)
         look = np.flatnonzero((sig > 0) & (at != band.surface))
         ids3, wts = ids3[look], wts[look]
